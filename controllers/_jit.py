@@ -6,6 +6,13 @@ fixed sizes, ``math``, no objects and no exceptions. :func:`jit` compiles such a
 function lazily on its first call (and caches the machine code on disk); the
 original Python function stays available as ``fn.py_func`` for tests and readers.
 Without numba the functions run as plain Python, with the same results.
+
+The modules under mutation testing (``docs/testing.md``) declare a compiled function
+as a plain ``def f(...)`` followed by ``f = jit(f)`` rather than with ``@jit``: the
+mutation tester skips decorated functions. Both forms compile the same function.
+Under ``NUMBA_DISABLE_JIT=1`` (numba's own switch, which the mutation run uses)
+numba hands the Python function back; :func:`jit` then gives it ``py_func`` too, so
+every caller sees the same interface.
 """
 
 from __future__ import annotations
@@ -72,4 +79,12 @@ def _compile(fn: F, inline: str) -> F:
     if _numba is None:  # pragma: no cover
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return _numba.njit(cache=True, inline=inline, error_model="numpy")(fn)  # type: ignore[return-value]
+    compiled = _numba.njit(cache=True, inline=inline, error_model="numpy")(fn)
+    if compiled is fn:  # NUMBA_DISABLE_JIT=1: numba returns the function itself
+        fn.py_func = fn  # type: ignore[attr-defined]
+    return compiled  # type: ignore[return-value]
+
+
+def disabled() -> bool:
+    """Whether compiled functions run as Python (no numba, or ``NUMBA_DISABLE_JIT=1``)."""
+    return _numba is None or bool(_numba.config.DISABLE_JIT)

@@ -58,7 +58,6 @@ SIGNAL_SHAPES: dict[str, tuple[int, ...]] = {"xhat": (4,), "fhat": (2,), "s": (2
 N_SIGNALS = 9
 
 
-@jit
 def ftc_tick(t: float, y: np.ndarray, r: np.ndarray, c: np.ndarray, st: np.ndarray,
              u_out: np.ndarray, sig: np.ndarray) -> None:
     """One sample of NUIO (eq. 9) + adaptive SMC (eqs. 13-17) at time ``t``.
@@ -99,6 +98,9 @@ def ftc_tick(t: float, y: np.ndarray, r: np.ndarray, c: np.ndarray, st: np.ndarr
     sig[6] = s[0]
     sig[7] = s[1]
     sig[8] = st[S_ETA]
+
+
+ftc_tick = jit(ftc_tick)
 
 
 class FTCController:

@@ -213,7 +213,6 @@ def satbar_derivative(v: np.ndarray | float, u_max: float, eps0: float) -> np.nd
 # ---------------------------------------------------------------------------------------
 
 
-@jit
 def apply_fault_table_into(table: np.ndarray, t: float, u0: np.ndarray, v: np.ndarray) -> None:
     """Actuator inputs ``v = theta(t) u0 + a(t)`` of a fault table (before saturation).
 
@@ -274,12 +273,17 @@ def apply_fault_table_into(table: np.ndarray, t: float, u0: np.ndarray, v: np.nd
     v[1] = eff1 * u0[1] + add1
 
 
-@jit
+apply_fault_table_into = jit(apply_fault_table_into)
+
+
 def apply_fault_table(table: np.ndarray, t: float, u0: np.ndarray) -> np.ndarray:
     """:func:`apply_fault_table_into` returning a new ``(2,)`` array ``v``."""
     v = np.empty(2)
     apply_fault_table_into(table, t, u0, v)
     return v
+
+
+apply_fault_table = jit(apply_fault_table)
 
 
 # ---------------------------------------------------------------------------------------

@@ -50,7 +50,6 @@ def _discretize_cached(data: bytes, shape: tuple[int, ...], Ts: float
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
-@jit
 def nuio_estimate(z: np.ndarray, y: np.ndarray, H: np.ndarray, out: np.ndarray) -> None:
     """The augmented estimate ``xbar_hat = z + H y`` (6,), written into ``out``.
 
@@ -65,7 +64,9 @@ def nuio_estimate(z: np.ndarray, y: np.ndarray, H: np.ndarray, out: np.ndarray) 
         out[i] = acc
 
 
-@jit
+nuio_estimate = jit(nuio_estimate)
+
+
 def nuio_update(
     z: np.ndarray,
     y: np.ndarray,
@@ -98,6 +99,9 @@ def nuio_update(
         for j in range(6):
             acc += Phi[6 * i + j] * z[j] + Gam[6 * i + j] * drive[j]
         z_next[i] = acc
+
+
+nuio_update = jit(nuio_update)
 
 
 class NUIO:

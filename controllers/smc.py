@@ -28,7 +28,6 @@ import numpy as np
 from controllers._jit import jit
 
 
-@jit
 def smooth_sign(s: np.ndarray, theta0: float) -> np.ndarray:
     """``s / (||s|| + theta0)``, the differentiable sign of eq. (15)."""
     den = math.sqrt(s[0] * s[0] + s[1] * s[1]) + theta0
@@ -38,7 +37,9 @@ def smooth_sign(s: np.ndarray, theta0: float) -> np.ndarray:
     return out
 
 
-@jit
+smooth_sign = jit(smooth_sign)
+
+
 def smc_law(
     xhat: np.ndarray,
     fhat: np.ndarray,
@@ -80,7 +81,12 @@ def smc_law(
     s_out[1] = s1
 
 
-@jit
+smc_law = jit(smc_law)
+
+
 def eta_update(eta_hat: float, s: np.ndarray, sigma: float, Ts: float) -> float:
     """Eq. (17) over one sample: ``eta_hat + sigma ||s|| Ts`` (forward Euler, exact for held s)."""
     return eta_hat + sigma * math.sqrt(s[0] * s[0] + s[1] * s[1]) * Ts
+
+
+eta_update = jit(eta_update)

@@ -179,6 +179,10 @@ def compiled_run_block() -> Callable[..., tuple[int, int]]:
 
 def compiled_tick(fn: Any) -> Any:
     """``fn`` (a numba dispatcher) compiled for :data:`TICK`, usable by the compiled block."""
+    from controllers._jit import disabled
+
+    if disabled():  # NUMBA_DISABLE_JIT=1: the tick is a Python function, run as it is
+        return fn
     key = f"tick:{fn.__module__}.{fn.__qualname__}" if hasattr(fn, "__qualname__") else repr(fn)
     done = _COMPILED.get(key)
     if done is None:

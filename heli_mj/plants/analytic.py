@@ -62,7 +62,6 @@ class TravelModel:
 NOMINAL_TRAVEL = TravelModel()
 
 
-@jit
 def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[bool, bool]:
     """Project ``x`` (in place) onto the stops; return (elevation contact, pitch contact)."""
     ce = cp = False
@@ -85,7 +84,9 @@ def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[b
     return ce, cp
 
 
-@jit
+apply_stops = jit(apply_stops)
+
+
 def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t: float,
                   pf: np.ndarray) -> tuple[float, float, float]:
     """``(eps'', p'', lambda'')`` of the model above, with the paper's disturbance."""
@@ -101,7 +102,9 @@ def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t
     return a_eps, a_p, a_lam
 
 
-@jit
+accelerations = jit(accelerations)
+
+
 def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stops: bool,
                     x_next: np.ndarray, u_out: np.ndarray, contact: np.ndarray) -> int:
     """One control period from ``x`` with ``v`` held: RK4 substeps, stops, saturation.
@@ -145,6 +148,9 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
     contact[0] = c0
     contact[1] = c1
     return 0
+
+
+analytic_period = jit(analytic_period)
 
 
 def pack_params(params: HeliParams, travel: TravelModel, dt: float, substeps: int,

@@ -34,6 +34,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from controllers._jit import disabled as jit_disabled
 from controllers._jit import jit
 from controllers.params import NOMINAL, HeliParams
 from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
@@ -71,6 +72,14 @@ def _call_mj_step(typingctx, fn, m, d):  # type: ignore[no-untyped-def]
     return types.void(types.int64, types.int64, types.int64), codegen
 
 
+if jit_disabled():  # NUMBA_DISABLE_JIT=1: the period functions run as Python, and so does this
+    _MJ_STEP_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+
+    def _call_mj_step(fn: int, m: int, d: int) -> None:  # type: ignore[no-redef]
+        """The same call as the intrinsic above, through ctypes."""
+        _MJ_STEP_TYPE(int(fn))(int(m), int(d))
+
+
 def _libmujoco() -> Path:
     folder = Path(mujoco.__file__).parent
     found = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
@@ -86,7 +95,6 @@ def mujoco_placeholders() -> tuple:
     return arrays, np.zeros(16, dtype=np.int32)[::2], np.zeros(I_LEN, dtype=np.int64)
 
 
-@jit
 def mujoco_before(t: float, v: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray, ix: np.ndarray,
                   pf: np.ndarray, u_out: np.ndarray) -> None:
     """What a period sets before MuJoCo steps: ``ctrl = v``, the disturbance torques, and
@@ -100,7 +108,9 @@ def mujoco_before(t: float, v: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray, i
     qfrc[ix[I_VP]] = ds * 0.01 * math.sin(5.0 * t)
 
 
-@jit
+mujoco_before = jit(mujoco_before)
+
+
 def mujoco_after(qpos: np.ndarray, qvel: np.ndarray, sdata: np.ndarray, actf: np.ndarray,
                  warn: np.ndarray, ix: np.ndarray, pf: np.ndarray, x_next: np.ndarray,
                  contact: np.ndarray, extra: np.ndarray) -> int:
@@ -128,7 +138,9 @@ def mujoco_after(qpos: np.ndarray, qvel: np.ndarray, sdata: np.ndarray, actf: np
     return 0
 
 
-@jit
+mujoco_after = jit(mujoco_after)
+
+
 def mujoco_period(t: float, v: np.ndarray, step: int, m_addr: int, d_addr: int,
                   qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray,
                   sdata: np.ndarray, actf: np.ndarray, warn: np.ndarray, ix: np.ndarray,
@@ -141,6 +153,9 @@ def mujoco_period(t: float, v: np.ndarray, step: int, m_addr: int, d_addr: int,
     for _ in range(int(pf[Q_SUB])):
         _call_mj_step(step, m_addr, d_addr)
     return mujoco_after(qpos, qvel, sdata, actf, warn, ix, pf, x_next, contact, extra)
+
+
+mujoco_period = jit(mujoco_period)
 
 
 class MujocoPlant:
