@@ -21,12 +21,14 @@ from heli_mj.plants import rig
 RTOL = 0.02  # the brief's 2 %
 
 
-@pytest.fixture(scope="module")
+# Function-scoped (a build takes ~4 ms): mutation testing (docs/testing.md) credits the
+# builder's code only to the tests that call it, and a module fixture calls it once.
+@pytest.fixture
 def nominal() -> mujoco.MjModel:
     return rig.build_model()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def index(nominal: mujoco.MjModel) -> rig.RigIndex:
     return rig.RigIndex.of(nominal)
 
@@ -539,3 +541,118 @@ def test_random_controls_no_warnings(mismatch: rig.Mismatch) -> None:
         mujoco.mj_step(m, d)
     assert all(w.number == 0 for w in d.warning)
     assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+
+
+# ---------------------------------------------------------------------------
+# The builder against its own layout rules, exactly (assets/README.md)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{}, {"L_a": 0.8, "L_h": 0.21}, {"J_eps": 1.3, "J_p": 0.05, "m_h": 1.3},
+     {"J_eps": 0.8, "m_h": 0.9, "L_a": 0.6, "L_h": 0.15, "g": 9.7}],
+)
+def test_builder_realises_the_parameters_exactly(change: dict[str, float]) -> None:
+    """The solved layout gives Table 2 to round-off (1e-9), not only to the 2 % of the
+    Jacobian tests: elevation and pitch inertia at rest, a balanced pendulum of moment
+    m_h L_a, the helicopter at L_a with inertia (J_p, 0.002, J_p), rotors and their visual
+    parts at +-L_h, the tube reaching the pitch clamp, the link reaching the counterweight
+    from the pivot, and a counterweight of the XML's shape (inertia per unit mass)."""
+    params = NOMINAL.replace(**change)
+    spec = rig.build_spec(params)
+    m = spec.compile()
+    J_eps, J_p = rig.joint_inertia(m)
+    assert J_eps == pytest.approx(params.J_eps, rel=1e-9)
+    assert J_p == pytest.approx(params.J_p, rel=1e-12)
+    assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
+    assert rig.gravity_torque_elevation(m, 0.3, 0.2) == pytest.approx(
+        -params.m_h * params.g * params.L_a * math.sin(0.3), rel=1e-9)
+    heli = spec.body("helicopter")
+    assert list(heli.pos) == pytest.approx([params.L_a, 0.0, 0.0], abs=1e-15)
+    assert list(heli.inertia) == pytest.approx([params.J_p, 0.002, params.J_p], abs=1e-15)
+    assert heli.mass == params.m_h
+    for name in ("front_rotor", "back_rotor"):
+        assert abs(spec.site(name).pos[1]) == pytest.approx(params.L_h, abs=1e-15)
+    for name in ("front_motor", "back_motor", "front_propeller", "back_propeller"):
+        assert abs(spec.geom(name).pos[1]) == pytest.approx(params.L_h, abs=1e-15)
+    assert spec.site("front_rotor").pos[1] > 0 > spec.site("back_rotor").pos[1]
+    assert spec.geom("frame").size[1] == pytest.approx(params.L_h, abs=1e-15)
+    tube = np.array(spec.geom("arm_tube").fromto)
+    clamp = np.array(spec.geom("pitch_clamp").fromto)
+    assert tube[3] == pytest.approx(params.L_a + clamp[0], abs=1e-12)
+    assert tube[0] == pytest.approx(-0.42, abs=1e-15)  # the far end stays (assets/README.md)
+    cw = spec.body("counterweight")
+    link = np.array(spec.geom("counterweight_link").fromto)
+    np.testing.assert_allclose(link, [0, 0, 0, 0, 0, -cw.pos[2]], rtol=0, atol=1e-15)
+    xml = mujoco.MjSpec.from_file(str(rig.MODEL_XML)).body("counterweight")
+    np.testing.assert_allclose(np.array(cw.inertia) / cw.mass,
+                               np.array(xml.inertia) / xml.mass, rtol=1e-12)
+
+
+def test_the_counterweight_is_the_light_root_and_the_nominal_one_is_the_xml() -> None:
+    """Two counterweights satisfy the three layout equations; the builder takes the light
+    one, which at the nominal parameters is the XML's (2.0765 kg), not ~550 kg."""
+    spec = rig.build_spec()
+    xml = mujoco.MjSpec.from_file(str(rig.MODEL_XML))
+    assert spec.body("counterweight").mass == pytest.approx(xml.body("counterweight").mass,
+                                                           rel=1e-9)
+    np.testing.assert_allclose(spec.body("counterweight").pos, xml.body("counterweight").pos,
+                               rtol=1e-9)
+
+
+def test_a_too_small_inertia_names_the_smallest_that_works() -> None:
+    """The message's two numbers (what the arm and helicopter give, what the counterweight
+    needs at least) add up to the smallest J_eps the rig can realise: 1e-3 above builds,
+    1e-3 below raises."""
+    import re
+
+    with pytest.raises(ValueError) as info:
+        rig.build_model(NOMINAL.replace(J_eps=0.3))
+    msg = str(info.value)
+    assert msg.startswith("HeliParams.J_eps=0.3 is too small for this rig")
+    give, need = (float(x) for x in re.findall(r"(\d+\.\d{4}) kg m\^2", msg))
+    rig.build_model(NOMINAL.replace(J_eps=give + need + 1e-3))
+    with pytest.raises(ValueError, match="too small"):
+        rig.build_model(NOMINAL.replace(J_eps=give + need - 1e-3))
+
+
+def test_build_defaults_are_the_bare_rig_and_bad_arguments_say_what_came() -> None:
+    bare = mujoco.MjModel.from_xml_path(str(rig.MODEL_XML))
+    for m in (rig.build_spec().compile(), rig.build_model()):
+        assert (m.nbody, m.ngeom, m.nlight) == (bare.nbody, bare.ngeom, bare.nlight)
+    scene = rig.build_model(scene=True)
+    assert scene.ngeom > bare.ngeom and scene.nlight > bare.nlight
+    with pytest.raises(ValueError, match=r"^timestep must be a positive number of seconds, "
+                                         r"got 0\.0$"):
+        rig.build_spec(timestep=0.0)
+    with pytest.raises(ValueError, match=r"^params: expected HeliParams, found str$"):
+        rig.build_spec("nominal")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^mismatch: expected Mismatch, found dict$"):
+        rig.build_spec(NOMINAL, {})  # type: ignore[arg-type]
+    assert rig._assets() == rig.ASSETS
+    assert (rig.ASSETS / "heli3dof.xml").is_file() and rig.MODEL_XML.parent == rig.ASSETS
+
+
+def test_set_state_and_the_named_read_outs(nominal: mujoco.MjModel, index: rig.RigIndex) -> None:
+    """set_state puts exactly the given state (travel and rates 0 unless given) and the
+    read-outs return the entries their names say, with the sensors' own sizes."""
+    d = mujoco.MjData(nominal)
+    rig.set_state(nominal, d, index, 0.1, -0.2)
+    np.testing.assert_array_equal(d.qpos[[index.qpos[j] for j in rig.JOINTS]], [0.0, 0.1, -0.2])
+    np.testing.assert_array_equal(d.qvel, 0.0)
+    rig.set_state(nominal, d, index, 0.1, -0.2, 0.3, -0.4, 0.5, 0.6)
+    np.testing.assert_array_equal(index.state(d), [0.1, -0.2, 0.3, -0.4])
+    assert index.travel_state(d) == (0.5, 0.6)
+    assert index.K_f == NOMINAL.K_f
+    index.set_ctrl(d, (20.0, -3.0))
+    mujoco.mj_forward(nominal, d)
+    np.testing.assert_array_equal(index.applied_input(d), [12.0, -3.0])
+    np.testing.assert_array_equal(index.thrust(d), [NOMINAL.K_f * 12.0, NOMINAL.K_f * -3.0])
+    for i in range(nominal.nsensor):
+        s = nominal.sensor(i)
+        assert index.read(d, s.name).shape == (int(s.dim[0]),)
+    np.testing.assert_array_equal(index.read(d, "front_force"), [12.0])
+    assert rig.joint_inertia(nominal) == rig.joint_inertia(nominal, 0.0, 0.0)
+    assert rig.gravity_torque_elevation(nominal, 0.2) == rig.gravity_torque_elevation(
+        nominal, 0.2, 0.0)
