@@ -439,3 +439,257 @@ def test_the_shipped_corrected_gains_are_what_the_synthesis_gives(design):
         assert np.abs(a - b).max() <= 1e-6 * max(1.0, np.abs(b).max()), key
     for key in SCALAR_KEYS:
         assert getattr(shipped, key) == pytest.approx(getattr(fresh, key), rel=1e-6), key
+
+
+# -- every LMI block against its formula, at random variables -----------------------
+#
+# A solver solution is a poor place to test an LMI's assembly: there the terms that make
+# it feasible are tiny (a sign error in one of them moves the matrix by ~1e-6). Here the
+# decision variables are random (symmetric positive definite Lyapunov matrices, random
+# gains, weights and performance matrices), the matrix is written again from the gains it
+# stands for (Kx, H, L1 recovered as the theorems define them, P1 = diag(Q, R),
+# Xi = I6 - H Cbar), and every block must match, both from the numpy and from the cvxpy
+# assembly (evaluated at the same values). Tolerance: 1e-11 of the matrix's largest entry,
+# the round-off of writing the same products in another order.
+
+
+def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    X = rng.normal(size=(n, n))
+    return X @ X.T + 0.5 * np.eye(n)
+
+
+def _he(X: np.ndarray) -> np.ndarray:
+    return X + X.T
+
+
+def _random_theta(rng: np.random.Generator) -> np.ndarray:
+    return theta_matrix(MODEL.B, sliding_matrix(MODEL.B, rng.normal(size=(2, 4))))
+
+
+def _with_values(values: dict[str, np.ndarray | float]) -> dict:
+    """cvxpy variables holding ``values`` (symmetric where the value is)."""
+    import cvxpy as cp
+
+    out = {}
+    for key, val in values.items():
+        if np.ndim(val) == 0:
+            out[key] = cp.Variable(nonneg=True)
+        else:
+            sym = val.shape[0] == val.shape[1] and np.allclose(val, val.T)
+            out[key] = cp.Variable(val.shape, symmetric=sym)
+        out[key].value = val
+    return out
+
+
+def _assert_blocks(got: np.ndarray, expected: list[list[np.ndarray]], names: list[str]) -> None:
+    """Each block of ``got`` (split like ``expected``) equals its formula; the message names it."""
+    sizes = [row[0].shape[0] for row in expected]
+    T = np.block(expected)
+    assert got.shape == T.shape
+    tol = 1e-11 * np.abs(T).max()
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    for i in range(len(sizes)):
+        for j in range(len(sizes)):
+            blk = got[off[i]:off[i + 1], off[j]:off[j + 1]]
+            np.testing.assert_allclose(blk, expected[i][j], rtol=0, atol=tol,
+                                       err_msg=f"block ({names[i]}, {names[j]})")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_theorem2_lmi_blocks_at_random_variables(seed):
+    """Theorem 2: [[He(Qs (Xi Abar - L1 Cbar)), Qs Xi Dbar, Cs1^T], [., -g2 I4, 0], [., ., -I6]]
+    with H = Qs^-1 Ms1, L1 = Qs^-1 Ms2 (the theorem's change of variables)."""
+    rng = np.random.default_rng(seed)
+    Qs, Ms1, Ms2 = _spd(rng, 6), rng.normal(size=(6, 4)), rng.normal(size=(6, 4))
+    g2, Cs1 = rng.uniform(0.5, 5.0), rng.normal(size=(6, 6))
+    H, L1 = np.linalg.solve(Qs, Ms1), np.linalg.solve(Qs, Ms2)
+    Xi = np.eye(6) - H @ MODEL.Cbar
+    Mo = Xi @ MODEL.Abar - L1 @ MODEL.Cbar
+    z = np.zeros
+    T = [[_he(Qs @ Mo), Qs @ Xi @ MODEL.Dbar, Cs1.T],
+         [(Qs @ Xi @ MODEL.Dbar).T, -g2 * np.eye(4), z((4, 6))],
+         [Cs1, z((6, 4)), -np.eye(6)]]
+    names = ["e", "dbar", "z"]
+    _assert_blocks(S.theorem2_lmi(Qs, Ms1, Ms2, g2, MODEL, Cs1, numeric=True), T, names)
+    v = _with_values({"Qs": Qs, "Ms1": Ms1, "Ms2": Ms2, "g2": g2})
+    expr = S.theorem2_lmi(v["Qs"], v["Ms1"], v["Ms2"], v["g2"], MODEL, Cs1, numeric=False)
+    _assert_blocks(expr.value, T, names)
+
+
+@pytest.mark.parametrize("variant", ["printed", "matched"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_theorem3_lmi_blocks_at_random_variables(variant, seed):
+    """Theorem 3: Pi11 = He((Theta A - B Kx) Ps) (+ eps_s^-1 Theta Theta^T printed) with
+    Kx = Ms3 Ps^-1; the disturbance column D as printed, Ps Cs2^T, and (printed) the
+    Lipschitz column Ps with block -(eps_s L_f^2)^-1 I4."""
+    rng = np.random.default_rng(10 + seed)
+    Ps, Ms3 = _spd(rng, 4), rng.normal(size=(2, 4))
+    g2, eps_s, Cs2, Theta = rng.uniform(0.5, 5.0), rng.uniform(0.1, 0.7), rng.normal(
+        size=(4, 4)), _random_theta(rng)
+    Kx = Ms3 @ np.linalg.inv(Ps)
+    A, B, D = MODEL.A, MODEL.B, MODEL.D
+    z = np.zeros
+    pi11 = _he((Theta @ A - B @ Kx) @ Ps)
+    if variant == "printed":
+        pi11 = pi11 + Theta @ Theta.T / eps_s
+        T = [[pi11, D, Ps @ Cs2.T, Ps],
+             [D.T, -g2 * np.eye(2), z((2, 4)), z((2, 4))],
+             [Cs2 @ Ps, z((4, 2)), -np.eye(4), z((4, 4))],
+             [Ps, z((4, 2)), z((4, 4)), -np.eye(4) / (eps_s * LF**2)]]
+        names = ["x", "d", "z", "lipschitz"]
+    else:
+        T = [[pi11, D, Ps @ Cs2.T], [D.T, -g2 * np.eye(2), z((2, 4))],
+             [Cs2 @ Ps, z((4, 2)), -np.eye(4)]]
+        names = ["x", "d", "z"]
+    args = (MODEL, Theta, Cs2, variant, eps_s)
+    _assert_blocks(S.theorem3_lmi(Ps, Ms3, g2, *args, numeric=True), T, names)
+    v = _with_values({"Ps": Ps, "Ms3": Ms3, "g2": g2})
+    _assert_blocks(S.theorem3_lmi(v["Ps"], v["Ms3"], v["g2"], *args, numeric=False).value, T,
+                   names)
+
+
+def _theorem4_point(seed: int) -> dict:
+    """Random Z, Q, R > 0 and gains Kx, H, L1; the variables M1 .. M5 they stand for."""
+    rng = np.random.default_rng(20 + seed)
+    Z, Q, R = _spd(rng, 4), _spd(rng, 4), _spd(rng, 2)
+    Kx, H, L1 = rng.normal(size=(2, 4)), rng.normal(size=(6, 4)), rng.normal(size=(6, 4))
+    v = {"Z": Z, "Q": Q, "R": R, "M1": Kx @ Z, "M2": Q @ H[:4], "M3": Q @ L1[:4],
+         "M4": R @ H[4:], "M5": R @ L1[4:]}
+    P1 = np.zeros((6, 6))
+    P1[:4, :4], P1[4:, 4:] = Q, R
+    return {"v": v, "Kx": Kx, "H": H, "L1": L1, "P1": P1, "g2": rng.uniform(1.0, 50.0),
+            "eps1": rng.uniform(0.2, 0.8), "eps2": rng.uniform(2.0, 6.0),
+            "eps3": rng.uniform(0.1, 0.6), "Cx": rng.normal(size=(4, 4)),
+            "Ce": rng.normal(size=(4, 6)), "Theta": _random_theta(rng)}
+
+
+@pytest.mark.parametrize("variant", ["printed", "matched"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_theorem4_lmi_blocks_at_random_variables(variant, seed):
+    """(24) written again from the gains: x-block He((Theta A - B Kx) Z) (+ eps2^-1 Theta
+    Theta^T printed), coupling [0, B], observer block He(P1 (Xi Abar - L1 Cbar)) +
+    eps1 L_f^2 A0^T A0, P1 Xi Dbar, Ce^T, the Young columns B Kx Z (-Z / eps3) and
+    [I4; 0] (-eps3 Z), the Lipschitz column P1 Xi (-eps1 I6) and, printed only, Z
+    (-(eps2 L_f^2)^-1 I4). Xi_{2,3} (which a sign slip in one of its four terms would
+    break) is the off-diagonal block of the observer block."""
+    pt = _theorem4_point(seed)
+    v, P1, Kx, Theta = pt["v"], pt["P1"], pt["Kx"], pt["Theta"]
+    A, B, D, Z = MODEL.A, MODEL.B, MODEL.D, v["Z"]
+    eps1, eps2, eps3, g2, Cx, Ce = (pt[k] for k in ("eps1", "eps2", "eps3", "g2", "Cx", "Ce"))
+    Xi = np.eye(6) - pt["H"] @ MODEL.Cbar
+    Mo = Xi @ MODEL.Abar - pt["L1"] @ MODEL.Cbar
+    z = np.zeros
+    xx = _he((Theta @ A - B @ Kx) @ Z)
+    if variant == "printed":
+        xx = xx + Theta @ Theta.T / eps2
+    cols = [  # (x column, e column, diagonal block, size)
+        (np.hstack([Theta @ D, z((4, 2))]), P1 @ Xi @ MODEL.Dbar, -g2 * np.eye(4)),
+        (Z @ Cx.T, Ce.T, -np.eye(4)),
+        (B @ Kx @ Z, z((6, 4)), -Z / eps3),
+        (z((4, 4)), np.vstack([np.eye(4), z((2, 4))]), -eps3 * Z),
+        (z((4, 6)), P1 @ Xi, -eps1 * np.eye(6)),
+    ]
+    names = ["x", "e", "dbar", "zc", "young B M1", "young [I4; 0]", "lipschitz P1 Xi"]
+    if variant == "printed":
+        cols.append((Z, z((6, 4)), -np.eye(4) / (eps2 * LF**2)))
+        names.append("lipschitz Z")
+    ee = _he(P1 @ Mo) + eps1 * LF**2 * MODEL.A0.T @ MODEL.A0
+    xe = np.hstack([z((4, 4)), B])
+    T = [[xx, xe] + [c[0] for c in cols], [xe.T, ee] + [c[1] for c in cols]]
+    for i, (cx, ce, d) in enumerate(cols):
+        T.append([cx.T, ce.T] + [d if i == j else z((d.shape[0], c[2].shape[0]))
+                                 for j, c in enumerate(cols)])
+    args = (MODEL, Theta, Cx, Ce, variant, eps1, eps2, eps3)
+    got = S.theorem4_lmi(v, g2, *args, numeric=True)
+    assert got.shape == (S.theorem4_lmi_size(variant),) * 2
+    _assert_blocks(got, T, names)
+    cv = _with_values({**v, "g2": g2})
+    _assert_blocks(S.theorem4_lmi(cv, cv["g2"], *args, numeric=False).value, T, names)
+    # the observer product of the pole regions is the same P1 (Xi Abar - L1 Cbar)
+    np.testing.assert_allclose(S.observer_lyapunov_product(v, MODEL, numeric=True), P1 @ Mo,
+                               rtol=0, atol=1e-11 * np.abs(P1 @ Mo).max())
+    np.testing.assert_allclose(S.observer_lyapunov_product(cv, MODEL, numeric=False).value,
+                               P1 @ Mo, rtol=0, atol=1e-11 * np.abs(P1 @ Mo).max())
+
+
+@pytest.mark.parametrize("variant", ["printed", "matched"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_theorem4_proof_matrix_blocks_at_random_variables(variant, seed):
+    """(27): [[J11, B [Kx, I2], [Theta D, 0], Z Cx^T], [., J22, P1 Xi Dbar, Ce^T],
+    [., ., -g2 I4, 0], [., ., ., -I4]] with J11 = He((Theta A - B Kx) Z) (+ eps2^-1 Theta
+    Theta^T + eps2 L_f^2 Z Z printed) and J22 = He(P1 (Xi Abar - L1 Cbar)) +
+    eps1^-1 P1 Xi Xi^T P1 + eps1 L_f^2 A0^T A0, from the gains the variables stand for."""
+    pt = _theorem4_point(seed)
+    v, P1, Kx, Theta = pt["v"], pt["P1"], pt["Kx"], pt["Theta"]
+    A, B, D, Z = MODEL.A, MODEL.B, MODEL.D, v["Z"]
+    eps1, eps2, g2, Cx, Ce = (pt[k] for k in ("eps1", "eps2", "g2", "Cx", "Ce"))
+    Xi = np.eye(6) - pt["H"] @ MODEL.Cbar
+    Mo = Xi @ MODEL.Abar - pt["L1"] @ MODEL.Cbar
+    z = np.zeros
+    J11 = _he((Theta @ A - B @ Kx) @ Z)
+    if variant == "printed":
+        J11 = J11 + Theta @ Theta.T / eps2 + eps2 * LF**2 * Z @ Z
+    J22 = _he(P1 @ Mo) + P1 @ Xi @ Xi.T @ P1 / eps1 + eps1 * LF**2 * MODEL.A0.T @ MODEL.A0
+    BK = B @ np.hstack([Kx, np.eye(2)])
+    D1 = np.hstack([Theta @ D, z((4, 2))])
+    PXD = P1 @ Xi @ MODEL.Dbar
+    T = [[J11, BK, D1, Z @ Cx.T], [BK.T, J22, PXD, Ce.T],
+         [D1.T, PXD.T, -g2 * np.eye(4), z((4, 4))], [Cx @ Z, Ce, z((4, 4)), -np.eye(4)]]
+    got = S.theorem4_proof_matrix(v, g2, MODEL, Theta, Cx, Ce, variant, eps1, eps2)
+    _assert_blocks(got, T, ["x", "e", "dbar", "zc"])
+
+
+# -- the structural facts, at values other than the paper's --------------------------
+
+
+def test_structural_bound_and_reason_closed_forms():
+    """``eps^-1 (1 - L_f^-2)`` by hand (eps = 0.5, L_f = 2: 1.5; eps = 4, L_f = 3: 2/9), and
+    the reason it gives exactly as documented: only for the printed Theorems 3 and 4 and
+    only when L_f > 1 (at L_f = 1 the bound is 0, which proves nothing)."""
+    assert S.printed_structural_bound(0.5, 2.0) == pytest.approx(1.5, rel=1e-15)
+    assert S.printed_structural_bound(4.0, 3.0) == pytest.approx(2.0 / 9.0, rel=1e-15)
+    expected = ("the top-left 2x2 block of the x-block is >= {name}^-1 (1 - 1/L_f^2) I2 = 1.5 I2 "
+                "> 0 for every Z > 0 because L_f = 2 > 1 (the Lipschitz bound on Theta g(x) == 0)")
+    assert S.structural_infeasibility(3, "printed", 0.5, 2.0) == expected.format(name="eps_s")
+    assert S.structural_infeasibility(4, "printed", 0.5, 2.0) == expected.format(name="eps2")
+    assert S.structural_infeasibility(4, "printed", 0.5, 1.5) is not None
+    for theorem, variant, lf in ((3, "matched", 2.0), (4, "matched", 7.0), (2, "printed", 7.0),
+                                 (3, "printed", 1.0), (4, "printed", 0.5)):
+        assert S.structural_infeasibility(theorem, variant, 0.5, lf) is None
+
+
+def test_printed_x_block_at_random_variables():
+    """``He(Theta A Z - B M1) + eps^-1 Theta Theta^T + eps L_f^2 Z Z`` at random Z > 0, M1,
+    Theta and eps, written here, and equal to the Schur complement of the printed Theorem 3
+    matrix's Lipschitz column (``Pi11 + eps L_f^2 Ps Ps`` with Ps = Z, Ms3 = M1); 1e-11."""
+    rng = np.random.default_rng(40)
+    for _ in range(5):
+        Z, M1, Theta, eps = _spd(rng, 4), rng.normal(size=(2, 4)), _random_theta(rng), rng.uniform(
+            0.1, 0.9)
+        T = _he(Theta @ MODEL.A @ Z - MODEL.B @ M1) + Theta @ Theta.T / eps + eps * LF**2 * Z @ Z
+        got = S.printed_x_block(Z, M1, MODEL, Theta, eps)
+        np.testing.assert_allclose(got, T, rtol=0, atol=1e-11 * np.abs(T).max())
+        L3 = S.theorem3_lmi(Z, M1, 1.0, MODEL, Theta, np.eye(4), "printed", eps, numeric=True)
+        schur = L3[:4, :4] - L3[:4, 10:] @ np.linalg.solve(L3[10:, 10:], L3[10:, :4])
+        np.testing.assert_allclose(got, schur, rtol=0, atol=1e-11 * np.abs(T).max())
+
+
+def test_gamma_lower_bounds_for_other_performance_outputs():
+    """For random Cs1 (6x6), Cx (4x4), Ce (4x6) the bounds are the DC-gain singular values,
+    computed here from an actual observer's DC gain (the printed H, L1: ``-(Xi Abar -
+    L1 Cbar)^-1 Xi Dbar``) and, for Theorem 4, with the projector onto the complement of the
+    range of ``Cx[:, :2]`` built from a QR factorisation; 1e-9 relative."""
+    g = paper_gains()
+    Xi = np.eye(6) - g.H @ MODEL.Cbar
+    dc = -np.linalg.solve(Xi @ MODEL.Abar - g.L1 @ MODEL.Cbar, Xi @ MODEL.Dbar[:, :2])
+    rng = np.random.default_rng(41)
+    for _ in range(4):
+        Cs1, Cx, Ce = rng.normal(size=(6, 6)), rng.normal(size=(4, 4)), rng.normal(size=(4, 6))
+        smax = np.linalg.svd(Cs1 @ dc, compute_uv=False)[0]
+        assert S.gamma_lower_bound(2, Cs1=Cs1) == pytest.approx(smax, rel=1e-9)
+        q, _ = np.linalg.qr(Cx[:, :2])
+        out = (np.eye(4) - q @ q.T) @ Ce @ dc
+        smax = np.linalg.svd(out, compute_uv=False)[0]
+        assert S.gamma_lower_bound(4, Cx=Cx, Ce=Ce) == pytest.approx(smax, rel=1e-9)
+    with pytest.raises(ValueError, match="gamma_lower_bound: theorem must be 2 or 4, got 3"):
+        S.gamma_lower_bound(3)
