@@ -265,3 +265,114 @@ def test_a_gains_file_must_be_consistent_with_eq_11(tmp_path):
     data["provenance"] = [1, 2]
     with pytest.raises(GainsError, match="provenance: must be a table"):
         Gains.from_dict(data)
+
+
+def _random_gains(seed: int):
+    """Random Kx, H, L1 (and a random sliding surface); M, N, G, L by eq. (11)."""
+    from controllers.gains import Gains
+    from controllers.model import sliding_matrix
+
+    rng = np.random.default_rng(seed)
+    m = design_model()
+    N1 = sliding_matrix(m.B, rng.normal(size=(2, 4)))
+    return Gains.from_design(0.5 * rng.normal(size=(2, 4)), 0.5 * rng.normal(size=(6, 4)),
+                             0.5 * rng.normal(size=(6, 4)), N1, m, phi=0.6, varphi=0.7,
+                             epsilon=0.15, sigma=0.4, theta0=0.05)
+
+
+@pytest.mark.parametrize("compensation, switching, Ts",
+                         [(True, True, 1e-3), (True, True, 2e-3), (False, False, 1e-3),
+                          (True, False, 1e-3), (False, True, 1e-3)])
+def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, switching, Ts):
+    """One controller sample (``ftc_tick``, through ``step`` and through ``kernel()``) against
+    eqs. (9), (13)-(17) written again here with numpy, at random gains, SMC constants and
+    measurements, over 40 samples: ``xbar_hat = z + H y``, ``s = N1 x_hat``,
+    ``u0 = -Kx x_hat - f_hat - rho s / (||s|| + theta0)``, ``rho = eta + varphi + epsilon``,
+    ``z+ = Phi z + Gam (G u0 + N gbar(x_hat) + L y)`` with the exact ZOH ``Phi``, ``Gam``
+    (scipy ``expm`` here), ``eta+ = eta + sigma ||s|| Ts``. The nominal design drops
+    ``f_hat`` and the switching term. Agreement to 1e-12 of each signal's scale."""
+    from scipy.linalg import expm
+
+    from controllers.designs import FTCController
+
+    g = _random_gains(int(Ts * 1e4) + 2 * compensation + switching)
+    gg = NOMINAL.gravity_gain
+    ctrl = FTCController(g, Ts=Ts, fault_compensation=compensation, switching=switching,
+                         eta0=0.3)
+    tick, c, st = ctrl.kernel()
+    u_k, sig_k = np.zeros(2), np.zeros(9)
+    aug = np.zeros((12, 12))
+    aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
+    E = expm(aug)
+    Phi, Gam = E[:6, :6], E[:6, 6:]
+    z, eta = np.zeros(6), 0.3
+    rng = np.random.default_rng(7)
+    for k in range(40):
+        t = k * Ts
+        y = rng.normal(scale=0.3, size=6)  # y[4:] (travel) is not read by the paper's designs
+        xb = z + g.H @ y[:4]
+        s = g.N1 @ xb[:4]
+        u0 = -g.Kx @ xb[:4]
+        if compensation:
+            u0 = u0 - xb[4:]
+        if switching:
+            u0 = u0 - (eta + g.varphi + g.epsilon) * s / (np.linalg.norm(s) + g.theta0)
+        gbar = np.array([0.0, 0.0, -gg * math.sin(xb[0]), 0.0, 0.0, 0.0])
+        z = Phi @ z + Gam @ (g.G @ u0 + g.N @ gbar + g.L @ y[:4])
+        if switching:
+            eta = eta + g.sigma * np.linalg.norm(s) * Ts
+        u = ctrl.step(t, y)
+        tick(t, y, np.zeros(6), c, st, u_k, sig_k)
+        for got in (u, u_k):
+            np.testing.assert_allclose(got, u0, rtol=0, atol=1e-12 * max(1.0, np.abs(u0).max()))
+        sig = ctrl.signals()
+        for name, ref in (("xhat", xb[:4]), ("fhat", xb[4:]), ("s", s), ("eta_hat", eta)):
+            scale = 1e-12 * max(1.0, np.abs(ref).max())
+            np.testing.assert_allclose(sig[name], ref, rtol=0, atol=scale, err_msg=name)
+        np.testing.assert_allclose(sig_k, np.concatenate([xb, s, [eta]]), rtol=0,
+                                   atol=1e-12 * max(1.0, np.abs(xb).max()))
+    assert ctrl.eta_hat == pytest.approx(eta, abs=1e-13)
+    np.testing.assert_allclose(ctrl.xhat, xb[:4], atol=1e-12)
+    np.testing.assert_allclose(ctrl.fhat, xb[4:], atol=1e-12)
+    np.testing.assert_allclose(ctrl.s, s, atol=1e-12)
+    ctrl.reset()  # z(0) = 0 and eta(0) = eta0 again: the first sample repeats
+    y0 = np.random.default_rng(7).normal(scale=0.3, size=6)
+    np.testing.assert_array_equal(ctrl.step(0.0, y0), FTCController(
+        g, Ts=Ts, fault_compensation=compensation, switching=switching, eta0=0.3).step(0.0, y0))
+
+
+def test_nuio_class_is_eq_9_sampled_at_random_gains():
+    """``NUIO.estimate`` / ``NUIO.update`` against eq. (9) with the exact ZOH written here
+    (scipy ``expm``), at random gains and inputs: ``xbar_hat = z + H y``,
+    ``z+ = Phi z + Gam (G u0 + N gbar(xbar_hat) + L y)``; and ``reset`` is z = 0 with a zero
+    estimate, so an update straight after it uses gbar(0) = 0. 1e-12."""
+    from scipy.linalg import expm
+
+    g = _random_gains(3)
+    gg, Ts = 2.5, 2e-3
+    obs = NUIO(g, gravity_gain=gg, Ts=Ts)
+    aug = np.zeros((12, 12))
+    aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
+    E = expm(aug)
+    Phi, Gam = E[:6, :6], E[:6, 6:]
+    rng = np.random.default_rng(8)
+    for _ in range(2):
+        obs.reset()
+        assert obs.z.shape == obs.xbar_hat.shape == (6,)
+        np.testing.assert_array_equal(obs.z, 0.0)
+        np.testing.assert_array_equal(obs.xbar_hat, 0.0)
+        y, u0 = rng.normal(size=4), rng.normal(size=2)
+        obs.update(y, u0)
+        z = Gam @ (g.G @ u0 + g.L @ y)
+        np.testing.assert_allclose(obs.z, z, rtol=0, atol=1e-12)
+        for _ in range(20):
+            y, u0 = rng.normal(size=4), rng.normal(size=2)
+            xb = obs.estimate(y)
+            np.testing.assert_allclose(xb, z + g.H @ y, rtol=0, atol=1e-12)
+            gbar = np.array([0.0, 0.0, -gg * math.sin(xb[0]), 0.0, 0.0, 0.0])
+            obs.update(y, u0)
+            z = Phi @ z + Gam @ (g.G @ u0 + g.N @ gbar + g.L @ y)
+            assert obs.z.shape == (6,)
+            np.testing.assert_allclose(obs.z, z, rtol=0, atol=1e-12 * max(1, np.abs(z).max()))
+    with pytest.raises(ValueError, match="NUIO: sample time must be positive, got 0.0"):
+        NUIO(g, gravity_gain=gg, Ts=0.0)
