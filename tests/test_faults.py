@@ -520,3 +520,62 @@ def test_component_validation() -> None:
         FaultComponent.loe(0, -0.1)
     with pytest.raises(ScenarioError, match=r"Scenario.name"):
         Scenario("")
+
+
+# ----------------------------------------------------------------------------- edges
+
+
+def test_satbar_with_a_limit_below_one_volt() -> None:
+    """Eq. (6) for u_max = 0.5 V, eps0 = 0.2 V (the sign of v, not v > 1, picks the side),
+    against the same independent evaluation as above; and no floating-point warning at
+    v = 0, where sign(v) = 0."""
+    import warnings
+
+    u_max, eps0 = 0.5, 0.2
+    v = np.linspace(-1.0, 1.0, 2001)
+    a = np.abs(v)
+    ref = np.sign(v) * np.where(a <= u_max, a, np.where(
+        a <= u_max + eps0, a - (a - u_max) ** 2 / (2 * eps0), u_max + eps0 / 2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(satbar(v, u_max, eps0), ref, rtol=0, atol=1e-15)
+        np.testing.assert_allclose([satbar_scalar(x, u_max, eps0) for x in v], ref, rtol=0,
+                                   atol=1e-15)
+        np.testing.assert_allclose(satbar_derivative(v, u_max, eps0),
+                                   np.clip(1 - (a - u_max) / eps0, 0, 1), rtol=0, atol=1e-15)
+
+
+def test_component_defaults_and_scaled_oscillation() -> None:
+    """A component without onset/end is active from t = 0 for ever; scaling an oscillation
+    scales amplitude and offset (factor 3, offset 2 V -> 6 V)."""
+    for c in (FaultComponent.stuck(0, 3.0), FaultComponent.loe(1, 0.5),
+              FaultComponent.drift(0, (1.0,)), FaultComponent.oscillation(1, 1.0, 2.0)):
+        assert (c.onset, c.end) == (0.0, math.inf)
+    assert Scenario("s", (FaultComponent.stuck(0, 3.0),)).apply(0.0, np.array([1.0, 1.0]))[0] == 3.0
+    c = FaultComponent.oscillation(0, 1.5, 2.0, phase=0.1, offset=2.0).scaled(3.0)
+    assert (c.amplitude, c.omega, c.phase, c.offset) == (4.5, 2.0, 0.1, 6.0)
+
+
+def test_scaled_and_shifted_refuse_what_is_not_a_number() -> None:
+    scen = builtin_scenario("case2")
+    for bad in (True, math.nan, math.inf):
+        with pytest.raises(ValueError, match=re.escape(
+                f"scale factor must be a finite number >= 0, got {bad!r}")):
+            scen.scaled(bad)
+        with pytest.raises(ValueError, match=re.escape(
+                f"time shift must be a finite number, got {bad!r}")):
+            scen.shifted(bad)
+    # an onset may be moved to exactly 0 s, not below
+    late = Scenario("late", (FaultComponent.stuck(0, 1.0, onset=2.0),))
+    assert late.shifted(-2.0).components[0].onset == 0.0
+    with pytest.raises(ValueError, match=re.escape("shift by -2.5 s moves onset 2.0 s below 0")):
+        late.shifted(-2.5)
+
+
+def test_from_dict_errors_are_one_line_naming_source_and_field() -> None:
+    bad = {"name": "x", "fault": [{"motor": "left", "kind": "stuck", "value": 1.0}]}
+    msg = "fault[1].motor: must be one of 'front' or 'back', got the string 'left'"
+    with pytest.raises(ScenarioError, match="^" + re.escape(f"s.toml: {msg}") + "$"):
+        Scenario.from_dict(bad, source="s.toml")
+    with pytest.raises(ScenarioError, match="^" + re.escape(f"<dict>: {msg}") + "$"):
+        Scenario.from_dict(bad)
