@@ -468,10 +468,12 @@ def test_mujoco_period_is_mj_step_with_the_command_and_the_paper_disturbance():
     assert contacts.all()  # both stops were reached, so their sensors were read
 
 
-def test_a_mujoco_warning_ends_the_period_with_its_code():
+def test_a_mujoco_warning_ends_the_period_with_its_code(tmp_path, monkeypatch):
     """A command MuJoCo refuses (NaN) raises its warning mjWARN_BADCTRL, which the period
     returns as code 10 + the warning's index and the plant reports by name."""
     from heli_mj.plants.base import MUJOCO_WARNING
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     from heli_mj.plants.mujoco_rig import MujocoPlant
 
     plant = MujocoPlant()
@@ -483,9 +485,11 @@ def test_a_mujoco_warning_ends_the_period_with_its_code():
     assert plant.diverged() == "MuJoCo warning mjWARN_BADCTRL"
 
 
-def test_a_single_mujoco_warning_is_enough():
+def test_a_single_mujoco_warning_is_enough(tmp_path, monkeypatch):
     """One physics step per period: the bad command warns once, and once is a divergence."""
     from heli_mj.plants.base import MUJOCO_WARNING
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     from heli_mj.plants.mujoco_rig import MujocoPlant
 
     plant = MujocoPlant(dt_control=5e-4)
