@@ -72,7 +72,7 @@ def jit(fn: F) -> F:
 
 def stage(fn: F) -> F:
     """Like :func:`jit` but not inlined: a loop stage, called once per period."""
-    return _compile(fn, "always")
+    return _compile(fn, "never")
 
 
 def _compile(fn: F, inline: str) -> F:

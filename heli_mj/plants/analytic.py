@@ -14,10 +14,14 @@ vertical axis), driven by the other two axes and feeding nothing back into them:
     \qquad J_\lambda(\varepsilon) = J_0 + J_c \cos 2\varepsilon + J_s \sin 2\varepsilon .
 
 The sign follows the rig's axes (positive pitch tilts the thrust towards -y of the
-arm, which turns the arm clockwise seen from above). ``J_lambda(eps)`` is the inertia
-of the arm about the travel axis: a rigid arm turning about the elevation axis has
-exactly this form; :class:`TravelModel` holds its three coefficients and the travel
-damping (defaults: the nominal rig, ``docs/travel.md``).
+arm, which turns the arm clockwise seen from above). Like the usual 3-DOF helicopter
+model, the travel equation leaves out the component of the pitch torque about the
+vertical axis, ``K_f L_h sin(eps) (F_f - F_b)``, which the MuJoCo rig has
+(``tests/test_physics.py`` checks the rest of the equation against the rig, and this
+term's size). ``J_lambda(eps)`` is the inertia of the arm about the travel axis: a
+rigid arm turning about the elevation axis has exactly this form; :class:`TravelModel`
+holds its three coefficients and the travel damping (defaults: the nominal rig,
+``docs/travel.md``).
 
 Mechanical stops at +-elev_limit and +-pitch_limit are inelastic: when a step
 carries an angle past its stop, the angle is put back on the stop and the
@@ -47,7 +51,7 @@ class TravelModel:
     """Travel inertia ``J0 + Jc cos 2eps + Js sin 2eps`` (kg m^2) and damping (N m s/rad).
 
     The defaults are the nominal rig's (``assets/heli3dof.xml``): its mass matrix at
-    pitch 0 fits this form exactly in elevation (``tests/test_travel.py``).
+    pitch 0 fits this form exactly in elevation (``tests/test_physics.py``).
     """
 
     J0: float = 0.4917212402
