@@ -184,8 +184,8 @@ class AnalyticPlant:
     def __init__(self, params: HeliParams = NOMINAL, dt_control: float = 1e-3,
                  dt: float = 1e-3, disturbance_scale: float = 1.0, stops: bool = True,
                  travel: TravelModel = NOMINAL_TRAVEL) -> None:
-        substeps = dt_control / dt
-        if dt <= 0 or abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
+        substeps = dt_control / dt if dt > 0 else 0.0  # dt <= 0 (or NaN): refused below
+        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise ValueError(
                 f"control period {dt_control} s must be a whole number of plant steps of {dt} s"
             )
