@@ -117,7 +117,6 @@ class NUIO:
         self.z = np.zeros(6)
         self.xbar_hat = np.zeros(6)
         self._drive = np.zeros(6)
-        self._z_next = np.zeros(6)
 
     def reset(self) -> None:
         """z(0) = 0 as in Section 6 ("initial values of other parameters are all set to zero")."""
