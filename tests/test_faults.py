@@ -579,3 +579,61 @@ def test_from_dict_errors_are_one_line_naming_source_and_field() -> None:
         Scenario.from_dict(bad, source="s.toml")
     with pytest.raises(ScenarioError, match="^" + re.escape(f"<dict>: {msg}") + "$"):
         Scenario.from_dict(bad)
+
+
+def test_components_hold_the_validated_values() -> None:
+    """A component re-reads its fields as the [[fault]] table they make: numbers become
+    Python floats (motor an int), and what a file could not hold is refused (a boolean or a
+    string for a number, an end of -inf or NaN), with the field named."""
+    c = FaultComponent(np.int64(1), "oscillation", 1, 5, amplitude=2, omega=np.float32(3.0),
+                       phase=0, offset=1)
+    for name in ("onset", "end", "amplitude", "omega", "phase", "offset"):
+        assert type(getattr(c, name)) is float, name
+    assert type(c.motor) is int and (c.onset, c.end, c.amplitude, c.omega) == (1.0, 5.0, 2.0, 3.0)
+    assert [type(x) for x in FaultComponent.drift(0, (1, 2)).coeffs] == [float, float]
+    assert type(FaultComponent.stuck(0, 3).value) is float
+    assert type(FaultComponent.loe(0, 1).effectiveness) is float
+    for bad in (True, "1"):
+        with pytest.raises(ScenarioError, match=r"^FaultComponent\.onset: "):
+            FaultComponent.stuck(0, 1.0, onset=bad)
+    for end in (-math.inf, math.nan):
+        with pytest.raises(ScenarioError, match="^" + re.escape(
+                f"FaultComponent.end: must be a number of seconds or inf, got {end!r}") + "$"):
+            FaultComponent.stuck(0, 1.0, end=end)
+    with pytest.raises(ScenarioError, match="^" + re.escape(
+            "FaultComponent.end: must be > onset (2.0 s), got 1.0") + "$"):
+        FaultComponent.stuck(0, 1.0, onset=2.0, end=1.0)
+    assert "end" not in FaultComponent.stuck(0, 1.0).to_dict()
+    assert FaultComponent.stuck(0, 1.0, end=3.0).to_dict()["end"] == 3.0
+
+
+def test_scenario_checks_its_parts() -> None:
+    c = FaultComponent.stuck(0, 1.0)
+    s = Scenario("s", [c])  # type: ignore[arg-type]
+    assert s.components == (c,) and isinstance(s.components, tuple)
+    with pytest.raises(ScenarioError, match=r"^Scenario\.description: must be a string, got 3$"):
+        Scenario("s", (), 3)  # type: ignore[arg-type]
+    with pytest.raises(ScenarioError, match=r"^Scenario\.components\[1\]: must be a FaultComponent$"):
+        Scenario("s", (c, 1))  # type: ignore[arg-type]
+
+
+def test_fault_table_rows_it_cannot_read_are_skipped_not_the_rest() -> None:
+    """A row with a motor other than 0/1 or an unknown kind code is ignored, and the rows
+    after it still apply (closed form: v = 0.5 u0 + 2 on the front motor)."""
+    table = np.array([[2, faults.STUCK, 0, np.inf, 9.0, 0, 0, 0],
+                      [0, 7, 0, np.inf, 9.0, 0, 0, 0],
+                      [0, faults.LOE, 0, np.inf, 0.5, 0, 0, 0],
+                      [0, faults.DRIFT, 0, np.inf, 2.0, 0, 0, 0]], dtype=float)
+    np.testing.assert_array_equal(apply_fault_table(table, 1.0, np.array([4.0, 3.0])), [4.0, 3.0])
+    np.testing.assert_array_equal(faults.apply_fault_table(table[[1, 0, 2, 3]], 1.0,
+                                                           np.array([4.0, 3.0])), [4.0, 3.0])
+
+
+def test_builtin_names_descriptions_and_the_unknown_one() -> None:
+    for name, section in zip(BUILTIN, ("6.1", "6.2", "6.3"), strict=True):
+        scen = builtin_scenario(name)
+        assert scen.name == name and scen.description.startswith(f"Section {section}: ")
+    assert builtin_scenario("case1").description == "Section 6.1: fault-free"
+    with pytest.raises(ScenarioError, match="^" + re.escape(
+            "unknown built-in scenario 'case9' (known: case1, case2, case3)") + "$"):
+        builtin_scenario("case9")

@@ -21,6 +21,7 @@ measured here rather than hidden in a tolerance:
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
 import numpy as np
@@ -513,3 +514,82 @@ def test_the_analytic_plant_reports_its_divergence():
     stopped.reset(np.array([3.2, 0.2, 0.0, 0.0]))  # put on the stop at reset
     assert stopped.diverged() is None and stopped.contact()[0]
     assert stopped.state()[0] == P.elev_limit
+
+
+# -- the design model (eqs. (5), (8)) and the plant's construction ---------------------
+
+
+@pytest.mark.parametrize("change", [{}, {"J_eps": 1.2, "J_p": 0.05, "K_f": 0.6, "L_a": 0.7,
+                                         "L_h": 0.2, "m_h": 1.1, "g": 9.7}])
+def test_design_model_is_eqs_5_and_8_written_out(change):
+    """A, B, C, D of eq. (5) and the augmented matrices of eq. (8) entry by entry, with
+    b1 = K_f L_a / J_eps, b2 = K_f L_h / J_p and L_f = m_h g L_a / J_eps (Remark 2)."""
+    q = P.replace(**change)
+    b1, b2 = q.K_f * q.L_a / q.J_eps, q.K_f * q.L_h / q.J_p
+    m = design.design_model(q)
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0], [0, 0, 0, 0.0]])
+    B = np.array([[0, 0], [0, 0], [b1, b1], [b2, -b2]])
+    D = np.array([[0, 0], [0, 0], [1, 0], [0, 1.0]])
+    np.testing.assert_array_equal(m.A, A)
+    np.testing.assert_allclose(m.B, B, rtol=1e-15)
+    np.testing.assert_array_equal(m.C, np.eye(4))
+    np.testing.assert_array_equal(m.D, D)
+    Abar = np.zeros((6, 6))
+    Abar[:4, :4], Abar[:4, 4:] = A, B
+    np.testing.assert_allclose(m.Abar, Abar, rtol=1e-15)
+    np.testing.assert_allclose(m.Bbar, np.vstack([B, np.zeros((2, 2))]), rtol=1e-15)
+    np.testing.assert_array_equal(m.Cbar, np.hstack([np.eye(4), np.zeros((4, 2))]))
+    Dbar = np.zeros((6, 4))
+    Dbar[2, 0] = Dbar[3, 1] = Dbar[4, 2] = Dbar[5, 3] = 1.0
+    np.testing.assert_array_equal(m.Dbar, Dbar)
+    np.testing.assert_array_equal(m.A0, np.hstack([np.eye(4), np.zeros((4, 2))]))
+    assert m.lipschitz == pytest.approx(q.m_h * q.g * q.L_a / q.J_eps, rel=1e-15)
+    np.testing.assert_allclose(m.Bl, [[b1, b1], [b2, -b2]], rtol=1e-15)
+
+
+def test_y1_from_lambda_places_the_sliding_motion():
+    """Y1 = [-Bl^-1 Lambda, 0] puts the sliding motion Bl Y1[:, :2] at -Lambda for a scalar,
+    a pair and a matrix Lambda (1e-12); any other shape is one line naming it."""
+    B = design.design_model().B
+    L = np.array([[2.0, 0.5], [-0.3, 4.0]])
+    for lam, target in ((3.0, 3.0 * np.eye(2)), ((2, 4), np.diag([2.0, 4.0])), (L, L)):
+        Y1 = design.y1_from_lambda(B, lam)
+        np.testing.assert_array_equal(Y1[:, 2:], 0.0)
+        np.testing.assert_allclose(design.sliding_motion_matrix(B, Y1), -target, atol=1e-12)
+    with pytest.raises(ValueError, match=r"^Lambda: expected a scalar, 2 values or a 2x2 "
+                                         r"matrix, found shape \(1, 3\)$"):
+        design.y1_from_lambda(B, (1.0, 2.0, 3.0))
+
+
+def test_a_new_analytic_plant_and_its_refusals():
+    """Before any reset the plant is at rest at 0 with no input and no contact; after a
+    reset its read-outs have their documented shapes and types. A control period that is
+    not a whole, positive number of plant steps is refused, naming both."""
+    plant = AnalyticPlant()
+    np.testing.assert_array_equal(plant.state(), np.zeros(6))
+    np.testing.assert_array_equal(plant.applied(), np.zeros(2))
+    assert plant.contact().dtype == np.bool_ and not plant.contact().any()
+    assert plant.travel is NOMINAL_TRAVEL
+    plant.step(0.0, np.array([1.0, 1.0]))  # a period from rest at 0, as from reset(zeros)
+    fresh = AnalyticPlant()
+    fresh.reset(np.zeros(4))
+    fresh.step(0.0, np.array([1.0, 1.0]))
+    np.testing.assert_array_equal(plant.state(), fresh.state())
+    fresh.reset(np.array([0.1, 0.2, 0.0, 0.0]))
+    assert fresh.applied().shape == (2,) and fresh.contact().dtype == np.bool_
+    for dt_control, dt in ((1e-3, 0.0), (1e-3, 3e-4), (1e-3, 2e-3), (1e-3, -1e-3),
+                           (1e-3, math.nan)):
+        with pytest.raises(ValueError, match=re.escape(
+                f"control period {dt_control} s must be a whole number of plant steps of {dt} s")):
+            AnalyticPlant(dt_control=dt_control, dt=dt)
+    assert AnalyticPlant(dt_control=1e-3, dt=1e-3 / 3).substeps == 3
+
+
+def test_discretize_takes_any_real_matrix():
+    """The ZOH of an integer matrix is that of the same float matrix (a closed form for the
+    scalar case: exp(a T) and (exp(a T) - 1) / a)."""
+    from controllers.nuio import discretize
+
+    Phi, Gam = discretize(np.array([[-2]]), 0.1)
+    assert Phi[0, 0] == pytest.approx(math.exp(-0.2), rel=1e-14)
+    assert Gam[0, 0] == pytest.approx((1 - math.exp(-0.2)) / 2.0, rel=1e-12)

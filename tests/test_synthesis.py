@@ -453,6 +453,9 @@ def test_the_shipped_corrected_gains_are_what_the_synthesis_gives(design):
 # the round-off of writing the same products in another order.
 
 
+A0TA0 = np.diag([1.0, 1.0, 1.0, 1.0, 0.0, 0.0])  # A0 = [I4, 0]: A0^T A0 = diag(I4, 0)
+
+
 def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
     X = rng.normal(size=(n, n))
     return X @ X.T + 0.5 * np.eye(n)
@@ -593,7 +596,7 @@ def test_theorem4_lmi_blocks_at_random_variables(variant, seed):
     if variant == "printed":
         cols.append((Z, z((6, 4)), -np.eye(4) / (eps2 * LF**2)))
         names.append("lipschitz Z")
-    ee = _he(P1 @ Mo) + eps1 * LF**2 * MODEL.A0.T @ MODEL.A0
+    ee = _he(P1 @ Mo) + eps1 * LF**2 * A0TA0
     xe = np.hstack([z((4, 4)), B])
     T = [[xx, xe] + [c[0] for c in cols], [xe.T, ee] + [c[1] for c in cols]]
     for i, (cx, ce, d) in enumerate(cols):
@@ -629,7 +632,7 @@ def test_theorem4_proof_matrix_blocks_at_random_variables(variant, seed):
     J11 = _he((Theta @ A - B @ Kx) @ Z)
     if variant == "printed":
         J11 = J11 + Theta @ Theta.T / eps2 + eps2 * LF**2 * Z @ Z
-    J22 = _he(P1 @ Mo) + P1 @ Xi @ Xi.T @ P1 / eps1 + eps1 * LF**2 * MODEL.A0.T @ MODEL.A0
+    J22 = _he(P1 @ Mo) + P1 @ Xi @ Xi.T @ P1 / eps1 + eps1 * LF**2 * A0TA0
     BK = B @ np.hstack([Kx, np.eye(2)])
     D1 = np.hstack([Theta @ D, z((4, 2))])
     PXD = P1 @ Xi @ MODEL.Dbar
