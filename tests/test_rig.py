@@ -634,6 +634,17 @@ def test_build_defaults_are_the_bare_rig_and_bad_arguments_say_what_came() -> No
     assert (rig.ASSETS / "heli3dof.xml").is_file() and rig.MODEL_XML.parent == rig.ASSETS
 
 
+def test_assets_are_found_in_a_wheel_and_in_a_checkout(tmp_path) -> None:
+    """A wheel installs the MJCF as heli_mj/assets; a checkout keeps it beside heli_mj."""
+    wheel = tmp_path / "site-packages" / "heli_mj"
+    (wheel / "assets").mkdir(parents=True)
+    (wheel / "assets" / "heli3dof.xml").write_text("<mujoco/>")
+    assert rig._assets(wheel) == wheel / "assets"
+    checkout = tmp_path / "repo" / "heli_mj"
+    checkout.mkdir(parents=True)
+    assert rig._assets(checkout) == tmp_path / "repo" / "assets"
+
+
 def test_set_state_and_the_named_read_outs(nominal: mujoco.MjModel, index: rig.RigIndex) -> None:
     """set_state puts exactly the given state (travel and rates 0 unless given) and the
     read-outs return the entries their names say, with the sensors' own sizes."""

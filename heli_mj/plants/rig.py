@@ -52,10 +52,13 @@ from controllers.params import NOMINAL, HeliParams
 from controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
 
 
-def _assets() -> Path:
+def _assets(package: Path | None = None) -> Path:
     """The folder of heli3dof.xml: ``heli_mj/assets`` in an installed wheel (pyproject
-    maps the repository's ``assets/`` there), else the checkout's ``assets/``."""
-    package = Path(__file__).resolve().parent.parent
+    maps the repository's ``assets/`` there), else the checkout's ``assets/``.
+
+    ``package`` is the ``heli_mj`` folder to look from (default: this module's).
+    """
+    package = Path(__file__).resolve().parent.parent if package is None else package
     installed = package / "assets"
     return installed if (installed / "heli3dof.xml").is_file() else package.parent / "assets"
 
