@@ -356,8 +356,9 @@ def test_nuio_class_is_eq_9_sampled_at_random_gains():
     E = expm(aug)
     Phi, Gam = E[:6, :6], E[:6, 6:]
     rng = np.random.default_rng(8)
-    for _ in range(2):
-        obs.reset()
+    for reset in (False, True):  # a new observer is a reset one
+        if reset:
+            obs.reset()
         assert obs.z.shape == obs.xbar_hat.shape == (6,)
         np.testing.assert_array_equal(obs.z, 0.0)
         np.testing.assert_array_equal(obs.xbar_hat, 0.0)

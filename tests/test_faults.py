@@ -619,14 +619,14 @@ def test_scenario_checks_its_parts() -> None:
 
 def test_fault_table_rows_it_cannot_read_are_skipped_not_the_rest() -> None:
     """A row with a motor other than 0/1 or an unknown kind code is ignored, and the rows
-    after it still apply (closed form: v = 0.5 u0 + 2 on the front motor)."""
+    after it still apply (closed form: v = 0.5 u0 + 2 on the front motor, 5 V at u0 = 6 V)."""
     table = np.array([[2, faults.STUCK, 0, np.inf, 9.0, 0, 0, 0],
                       [0, 7, 0, np.inf, 9.0, 0, 0, 0],
                       [0, faults.LOE, 0, np.inf, 0.5, 0, 0, 0],
                       [0, faults.DRIFT, 0, np.inf, 2.0, 0, 0, 0]], dtype=float)
-    np.testing.assert_array_equal(apply_fault_table(table, 1.0, np.array([4.0, 3.0])), [4.0, 3.0])
-    np.testing.assert_array_equal(faults.apply_fault_table(table[[1, 0, 2, 3]], 1.0,
-                                                           np.array([4.0, 3.0])), [4.0, 3.0])
+    u0 = np.array([6.0, 3.0])
+    np.testing.assert_array_equal(apply_fault_table(table, 1.0, u0), [5.0, 3.0])
+    np.testing.assert_array_equal(apply_fault_table(table[[1, 0, 2, 3]], 1.0, u0), [5.0, 3.0])
 
 
 def test_builtin_names_descriptions_and_the_unknown_one() -> None:

@@ -403,6 +403,7 @@ def test_a_plant_period_of_several_substeps_is_that_many_single_steps():
     for k in range(5):
         fine.step(0.7 + k * 1e-3, np.array([3.0, 1.0]))
     np.testing.assert_allclose(coarse.state(), fine.state(), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(coarse.contact(), [False, False])  # far from the stops
     hit = AnalyticPlant(dt_control=5e-3, dt=1e-3)
     hit.reset(np.array([P.elev_limit - 1e-4, 0.0, 0.5, 0.0]))  # reaches the stop in ~0.2 ms
     hit.step(0.0, np.array([-5.0, -5.0]))  # and falls back off it
@@ -568,7 +569,7 @@ def test_a_new_analytic_plant_and_its_refusals():
     plant = AnalyticPlant()
     np.testing.assert_array_equal(plant.state(), np.zeros(6))
     np.testing.assert_array_equal(plant.applied(), np.zeros(2))
-    assert plant.contact().dtype == np.bool_ and not plant.contact().any()
+    assert plant.contact().dtype == np.bool_ and plant.contact().tolist() == [False, False]
     assert plant.travel is NOMINAL_TRAVEL
     plant.step(0.0, np.array([1.0, 1.0]))  # a period from rest at 0, as from reset(zeros)
     fresh = AnalyticPlant()

@@ -694,5 +694,10 @@ def test_gamma_lower_bounds_for_other_performance_outputs():
         out = (np.eye(4) - q @ q.T) @ Ce @ dc
         smax = np.linalg.svd(out, compute_uv=False)[0]
         assert S.gamma_lower_bound(4, Cx=Cx, Ce=Ce) == pytest.approx(smax, rel=1e-9)
+    # the bound holds for any number of performance outputs, not only the paper's four
+    Cx, Ce = rng.normal(size=(3, 4)), rng.normal(size=(3, 6))
+    q, _ = np.linalg.qr(Cx[:, :2])
+    smax = np.linalg.svd((np.eye(3) - q @ q.T) @ Ce @ dc, compute_uv=False)[0]
+    assert S.gamma_lower_bound(4, Cx=Cx, Ce=Ce) == pytest.approx(smax, rel=1e-9)
     with pytest.raises(ValueError, match="gamma_lower_bound: theorem must be 2 or 4, got 3"):
         S.gamma_lower_bound(3)
