@@ -65,7 +65,6 @@ SIGNAL_SHAPES: dict[str, tuple[int, ...]] = {"xhat": (4,), "fhat": (2,), "s": (2
 N_SIGNALS = 10
 
 
-@jit
 def ftc_tick(t: float, y: np.ndarray, r: np.ndarray, c: np.ndarray, st: np.ndarray,
              u_out: np.ndarray, sig: np.ndarray) -> None:
     """One sample of NUIO (eq. 9) + adaptive SMC (eqs. 13-17) at time ``t``.
@@ -179,6 +178,9 @@ class TravelLoop:
     zeta: float = 0.9
     pitch_limit_deg: float = 20.0
     u_min: float = 1.0
+
+
+ftc_tick = jit(ftc_tick)
 
 
 class FTCController:

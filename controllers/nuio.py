@@ -50,7 +50,6 @@ def _discretize_cached(data: bytes, shape: tuple[int, ...], Ts: float
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
-@jit
 def nuio_estimate(z: np.ndarray, y: np.ndarray, H: np.ndarray, out: np.ndarray) -> None:
     """The augmented estimate ``xbar_hat = z + H y`` (6,), written into ``out``.
 
@@ -65,7 +64,9 @@ def nuio_estimate(z: np.ndarray, y: np.ndarray, H: np.ndarray, out: np.ndarray) 
         out[i] = acc
 
 
-@jit
+nuio_estimate = jit(nuio_estimate)
+
+
 def nuio_update(
     z: np.ndarray,
     y: np.ndarray,
@@ -100,6 +101,9 @@ def nuio_update(
         z_next[i] = acc
 
 
+nuio_update = jit(nuio_update)
+
+
 class NUIO:
     """Sampled NUIO; ``gravity_gain`` is the design model's m_h g L_a / J_eps."""
 
@@ -113,7 +117,6 @@ class NUIO:
         self.z = np.zeros(6)
         self.xbar_hat = np.zeros(6)
         self._drive = np.zeros(6)
-        self._z_next = np.zeros(6)
 
     def reset(self) -> None:
         """z(0) = 0 as in Section 6 ("initial values of other parameters are all set to zero")."""

@@ -20,10 +20,14 @@ is 0 and ``M_x = 0.119253`` kg m > 0: nose heavy, the term pulls the helicopter 
 ``AnalyticPlant(arm_moment=...)`` sets it.
 
 The sign follows the rig's axes (positive pitch tilts the thrust towards -y of the
-arm, which turns the arm clockwise seen from above). ``J_lambda(eps)`` is the inertia
-of the arm about the travel axis: a rigid arm turning about the elevation axis has
-exactly this form; :class:`TravelModel` holds its three coefficients and the travel
-damping (defaults: the nominal rig, ``docs/tracking.md``).
+arm, which turns the arm clockwise seen from above). Like the usual 3-DOF helicopter
+model, the travel equation leaves out the component of the pitch torque about the
+vertical axis, ``K_f L_h sin(eps) (F_f - F_b)``, which the MuJoCo rig has
+(``tests/test_physics.py`` checks the rest of the equation against the rig, and this
+term's size). ``J_lambda(eps)`` is the inertia of the arm about the travel axis: a
+rigid arm turning about the elevation axis has exactly this form; :class:`TravelModel`
+holds its three coefficients and the travel damping (defaults: the nominal rig,
+``docs/tracking.md``).
 
 Mechanical stops at +-elev_limit and +-pitch_limit are inelastic: when a step
 carries an angle past its stop, the angle is put back on the stop and the
@@ -53,7 +57,7 @@ class TravelModel:
     """Travel inertia ``J0 + Jc cos 2eps + Js sin 2eps`` (kg m^2) and damping (N m s/rad).
 
     The defaults are the nominal rig's (``assets/heli3dof.xml``): its mass matrix at
-    pitch 0 fits this form exactly in elevation (``tests/test_travel.py``).
+    pitch 0 fits this form exactly in elevation (``tests/test_physics.py``).
     """
 
     J0: float = 0.4917212402
@@ -68,7 +72,6 @@ class TravelModel:
 NOMINAL_TRAVEL = TravelModel()
 
 
-@jit
 def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[bool, bool]:
     """Project ``x`` (in place) onto the stops; return (elevation contact, pitch contact)."""
     ce = cp = False
@@ -91,7 +94,9 @@ def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[b
     return ce, cp
 
 
-@jit
+apply_stops = jit(apply_stops)
+
+
 def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t: float,
                   pf: np.ndarray) -> tuple[float, float, float]:
     """``(eps'', p'', lambda'')`` of the model above, with the paper's disturbance."""
@@ -108,7 +113,9 @@ def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t
     return a_eps, a_p, a_lam
 
 
-@jit
+accelerations = jit(accelerations)
+
+
 def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stops: bool,
                     x_next: np.ndarray, u_out: np.ndarray, contact: np.ndarray) -> int:
     """One control period from ``x`` with ``v`` held: RK4 substeps, stops, saturation.
@@ -154,6 +161,9 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
     return 0
 
 
+analytic_period = jit(analytic_period)
+
+
 def pack_params(params: HeliParams, travel: TravelModel, dt: float, substeps: int,
                 disturbance_scale: float, arm_moment: float = 0.0) -> np.ndarray:
     pf = np.zeros(P_LEN)
@@ -182,8 +192,8 @@ class AnalyticPlant:
     def __init__(self, params: HeliParams = NOMINAL, dt_control: float = 1e-3,
                  dt: float = 1e-3, disturbance_scale: float = 1.0, stops: bool = True,
                  travel: TravelModel = NOMINAL_TRAVEL, arm_moment: float = 0.0) -> None:
-        substeps = dt_control / dt
-        if dt <= 0 or abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
+        substeps = dt_control / dt if dt > 0 else 0.0  # dt <= 0 (or NaN): refused below
+        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise ValueError(
                 f"control period {dt_control} s must be a whole number of plant steps of {dt} s"
             )
