@@ -293,14 +293,14 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
     ``f_hat`` and the switching term. Agreement to 1e-12 of each signal's scale."""
     from scipy.linalg import expm
 
-    from controllers.designs import FTCController
+    from controllers.designs import N_SIGNALS, FTCController
 
     g = _random_gains(int(Ts * 1e4) + 2 * compensation + switching)
     gg = NOMINAL.gravity_gain
     ctrl = FTCController(g, Ts=Ts, fault_compensation=compensation, switching=switching,
                          eta0=0.3)
     tick, c, st = ctrl.kernel()
-    u_k, sig_k = np.zeros(2), np.zeros(9)
+    u_k, sig_k = np.zeros(2), np.zeros(N_SIGNALS)
     aug = np.zeros((12, 12))
     aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
     E = expm(aug)
@@ -329,7 +329,8 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
         for name, ref in (("xhat", xb[:4]), ("fhat", xb[4:]), ("s", s), ("eta_hat", eta)):
             scale = 1e-12 * max(1.0, np.abs(ref).max())
             np.testing.assert_allclose(sig[name], ref, rtol=0, atol=scale, err_msg=name)
-        np.testing.assert_allclose(sig_k, np.concatenate([xb, s, [eta]]), rtol=0,
+        # the tenth signal is the pitch reference: r[1] = 0 here, no travel loop
+        np.testing.assert_allclose(sig_k, np.concatenate([xb, s, [eta, 0.0]]), rtol=0,
                                    atol=1e-12 * max(1.0, np.abs(xb).max()))
     assert ctrl.eta_hat == pytest.approx(eta, abs=1e-13)
     np.testing.assert_allclose(ctrl.xhat, xb[:4], atol=1e-12)
