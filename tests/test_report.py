@@ -449,3 +449,23 @@ def test_literal_filter_is_simulated_and_fails_everywhere(report):
                                       and m["rms_pitch_last10_deg"] < 1.0) for m in lit["runs"])
     assert all(r["spectral_radius"] > 1.0 for r in lit["linear"])
     assert "## The printed filter read literally" in text
+
+
+def test_a_stop_between_runs_writes_no_report_and_says_so(tmp_path):
+    """Plumbing: the paper job polls its stop callback between runs; stopped after the
+    third run it returns None and leaves no report, figures or results.json (a claim over
+    20 seeds is never judged over fewer), only the gains it wrote first."""
+    calls = []
+
+    def stop() -> bool:
+        calls.append(1)
+        return len(calls) > 3
+
+    seen = []
+    assert write_report(tmp_path, progress=lambda d, n: seen.append(d), stop_requested=stop) \
+        is None
+    assert seen == [1, 2, 3]
+    assert not (tmp_path / "report.md").exists()
+    assert not (tmp_path / "results.json").exists()
+    assert not list((tmp_path / "figures").glob("*.png"))
+    assert sorted(p.name for p in (tmp_path / "gains").glob("*.json"))

@@ -141,3 +141,17 @@ def test_a_killed_run_leaves_an_mcap_that_inspect_recovers(tmp_path, capsys):
     assert main(["inspect", str(out)]) == 0
     text = capsys.readouterr().out
     assert "recovered" in text and "/heli/state" in text and "killed" in text
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_the_paper_report_stops_it_and_writes_no_report(tmp_path, sig):
+    """Plumbing: ``heli-mj paper`` stops at the run after the signal (not after all 321),
+    writes no report (it needs every run), says so in one line and exits 128 + signal."""
+    out = tmp_path / "paper"
+    proc = subprocess.run([sys.executable, str(DRIVER), sig, "paper-run", "paper", "--out",
+                           str(out)], capture_output=True, text=True, env=ENV, timeout=300,
+                          cwd=tmp_path)
+    assert proc.returncode == 128 + int(getattr(signal, sig)), proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout, proc.stderr
+    assert "interrupted: no report written" in proc.stdout
+    assert not (out / "report.md").exists() and not (out / "results.json").exists()

@@ -503,9 +503,13 @@ def cmd_paper(args: argparse.Namespace, interrupt: Interrupt) -> int:
     bar = LazyBar(unit="run", desc="paper runs")
     try:
         path = write_report(args.out, duration=args.duration, seed=args.seed,
-                            n_seeds=args.seeds, progress=bar)
+                            n_seeds=args.seeds, progress=bar, stop_requested=interrupt)
     finally:
         bar.close()
+    if path is None:
+        print(f"interrupted: no report written (it needs every run; the gains are in "
+              f"{Path(args.out) / 'gains'})")
+        return interrupt.exit_code
     print(f"report written to {path} ({time.perf_counter() - t0:.1f} s)")
     return interrupt.exit_code if interrupt() else 0
 

@@ -270,52 +270,13 @@ def corrected_design_record(corrected: dict[str, Gains], reports: dict[str, Any]
     return out
 
 
-def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: int = 20,
-                 progress: Callable[[int, int], None] | None = None) -> Path:
-    """Run everything and write ``out/report.md`` (+ figures and ``results.json``).
+class _Stopped(Exception):
+    """Raised by the progress tick of :func:`write_report` when a stop is requested."""
 
-    Args:
-        out: Output folder.
-        duration: Seconds per run.
-        seed: Noise seed of the runs of the figures and the metrics table.
-        n_seeds: Seeds ``seed .. seed + n_seeds - 1`` of the claims (the first is the run
-            above, reused).
-        progress: ``progress(done, total)`` after each run.
-    """
-    out = Path(out)
-    fig_dir = out / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    gains = {"paper": {"nominal": paper_gains(), "integrated": paper_gains()}}
-    corrected: dict[str, Gains] = {}
-    corrected_error = {}
-    for design in ("integrated", "separated"):
-        try:
-            corrected[design] = corrected_gains(design)
-        except GainsError as exc:
-            corrected_error[design] = str(exc)
-    if "separated" in corrected:
-        corrected["nominal"] = corrected["separated"]
-    gains["corrected"] = corrected
-    for source, design in RUNS:
-        if design not in gains[source]:
-            continue
-        gains[source][design].save(out / "gains" / f"{source}-{design}.json")
 
-    todo = [(c, s, d) for c in BUILTIN for s, d in RUNS if d in gains[s]]
-    seeds = list(range(seed, seed + max(1, n_seeds)))
-    extra_seeds = [(c, s, d, k) for c, s, d in todo for k in seeds if k != seed]
-    literal = list(todo)
-    boundary = [(c, d) for c in BUILTIN for d in ("integrated", "separated") if d in corrected]
-    total = len(todo) + len(extra_seeds) + len(literal) + len(boundary)
-    done = 0
-
-    def tick() -> None:
-        nonlocal done
-        done += 1
-        if progress is not None:
-            progress(done, total)
-
+def _run_all(todo, extra_seeds, literal, boundary, gains, corrected, duration: float,
+             seed: int, tick: Callable[[], None]):
+    """The report's runs, in order; ``tick()`` after each (it may raise to stop)."""
     runs: list[_Run] = []
     samples: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for case, source, design in todo:
@@ -357,6 +318,73 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
                               "design_theta0": corrected[design].theta0,
                               "design_u0_std_last10_V": _u0_std_last10(base.traj, duration)})
         tick()
+
+    return runs, samples, literal_runs, boundary_runs
+
+
+def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: int = 20,
+                 progress: Callable[[int, int], None] | None = None,
+                 stop_requested: Callable[[], bool] | None = None) -> Path | None:
+    """Run everything and write ``out/report.md`` (+ figures and ``results.json``).
+
+    Returns the report's path, or None when ``stop_requested`` turned True between two
+    runs: the report, its figures and ``results.json`` need every run (a claim over 20
+    seeds is not judged over fewer), so none of them is written then; the gains files
+    written at the start stay.
+
+    Args:
+        out: Output folder.
+        duration: Seconds per run.
+        seed: Noise seed of the runs of the figures and the metrics table.
+        n_seeds: Seeds ``seed .. seed + n_seeds - 1`` of the claims (the first is the run
+            above, reused).
+        progress: ``progress(done, total)`` after each run.
+        stop_requested: Polled before each run; True stops the job (see Returns).
+    """
+    out = Path(out)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    gains = {"paper": {"nominal": paper_gains(), "integrated": paper_gains()}}
+    corrected: dict[str, Gains] = {}
+    corrected_error = {}
+    for design in ("integrated", "separated"):
+        try:
+            corrected[design] = corrected_gains(design)
+        except GainsError as exc:
+            corrected_error[design] = str(exc)
+    if "separated" in corrected:
+        corrected["nominal"] = corrected["separated"]
+    gains["corrected"] = corrected
+    for source, design in RUNS:
+        if design not in gains[source]:
+            continue
+        gains[source][design].save(out / "gains" / f"{source}-{design}.json")
+
+    todo = [(c, s, d) for c in BUILTIN for s, d in RUNS if d in gains[s]]
+    seeds = list(range(seed, seed + max(1, n_seeds)))
+    extra_seeds = [(c, s, d, k) for c, s, d in todo for k in seeds if k != seed]
+    literal = list(todo)
+    boundary = [(c, d) for c in BUILTIN for d in ("integrated", "separated") if d in corrected]
+    total = len(todo) + len(extra_seeds) + len(literal) + len(boundary)
+    done = 0
+    stop = stop_requested or (lambda: False)
+
+    def tick() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+        if stop():
+            raise _Stopped
+
+    try:
+        if stop():
+            raise _Stopped
+        runs, samples, literal_runs, boundary_runs = _run_all(
+            todo, extra_seeds, literal, boundary, gains, corrected, duration, seed, tick)
+    except _Stopped:
+        return None
 
     figures: dict[str, dict[str, dict[str, str]]] = {}
     for case in BUILTIN:
@@ -402,7 +430,8 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
         "gamma_floor": floor,
         "corrected_design": design_rec,
         "boundary_layer": {"linear": boundary_layer_linear(corrected), "runs": boundary_runs},
-        "literal_filter": {"filter_hz": f_lit, "tau_s": 1.0 / (2.0 * math.pi * f_lit),
+        "literal_filter": {"filter_hz": analysis.literal_filter_hz(),
+                           "tau_s": 1.0 / (2.0 * math.pi * analysis.literal_filter_hz()),
                            "runs": literal_runs, "linear": literal_filter_linear(lin_gains)},
     }
     results = {

@@ -7,7 +7,7 @@ deterministic: the real CLI, its real handlers, a real signal, at a known point.
 Phases: ``before-loop`` (the MCAP is open, the loop has not run), ``simulate`` (half
 way through the loop), ``outputs`` (while metrics.json and the rest are written),
 ``plots``, ``overlay``, ``video`` (as each starts), ``after`` (the run is complete, the
-summary not yet printed).
+summary not yet printed); ``paper-run`` (``heli-mj paper``, as its fifth run starts).
 """
 
 from __future__ import annotations
@@ -48,6 +48,11 @@ elif PHASE == "outputs":
     hook(run, "_write_outputs")
 elif PHASE == "after":
     hook(commands, "run_summary")
+elif PHASE == "paper-run":
+    from heli_mj.jobs import paper
+
+    started = []
+    hook(paper, "run_experiment", lambda *a, **k: started.append(1) or len(started) == 5)
 else:
     hook(commands.PhaseBars, "__call__",
          lambda self, phase, done, total: phase == PHASE
