@@ -153,6 +153,29 @@ def test_plot_run_writes_the_three_figures(tmp_path: Path) -> None:
     assert not (tmp_path / "nominal" / "fault_estimates.png").exists()
 
 
+def test_a_run_with_a_travel_reference_gets_a_travel_figure(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """Plumbing: ``plot_run`` adds ``travel.png`` when the reference moves travel, and
+    its panels draw travel, the reference and their difference (deg) as given."""
+    traj = run()
+    traj.r[:, 4] = np.radians(np.minimum(traj.t, 4.0) * 15.0)  # a ramp to 60 deg
+    files = plots.plot_run(traj, tmp_path / "out", "mujoco")
+    assert sorted(files) == ["angles", "efforts", "fault_estimates", "travel"]
+    not_blank(files["travel"])
+    made: list = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: made.append(fig) or Path(path))
+    plots.plot_travel({"mujoco": traj}, tmp_path / "t.png")
+    top, bottom = made[0].axes[:2]
+    lines = {line.get_label(): line for line in top.get_lines()}
+    # decimated to min/max envelopes: compare the extremes with the signals'
+    np.testing.assert_allclose(max(lines["travel reference"].get_ydata()), 60.0, atol=1e-9)
+    np.testing.assert_allclose(max(lines["mujoco"].get_ydata()),
+                               np.degrees(traj.x[:, 4]).max(), atol=1e-9)
+    err = np.degrees(traj.x[:, 4] - traj.r[:, 4])
+    np.testing.assert_allclose(min(bottom.get_lines()[0].get_ydata()), err.min(), atol=1e-9)
+    plots.plt.close(made[0])
+
+
 @pytest.fixture
 def figures(monkeypatch: pytest.MonkeyPatch) -> list:
     """The figures the plot functions make, kept instead of closed."""

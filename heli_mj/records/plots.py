@@ -14,6 +14,8 @@ run. What each figure shows:
   as a command that moves against the fault while the applied input stays.
 * fault estimates: the composite fault ``f0 = u - u0`` (the actuator fault plus what
   saturation takes off, eqs. (2)/(4)), its estimate ``f_hat`` and the actuator fault.
+* travel (runs with a travel reference, the lab's task): travel and its reference, and
+  the travel error.
 
 Fault markers (vertical lines: onset, switch, end) come from the run's scenario
 (:func:`fault_markers`) or, without one, from where the recorded fault becomes
@@ -571,6 +573,36 @@ def plot_fault_estimates(trajs: Mapping[str, Trajectory], path: Path, title: str
     return _save(fig, path)
 
 
+def plot_travel(trajs: Mapping[str, Trajectory], path: Path, title: str = "", *,
+                scenario: Any | None = None, markers: bool = True) -> Path:
+    """Travel and its reference (deg), and the travel error ``travel - reference``.
+
+    Args:
+        trajs: ``{label: Trajectory}``, overlaid.
+        path: Output PNG.
+        title: Figure title.
+        scenario: For the fault markers (see :func:`plot_angles`).
+        markers: Draw fault markers.
+    """
+    first = next(iter(trajs.values()))
+    fig, axes, _ = _figure(2, height_ratios=[3.0, 2.0])
+    handles: list[Any] = [_line(axes[0], first.t, np.degrees(first.r[:, 4]), color="k",
+                                lw=0.9, ls=(0, (4, 2)), label="travel reference")]
+    for i, (label, tr) in enumerate(trajs.items()):
+        style = _style(label, i)
+        handles.append(_line(axes[0], tr.t, np.degrees(tr.x[:, 4]), lw=1.3, label=label,
+                             **style))
+        _line(axes[1], tr.t, np.degrees(tr.x[:, 4] - tr.r[:, 4]), lw=1.0, **style)
+    axes[0].set_ylabel("travel (deg)")
+    axes[1].axhline(0.0, color="k", lw=0.4, alpha=0.4)
+    axes[1].set_ylabel("travel error (deg)")
+    if markers:
+        handles += _draw_markers(axes, _markers(first, scenario))
+    fig.suptitle(title or "Travel against its reference", fontsize=11)
+    _legend(fig, handles)
+    return _save(fig, path)
+
+
 def _focus(ax: Axes, series: list[np.ndarray], times: list[np.ndarray], after: float = 1.0) -> None:
     """Scale the y axis to the signals after the start-up transient (saturation at start
     can make f0 reach tens of volts for a fraction of a second); say so when clipped."""
@@ -596,8 +628,9 @@ def _focus(ax: Axes, series: list[np.ndarray], times: list[np.ndarray], after: f
 def plot_run(traj: Trajectory, out: Path, label: str, title: str = "", *,
              scenario: Any | None = None, u_max: float | None = None,
              params: HeliParams = NOMINAL, zoom_from: float | None = None) -> dict[str, Path]:
-    """The standard figures of one run: ``angles.png``, ``efforts.png`` and, for a
-    controller with a fault estimate, ``fault_estimates.png``.
+    """The standard figures of one run: ``angles.png``, ``efforts.png``, for a
+    controller with a fault estimate ``fault_estimates.png``, and for a run with a
+    travel reference ``travel.png``.
 
     Args:
         traj: The run.
@@ -612,7 +645,7 @@ def plot_run(traj: Trajectory, out: Path, label: str, title: str = "", *,
             the run if that is shorter than 7.5 s.
 
     Returns:
-        ``{"angles": path, "efforts": path[, "fault_estimates": path]}``.
+        ``{"angles": path, "efforts": path[, "fault_estimates": path][, "travel": path]}``.
     """
     out = Path(out)
     one = {label: traj}
@@ -627,4 +660,7 @@ def plot_run(traj: Trajectory, out: Path, label: str, title: str = "", *,
         files["fault_estimates"] = plot_fault_estimates(
             one, out / "fault_estimates.png", title and f"{title}: fault estimation",
             scenario=scenario)
+    if np.any(traj.r[:, 4] != 0.0):
+        files["travel"] = plot_travel(one, out / "travel.png", title and f"{title}: travel",
+                                      scenario=scenario)
     return files
