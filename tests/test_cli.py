@@ -227,3 +227,23 @@ def test_rig_chain_is_the_preset_encoders_and_amplifier_limit(capsys, tmp_path):
     assert main([*base, "--rig-chain", "--command-limit", "20", "--out", str(tmp_path / "c")]) == 0
     cfg = json.loads((tmp_path / "c" / "config.json").read_text())["config"]
     assert cfg["command"]["limit_V"] == 20.0 and cfg["sensor"]["encoder_counts"][2] == 8192
+
+
+def test_every_option_of_every_command_has_help_text():
+    """Plumbing: ``--help`` of each command explains each of its options (none blank)."""
+    import argparse
+
+    from heli_mj.cli.parser import build_parser
+
+    blank: list[str] = []
+
+    def walk(parser: argparse.ArgumentParser, name: str) -> None:
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub, subparser in action.choices.items():
+                    walk(subparser, f"{name} {sub}")
+            elif action.dest != "help" and not (action.help or "").strip():
+                blank.append(f"{name} {'/'.join(action.option_strings) or action.dest}")
+
+    walk(build_parser(), "heli-mj")
+    assert not blank, blank
