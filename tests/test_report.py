@@ -468,4 +468,6 @@ def test_a_stop_between_runs_writes_no_report_and_says_so(tmp_path):
     assert not (tmp_path / "report.md").exists()
     assert not (tmp_path / "results.json").exists()
     assert not list((tmp_path / "figures").glob("*.png"))
-    assert sorted(p.name for p in (tmp_path / "gains").glob("*.json"))
+    assert sorted(p.name for p in (tmp_path / "gains").glob("*.json")) == [
+        "corrected-integrated.json", "corrected-nominal.json", "corrected-separated.json",
+        "paper-integrated.json", "paper-nominal.json"]
