@@ -342,6 +342,83 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
         g, Ts=Ts, fault_compensation=compensation, switching=switching, eta0=0.3).step(0.0, y0))
 
 
+@pytest.mark.parametrize("travel", [False, True])
+def test_controller_sample_tracks_a_reference_through_the_error_system(travel):
+    """Physics: one controller sample with a nonzero reference (docs/tracking.md) against the
+    error system written again here, at random gains, measurements and references over 60
+    samples: the law of eqs. (13)-(17) acts on ``e = x_hat - [eps_r, p_ref, eps_r', p_ref']``;
+    the gravity at ``eps_r`` is fed forward on both motors, ``u_ff = m_h g L_a sin(eps_r) /
+    (J_eps 2 b1 cos(p_ref))`` (eq. (1) in equilibrium), when ``eps_r != 0``; the observer is
+    driven by the command with the feed-forward. Without the travel loop ``p_ref = r[1]``,
+    ``p_ref' = r[3]``. With it, ``p_ref' = 0`` and ``sin p_ref = -J_lam lambda'' /
+    (K_f L_a cos(eps) U)`` with ``lambda'' = omega^2 (lambda_r - lambda) + 2 zeta omega
+    (lambda_r' - lambda')`` and the thrust ``U = m_h g L_a |sin eps| / (J_eps b1)`` read from
+    the measured elevation, limited to +-sin 20 deg, and 0 below 1 V of thrust. The tenth
+    signal is ``p_ref``. Agreement to 1e-12 of each signal's scale."""
+    from scipy.linalg import expm
+
+    from controllers.designs import N_SIGNALS, FTCController, TravelLoop
+
+    g = _random_gains(11 + travel)
+    P, Ts = NOMINAL, 1e-3
+    gg, b1 = P.gravity_gain, P.b1
+    loop = TravelLoop() if travel else None
+    ctrl = FTCController(g, Ts=Ts, eta0=0.2, travel_loop=loop)
+    tick, c, st = ctrl.kernel()
+    u_k, sig_k = np.zeros(2), np.zeros(N_SIGNALS)
+    aug = np.zeros((12, 12))
+    aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
+    E = expm(aug)
+    Phi, Gam = E[:6, :6], E[:6, 6:]
+    z, eta = np.zeros(6), 0.2
+    rng = np.random.default_rng(12)
+    clipped = below = free = 0
+    for k in range(60):
+        t = k * Ts
+        y = np.concatenate([rng.uniform(-0.5, 0.5, 1), rng.normal(scale=0.3, size=3),
+                            rng.normal(scale=1.0 + 3.0 * (k % 3 == 0), size=2)])
+        r = rng.normal(scale=0.3, size=6)
+        if k % 7 == 1:
+            r[0] = 0.0  # no feed-forward
+        if k % 7 == 2:
+            r[1] = 0.0  # a feed-forward without a pitch reference
+        if k % 7 == 3:
+            r[0] = 1.0
+        xb = z + g.H @ y[:4]
+        p_ref, dp_ref = r[1], r[3]
+        if travel:
+            dp_ref = 0.0
+            thrust = gg * abs(math.sin(y[0])) / b1
+            if thrust < 1.0:
+                p_ref, below = 0.0, below + 1
+            else:
+                acc = 0.8**2 * (r[4] - y[4]) + 2 * 0.9 * 0.8 * (r[5] - y[5])
+                sp = -0.731 * acc / (P.K_f * P.L_a * math.cos(y[0]) * thrust)
+                lim = math.sin(math.radians(20.0))
+                clipped += abs(sp) > lim
+                free += abs(sp) <= lim
+                p_ref = math.asin(min(max(sp, -lim), lim))
+        e = xb[:4] - np.array([r[0], p_ref, r[2], dp_ref])
+        s = g.N1 @ e
+        u0 = -g.Kx @ e - xb[4:] - (eta + g.varphi + g.epsilon) * s / (np.linalg.norm(s)
+                                                                        + g.theta0)
+        if r[0] != 0.0:
+            u0 = u0 + gg * math.sin(r[0]) / (2 * b1 * math.cos(p_ref))
+        gbar = np.array([0.0, 0.0, -gg * math.sin(xb[0]), 0.0, 0.0, 0.0])
+        z = Phi @ z + Gam @ (g.G @ u0 + g.N @ gbar + g.L @ y[:4])
+        eta = eta + g.sigma * np.linalg.norm(s) * Ts
+        u = ctrl.step(t, y, r)
+        tick(t, y, r, c, st, u_k, sig_k)
+        for got in (u, u_k):
+            np.testing.assert_allclose(got, u0, rtol=0, atol=1e-12 * max(1.0, np.abs(u0).max()))
+        want = np.concatenate([xb, s, [eta, p_ref]])
+        for got in (ctrl._sig, sig_k):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()))
+        assert float(ctrl.signals()["pitch_ref"]) == pytest.approx(p_ref, abs=1e-15)
+    if travel:  # every branch of the travel loop was taken
+        assert clipped and below and free
+
+
 def test_nuio_class_is_eq_9_sampled_at_random_gains():
     """``NUIO.estimate`` / ``NUIO.update`` against eq. (9) with the exact ZOH written here
     (scipy ``expm``), at random gains and inputs: ``xbar_hat = z + H y``,
