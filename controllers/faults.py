@@ -388,16 +388,7 @@ class ScenarioFile(Model):
 
 def component_from_entry(e: Any) -> FaultComponent:
     """The :class:`FaultComponent` of one validated ``[[fault]]`` entry."""
-    motor = MOTORS.index(e.motor)
-    if e.kind == "drift":
-        return FaultComponent(motor, "drift", e.onset, e.end, coeffs=tuple(e.coeffs))
-    if e.kind == "oscillation":
-        omega = e.omega if e.omega is not None else 2.0 * math.pi * e.freq_hz
-        return FaultComponent(motor, "oscillation", e.onset, e.end, amplitude=e.amplitude,
-                              omega=omega, phase=e.phase, offset=e.offset)
-    if e.kind == "stuck":
-        return FaultComponent(motor, "stuck", e.onset, e.end, value=e.value)
-    return FaultComponent(motor, "loe", e.onset, e.end, effectiveness=e.effectiveness)
+    return FaultComponent(**component_fields(e))
 
 
 _ENTRY = TypeAdapter(FaultEntry)
