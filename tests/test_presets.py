@@ -287,6 +287,28 @@ def test_quanser_rig_structure(quanser):
     np.testing.assert_allclose(np.abs(quanser.site("front_rotor").pos[1]), L_H)
 
 
+def test_quanser_rig_visual_parts_reach_what_they_join():
+    """Plumbing: the quanser rig's visual parts (assets/README.md, "The quanser preset"):
+    the frame's half-width is L_h and its other sizes the XML's; the tube runs along the
+    arm line from the far face of the counterweight (its centre minus its radius) to the
+    near end of the pitch clamp (L_a plus the clamp's start); the counterweight has the
+    XML's shape (inertia per unit mass). 1e-12."""
+    spec = rig.build_spec(QUANSER.params, preset="quanser")
+    xml = mujoco.MjSpec.from_file(str(rig.MODEL_XML))
+    size = np.array(spec.geom("frame").size)
+    np.testing.assert_allclose(size, [xml.geom("frame").size[0], L_H, xml.geom("frame").size[2]],
+                               rtol=0, atol=1e-12)
+    cw = spec.body("counterweight")
+    radius = float(xml.geom("counterweight_mass").size[0])
+    clamp = np.array(spec.geom("pitch_clamp").fromto)
+    np.testing.assert_allclose(spec.geom("arm_tube").fromto,
+                               [cw.pos[0] - radius, 0.0, 0.0, L_A + clamp[0], 0.0, 0.0],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array(cw.inertia) / cw.mass,
+                               np.array(xml.body("counterweight").inertia)
+                               / xml.body("counterweight").mass, rtol=1e-12)
+
+
 def test_quanser_rig_runs_under_random_controls(quanser):
     data = mujoco.MjData(quanser)
     rng = np.random.default_rng(0)
@@ -328,9 +350,12 @@ def test_quanser_refuses_what_its_masses_fix():
         RunConfig.from_dict({"rig": "quanser", "plant_params": {"J_eps": 1.0}})
     cfg = RunConfig.from_dict({"rig": "quanser", "plant_params": {"K_f": 0.2}})
     assert cfg.plant_heli_params().K_f == 0.2 and cfg.plant_heli_params().J_eps == QUANSER.params.J_eps
-    with pytest.raises(ValueError, match="paper rig's helicopter is its pendulum"):
+    with pytest.raises(ValueError, match=r"^HeliParams\.m_h=0: the paper rig's helicopter is its "
+                                         r"pendulum and needs a mass \(a rig with no pendulum "
+                                         r"term: --rig quanser\)$"):
         rig.build_spec(NOMINAL.replace(m_h=0.0))
-    with pytest.raises(ValueError, match="no pendulum term"):
+    with pytest.raises(ValueError, match=rf"^HeliParams\.m_h={NOMINAL.m_h}: a rig with its masses "
+                                         r"on the arm line has no pendulum term \(m_h = 0\)$"):
         rig.build_spec(NOMINAL, preset="quanser")
 
 
