@@ -667,3 +667,86 @@ def test_set_state_and_the_named_read_outs(nominal: mujoco.MjModel, index: rig.R
     assert rig.joint_inertia(nominal) == rig.joint_inertia(nominal, 0.0, 0.0)
     assert rig.gravity_torque_elevation(nominal, 0.2) == rig.gravity_torque_elevation(
         nominal, 0.2, 0.0)
+
+
+# ---------------------------------------------------------------------------
+# The builder on edited copies of the XML (what the shipped one does not exercise)
+# ---------------------------------------------------------------------------
+
+
+def _edited_xml(tmp_path, monkeypatch, *edits: tuple[str, str]) -> None:
+    """Point the builder at a copy of ``heli3dof.xml`` with each ``(text, replacement)``."""
+    text = rig.MODEL_XML.read_text()
+    for old, new in edits:
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    path = tmp_path / "heli3dof.xml"
+    path.write_text(text)
+    monkeypatch.setattr(rig, "MODEL_XML", path)
+
+
+@pytest.mark.parametrize("change", [{}, {"J_eps": 1.3, "m_h": 0.9, "L_a": 0.7}])
+def test_builder_realises_the_parameters_off_the_arm_line(tmp_path, monkeypatch,
+                                                          change: dict[str, float]) -> None:
+    """Physics: the layout equations of ``_mass_layout`` (assets/README.md) hold for an arm
+    whose centre of mass is above the arm line (z = 0.015 m) with a tube inertia not
+    symmetric about it (iyy != izz), and a helicopter hung 0.02 m below the line: MuJoCo's
+    mass matrix gives J_eps (1e-9) and its gravity torque is the balanced pendulum
+    -m_h g L_a sin(eps) (1e-9). The shipped XML has all three at zero or equal, where the
+    z terms of the layout and the choice of iyy cannot be seen."""
+    _edited_xml(tmp_path, monkeypatch,
+                ('<inertial pos="0.09 0 0" mass="0.25" diaginertia="0.00004 0.021675 0.021675"/>',
+                 '<inertial pos="0.09 0 0.015" mass="0.25" diaginertia="0.004 0.021675 0.024"/>'),
+                ('<body name="helicopter" pos="0.66 0 0">',
+                 '<body name="helicopter" pos="0.66 0 -0.02">'))
+    params = NOMINAL.replace(**change)
+    m = rig.build_model(params)
+    assert float(m.body("arm").ipos[2]) == 0.015 and float(m.body("helicopter").pos[2]) == -0.02
+    J_eps, J_p = rig.joint_inertia(m)
+    assert J_eps == pytest.approx(params.J_eps, rel=1e-9)
+    assert J_p == pytest.approx(params.J_p, rel=1e-12)
+    assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
+    for eps, p in ((0.3, 0.2), (-0.25, -0.4)):
+        assert rig.gravity_torque_elevation(m, eps, p) == pytest.approx(
+            -params.m_h * params.g * params.L_a * math.sin(eps), rel=1e-9)
+
+
+@pytest.mark.parametrize("integrator", ["implicitfast", "RK4"])
+def test_motor_lag_is_the_exact_first_order_response_under_either_integrator(
+        tmp_path, monkeypatch, integrator: str) -> None:
+    """Physics: with a motor lag tau the applied input after n physics steps of a step
+    command u is ``u (1 - exp(-n h / tau))`` to 1e-7 V at every step, under the XML's
+    implicitfast (``filterexact``, exact) and under RK4, for which the builder switches to
+    the plain ``filter`` (RK4's error here is ~2e-9 V; ``filterexact`` under RK4 would lag
+    by half a step, ~0.1 V at first; assets/README.md)."""
+    if integrator != "implicitfast":
+        _edited_xml(tmp_path, monkeypatch,
+                    ('integrator="implicitfast"', f'integrator="{integrator}"'))
+    tau = 0.02
+    m = rig.build_model(mismatch=rig.Mismatch(motor_lag_s=tau))
+    assert m.opt.integrator == getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+    index = rig.RigIndex.of(m)
+    d = mujoco.MjData(m)
+    index.set_ctrl(d, (10.0, -6.0))
+    rig.set_state(m, d, index, 0.0, 0.0)
+    h = m.opt.timestep
+    for n in range(1, 121):
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        want = np.array([10.0, -6.0]) * (1.0 - math.exp(-n * h / tau))
+        np.testing.assert_allclose(index.applied_input(d), want, rtol=0, atol=1e-7,
+                                   err_msg=f"step {n}")
+
+
+def test_a_spec_in_radians_gets_the_same_stops(tmp_path, monkeypatch) -> None:
+    """Plumbing: the stops are written in the unit of the spec's compiler; an XML in
+    radians (``<compiler angle="radian">``) compiles to the same joint ranges as the
+    shipped one in degrees (1e-15 rad)."""
+    degrees = rig.build_model(NOMINAL.replace(elev_limit_deg=25.0, pitch_limit_deg=30.0))
+    _edited_xml(tmp_path, monkeypatch, ('angle="degree"', 'angle="radian"'))
+    radians = rig.build_model(NOMINAL.replace(elev_limit_deg=25.0, pitch_limit_deg=30.0))
+    for joint, deg in (("elevation", 25.0), ("pitch", 30.0)):
+        np.testing.assert_allclose(radians.joint(joint).range, degrees.joint(joint).range,
+                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(radians.joint(joint).range,
+                                   [-math.radians(deg), math.radians(deg)], rtol=0, atol=1e-15)
