@@ -212,6 +212,29 @@ def test_satbar_properties(eps0: float) -> None:
     np.testing.assert_allclose(central, dsb, rtol=0, atol=h / (2 * eps0) + fd_tol)
 
 
+def test_saturations_and_the_fault_table_compute_in_float64() -> None:
+    """Plumbing: sat, satbar, satbar_derivative and Scenario.apply / fa / f0 take float32
+    (or integer) input and compute in float64: a float64 result equal, bit for bit, to that
+    of the float64 copy of the same numbers (float32 arithmetic would round the blend of
+    eq. (6), the LOE factor and the drift at ~1e-7)."""
+    v32 = np.array([-20.0, -12.3, -12.1, 0.3, 11.9, 12.2, 12.45, 13.0], dtype=np.float32)
+    for fn, args in ((sat, ()), (satbar, (0.5,)), (satbar_derivative, (0.5,))):
+        for given in (v32, [-20, 0, 5, 13]):
+            got = fn(given, U_MAX, *args)
+            assert got.dtype == np.float64, fn.__name__
+            np.testing.assert_array_equal(got, fn(np.asarray(given, np.float64), U_MAX, *args))
+    scen = Scenario("mixed", (FaultComponent.loe(0, 0.3), FaultComponent.drift(1, (0.1, 0.7))))
+    u32 = np.array([1.1, -2.3], dtype=np.float32)
+    u64 = u32.astype(np.float64)
+    for method, extra in ((scen.apply, ()), (scen.fa, ()), (scen.f0, (U_MAX,)),
+                          (scen.applied, (U_MAX,))):
+        got = method(1.3, u32, *extra)
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, method(1.3, u64, *extra))
+    np.testing.assert_allclose(scen.apply(1.3, u64), [0.3 * u64[0], u64[1] + 0.1 + 0.7 * 1.3],
+                               rtol=0, atol=1e-15)
+
+
 def _one_sided_slopes(f, b: float, h: float) -> tuple[float, float]:
     return (f(b) - f(b - h)) / h, (f(b + h) - f(b)) / h
 

@@ -576,6 +576,14 @@ def test_a_new_analytic_plant_and_its_refusals():
     fresh.reset(np.zeros(4))
     fresh.step(0.0, np.array([1.0, 1.0]))
     np.testing.assert_array_equal(plant.state(), fresh.state())
+    # a float32 (or integer) input is held as float64: the same period bit for bit
+    for given in (np.array([1.1, -0.7], dtype=np.float32), [3, 1]):
+        pair = (AnalyticPlant(), AnalyticPlant())
+        for one, v in zip(pair, (given, np.asarray(given, dtype=np.float64)), strict=True):
+            one.reset(np.array([0.1, 0.2, 0.3, -0.4]))
+            one.step(0.0, v)
+        np.testing.assert_array_equal(pair[0].state(), pair[1].state())
+        np.testing.assert_array_equal(pair[0].applied(), pair[1].applied())
     fresh.reset(np.array([0.1, 0.2, 0.0, 0.0]))
     assert fresh.applied().shape == (2,) and fresh.contact().dtype == np.bool_
     for dt_control, dt in ((1e-3, 0.0), (1e-3, 3e-4), (1e-3, 2e-3), (1e-3, -1e-3),

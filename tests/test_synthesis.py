@@ -775,5 +775,14 @@ def test_gamma_lower_bounds_for_other_performance_outputs():
     q, _ = np.linalg.qr(Cx[:, :2])
     smax = np.linalg.svd((np.eye(3) - q @ q.T) @ Ce @ dc, compute_uv=False)[0]
     assert S.gamma_lower_bound(4, Cx=Cx, Ce=Ce) == pytest.approx(smax, rel=1e-9)
+    # the output matrices are taken in float64 whatever they come as (float32 here): the
+    # same bound to round-off as the float64 copies of the same numbers (a float32
+    # pseudo-inverse would be off by ~1e-7)
+    Cs1, Cx, Ce = (rng.normal(size=shape).astype(np.float32)
+                   for shape in ((6, 6), (3, 4), (3, 6)))
+    assert S.gamma_lower_bound(2, Cs1=Cs1) == pytest.approx(
+        S.gamma_lower_bound(2, Cs1=Cs1.astype(float)), rel=1e-13)
+    assert S.gamma_lower_bound(4, Cx=Cx, Ce=Ce) == pytest.approx(
+        S.gamma_lower_bound(4, Cx=Cx.astype(float), Ce=Ce.astype(float)), rel=1e-13)
     with pytest.raises(ValueError, match="gamma_lower_bound: theorem must be 2 or 4, got 3"):
         S.gamma_lower_bound(3)
