@@ -266,6 +266,9 @@ def test_elevation_swing_conserves_its_energy_at_nonzero_pitch():
     np.testing.assert_allclose(xs[:, 1], p0, rtol=0, atol=1e-13)
     E = energy(xs[:, 0], xs[:, 2])
     assert np.ptp(E) < 1e-9 and abs(E[0] - energy(-0.2, 0.0)) < 1e-9
+    # (the rates first: a NaN there would keep solve_ivp refining its step for minutes)
+    x1 = np.array([-0.2, p0, 0.3, -0.1])
+    np.testing.assert_array_equal(design.xdot(x1, np.array([u, u]), np.zeros(2), PV)[:2], x1[2:])
     sol = solve_ivp(lambda t, x: design.xdot(x, np.array([u, u]), np.zeros(2), PV), (0, 3),
                     [-0.2, p0, 0.0, 0.0], rtol=1e-11, atol=1e-12, dense_output=True)
     ys = sol.sol(np.linspace(0, 3, 301))
