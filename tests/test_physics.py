@@ -266,7 +266,7 @@ def test_elevation_swing_conserves_its_energy_at_nonzero_pitch():
     np.testing.assert_allclose(xs[:, 1], p0, rtol=0, atol=1e-13)
     E = energy(xs[:, 0], xs[:, 2])
     assert np.ptp(E) < 1e-9 and abs(E[0] - energy(-0.2, 0.0)) < 1e-9
-    # (the rates first: a NaN there would keep solve_ivp refining its step for minutes)
+    # the rates first (a NaN there keeps solve_ivp refining its step for minutes)
     x1 = np.array([-0.2, p0, 0.3, -0.1])
     np.testing.assert_array_equal(design.xdot(x1, np.array([u, u]), np.zeros(2), PV)[:2], x1[2:])
     sol = solve_ivp(lambda t, x: design.xdot(x, np.array([u, u]), np.zeros(2), PV), (0, 3),
@@ -421,6 +421,9 @@ def test_perturbed_parameters_reach_the_plant():
     x0 = np.array([0.1, 0.3, 0.2, -0.5])
     plant.reset(x0)
     plant.step(0.0, np.array([4.0, 2.5]))
+    # the rates first (a NaN there keeps solve_ivp at rtol 1e-12 refining its step)
+    np.testing.assert_array_equal(design.xdot(x0, np.array([4.0, 2.5]), np.zeros(2),
+                                              design.params_vector(q))[:2], x0[2:])
     ref = solve_ivp(lambda t, x: design.xdot(x, np.array([4.0, 2.5]), np.zeros(2),
                                              design.params_vector(q)),
                     (0, 1e-2), x0, rtol=1e-12, atol=1e-13).y[:, -1]
