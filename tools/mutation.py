@@ -4,7 +4,7 @@ Runs mutmut (configured in ``pyproject.toml``, ``[tool.mutmut]``) over the funct
 :data:`SCOPE` with numba's JIT off, so that the compiled functions are mutated too, and
 prints the score per module and the surviving mutants::
 
-    python tools/mutation.py run       # mutate, test, then report (about 40 min on 2 cores)
+    python tools/mutation.py run       # mutate, test, then report (about 9 min on 2 cores)
     python tools/mutation.py report    # the table and the survivors of the last run
     python tools/mutation.py named     # the hand-written mutants of NAMED (about 1 min)
 
