@@ -266,6 +266,9 @@ def test_elevation_swing_conserves_its_energy_at_nonzero_pitch():
     np.testing.assert_allclose(xs[:, 1], p0, rtol=0, atol=1e-13)
     E = energy(xs[:, 0], xs[:, 2])
     assert np.ptp(E) < 1e-9 and abs(E[0] - energy(-0.2, 0.0)) < 1e-9
+    # the rates first (a NaN there keeps solve_ivp refining its step for minutes)
+    x1 = np.array([-0.2, p0, 0.3, -0.1])
+    np.testing.assert_array_equal(design.xdot(x1, np.array([u, u]), np.zeros(2), PV)[:2], x1[2:])
     sol = solve_ivp(lambda t, x: design.xdot(x, np.array([u, u]), np.zeros(2), PV), (0, 3),
                     [-0.2, p0, 0.0, 0.0], rtol=1e-11, atol=1e-12, dense_output=True)
     ys = sol.sol(np.linspace(0, 3, 301))
@@ -418,6 +421,9 @@ def test_perturbed_parameters_reach_the_plant():
     x0 = np.array([0.1, 0.3, 0.2, -0.5])
     plant.reset(x0)
     plant.step(0.0, np.array([4.0, 2.5]))
+    # the rates first (a NaN there keeps solve_ivp at rtol 1e-12 refining its step)
+    np.testing.assert_array_equal(design.xdot(x0, np.array([4.0, 2.5]), np.zeros(2),
+                                              design.params_vector(q))[:2], x0[2:])
     ref = solve_ivp(lambda t, x: design.xdot(x, np.array([4.0, 2.5]), np.zeros(2),
                                              design.params_vector(q)),
                     (0, 1e-2), x0, rtol=1e-12, atol=1e-13).y[:, -1]
@@ -576,6 +582,14 @@ def test_a_new_analytic_plant_and_its_refusals():
     fresh.reset(np.zeros(4))
     fresh.step(0.0, np.array([1.0, 1.0]))
     np.testing.assert_array_equal(plant.state(), fresh.state())
+    # a float32 (or integer) input is held as float64: the same period bit for bit
+    for given in (np.array([1.1, -0.7], dtype=np.float32), [3, 1]):
+        pair = (AnalyticPlant(), AnalyticPlant())
+        for one, v in zip(pair, (given, np.asarray(given, dtype=np.float64)), strict=True):
+            one.reset(np.array([0.1, 0.2, 0.3, -0.4]))
+            one.step(0.0, v)
+        np.testing.assert_array_equal(pair[0].state(), pair[1].state())
+        np.testing.assert_array_equal(pair[0].applied(), pair[1].applied())
     fresh.reset(np.array([0.1, 0.2, 0.0, 0.0]))
     assert fresh.applied().shape == (2,) and fresh.contact().dtype == np.bool_
     for dt_control, dt in ((1e-3, 0.0), (1e-3, 3e-4), (1e-3, 2e-3), (1e-3, -1e-3),
