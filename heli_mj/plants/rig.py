@@ -129,6 +129,19 @@ def _set_pos_y(item: Any, y: float) -> None:
     item.pos = pos
 
 
+def _place_rotors(spec: mujoco.MjSpec, L_h: float) -> None:
+    """Rotors at +-L_h from the pitch axis: their sites, their visual geoms and the frame
+    that joins them."""
+    for name in ("front_rotor", "back_rotor"):
+        _set_pos_y(spec.site(name), L_h)
+    for name in ("front_motor", "back_motor", "front_propeller", "back_propeller"):
+        _set_pos_y(spec.geom(name), L_h)
+    frame = spec.geom("frame")
+    size = np.array(frame.size, dtype=float)
+    size[1] = L_h
+    frame.size = size
+
+
 def _mass_layout(spec: mujoco.MjSpec, params: HeliParams, mismatch: Mismatch) -> None:
     """Place the helicopter and solve the counterweight (assets/README.md, "Mass layout").
 
@@ -161,15 +174,7 @@ def _mass_layout(spec: mujoco.MjSpec, params: HeliParams, mismatch: Mismatch) ->
     fromto[3] += params.L_a - old_la
     tube.fromto = fromto
 
-    # Rotors at +-L_h from the pitch axis (sites and their visual geoms).
-    for name in ("front_rotor", "back_rotor"):
-        _set_pos_y(spec.site(name), params.L_h)
-    for name in ("front_motor", "back_motor", "front_propeller", "back_propeller"):
-        _set_pos_y(spec.geom(name), params.L_h)
-    frame = spec.geom("frame")
-    size = np.array(frame.size, dtype=float)
-    size[1] = params.L_h
-    frame.size = size
+    _place_rotors(spec, params.L_h)
 
     # Everything except the counterweight, about the elevation axis (arm frame).
     m_a = float(arm.mass)
@@ -231,14 +236,7 @@ def _arm_line_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
     heli.pos = [params.L_a, 0.0, 0.0]
     heli.mass = layout.m_heli
     heli.inertia = [params.J_p, layout.heli_iyy, params.J_p]
-    for name in ("front_rotor", "back_rotor"):
-        _set_pos_y(spec.site(name), params.L_h)
-    for name in ("front_motor", "back_motor", "front_propeller", "back_propeller"):
-        _set_pos_y(spec.geom(name), params.L_h)
-    frame = spec.geom("frame")
-    size = np.array(frame.size, dtype=float)
-    size[1] = params.L_h
-    frame.size = size
+    _place_rotors(spec, params.L_h)
     old_m = float(cw.mass)
     cw.mass = layout.m_cw
     cw.inertia = np.array(cw.inertia, dtype=float) * (layout.m_cw / old_m)
