@@ -116,3 +116,29 @@ def test_sigint_leaves_a_readable_mcap_and_says_interrupted(tmp_path):
     assert any(b"interrupted" in d for _, d, _ in msgs["/log"])
     m = json.loads((out / "metrics.json").read_text())
     assert m["interrupted"] is True
+
+
+def _keys(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        yield prefix + k, k
+        if isinstance(v, dict):
+            yield from _keys(v, f"{prefix}{k}.")
+        if isinstance(v, list) and v and isinstance(v[0], dict):
+            yield from _keys(v[0], f"{prefix}{k}[].")
+
+
+def test_every_metrics_key_is_documented_with_its_unit(main_run):
+    """Plumbing: each key of the main job's ``metrics.json`` and of a tracking run's
+    (the ``tracking`` block and its steps) has its row in docs/metrics.md."""
+    from heli_mj.jobs.experiment import RunConfig, run_experiment
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "metrics.md").read_text()
+    root = Path(__file__).resolve().parents[1]
+    tracking = run_experiment(RunConfig(
+        plant="analytic", case=str(root / "examples" / "scenarios" / "lab-case3.toml"),
+        duration=12.0, x0_deg=[0.0, 0.0, 0.0, 0.0])).metrics
+    assert "tracking" in tracking and tracking["tracking"]["steps"]
+    missing = [path for m in (json.loads((main_run / "metrics.json").read_text()), tracking)
+               for path, key in _keys(m)
+               if f"`{key}`" not in doc and f"`{key}[]`" not in doc]
+    assert not missing, missing
