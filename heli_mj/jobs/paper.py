@@ -274,9 +274,15 @@ class _Stopped(Exception):
     """Raised by the progress tick of :func:`write_report` when a stop is requested."""
 
 
-def _run_all(todo, extra_seeds, literal, boundary, gains, corrected, duration: float,
-             seed: int, tick: Callable[[], None]):
-    """The report's runs, in order; ``tick()`` after each (it may raise to stop)."""
+def _run_all(todo: list[tuple[str, str, str]], extra_seeds: list[tuple[str, str, str, int]],
+             literal: list[tuple[str, str, str]], boundary: list[tuple[str, str]],
+             gains: dict[str, dict[str, Gains]], corrected: dict[str, Gains],
+             duration: float, seed: int, tick: Callable[[], None]
+             ) -> tuple[list[_Run], dict[tuple[str, str, str], list[dict[str, Any]]],
+                        list[dict[str, Any]], list[dict[str, Any]]]:
+    """The report's runs, in order: the (case, gains, design) runs at ``seed``, the
+    other seeds of the claims, the literal-filter runs and the paper's boundary layer;
+    ``tick()`` after each (it raises :class:`_Stopped` to stop)."""
     runs: list[_Run] = []
     samples: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for case, source, design in todo:
