@@ -267,6 +267,17 @@ def test_a_gains_file_must_be_consistent_with_eq_11(tmp_path):
         Gains.from_dict(data)
 
 
+def _zoh(M: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order hold of ``z' = M z + w`` over ``Ts``: ``z+ = Phi z + Gam w``, from
+    the exponential of the augmented matrix ``[[M, I], [0, 0]] Ts`` (Van Loan)."""
+    from scipy.linalg import expm
+
+    aug = np.zeros((12, 12))
+    aug[:6, :6], aug[:6, 6:] = M * Ts, np.eye(6) * Ts
+    E = expm(aug)
+    return E[:6, :6], E[:6, 6:]
+
+
 def _random_gains(seed: int):
     """Random Kx, H, L1 (and a random sliding surface); M, N, G, L by eq. (11)."""
     from controllers.gains import Gains
@@ -291,8 +302,6 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
     ``z+ = Phi z + Gam (G u0 + N gbar(x_hat) + L y)`` with the exact ZOH ``Phi``, ``Gam``
     (scipy ``expm`` here), ``eta+ = eta + sigma ||s|| Ts``. The nominal design drops
     ``f_hat`` and the switching term. Agreement to 1e-12 of each signal's scale."""
-    from scipy.linalg import expm
-
     from controllers.designs import N_SIGNALS, FTCController
 
     g = _random_gains(int(Ts * 1e4) + 2 * compensation + switching)
@@ -301,10 +310,7 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
                          eta0=0.3)
     tick, c, st = ctrl.kernel()
     u_k, sig_k = np.zeros(2), np.zeros(N_SIGNALS)
-    aug = np.zeros((12, 12))
-    aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
-    E = expm(aug)
-    Phi, Gam = E[:6, :6], E[:6, 6:]
+    Phi, Gam = _zoh(g.M, Ts)
     z, eta = np.zeros(6), 0.3
     rng = np.random.default_rng(7)
     for k in range(40):
@@ -355,8 +361,6 @@ def test_controller_sample_tracks_a_reference_through_the_error_system(travel):
     (lambda_r' - lambda')`` and the thrust ``U = m_h g L_a |sin eps| / (J_eps b1)`` read from
     the measured elevation, limited to +-sin 20 deg, and 0 below 1 V of thrust. The tenth
     signal is ``p_ref``. Agreement to 1e-12 of each signal's scale."""
-    from scipy.linalg import expm
-
     from controllers.designs import N_SIGNALS, FTCController, TravelLoop
 
     g = _random_gains(11 + travel)
@@ -366,10 +370,7 @@ def test_controller_sample_tracks_a_reference_through_the_error_system(travel):
     ctrl = FTCController(g, Ts=Ts, eta0=0.2, travel_loop=loop)
     tick, c, st = ctrl.kernel()
     u_k, sig_k = np.zeros(2), np.zeros(N_SIGNALS)
-    aug = np.zeros((12, 12))
-    aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
-    E = expm(aug)
-    Phi, Gam = E[:6, :6], E[:6, 6:]
+    Phi, Gam = _zoh(g.M, Ts)
     z, eta = np.zeros(6), 0.2
     rng = np.random.default_rng(12)
     clipped = below = free = 0
@@ -424,15 +425,10 @@ def test_nuio_class_is_eq_9_sampled_at_random_gains():
     (scipy ``expm``), at random gains and inputs: ``xbar_hat = z + H y``,
     ``z+ = Phi z + Gam (G u0 + N gbar(xbar_hat) + L y)``; and ``reset`` is z = 0 with a zero
     estimate, so an update straight after it uses gbar(0) = 0. 1e-12."""
-    from scipy.linalg import expm
-
     g = _random_gains(3)
     gg, Ts = 2.5, 2e-3
     obs = NUIO(g, gravity_gain=gg, Ts=Ts)
-    aug = np.zeros((12, 12))
-    aug[:6, :6], aug[:6, 6:] = g.M * Ts, np.eye(6) * Ts
-    E = expm(aug)
-    Phi, Gam = E[:6, :6], E[:6, 6:]
+    Phi, Gam = _zoh(g.M, Ts)
     rng = np.random.default_rng(8)
     for reset in (False, True):  # a new observer is a reset one
         if reset:
