@@ -49,14 +49,22 @@ class HeliParams:
     ``cos(eps)`` gravity torque instead, which eq. (1) leaves out.
     """
 
-    J_eps: _positive(100.0, "kg m^2") = 0.91  # moment of inertia about the elevation axis
-    J_p: _positive(10.0, "kg m^2") = 0.0364  # moment of inertia about the pitch axis
-    K_f: _positive(100.0, "N/V") = 0.5  # propeller force-thrust constant
-    m_h: bounded(0.0, 100.0, unit="kg") = 1.01  # pendulum mass of eq. (1) (see above)
-    L_a: _positive(10.0, "m") = 0.66  # distance from the travel axis to the helicopter body
-    L_h: _positive(10.0, "m") = 0.177  # distance from the pitch axis to each motor
-    g: _positive(100.0, "m/s^2") = 9.81  # gravity
-    u_max: _positive(1000.0, "V") = 12.0  # motor voltage limit (+-)
+    J_eps: _positive(100.0, "kg m^2") = 0.91
+    """Moment of inertia about the elevation axis."""
+    J_p: _positive(10.0, "kg m^2") = 0.0364
+    """Moment of inertia about the pitch axis."""
+    K_f: _positive(100.0, "N/V") = 0.5
+    """Propeller force-thrust constant."""
+    m_h: bounded(0.0, 100.0, unit="kg") = 1.01
+    """Pendulum mass of eq. (1)'s gravity term (0 on a rig whose masses lie on the arm line)."""
+    L_a: _positive(10.0, "m") = 0.66
+    """Distance from the travel axis to the helicopter body."""
+    L_h: _positive(10.0, "m") = 0.177
+    """Distance from the pitch axis to each motor."""
+    g: _positive(100.0, "m/s^2") = 9.81
+    """Gravity."""
+    u_max: _positive(1000.0, "V") = 12.0
+    """Motor voltage limit (+-)."""
     elev_limit_deg: bounded(0.0, 90.0, lo_open=True, hi_open=True, unit="deg") = 31.75
     """Mechanical stop of the elevation axis (+-), deg."""
     pitch_limit_deg: bounded(0.0, 90.0, lo_open=True, hi_open=True, unit="deg") = 32.0

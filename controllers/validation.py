@@ -36,9 +36,10 @@ __all__ = ["STRICT", "Model", "one_line", "where", "Finite", "Positive", "NonNeg
 STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True,
                     validate_default=True)
 
-#: Configuration of validated frozen dataclasses (parameters, options).
+#: Configuration of validated frozen dataclasses (parameters, options); a field's
+#: attribute docstring is its description (``heli-mj run --list-settings`` prints it).
 STRICT_DATACLASS = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
-                              validate_default=False)
+                              validate_default=False, use_attribute_docstrings=True)
 
 # A number larger than this in magnitude is refused where no tighter bound is declared:
 # such values pass float arithmetic only to overflow later (draws, hashes, plots).

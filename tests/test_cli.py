@@ -247,3 +247,102 @@ def test_every_option_of_every_command_has_help_text():
 
     walk(build_parser(), "heli-mj")
     assert not blank, blank
+
+
+@pytest.mark.parametrize("rig", ["paper", "quanser"])
+def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys, rig):
+    """Plumbing: ``run --list-settings`` has a row per ``--set`` name with the default,
+    the unit declared on the field (pydantic's ``json_schema_extra``) and its description;
+    the units were once all blank."""
+    import dataclasses
+
+    from controllers.params import HeliParams
+    from heli_mj.plants.presets import get_preset
+    from heli_mj.plants.rig import Mismatch
+
+    assert main(["run", "--list-settings", "--rig", rig]) == 0
+    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()
+            if line.startswith("    ")}
+    preset = get_preset(rig)
+    for cls in (HeliParams, Mismatch):
+        for f in dataclasses.fields(cls):
+            if cls is HeliParams and f.name in preset.fixed:
+                assert f.name not in rows
+                continue
+            info = cls.__pydantic_fields__[f.name]
+            unit = (info.json_schema_extra or {}).get("unit", "")
+            words = rows[f.name].split()
+            default = getattr(preset.params if cls is HeliParams else Mismatch(), f.name)
+            assert float(words[1]) == pytest.approx(default, rel=1e-5), f.name
+            assert " ".join(words[2:]).startswith(unit), (f.name, unit, rows[f.name])
+            assert info.description and rows[f.name].rstrip().endswith(info.description)
+    assert rows["J_p"].split()[2:4] == ["kg", "m^2"]
+
+
+BAD_CONTROLLERS = '''
+import numpy as np
+class C:
+    Ts = 1e-3
+    def __init__(self, mode):
+        self.mode = mode
+    def reset(self):
+        pass
+    def step(self, t, y, r):
+        if self.mode == "raise" and t > 0.5:
+            raise RuntimeError("boom")
+        if self.mode == "shape":
+            return np.zeros(3)
+        if self.mode == "nan" and t > 0.5:
+            return np.array([np.nan, 0.0])
+        return np.zeros(2)
+def raising(params, Ts):
+    raise ValueError("cannot build")
+def step_raises(params, Ts):
+    return C("raise")
+def shape(params, Ts):
+    return C("shape")
+def nan(params, Ts):
+    return C("nan")
+'''
+
+
+@pytest.mark.parametrize("factory, message", [
+    ("missing.py:make", "no such file"),
+    ("bad.py:nope", "the module has no 'nope'"),
+    ("no_such_module_here:make", "cannot import no_such_module_here"),
+    ("bad.py:raising", "raising(params, Ts) raised ValueError: cannot build"),
+    ("bad.py:step_raises", "step() raised at t = 0.5010 s: RuntimeError: boom"),
+    ("bad.py:shape", "step() returned shape (3,), expected (2,)"),
+])
+def test_a_bad_user_controller_is_one_line_naming_it_and_the_log_is_whole(
+        tmp_path, capsys, factory, message):
+    """Plumbing: each way a user controller fails (missing file, module or factory; the
+    factory raising; step() raising or returning the wrong shape) is exit 2 with one line
+    that names the controller; the MCAP is closed and keeps the periods before a failure
+    in the loop (500 before step() raised at 0.501 s)."""
+    from heli_mj.records.mcap_log import read_summary
+
+    (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
+    spec = str(tmp_path / factory) if ".py:" in factory else factory
+    out = tmp_path / "run"
+    rc = main(["run", "--plant", "analytic", "--duration", "2", "--no-video", "--no-plots",
+               "--controller", spec, "--out", str(out)])
+    err = [line for line in capsys.readouterr().err.splitlines()
+           if line.startswith("heli-mj: error")]
+    assert rc == 2 and len(err) == 1, err
+    assert f"controller {spec}:" in err[0] and message in err[0], err[0]
+    if factory in ("bad.py:step_raises", "bad.py:shape"):  # failed in the loop
+        n = read_summary(out / "run.mcap")["topics"]["/heli/state"][2]
+        assert n == (501 if "step_raises" in factory else 0)
+
+
+def test_a_user_controller_returning_nan_ends_the_run_diverged_with_the_reason(tmp_path):
+    """Plumbing: a non-finite command is not an input error but a run that diverged
+    (exit 1), with the reason in metrics.json."""
+    (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
+    out = tmp_path / "run"
+    rc = main(["run", "--plant", "analytic", "--duration", "2", "--no-video", "--no-plots",
+               "--controller", f"{tmp_path / 'bad.py'}:nan", "--out", str(out)])
+    m = json.loads((out / "metrics.json").read_text())
+    assert rc == 1 and m["diverged"] is True
+    assert m["diverged_reason"] == "controller output is not finite"

@@ -239,11 +239,8 @@ def setting_names() -> tuple[list[tuple[str, str, Any, str]], list[tuple[str, st
         fields = getattr(cls, "__pydantic_fields__", {})
         for f in dataclasses.fields(cls):
             info = fields.get(f.name)
-            unit = ""
-            for meta in getattr(info, "metadata", []) or []:
-                extra = getattr(meta, "json_schema_extra", None)
-                if isinstance(extra, dict):
-                    unit = extra.get("unit", unit)
+            extra = getattr(info, "json_schema_extra", None)
+            unit = extra.get("unit", "") if isinstance(extra, dict) else ""
             out.append((f.name, unit, getattr(instance, f.name),
                         (getattr(info, "description", None) or "").strip()))
         return out

@@ -33,7 +33,13 @@ import numpy as np
 
 
 class ControllerError(ValueError):
-    """A controller that cannot run (one line, naming the controller)."""
+    """A controller that cannot run (one line, naming the controller).
+
+    ``t`` is the time (s) of the control period in which it failed while running, None
+    when it failed before the loop: the loop keeps the periods before ``t``.
+    """
+
+    t: float | None = None
 
 
 def controller_name(controller: Any) -> str:
@@ -104,6 +110,14 @@ class PythonTick:
 
     def __call__(self, t: float, y: np.ndarray, r: np.ndarray, cc: np.ndarray, cs: np.ndarray,
                  u_out: np.ndarray, sig: np.ndarray) -> None:
+        try:
+            self._sample(t, y, r, u_out, sig)
+        except ControllerError as exc:
+            exc.t = t
+            raise
+
+    def _sample(self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray,
+                sig: np.ndarray) -> None:
         try:
             u = self._step(t, y.copy(), r.copy())
         except Exception as exc:  # noqa: BLE001 - any failure of user code is one line

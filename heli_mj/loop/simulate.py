@@ -23,7 +23,7 @@ import numpy as np
 
 from heli_mj.actuation.command import PAPER as NO_COMMAND_PATH
 from heli_mj.actuation.command import CommandPath
-from heli_mj.loop.controller import PythonTick, check_controller, signal_shapes
+from heli_mj.loop.controller import ControllerError, PythonTick, check_controller, signal_shapes
 from heli_mj.loop.kernel import (
     V_DATA,
     V_EXTRA,
@@ -272,6 +272,13 @@ def simulate(
                 done += rows  # a block already computed ahead is kept: its rows are whole
                 interrupted = done < n  # unless it finished the run
                 break
+    except ControllerError as exc:
+        # A Python controller failed in a period (the plain loop is sequential): the
+        # periods before it are whole; hand them to on_block so the log keeps them.
+        kept = done if exc.t is None else int(round(exc.t / Ts))
+        if on_block is not None and kept > flushed:
+            on_block(layout.trajectory(rec, contact, kept, Ts), flushed, kept)
+        raise
     finally:
         if ahead is not None:
             ahead.close()

@@ -306,7 +306,8 @@ def build_spec(
     travel.damping = [mismatch.travel_damping, 0.0, 0.0]
 
     # Motors: thrust K_f along the rotor axis, reaction torque about it, optional lag.
-    # RK4 integrates the plain filter to ~1e-12; ``filterexact`` is meant for the
+    # RK4 integrates the plain filter to ~2e-9 V after a 10 V step (tests/test_rig.py,
+    # the motor-lag test); ``filterexact`` is meant for the
     # Euler-type integrators (under RK4 in MuJoCo 4.0 it lags by a further half step).
     if spec.option.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         lag_dyntype = mujoco.mjtDyn.mjDYN_FILTER

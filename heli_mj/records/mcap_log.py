@@ -88,9 +88,11 @@ falls back to ``"public"``. It is the default because it is the only path cheap 
 for full-rate logging beside the compiled loop. A 20 s run at 1 kHz writes about
 122,000 messages. Measured per message (CPU time, compression included, on a shared
 2-core machine): 8-14 us for ``"protobuf"``, 6-9 us for ``"public"``, 0.6-1.3 us for
-``"chunk"`` (0.6 without compression, about 0.8 with lz4, 0.9-1.3 with zstd). Even the
-chunk path does not reach the ``heli-mj bench`` target for full-rate logging (0.70 of
-bare ``mj_step``, about 0.35 us per message); it gives 0.5-0.6.
+``"chunk"`` (0.6 without compression, about 0.8 with lz4, 0.9-1.3 with zstd). Alone it
+gave 0.5-0.6 of bare ``mj_step`` in ``heli-mj bench``, short of the 0.70 target; with the
+loop simulating the next block in a thread while a block is written
+(:func:`heli_mj.loop.simulate.simulate`) the full-rate row reads 0.78 on a quiet 2-core
+machine.
 ``python tools/mcap_speed.py`` measures all of it on the machine at hand.
 
 Flushing: after each :meth:`RunLogger.write` the open chunk is finished and written
