@@ -277,11 +277,12 @@ class _Stopped(Exception):
 def _run_all(todo: list[tuple[str, str, str]], extra_seeds: list[tuple[str, str, str, int]],
              literal: list[tuple[str, str, str]], boundary: list[tuple[str, str]],
              gains: dict[str, dict[str, Gains]], corrected: dict[str, Gains],
-             duration: float, seed: int, tick: Callable[[], None]
+             duration: float, seed: int, f_lit: float, tick: Callable[[], None]
              ) -> tuple[list[_Run], dict[tuple[str, str, str], list[dict[str, Any]]],
                         list[dict[str, Any]], list[dict[str, Any]]]:
     """The report's runs, in order: the (case, gains, design) runs at ``seed``, the
-    other seeds of the claims, the literal-filter runs and the paper's boundary layer;
+    other seeds of the claims, the runs behind the printed filter read literally
+    (``f_lit`` Hz) and the paper's boundary layer;
     ``tick()`` after each (it raises :class:`_Stopped` to stop)."""
     runs: list[_Run] = []
     samples: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
@@ -304,7 +305,6 @@ def _run_all(todo: list[tuple[str, str, str]], extra_seeds: list[tuple[str, str,
         runs_of.sort(key=lambda r: r["seed"])
 
     literal_runs = []
-    f_lit = analysis.literal_filter_hz()
     for case, source, design in literal:
         cfg = RunConfig(plant="analytic", case=case, design=design, gains=source,
                         duration=duration, seed=seed, filter_hz=f_lit)
@@ -375,6 +375,7 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
     total = len(todo) + len(extra_seeds) + len(literal) + len(boundary)
     done = 0
     stop = stop_requested or (lambda: False)
+    f_lit = analysis.literal_filter_hz()
 
     def tick() -> None:
         nonlocal done
@@ -388,7 +389,8 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
         if stop():
             raise _Stopped
         runs, samples, literal_runs, boundary_runs = _run_all(
-            todo, extra_seeds, literal, boundary, gains, corrected, duration, seed, tick)
+            todo, extra_seeds, literal, boundary, gains, corrected, duration, seed, f_lit,
+            tick)
     except _Stopped:
         return None
 
@@ -436,8 +438,7 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
         "gamma_floor": floor,
         "corrected_design": design_rec,
         "boundary_layer": {"linear": boundary_layer_linear(corrected), "runs": boundary_runs},
-        "literal_filter": {"filter_hz": analysis.literal_filter_hz(),
-                           "tau_s": 1.0 / (2.0 * math.pi * analysis.literal_filter_hz()),
+        "literal_filter": {"filter_hz": f_lit, "tau_s": 1.0 / (2.0 * math.pi * f_lit),
                            "runs": literal_runs, "linear": literal_filter_linear(lin_gains)},
     }
     results = {
