@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from controllers.gains import Gains
-from controllers.model import design_model, sliding_motion_matrix, theta_matrix
-from controllers.params import NOMINAL, HeliParams, initial_state
+from heli_mj_controllers.gains import Gains
+from heli_mj_controllers.model import design_model, sliding_motion_matrix, theta_matrix
+from heli_mj_controllers.params import NOMINAL, HeliParams, initial_state
 
 TS = 1e-3  #: control period, s
 F0 = 7.0  #: measurement filter cut-off, Hz (Section 6)

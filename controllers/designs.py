@@ -40,11 +40,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit
-from controllers.gains import Gains
-from controllers.nuio import NUIO, nuio_estimate, nuio_update
-from controllers.params import NOMINAL, HeliParams
-from controllers.smc import eta_update, smc_law
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.gains import Gains
+from heli_mj_controllers.nuio import NUIO, nuio_estimate, nuio_update
+from heli_mj_controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers.smc import eta_update, smc_law
 
 DESIGNS = ("nominal", "separated", "integrated")
 
@@ -80,7 +80,7 @@ def ftc_tick(t: float, y: np.ndarray, r: np.ndarray, c: np.ndarray, st: np.ndarr
         sig: (10,) the signals xhat(4), fhat(2), s(2), eta_hat after this sample, and the
             pitch reference the law tracked (the travel loop's, when it is on).
     """
-    Phi = c[C_PHI:C_GAM]  # flat row-major views (see controllers.nuio)
+    Phi = c[C_PHI:C_GAM]  # flat row-major views (see heli_mj_controllers.nuio)
     Gam = c[C_GAM:C_G]
     G = c[C_G:C_N]
     N = c[C_N:C_L]

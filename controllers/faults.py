@@ -62,8 +62,8 @@ from pydantic import (
     field_validator,
 )
 
-from controllers._jit import jit
-from controllers.validation import Finite, Model, Name, _finite, one_line
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.validation import Finite, Model, Name, _finite, one_line
 
 __all__ = [
     "BUILTIN",
@@ -287,7 +287,7 @@ apply_fault_table = jit(apply_fault_table)
 
 
 # ---------------------------------------------------------------------------------------
-# The file schema of one fault (pydantic, controllers.validation): one model per kind
+# The file schema of one fault (pydantic, heli_mj_controllers.validation): one model per kind
 # ---------------------------------------------------------------------------------------
 
 
@@ -434,7 +434,7 @@ class FaultComponent:
 
     def __post_init__(self) -> None:
         # One set of rules: a component built in Python is checked as the [[fault]] table
-        # it would be in a file (controllers.validation), and reports the field it breaks.
+        # it would be in a file (heli_mj_controllers.validation), and reports the field it breaks.
         if isinstance(self.motor, bool) or self.motor not in (0, 1):
             raise ScenarioError(f"FaultComponent.motor: must be 0 (front) or 1 (back), "
                                 f"got {self.motor!r}")

@@ -7,7 +7,7 @@ adaptive SMC (phi, varphi, epsilon, sigma, theta0). ``provenance`` says where th
 came from (theorem, variant, parameters, solver, status, largest LMI eigenvalue at
 the solution, solve time), so that a gains file is self-describing. A design made on
 other parameters than Table 2 records them as ``provenance["design_params"]`` (a
-:class:`~controllers.params.HeliParams` table); the controller then runs on that model
+:class:`~heli_mj_controllers.params.HeliParams` table); the controller then runs on that model
 (:meth:`Gains.design_params`) and eq. (11) is checked against it.
 
 The JSON keys are exactly the attribute names.
@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError, ValidationInfo, field_validator
 
-from controllers.model import DesignModel, design_model
-from controllers.params import NOMINAL, HeliParams
-from controllers.tomlfile import read_json
-from controllers.validation import Finite, Model, NonNegative, Positive, one_line
+from heli_mj_controllers.model import DesignModel, design_model
+from heli_mj_controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers.tomlfile import read_json
+from heli_mj_controllers.validation import Finite, Model, NonNegative, Positive, one_line
 
 MATRIX_KEYS = ("Kx", "H", "L1", "N1", "M", "N", "G", "L")
 SCALAR_KEYS = ("phi", "varphi", "epsilon", "sigma", "theta0")
@@ -263,7 +263,7 @@ CORRECTED_RIGS = ("paper", "quanser")
 def corrected_gains(design: str = "integrated", rig: str = "paper") -> Gains:
     """The corrected design (``--gains corrected``), as shipped in ``controllers/data``.
 
-    The files were written by :func:`controllers.synthesis.corrected_gains` (and its
+    The files were written by :func:`heli_mj_controllers.synthesis.corrected_gains` (and its
     separated twin); ``tests/test_synthesis.py`` re-synthesises them and checks that
     they agree, and ``heli-mj synth --corrected`` re-synthesises on demand. Shipping
     them makes a first run instant and every run the same on every machine (an LMI
@@ -278,7 +278,7 @@ def corrected_gains(design: str = "integrated", rig: str = "paper") -> Gains:
                          f"{', '.join(CORRECTED_RIGS)}")
     name = "integrated" if design == "integrated" else "separated"
     stem = f"corrected_{name}" + ("" if rig == "paper" else f"_{rig}")
-    text = resources.files("controllers").joinpath(f"data/{stem}.json").read_text()
+    text = resources.files("heli_mj_controllers").joinpath(f"data/{stem}.json").read_text()
     return Gains.from_dict(json.loads(text), f"gains: {stem.replace('_', ' ')}")
 
 
@@ -288,5 +288,5 @@ def paper_gains() -> Gains:
     See ``docs/paper-notes.md`` and ``provenance`` in the data file for how L1 and
     M were reconstructed from the printed H, M, G and L.
     """
-    text = resources.files("controllers").joinpath("data/paper_gains.json").read_text()
+    text = resources.files("heli_mj_controllers").joinpath("data/paper_gains.json").read_text()
     return Gains.from_dict(json.loads(text))

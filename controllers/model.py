@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers.params import NOMINAL, HeliParams
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from controllers._jit import jit
-from controllers.gains import Gains
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.gains import Gains
 
 
 def discretize(M: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,7 @@ import math
 
 from pydantic.dataclasses import dataclass
 
-from controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
+from heli_mj_controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
 
 
 def _positive(hi: float, unit: str) -> object:

@@ -12,9 +12,9 @@ Near :math:`s = 0` the switching term is a linear feedback of gain
 
 ``phi`` (the radius of the region of Remark 3) does not enter the law; it only
 enters the design condition ``varphi > omega * phi`` checked in
-:mod:`controllers.analysis`.
+:mod:`heli_mj_controllers.analysis`.
 
-The functions are pure and numba-compatible (:mod:`controllers._jit`): they write
+The functions are pure and numba-compatible (:mod:`heli_mj_controllers._jit`): they write
 into output arrays and loop explicitly over the flattened 2 x 4 gains, which keeps one
 controller sample far cheaper than small-matrix BLAS calls.
 """
@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from controllers._jit import jit
+from heli_mj_controllers._jit import jit
 
 
 def smooth_sign(s: np.ndarray, theta0: float) -> np.ndarray:

@@ -50,8 +50,8 @@ from typing import Any, Literal
 import cvxpy as cp
 import numpy as np
 
-from controllers.gains import Gains
-from controllers.model import (
+from heli_mj_controllers.gains import Gains
+from heli_mj_controllers.model import (
     DesignModel,
     design_model,
     sliding_matrix,
@@ -59,7 +59,7 @@ from controllers.model import (
     y1_from_lambda,
     y1_paper,
 )
-from controllers.params import NOMINAL, HeliParams, initial_state
+from heli_mj_controllers.params import NOMINAL, HeliParams, initial_state
 
 Variant = Literal["printed", "matched"]
 Design = Literal["integrated", "separated"]

@@ -5,7 +5,7 @@ A scenario is what happens to the rig during a run, apart from the rig itself::
     name = "drift-and-encoder"
     description = "front drift from 2 s, elevation encoder stuck from 8 s, lab task"
 
-    [[fault]]                 # actuator faults (controllers.faults): drift, oscillation,
+    [[fault]]                 # actuator faults (heli_mj_controllers.faults): drift, oscillation,
     motor = "front"           # stuck, loe; on motor front or back
     kind = "drift"
     onset = 2.0
@@ -23,7 +23,7 @@ A scenario is what happens to the rig during a run, apart from the rig itself::
 
 Sensor-fault parameters are in the channel's unit (rad for angles, rad/s for rates).
 The built-in names ``case1``-``case3`` are the paper's fault cases (actuator faults
-only). Every field is validated by the models below (:mod:`controllers.validation`),
+only). Every field is validated by the models below (:mod:`heli_mj_controllers.validation`),
 errors are one line ``file: where: what``, and :meth:`RunScenario.to_toml` writes the
 resolved scenario back with a TOML writer so that it reads back exactly.
 """
@@ -40,7 +40,7 @@ import numpy as np
 import tomli_w
 from pydantic import AfterValidator, Field, ValidationError, ValidationInfo, field_validator
 
-from controllers.faults import (
+from heli_mj_controllers.faults import (
     BUILTIN,
     FaultEntry,
     Scenario,
@@ -48,10 +48,10 @@ from controllers.faults import (
     builtin_scenario,
     component_from_entry,
 )
-from controllers.params import NOMINAL
-from controllers.tomlfile import read_toml
-from controllers.validation import Finite, Model, Name, NonNegative, one_line
-from controllers.validation import _finite as finite
+from heli_mj_controllers.params import NOMINAL
+from heli_mj_controllers.tomlfile import read_toml
+from heli_mj_controllers.validation import Finite, Model, Name, NonNegative, one_line
+from heli_mj_controllers.validation import _finite as finite
 from heli_mj.sensing.chain import CHANNELS
 from heli_mj.sensing.faults import KINDS as SENSOR_KINDS
 from heli_mj.sensing.faults import TABLE_COLUMNS
@@ -272,11 +272,11 @@ class RunScenario:
         return None if self.reference is None else self.reference.table()
 
     def scaled(self, factor: float) -> RunScenario:
-        """Actuator faults scaled (:meth:`controllers.faults.Scenario.scaled`)."""
+        """Actuator faults scaled (:meth:`heli_mj_controllers.faults.Scenario.scaled`)."""
         return dataclasses.replace(self, faults=self.faults.scaled(factor))
 
     def shifted(self, dt: float) -> RunScenario:
-        """Actuator faults ``dt`` later (:meth:`controllers.faults.Scenario.shifted`)."""
+        """Actuator faults ``dt`` later (:meth:`heli_mj_controllers.faults.Scenario.shifted`)."""
         return dataclasses.replace(self, faults=self.faults.shifted(dt))
 
     def to_dict(self) -> dict[str, Any]:

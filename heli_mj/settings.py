@@ -6,7 +6,7 @@ design with its gain source, or a user controller), the timing, the sensor chain
 the command path, the noise seed, the initial pose and the plant's own parameters
 (which may differ from the controller's design parameters: that is what a
 model-mismatch study varies). It is a strict pydantic model
-(:mod:`controllers.validation`): unknown keys, booleans or strings where numbers
+(:mod:`heli_mj_controllers.validation`): unknown keys, booleans or strings where numbers
 belong, non-finite numbers, out-of-range values and inconsistent combinations are
 refused with one line ``where: what``; a constructed ``RunConfig`` always runs.
 
@@ -23,9 +23,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from controllers.designs import DESIGNS
-from controllers.params import INITIAL_STATE_DEG, HeliParams
-from controllers.validation import Model, NonNegative, bounded, one_line
+from heli_mj_controllers.designs import DESIGNS
+from heli_mj_controllers.params import INITIAL_STATE_DEG, HeliParams
+from heli_mj_controllers.validation import Model, NonNegative, bounded, one_line
 from heli_mj.actuation.command import CommandPath
 from heli_mj.plants.presets import RIGS, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain

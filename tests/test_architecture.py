@@ -14,15 +14,16 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("heli_mj", "controllers")
+# folder -> the name it installs under (controllers/ installs as heli_mj_controllers)
+PACKAGES = {"heli_mj": "heli_mj", "controllers": "heli_mj_controllers"}
 
 
 def _modules() -> dict[str, Path]:
     out = {}
-    for pkg in PACKAGES:
+    for pkg, installed in PACKAGES.items():
         for path in sorted((ROOT / pkg).rglob("*.py")):
             rel = path.relative_to(ROOT).with_suffix("")
-            parts = list(rel.parts)
+            parts = [installed, *rel.parts[1:]]
             if parts[-1] == "__init__":
                 parts = parts[:-1]
             out[".".join(parts)] = path
@@ -87,7 +88,7 @@ def _imports(name: str, path: Path) -> set[str]:
 def test_controllers_import_neither_mujoco_nor_heli_mj():
     bad = []
     for name, path in MODULES.items():
-        if not name.startswith("controllers"):
+        if not name.startswith("heli_mj_controllers"):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else

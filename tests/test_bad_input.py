@@ -43,7 +43,7 @@ def one_line(capsys, argv, code=2, match=""):
 
 
 def _gains(tmp_path: Path, **change) -> Path:
-    from controllers.gains import corrected_gains
+    from heli_mj_controllers.gains import corrected_gains
 
     d = corrected_gains("integrated").to_dict()
     d.update(change)

@@ -146,8 +146,8 @@ def test_synth_takes_the_theorem_scalars_and_a_sliding_surface(capsys, tmp_path)
 
 
 def test_synth_corrected_writes_what_gains_corrected_runs(capsys, tmp_path):
-    from controllers.gains import Gains
-    from controllers.synthesis import corrected_gains
+    from heli_mj_controllers.gains import Gains
+    from heli_mj_controllers.synthesis import corrected_gains
 
     out = tmp_path / "c.json"
     assert main(["synth", "--corrected", "--out", str(out)]) == 0
@@ -159,7 +159,7 @@ def test_synth_corrected_writes_what_gains_corrected_runs(capsys, tmp_path):
 
 
 def test_theorem3_refuses_a_meaningless_minimal_gamma():
-    from controllers.synthesis import SynthesisError, theorem3
+    from heli_mj_controllers.synthesis import SynthesisError, theorem3
 
     with pytest.raises(SynthesisError, match="no positive lower bound"):
         theorem3(min_gamma=True)
@@ -256,7 +256,7 @@ def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys
     the units were once all blank."""
     import dataclasses
 
-    from controllers.params import HeliParams
+    from heli_mj_controllers.params import HeliParams
     from heli_mj.plants.presets import get_preset
     from heli_mj.plants.rig import Mismatch
 

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controllers.designs import SIGNAL_SHAPES, make_controller
-from controllers.faults import FaultComponent, Scenario, builtin_scenario
-from controllers.gains import paper_gains
-from controllers.model import design_model, disturbance, params_vector, xdot
-from controllers.nuio import NUIO, discretize
-from controllers.params import NOMINAL, initial_state
-from controllers.smc import smooth_sign
+from heli_mj_controllers.designs import SIGNAL_SHAPES, make_controller
+from heli_mj_controllers.faults import FaultComponent, Scenario, builtin_scenario
+from heli_mj_controllers.gains import paper_gains
+from heli_mj_controllers.model import design_model, disturbance, params_vector, xdot
+from heli_mj_controllers.nuio import NUIO, discretize
+from heli_mj_controllers.params import NOMINAL, initial_state
+from heli_mj_controllers.smc import smooth_sign
 from heli_mj.loop.simulate import simulate
 from heli_mj.plants.analytic import AnalyticPlant, apply_stops
 from heli_mj.records.metrics import compute_metrics
@@ -124,7 +124,7 @@ def test_observer_error_decays_on_the_linear_model_with_a_constant_fault():
     """
     from scipy.linalg import expm
 
-    from controllers.gains import Gains
+    from heli_mj_controllers.gains import Gains
 
     m = design_model()
     p = paper_gains()
@@ -246,7 +246,7 @@ def test_mujoco_metrics_add_travel_force_and_stop_torque():
 
 
 def test_a_gains_file_must_be_consistent_with_eq_11(tmp_path):
-    from controllers.gains import Gains, GainsError
+    from heli_mj_controllers.gains import Gains, GainsError
 
     g = paper_gains()  # the printed gains pass: rounded to 4 decimals, consistent to 3.3e-3
     data = g.to_dict()
@@ -280,8 +280,8 @@ def _zoh(M: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _random_gains(seed: int):
     """Random Kx, H, L1 (and a random sliding surface); M, N, G, L by eq. (11)."""
-    from controllers.gains import Gains
-    from controllers.model import sliding_matrix
+    from heli_mj_controllers.gains import Gains
+    from heli_mj_controllers.model import sliding_matrix
 
     rng = np.random.default_rng(seed)
     m = design_model()
@@ -302,7 +302,7 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
     ``z+ = Phi z + Gam (G u0 + N gbar(x_hat) + L y)`` with the exact ZOH ``Phi``, ``Gam``
     (scipy ``expm`` here), ``eta+ = eta + sigma ||s|| Ts``. The nominal design drops
     ``f_hat`` and the switching term. Agreement to 1e-12 of each signal's scale."""
-    from controllers.designs import N_SIGNALS, FTCController
+    from heli_mj_controllers.designs import N_SIGNALS, FTCController
 
     g = _random_gains(int(Ts * 1e4) + 2 * compensation + switching)
     gg = NOMINAL.gravity_gain
@@ -361,7 +361,7 @@ def test_controller_sample_tracks_a_reference_through_the_error_system(travel):
     (lambda_r' - lambda')`` and the thrust ``U = m_h g L_a |sin eps| / (J_eps b1)`` read from
     the measured elevation, limited to +-sin 20 deg, and 0 below 1 V of thrust. The tenth
     signal is ``p_ref``. Agreement to 1e-12 of each signal's scale."""
-    from controllers.designs import N_SIGNALS, FTCController, TravelLoop
+    from heli_mj_controllers.designs import N_SIGNALS, FTCController, TravelLoop
 
     g = _random_gains(11 + travel)
     P, Ts = NOMINAL, 1e-3

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from controllers.designs import SIGNAL_SHAPES
+from heli_mj_controllers.designs import SIGNAL_SHAPES
 from heli_mj.cli import main
 from heli_mj.jobs.compare import residuals
 from heli_mj.records.trajectory import Trajectory

@@ -19,8 +19,8 @@ from absl.testing import absltest  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import heli_mj.envs  # noqa: E402,F401 - registers heli_mj/Heli3DOF-v0
-from controllers.designs import make_controller  # noqa: E402
-from controllers.gains import corrected_gains  # noqa: E402
+from heli_mj_controllers.designs import make_controller  # noqa: E402
+from heli_mj_controllers.gains import corrected_gains  # noqa: E402
 from heli_mj.envs.dmc import make_environment  # noqa: E402
 from heli_mj.envs.gym_env import Heli3DOFEnv  # noqa: E402
 from heli_mj.jobs.experiment import make_plant, resolve_case  # noqa: E402

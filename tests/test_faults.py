@@ -1,4 +1,4 @@
-"""Tests of controllers.faults: eqs. (2)-(4), eq. (6) and the fault cases of Section 6.
+"""Tests of heli_mj_controllers.faults: eqs. (2)-(4), eq. (6) and the fault cases of Section 6.
 
 Reference values are computed independently here from the formulas as printed in the paper.
 """
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers import faults
-from controllers.faults import (
+from heli_mj_controllers import faults
+from heli_mj_controllers.faults import (
     BUILTIN,
     FaultComponent,
     Scenario,

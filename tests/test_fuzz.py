@@ -153,7 +153,7 @@ CONFIG = {"plant": "analytic", "case": "case3", "design": "integrated", "gains":
 
 
 def _gains_doc() -> dict[str, Any]:
-    from controllers.gains import corrected_gains
+    from heli_mj_controllers.gains import corrected_gains
 
     d = json.loads(json.dumps(corrected_gains("integrated").to_dict()))
     d.pop("provenance", None)

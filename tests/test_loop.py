@@ -19,11 +19,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from controllers.designs import DESIGNS, make_controller
-from controllers.faults import builtin_scenario
-from controllers.gains import paper_gains
-from controllers.params import NOMINAL, initial_state
-from controllers.synthesis import corrected_gains, corrected_separated_gains
+from heli_mj_controllers.designs import DESIGNS, make_controller
+from heli_mj_controllers.faults import builtin_scenario
+from heli_mj_controllers.gains import paper_gains
+from heli_mj_controllers.params import NOMINAL, initial_state
+from heli_mj_controllers.synthesis import corrected_gains, corrected_separated_gains
 from heli_mj.loop.controller import ControllerError
 from heli_mj.loop.simulate import simulate
 from heli_mj.plants.analytic import AnalyticPlant

@@ -1,6 +1,6 @@
 """Eq. (1) in both of its homes against truths that do not share their code.
 
-Eq. (1) is written twice by design: ``controllers.model.xdot`` (the design model, used
+Eq. (1) is written twice by design: ``heli_mj_controllers.model.xdot`` (the design model, used
 by the analysis) and ``heli_mj.plants.analytic.accelerations`` (the plant the loop
 integrates, with the travel equation). Every test here checks one or both against
 something independent of them: MuJoCo's own dynamics of the rig (generalised forces
@@ -28,8 +28,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controllers import model as design
-from controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers import model as design
+from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj.plants import rig
 from heli_mj.plants.analytic import (
     NOMINAL_TRAVEL,
@@ -281,7 +281,7 @@ def test_pitch_follows_its_closed_form_with_the_paper_disturbance():
     ``w_p = 0.01 sin(5 t)`` (Section 6),
     ``p(t) = p0 + p0' t + a t^2 / 2 + (0.01 / J_p)(t / 5 - sin(5 t) / 25)`` with
     ``a = K_f L_h (u0 - u1) / J_p``. The RK4 plant (disturbance on) and solve_ivp of
-    ``xdot`` with ``controllers.model.disturbance`` agree with it over 0.5 s to 1e-10 rad.
+    ``xdot`` with ``heli_mj_controllers.model.disturbance`` agree with it over 0.5 s to 1e-10 rad.
     """
     p0, dp0, u0, u1 = 0.1, -0.3, 2.0, 1.5
     a = P.K_f * P.L_h * (u0 - u1) / P.J_p
@@ -603,7 +603,7 @@ def test_a_new_analytic_plant_and_its_refusals():
 def test_discretize_takes_any_real_matrix():
     """The ZOH of an integer matrix is that of the same float matrix (a closed form for the
     scalar case: exp(a T) and (exp(a T) - 1) / a)."""
-    from controllers.nuio import discretize
+    from heli_mj_controllers.nuio import discretize
 
     Phi, Gam = discretize(np.array([[-2]]), 0.1)
     assert Phi[0, 0] == pytest.approx(math.exp(-0.2), rel=1e-14)

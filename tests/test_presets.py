@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers.params import NOMINAL
+from heli_mj_controllers.params import NOMINAL
 from heli_mj.plants import rig
 from heli_mj.plants.presets import PAPER, QUANSER, PresetError, get_preset
 from heli_mj.settings import ConfigError, RunConfig
@@ -425,8 +425,8 @@ def test_the_paper_design_on_the_quanser_rig_runs():
 def test_shipped_quanser_gains_are_the_synthesis(design):
     """controllers/data/corrected_*_quanser.json (--gains corrected-quanser) = a fresh
     corrected synthesis on the quanser preset's model, which the file records."""
-    from controllers import synthesis as S
-    from controllers.gains import MATRIX_KEYS, SCALAR_KEYS, corrected_gains
+    from heli_mj_controllers import synthesis as S
+    from heli_mj_controllers.gains import MATRIX_KEYS, SCALAR_KEYS, corrected_gains
 
     shipped = corrected_gains(design, "quanser")
     assert shipped.design_params() == QUANSER.params
@@ -440,8 +440,8 @@ def test_shipped_quanser_gains_are_the_synthesis(design):
 
 
 def test_quanser_design_meets_the_corrected_specification():
-    from controllers.gains import corrected_gains
-    from controllers.model import design_model, theta_matrix
+    from heli_mj_controllers.gains import corrected_gains
+    from heli_mj_controllers.model import design_model, theta_matrix
 
     g = corrected_gains("integrated", "quanser")
     model = design_model(QUANSER.params)
@@ -454,7 +454,7 @@ def test_quanser_design_meets_the_corrected_specification():
 
 
 def test_gains_check_eq11_against_their_own_model():
-    from controllers.gains import Gains, GainsError, corrected_gains
+    from heli_mj_controllers.gains import Gains, GainsError, corrected_gains
 
     data = corrected_gains("integrated", "quanser").to_dict()
     Gains.from_dict(data)  # consistent with the quanser model it records
@@ -467,7 +467,7 @@ def test_gains_check_eq11_against_their_own_model():
 
 
 def test_synth_on_the_quanser_model_writes_what_corrected_quanser_runs(capsys, tmp_path):
-    from controllers.gains import Gains, corrected_gains
+    from heli_mj_controllers.gains import Gains, corrected_gains
     from heli_mj.cli import main
 
     out = tmp_path / "q.json"

@@ -1,7 +1,7 @@
 """The MuJoCo rig (heli_mj.plants.rig) against Table 2 and the analytic model, eq. (1).
 
 Independent truths: Table 2 and its derived gains (b1, b2, m_h g L_a / J_eps),
-finite differences of ``controllers.model.xdot``, closed forms (the first-order
+finite differences of ``heli_mj_controllers.model.xdot``, closed forms (the first-order
 step response, the full-thrust run across the range), and the XML compiled
 without the builder.
 """
@@ -14,8 +14,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers import model as analytic
-from controllers.params import NOMINAL, HeliParams, initial_state
+from heli_mj_controllers import model as analytic
+from heli_mj_controllers.params import NOMINAL, HeliParams, initial_state
 from heli_mj.plants import rig
 
 RTOL = 0.02  # the brief's 2 %
@@ -191,7 +191,7 @@ def _mujoco_jacobian(model: mujoco.MjModel) -> np.ndarray:
 
 
 def _analytic_jacobian(params: HeliParams) -> np.ndarray:
-    """The same differences of eq. (1), ``controllers.model.xdot``."""
+    """The same differences of eq. (1), ``heli_mj_controllers.model.xdot``."""
     pv = analytic.params_vector(params)
     J = np.zeros((2, 4))
     for k in range(4):

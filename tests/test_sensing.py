@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.faults import Scenario
+from heli_mj_controllers.faults import Scenario
 from heli_mj.actuation.command import CommandPath, command
 from heli_mj.loop.simulate import simulate
 from heli_mj.plants.analytic import AnalyticPlant

@@ -141,7 +141,7 @@ def test_run_id_stable_and_input_dependent(tmp_path):
                    {"plant_params": {"K_f": 0.46}}, {"noise_std": 0.003}):
         assert run_id({**cfg, **change}) != ids[0], change
     # A gains file enters by its content, not by where it lies.
-    from controllers.gains import paper_gains
+    from heli_mj_controllers.gains import paper_gains
 
     ids_by_place = []
     for sub in ("a", "b"):

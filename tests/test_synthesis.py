@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 
-from controllers import synthesis as S
-from controllers.gains import Gains, observer_matrices, paper_gains
-from controllers.model import design_model, sliding_matrix, theta_matrix, y1_from_lambda, y1_paper
-from controllers.params import NOMINAL
+from heli_mj_controllers import synthesis as S
+from heli_mj_controllers.gains import Gains, observer_matrices, paper_gains
+from heli_mj_controllers.model import design_model, sliding_matrix, theta_matrix, y1_from_lambda, y1_paper
+from heli_mj_controllers.params import NOMINAL
 
 MODEL = design_model()
 B1, B2, LF = NOMINAL.b1, NOMINAL.b2, NOMINAL.lipschitz
@@ -363,7 +363,7 @@ def test_printed_gains_satisfy_eq11_to_their_printed_precision():
 
 
 def test_printed_sliding_motion_is_not_asymptotically_stable():
-    from controllers.analysis import sliding_motion_eigs
+    from heli_mj_controllers.analysis import sliding_motion_eigs
 
     lam = sliding_motion_eigs(MODEL.B, y1_paper())
     np.testing.assert_allclose(np.sort(lam.real), [0.0, 0.2 * B1], atol=1e-12)
@@ -430,7 +430,7 @@ def test_the_shipped_corrected_gains_are_what_the_synthesis_gives(design):
     An interior-point solver's last digits depend on the platform's BLAS; agreement to 1e-6
     of each matrix's scale is far below what moves any metric (tests/test_loop.py).
     """
-    from controllers.gains import MATRIX_KEYS, SCALAR_KEYS, corrected_gains
+    from heli_mj_controllers.gains import MATRIX_KEYS, SCALAR_KEYS, corrected_gains
 
     shipped = corrected_gains(design)
     fresh = S.corrected_gains() if design == "integrated" else S.corrected_separated_gains()

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controllers.faults import builtin_scenario
-from controllers.params import NOMINAL
+from heli_mj_controllers.faults import builtin_scenario
+from heli_mj_controllers.params import NOMINAL
 from heli_mj.jobs.experiment import RunConfig, run_experiment
 from heli_mj.plants.analytic import NOMINAL_TRAVEL, AnalyticPlant, accelerations, pack_params
 from heli_mj.plants.rig import build_model

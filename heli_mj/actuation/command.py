@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit
+from heli_mj_controllers._jit import jit
 
 MC_LIMIT, MC_SLEW, MC_DELAY, MC_TS, MC_LEN = 0, 1, 2, 3, 4
 MS_LAST, MS_STARTED, MS_LINE = 0, 2, 3

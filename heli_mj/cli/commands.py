@@ -35,8 +35,8 @@ def dispatch(argv: Sequence[str] | None, interrupt: Interrupt) -> int:
 
 def classify(exc: BaseException) -> tuple[int, str]:
     """The exit code and the one line of an error."""
-    from controllers.faults import ScenarioError
-    from controllers.gains import GainsError
+    from heli_mj_controllers.faults import ScenarioError
+    from heli_mj_controllers.gains import GainsError
     from heli_mj.loop.controller import ControllerError
     from heli_mj.settings import ConfigError
 
@@ -52,7 +52,7 @@ def classify(exc: BaseException) -> tuple[int, str]:
             return EXIT_USAGE, _one(f"heli-mj: error: cannot write {exc.filename or 'output'}: "
                                     f"{exc.strerror}")
         return EXIT_FAILURE, _one(f"heli-mj: error: {exc.strerror or exc}: {exc.filename or ''}")
-    from controllers.synthesis import SynthesisError
+    from heli_mj_controllers.synthesis import SynthesisError
 
     if isinstance(exc, SynthesisError):
         return EXIT_FAILURE, _one(f"heli-mj: synthesis failed: {exc}")
@@ -174,8 +174,8 @@ def _synth_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_synth(args: argparse.Namespace, interrupt: Interrupt) -> int:
-    from controllers import synthesis
-    from controllers.model import design_model
+    from heli_mj_controllers import synthesis
+    from heli_mj_controllers.model import design_model
     from heli_mj.plants.presets import get_preset
 
     params = get_preset(args.rig).params
@@ -231,7 +231,7 @@ def _fmt(value: Any) -> str:
 
 def setting_names() -> tuple[list[tuple[str, str, Any, str]], list[tuple[str, str, Any, str]]]:
     """``(name, unit, default, what)`` of every plant parameter and mismatch option."""
-    from controllers.params import NOMINAL, HeliParams
+    from heli_mj_controllers.params import NOMINAL, HeliParams
     from heli_mj.plants.rig import Mismatch
 
     def rows(cls: Any, instance: Any) -> list[tuple[str, str, Any, str]]:
@@ -323,7 +323,7 @@ def load_config_file(path: Path):
     """A RunConfig from JSON: a study's ``replay/<run_id>.json`` (a bare RunConfig) or a
     run's ``config.json``, whose ``replay`` block points at the ``scenario.toml`` and
     ``gains.json`` written beside it (paths are taken relative to the file)."""
-    from controllers.tomlfile import read_json
+    from heli_mj_controllers.tomlfile import read_json
     from heli_mj.settings import ConfigError, RunConfig
 
     path = Path(path)

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import NoReturn
 
-from controllers.designs import DESIGNS
+from heli_mj_controllers.designs import DESIGNS
 from heli_mj.plants.presets import RIGS
 
 

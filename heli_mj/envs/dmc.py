@@ -33,7 +33,7 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from controllers.faults import apply_fault_table_into
+from heli_mj_controllers.faults import apply_fault_table_into
 from heli_mj.actuation.command import command
 from heli_mj.envs import core
 from heli_mj.plants.base import divergence_code, divergence_reason

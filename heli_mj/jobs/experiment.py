@@ -16,10 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from controllers.designs import TravelLoop, make_controller
-from controllers.faults import ScenarioError
-from controllers.gains import Gains, GainsError, paper_gains
-from controllers.params import HeliParams
+from heli_mj_controllers.designs import TravelLoop, make_controller
+from heli_mj_controllers.faults import ScenarioError
+from heli_mj_controllers.gains import Gains, GainsError, paper_gains
+from heli_mj_controllers.params import HeliParams
 from heli_mj.loop.controller import controller_name
 from heli_mj.loop.simulate import simulate
 from heli_mj.records.files import atomic_write
@@ -50,7 +50,7 @@ def resolve_gains(source: str, design: str) -> Gains:
             )
         return paper_gains()
     if source in ("corrected", "corrected-quanser"):
-        from controllers.gains import corrected_gains
+        from heli_mj_controllers.gains import corrected_gains
 
         return corrected_gains(design, "quanser" if source == "corrected-quanser" else "paper")
     path = Path(source)
@@ -112,7 +112,7 @@ def make_run_controller(cfg: RunConfig, gains: Gains | None = None,
     """The controller of ``cfg``: its user controller, else its design with its gains.
 
     A built-in design runs on the model its gains were designed on
-    (:meth:`~controllers.gains.Gains.design_params`: Table 2 unless the gains say
+    (:meth:`~heli_mj_controllers.gains.Gains.design_params`: Table 2 unless the gains say
     otherwise); a user controller is given the nominal parameters of the rig. A built-in
     design steers travel through its pitch reference (its travel loop) when the
     scenario's reference has a travel profile, and leaves travel free otherwise (the

@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from controllers import analysis, synthesis
-from controllers.faults import BUILTIN
-from controllers.gains import Gains, GainsError, corrected_gains, observer_matrices, paper_gains
-from controllers.model import design_model
-from controllers.params import NOMINAL, initial_state
+from heli_mj_controllers import analysis, synthesis
+from heli_mj_controllers.faults import BUILTIN
+from heli_mj_controllers.gains import Gains, GainsError, corrected_gains, observer_matrices, paper_gains
+from heli_mj_controllers.model import design_model
+from heli_mj_controllers.params import NOMINAL, initial_state
 from heli_mj.jobs import claims
 from heli_mj.jobs.claims import Claim
 from heli_mj.jobs.experiment import RunConfig, run_experiment

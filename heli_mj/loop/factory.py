@@ -1,7 +1,7 @@
 """Bring your own controller: load ``MODULE:FACTORY`` or ``path/to/file.py:FACTORY``.
 
 The factory is called as ``FACTORY(params, Ts)`` with the design model's parameters
-(:class:`controllers.params.HeliParams`, the nominal Table 2 unless a preset says
+(:class:`heli_mj_controllers.params.HeliParams`, the nominal Table 2 unless a preset says
 otherwise) and the control period in seconds, and returns a controller of the public
 interface (:mod:`heli_mj.loop.controller`, ``docs/controllers.md``).
 

@@ -8,12 +8,12 @@ Per control period ``k`` (``t = k Ts``), :func:`run_block` does::
 
 Every stage is a pure, compiled function of arrays (:mod:`heli_mj.sensing.chain`,
 :mod:`heli_mj.tasks.reference`, :mod:`heli_mj.actuation.command`,
-:func:`controllers.faults.apply_fault_table`, the plants' period functions).
+:func:`heli_mj_controllers.faults.apply_fault_table`, the plants' period functions).
 :func:`run_block` runs in two ways, from the same source:
 
 - **compiled** (:func:`compiled_run_block`): numba compiles it whole, with the
   controller passed as a compiled function of the signature :data:`TICK`; the
-  built-in designs' :func:`controllers.designs.ftc_tick` is one. MuJoCo's ``mj_step``
+  built-in designs' :func:`heli_mj_controllers.designs.ftc_tick` is one. MuJoCo's ``mj_step``
   is called from compiled code through ctypes, so a period never returns to Python.
 - **plain** (``run_block`` itself, as Python): the same statements, calling the same
   compiled stages, with any Python callable as the controller. This is the loop of
@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers._jit import jit
-from controllers.faults import apply_fault_table_into
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.faults import apply_fault_table_into
 from heli_mj.actuation.command import command
 from heli_mj.plants.analytic import analytic_period
 from heli_mj.plants.base import divergence_code
@@ -179,7 +179,7 @@ def compiled_run_block() -> Callable[..., tuple[int, int]]:
 
 def compiled_tick(fn: Any) -> Any:
     """``fn`` (a numba dispatcher) compiled for :data:`TICK`, usable by the compiled block."""
-    from controllers._jit import disabled
+    from heli_mj_controllers._jit import disabled
 
     if disabled():  # NUMBA_DISABLE_JIT=1: the tick is a Python function, run as it is
         return fn

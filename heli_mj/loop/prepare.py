@@ -23,7 +23,7 @@ def prepare(progress: Callable[[str, int, int], None] | None = None) -> dict[str
     Returns:
         Seconds per piece; a warm cache makes each a fraction of a second.
     """
-    from controllers.designs import ftc_tick
+    from heli_mj_controllers.designs import ftc_tick
 
     pieces: list[tuple[str, Callable[[], Any]]] = [
         ("built-in controller (NUIO + SMC)", lambda: kernel.compiled_tick(ftc_tick)),
@@ -46,7 +46,7 @@ def _warm_plain_stages() -> None:
     """Compile (or load) the stages the plain loop calls from Python, on both plants."""
     import numpy as np
 
-    from controllers.faults import Scenario
+    from heli_mj_controllers.faults import Scenario
     from heli_mj.loop.simulate import simulate
     from heli_mj.plants.analytic import AnalyticPlant
     from heli_mj.plants.mujoco_rig import MujocoPlant
@@ -71,7 +71,7 @@ def is_prepared() -> bool:
 
 def cache_is_warm() -> bool:
     """Whether numba's cache on disk holds the compiled loop of this source (quick prepare)."""
-    from controllers._jit import cache_dir
+    from heli_mj_controllers._jit import cache_dir
 
     # numba keeps each source file's cache in a subfolder named after the file's path
     # (another checkout of the same source has its own): look in this one's

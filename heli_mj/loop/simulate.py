@@ -209,7 +209,7 @@ def simulate(
         plant: an :class:`~heli_mj.plants.analytic.AnalyticPlant` or
             :class:`~heli_mj.plants.mujoco_rig.MujocoPlant` (reset here to ``x0``).
         controller: any controller of the public interface (:mod:`heli_mj.loop.controller`).
-        faults: the actuator faults (a :class:`controllers.faults.Scenario`).
+        faults: the actuator faults (a :class:`heli_mj_controllers.faults.Scenario`).
         x0: the initial state, 4 or 6 values (rad, rad/s).
         sensor, seed: the measurement chain and its noise seed.
         command_path: limit, slew and delay of the command (none by default).

@@ -43,8 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit
-from controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj.plants.base import PlantKernel, divergence_code, full_state
 
 # Offsets of the packed float parameters of analytic_period.

@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from controllers._jit import jit
+from heli_mj_controllers._jit import jit
 
 RATE_LIMIT = 100.0  # rad/s: beyond this a run is declared diverged (runaway)
 

@@ -34,9 +34,9 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from controllers._jit import disabled as jit_disabled
-from controllers._jit import jit
-from controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers._jit import disabled as jit_disabled
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
 
 # Offsets of the float parameters of mujoco_period.

@@ -1,7 +1,7 @@
 r"""Rig presets: which helicopter the plants are built as (``--rig paper|quanser``).
 
 A :class:`RigPreset` holds the plant's nominal parameters (a
-:class:`~controllers.params.HeliParams`, the numbers the controllers may be designed
+:class:`~heli_mj_controllers.params.HeliParams`, the numbers the controllers may be designed
 on), what the MuJoCo builder needs beyond them (the mass layout), the rig's
 measurement and command hardware (encoder counts, amplifier limit, lab sample rate)
 and where each number comes from. ``assets/README.md`` derives every number and
@@ -35,7 +35,7 @@ paper rig). The preset carries its encoder counts and command limit
 (:meth:`RigPreset.sensor_settings`, :meth:`RigPreset.command_settings`) but a run
 applies them only when its settings say so.
 
-This module is a leaf: it imports only :mod:`controllers.params`, so that the
+This module is a leaf: it imports only :mod:`heli_mj_controllers.params`, so that the
 settings, both plants and the MuJoCo builder can import it.
 """
 
@@ -45,7 +45,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers.params import NOMINAL, HeliParams
 
 INCH = 0.0254  # m
 

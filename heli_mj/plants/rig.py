@@ -2,7 +2,7 @@ r"""The MuJoCo model of the Quanser 3-DOF helicopter rig, built with ``MjSpec``.
 
 ``assets/heli3dof.xml`` holds the rig at the nominal parameters of Table 2 of the
 paper; :func:`build_spec` loads it and edits the spec (never the XML text) so that
-the plant honours a perturbed :class:`~controllers.params.HeliParams` and the
+the plant honours a perturbed :class:`~heli_mj_controllers.params.HeliParams` and the
 model mismatch of :class:`Mismatch`. ``assets/README.md`` derives every number.
 
 At elevation = pitch = 0 and zero velocity the rig reproduces eq. (1),
@@ -48,8 +48,8 @@ import mujoco
 import numpy as np
 from pydantic.dataclasses import dataclass
 
-from controllers.params import NOMINAL, HeliParams
-from controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
+from heli_mj_controllers.params import NOMINAL, HeliParams
+from heli_mj_controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
 
 
 def _assets(package: Path | None = None) -> Path:

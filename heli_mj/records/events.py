@@ -1,7 +1,7 @@
 """The events of a run, as ``(t, level, text)`` lines for the MCAP ``/log`` topic.
 
 :func:`run_events` reads a finished (or interrupted) :class:`~heli_mj.records.trajectory.Trajectory`
-and its fault :class:`~controllers.faults.Scenario` and returns, sorted by time:
+and its fault :class:`~heli_mj_controllers.faults.Scenario` and returns, sorted by time:
 
 ==================  =======================================================  =========
 event               when                                                     level

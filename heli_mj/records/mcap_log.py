@@ -59,7 +59,7 @@ attaches box/cylinder/sphere primitives to those frames (``frame_locked``). It i
 again once per simulated second so that seeking still shows them. The geometry comes
 from the MuJoCo model when one is given (body poses and joint axes via
 ``mj_kinematics``, geoms of the visible groups 0-2). Otherwise it comes from
-:data:`DEFAULT_GEOMETRY` with the arm length ``L_a`` of :mod:`controllers.params`.
+:data:`DEFAULT_GEOMETRY` with the arm length ``L_a`` of :mod:`heli_mj_controllers.params`.
 
 A metadata record ``heli-mj`` (see :func:`default_metadata`) and attachments (model
 XML, configuration, gains, scenario) are written when the logger opens, so even a file
@@ -142,7 +142,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from controllers.params import NOMINAL
+from heli_mj_controllers.params import NOMINAL
 
 from .foxglove_layout import LAYOUT_FILE
 from .mcap_blocks import BlockAppender
@@ -769,7 +769,7 @@ _FIXED_TOPICS: tuple[tuple[str, FlatMessage], ...] = (
 SCALAR_SPECS: dict[str, FlatMessage] = dict(_FIXED_TOPICS)
 SCALAR_FIELDS: dict[str, tuple[str, ...]] = {topic: spec.names for topic, spec in _FIXED_TOPICS}
 
-# units of the built-in designs' signals (controllers.designs.SIGNAL_SHAPES), used
+# units of the built-in designs' signals (heli_mj_controllers.designs.SIGNAL_SHAPES), used
 # only where a controller declares a signal of that name and shape
 _SIGNAL_UNITS: dict[str, tuple[tuple[int, ...], tuple[str, ...]]] = {
     "xhat": ((4,), ("rad", "rad", "rad/s", "rad/s")),
@@ -878,7 +878,7 @@ class RunLogger:
             ``camera`` frame); ``None`` uses :data:`DEFAULT_GEOMETRY`.
         k_f: Thrust constant (N/V) for ``force_*`` when the trajectory has no
             ``actuator_force``; default ``metadata["K_f"]`` if present, else
-            :data:`controllers.params.NOMINAL` ``.K_f``.
+            :data:`heli_mj_controllers.params.NOMINAL` ``.K_f``.
         tf_rate_hz: Rate of ``/tf`` messages; ``None`` or ``0`` sends every row.
         scene: Whether to send ``/scene`` primitives.
         chunk_size: MCAP chunk size in bytes.

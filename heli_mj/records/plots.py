@@ -45,7 +45,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from controllers.params import NOMINAL, HeliParams  # noqa: E402
+from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
 from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
 
 __all__ = ["FaultMarker", "envelope", "fault_episodes", "fault_markers", "markers_from_faults",
@@ -157,7 +157,7 @@ def fault_episodes(scenario: Any) -> dict[str, list[tuple[float, float]]]:
     Overlapping or touching components of one motor make one episode.
 
     Args:
-        scenario: A :class:`controllers.faults.Scenario` (anything with ``components``
+        scenario: A :class:`heli_mj_controllers.faults.Scenario` (anything with ``components``
             having ``motor``, ``onset`` and ``end``).
     """
     out: dict[str, list[tuple[float, float]]] = {name: [] for name in MOTORS}

@@ -68,7 +68,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
-from controllers.params import NOMINAL  # noqa: E402
+from heli_mj_controllers.params import NOMINAL  # noqa: E402
 
 from .files import temporary_name  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit
+from heli_mj_controllers._jit import jit
 from heli_mj.sensing.faults import apply_sensor_faults
 
 CHANNELS = ("elevation", "pitch", "elevation_rate", "pitch_rate", "travel", "travel_rate")

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers._jit import jit
+from heli_mj_controllers._jit import jit
 
 KINDS = ("bias", "drift", "scale", "stuck", "dropout", "noise_burst")
 BIAS, DRIFT, SCALE, STUCK, DROPOUT, NOISE_BURST = range(6)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit
+from heli_mj_controllers._jit import jit
 
 AXES = ("elevation", "pitch", "travel")
 _VALUE = (0, 1, 4)  # r index of each axis' value; its rate sits at _RATE

@@ -63,7 +63,7 @@ def run_batch(task: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Worker entry point: run ``task["runs"]`` (``[(run_id, config)]``) with the shipped gains.
 
     ``task["gains"]`` maps ``"<source>|<design>"`` to the resolved
-    :class:`~controllers.gains.Gains`, so a worker never synthesises.
+    :class:`~heli_mj_controllers.gains.Gains`, so a worker never synthesises.
     """
     gains = task["gains"]
     log_root = task.get("log_dir")

@@ -70,7 +70,7 @@ def batch_size(study: Study, pending: int, workers: int, log_runs: bool = False)
 def run_identity(gains: Mapping[str, Any]) -> dict[str, Any]:
     """What decides the results besides the study file: gains content and code version."""
     import heli_mj
-    from controllers.gains import MATRIX_KEYS, SCALAR_KEYS
+    from heli_mj_controllers.gains import MATRIX_KEYS, SCALAR_KEYS
 
     def digest(g: Any) -> str:
         data = {k: getattr(g, k).tolist() for k in MATRIX_KEYS}

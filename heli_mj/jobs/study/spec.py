@@ -24,10 +24,10 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from controllers.designs import DESIGNS
-from controllers.params import HeliParams
-from controllers.tomlfile import read_toml
-from controllers.validation import Finite, Model, Name, bounded, one_line
+from heli_mj_controllers.designs import DESIGNS
+from heli_mj_controllers.params import HeliParams
+from heli_mj_controllers.tomlfile import read_toml
+from heli_mj_controllers.validation import Finite, Model, Name, bounded, one_line
 from heli_mj.plants.presets import RIGS
 from heli_mj.records.metrics import METRIC_KEYS
 from heli_mj.settings import GAIN_SOURCES, MAX_DURATION_S, PLANTS, ConfigError, RunConfig
@@ -485,7 +485,7 @@ def run_id(config: Mapping[str, Any], fingerprints: Mapping[str, str] | None = N
 # -- parsing ------------------------------------------------------------------
 
 
-# -- parsing: the study file as pydantic models (controllers.validation) ----------------
+# -- parsing: the study file as pydantic models (heli_mj_controllers.validation) ----------------
 
 
 class _Bad(Exception):
@@ -629,7 +629,7 @@ def _parse(d: Mapping[str, Any], source: str, base_dir: Path, text: str) -> Stud
 
 
 def _fingerprint(path: Path) -> str:
-    from controllers.tomlfile import read_text
+    from heli_mj_controllers.tomlfile import read_text
 
     return hashlib.sha256(read_text(path, "input", StudyError).encode()).hexdigest()
 
@@ -654,7 +654,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             _check_gains(g, design)
     cases = []
     for c in f.cases:
-        from controllers.faults import BUILTIN, ScenarioError
+        from heli_mj_controllers.faults import BUILTIN, ScenarioError
         from heli_mj.scenario import load_scenario
 
         if c in BUILTIN:
@@ -762,7 +762,7 @@ def _check_gains(source: str, design: str) -> None:
         raise _Bad("gains", "the paper prints no gains for the separated design; use "
                             "gains = [\"corrected\"] or a gains file")
     if source not in GAIN_SOURCES:
-        from controllers.gains import Gains, GainsError
+        from heli_mj_controllers.gains import Gains, GainsError
 
         try:
             Gains.load(Path(source))
