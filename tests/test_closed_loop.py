@@ -182,15 +182,25 @@ def test_stop_contact_is_recorded_and_angles_never_pass_the_stops():
     assert np.all(np.abs(tr.x[:, 1]) <= NOMINAL.pitch_limit + 1e-15)
 
 
-def test_runner_records_consistent_signals():
+def test_runner_records_the_paper_s_case3_fault_and_its_saturation():
+    """The recorded fault, applied input and composite fault of a case 3 run against
+    Section 6.3 of the paper written out here (not the scenario code the loop uses):
+    ``fa1 = 0.1 t + 0.08 t^2`` (t < 10 s), ``fa2 = sin(0.5 t) + 0.5 sin(t)``, so
+    ``v = u0 + fa``, ``u = sat(v)`` at 12 V and ``f0 = u - u0`` (eq. (4)), at every row
+    to 1e-12 V. The sliding variable is ``N1 xhat`` (eq. (12)).
+
+    Replaces a test whose first asserts restated ``Trajectory.fa`` and ``f0`` and whose
+    fault check called the scenario's own ``fa``: a wrong coefficient in the built-in
+    case 3 passed it.
+    """
     tr = run("integrated", "case3", duration=1.0)
-    np.testing.assert_array_equal(tr.fa, tr.v - tr.u0)
-    np.testing.assert_array_equal(tr.f0, tr.u - tr.u0)
-    np.testing.assert_allclose(tr.u, np.clip(tr.v, -12, 12))
+    t = tr.t
+    fa = np.column_stack([0.1 * t + 0.08 * t**2, np.sin(0.5 * t) + 0.5 * np.sin(t)])
+    np.testing.assert_allclose(tr.v, tr.u0 + fa, rtol=0, atol=1e-12)
+    applied = np.clip(tr.u0 + fa, -12.0, 12.0)
+    np.testing.assert_allclose(tr.u, applied, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tr.f0, applied - tr.u0, rtol=0, atol=1e-12)
     np.testing.assert_allclose(tr.s, tr.xhat @ paper_gains().N1.T, atol=1e-12)
-    case3 = builtin_scenario("case3")
-    for k in (0, 500, 999):
-        np.testing.assert_allclose(tr.fa[k], case3.fa(tr.t[k], tr.u0[k]), atol=1e-12)
 
 
 def test_divergence_ends_the_run_without_an_exception():

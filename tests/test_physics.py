@@ -34,6 +34,7 @@ from heli_mj.plants import rig
 from heli_mj.plants.analytic import (
     NOMINAL_TRAVEL,
     AnalyticPlant,
+    TravelModel,
     accelerations,
     analytic_period,
     apply_stops,
@@ -58,7 +59,7 @@ def _xdot(eps: float, p: float, u0: float, u1: float) -> np.ndarray:
 
 
 def _plant(eps: float, p: float, u0: float, u1: float, lam_rate: float = 0.0) -> np.ndarray:
-    return np.array(accelerations(eps, p, lam_rate, u0, u1, 0.0, PF_QUIET))
+    return np.array(accelerations(eps, p, 0.0, lam_rate, u0, u1, 0.0, PF_QUIET))
 
 
 class _Rig:
@@ -198,10 +199,11 @@ def test_travel_equation_against_mujoco(nominal_rig):
     1e-9 (N m, kg m^2):
 
     * its inertia ``J_lambda(eps)`` is MuJoCo's ``M_travel,travel`` at pitch 0;
-    * its torque ``-K_f L_a cos(eps) sin(p) (u0 + u1) - b lambda'`` is MuJoCo's generalised
-      travel force except for one term the plant leaves out, the component of the pitch
-      torque about the vertical, ``K_f L_h sin(eps) (u0 - u1)``: asserted exactly here, so
-      the omission is a stated fact (see ``heli_mj/plants/analytic.py``).
+    * its torque ``-K_f L_a cos(eps) sin(p) (u0 + u1) + K_f L_h sin(eps) (u0 - u1)
+      - b lambda'`` is MuJoCo's generalised travel force at rest in elevation. The second
+      term is the component of the pitch torque about the vertical (the pitch axis is
+      the arm, tilted by eps); the plant left it out until the travel gap of issue 18
+      (``docs/tracking.md``), so it is asserted here on its own as well.
     """
     r = nominal_rig
     t = r.index.travel
@@ -212,9 +214,65 @@ def test_travel_equation_against_mujoco(nominal_rig):
         J = NOMINAL_TRAVEL.inertia(eps)
         assert r.mass()[t, t] == pytest.approx(J, rel=1e-9)
         r.at(eps, p, (u0, u1), dtravel=rate)
-        plant_torque = J * _plant(eps, p, u0, u1, lam_rate=rate)[2]
-        omitted = P.K_f * P.L_h * math.sin(eps) * (u0 - u1)
-        assert r.force()[t] == pytest.approx(plant_torque + omitted, abs=1e-9)
+        assert r.force()[t] == pytest.approx(J * _plant(eps, p, u0, u1, lam_rate=rate)[2],
+                                             abs=1e-9)
+        r.at(eps, 0.0, (u0, u1))
+        pitch_torque = P.K_f * P.L_h * math.sin(eps) * (u0 - u1)
+        assert r.force()[t] == pytest.approx(pitch_torque, abs=1e-9)
+        assert J * _plant(eps, 0.0, u0, u1)[2] == pytest.approx(pitch_torque, abs=1e-9)
+
+
+def _free_swing_plant() -> AnalyticPlant:
+    """The analytic plant with no travel damping, no disturbance, no stops."""
+    t = NOMINAL_TRAVEL
+    return AnalyticPlant(disturbance_scale=0.0, stops=False,
+                         travel=TravelModel(t.J0, t.Jc, t.Js, damping=0.0))
+
+
+def test_travel_conserves_angular_momentum_while_the_elevation_swings():
+    """With no travel torque (pitch 0, no thrust, no damping) Lagrange's travel equation
+    is ``d/dt (J_lambda(eps) lambda') = 0``: the vertical angular momentum is conserved
+    while the arm swings from eps = 0.4 to -0.4 rad and its travel inertia changes by
+    a third. The RK4 plant over 3 s keeps ``J_lambda(eps) lambda'`` to 1e-10 relative.
+
+    Reproduces the travel gap of issue 18: the plant integrated ``J lambda'' = torque``
+    and dropped ``J_lambda'(eps) eps' lambda'``, keeping lambda' constant instead (the
+    momentum then drifted by 64 %).
+    """
+    plant = _free_swing_plant()
+    plant.reset(np.array([0.4, 0.0, 0.0, 0.0, 0.0, 0.5]))
+    momenta, elevations = [], []
+    for k in range(3000):
+        plant.step(k * 1e-3, np.zeros(2))
+        x = plant.state()
+        momenta.append(NOMINAL_TRAVEL.inertia(x[0]) * x[5])
+        elevations.append(x[0])
+    assert min(elevations) < -0.39 and max(elevations) > 0.39  # the swing happened
+    np.testing.assert_allclose(momenta, NOMINAL_TRAVEL.inertia(0.4) * 0.5, rtol=1e-10)
+
+
+def test_travel_follows_the_rig_through_a_free_swing():
+    """The same free swing on the MuJoCo rig (travel damping 0, 0.5 ms steps): the
+    plant's travel stays within 3e-3 rad of the rig's over 3 s (2.2e-3 measured; the
+    elevations differ by up to 0.03 rad because the plant's eq. (1) has no centrifugal
+    term, and the rig's off-diagonal inertia is left out). Without the momentum term
+    the plant was 0.35 rad off.
+    """
+    m = rig.build_model(mismatch=rig.Mismatch(travel_damping=0.0))
+    d = mujoco.MjData(m)
+    ix = rig.RigIndex.of(m)
+    x0 = [0.4, 0.0, 0.0, 0.0, 0.0, 0.5]
+    rig.set_state(m, d, ix, *x0[:4], travel=x0[4], dtravel=x0[5])
+    per_period = int(round(1e-3 / m.opt.timestep))
+    plant = _free_swing_plant()
+    plant.reset(np.array(x0))
+    worst = 0.0
+    for k in range(3000):
+        for _ in range(per_period):
+            mujoco.mj_step(m, d)
+        plant.step(k * 1e-3, np.zeros(2))
+        worst = max(worst, abs(plant.state()[4] - ix.travel_state(d)[0]))
+    assert worst < 3e-3
 
 
 # -- closed forms ---------------------------------------------------------------------
@@ -315,8 +373,8 @@ def test_disturbance_torques_are_the_papers():
         with_w = design.xdot(x, np.array([1.0, 2.0]), w, PV)[2:]
         without = design.xdot(x, np.array([1.0, 2.0]), np.zeros(2), PV)[2:]
         np.testing.assert_allclose(with_w - without, [w[0] / P.J_eps, w[1] / P.J_p], atol=1e-15)
-        a = np.array(accelerations(0.1, 0.2, 0.0, 1.0, 2.0, t, pf_half))
-        a0 = np.array(accelerations(0.1, 0.2, 0.0, 1.0, 2.0, t, PF_QUIET))
+        a = np.array(accelerations(0.1, 0.2, 0.0, 0.0, 1.0, 2.0, t, pf_half))
+        a0 = np.array(accelerations(0.1, 0.2, 0.0, 0.0, 1.0, 2.0, t, PF_QUIET))
         np.testing.assert_allclose((a - a0)[:2], [0.5 * w[0] / P.J_eps, 0.5 * w[1] / P.J_p],
                                    rtol=0, atol=1e-15)
         assert a[2] == a0[2]

@@ -253,7 +253,7 @@ def test_quanser_analytic_torques_equal_mujoco(quanser):
             index.set_ctrl(data, u)
             rig.set_state(quanser, data, index, eps, 0.0)
             mujoco.mj_fullM(quanser, data, M)
-            a_e, a_p, _ = accelerations(eps, 0.0, 0.0, u[0], u[1], 0.0, pf)
+            a_e, a_p, _ = accelerations(eps, 0.0, 0.0, 0.0, u[0], u[1], 0.0, pf)
             e, pi = index.elevation, index.pitch
             assert p.J_eps * a_e == pytest.approx(M[e, e] * data.qacc[e], abs=1e-12)
             assert p.J_p * a_p == pytest.approx(M[pi, pi] * data.qacc[pi], abs=1e-12)

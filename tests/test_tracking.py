@@ -97,8 +97,8 @@ def test_travel_equation_against_mujoco_at_two_poses(eps, p):
 
     h = 1e-3
     mj = (travel_acc([2.0 + h, 2.0 + h]) - travel_acc([2.0 - h, 2.0 - h])) / (4 * h)
-    an = (accelerations(eps, p, 0.0, 2.0 + h, 2.0 + h, 0.0, PF)[2]
-          - accelerations(eps, p, 0.0, 2.0 - h, 2.0 - h, 0.0, PF)[2]) / (4 * h)
+    an = (accelerations(eps, p, 0.0, 0.0, 2.0 + h, 2.0 + h, 0.0, PF)[2]
+          - accelerations(eps, p, 0.0, 0.0, 2.0 - h, 2.0 - h, 0.0, PF)[2]) / (4 * h)
     closed = -NOMINAL.K_f * NOMINAL.L_a * math.cos(eps) * math.sin(p) / NOMINAL_TRAVEL.inertia(eps)
     assert an == pytest.approx(closed, rel=1e-9)
     assert math.copysign(1, mj) == math.copysign(1, an)
@@ -114,7 +114,7 @@ def test_the_plant_integrates_travel_like_solve_ivp():
         plant.step(k * 1e-3, u)
 
     def f(t, x):
-        a = accelerations(x[0], x[1], x[5], u[0], u[1], t, PF)
+        a = accelerations(x[0], x[1], x[2], x[5], u[0], u[1], t, PF)
         return [x[2], x[3], a[0], a[1], x[5], a[2]]
 
     ref = solve_ivp(f, (0, 0.5), x0, rtol=1e-11, atol=1e-12).y[:, -1]

@@ -9,7 +9,8 @@ vertical axis), driven by the other two axes and feeding nothing back into them:
     J_\varepsilon \ddot\varepsilon &= K_f L_a \cos p\,(F_f + F_b) - m_h g L_a \sin\varepsilon
         - M_x g \cos\varepsilon + w_\varepsilon \\
     J_p \ddot p &= K_f L_h (F_f - F_b) + w_p \\
-    J_\lambda(\varepsilon) \ddot\lambda &= -K_f L_a \cos\varepsilon \sin p\,(F_f + F_b)
+    \frac{d}{dt}\bigl(J_\lambda(\varepsilon) \dot\lambda\bigr) &=
+        -K_f L_a \cos\varepsilon \sin p\,(F_f + F_b) + K_f L_h \sin\varepsilon\,(F_f - F_b)
         - b_\lambda \dot\lambda,
     \qquad J_\lambda(\varepsilon) = J_0 + J_c \cos 2\varepsilon + J_s \sin 2\varepsilon .
 
@@ -20,11 +21,18 @@ is 0 and ``M_x = 0.119253`` kg m > 0: nose heavy, the term pulls the helicopter 
 ``AnalyticPlant(arm_moment=...)`` sets it.
 
 The sign follows the rig's axes (positive pitch tilts the thrust towards -y of the
-arm, which turns the arm clockwise seen from above). Like the usual 3-DOF helicopter
-model, the travel equation leaves out the component of the pitch torque about the
-vertical axis, ``K_f L_h sin(eps) (F_f - F_b)``, which the MuJoCo rig has
-(``tests/test_physics.py`` checks the rest of the equation against the rig, and this
-term's size). ``J_lambda(eps)`` is the inertia of the arm about the travel axis: a
+arm, which turns the arm clockwise seen from above). The travel equation is Lagrange's
+for the travel angle: the left side is the rate of the vertical angular momentum, so it
+holds ``J_lambda'(eps) eps' lambda'`` (an arm that swings up turns faster, as a skater
+pulling in her arms), and the torque holds the component of the pitch torque about the
+vertical (the pitch axis is the arm, tilted by eps). Both were missing until issue 18:
+without them travel on this plant ended at 48.8 deg against 18.3 deg on the MuJoCo rig
+in the main job (``docs/tracking.md``). What is still left out: the rig's off-diagonal
+inertia between travel and elevation/pitch and the pitch dependence of ``J_lambda``
+(0.3 deg RMS of travel along the main job's rig trajectory), and travel acting back on
+elevation and pitch (the centrifugal term), so eq. (1) stays the paper's
+(``tests/test_physics.py`` checks the rest of the equation against the rig).
+``J_lambda(eps)`` is the inertia of the arm about the travel axis: a
 rigid arm turning about the elevation axis has exactly this form; :class:`TravelModel`
 holds its three coefficients and the travel damping (defaults: the nominal rig,
 ``docs/tracking.md``).
@@ -97,9 +105,13 @@ def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[b
 apply_stops = jit(apply_stops)
 
 
-def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t: float,
-                  pf: np.ndarray) -> tuple[float, float, float]:
-    """``(eps'', p'', lambda'')`` of the model above, with the paper's disturbance."""
+def accelerations(eps: float, p: float, eps_rate: float, lam_rate: float, u0: float, u1: float,
+                  t: float, pf: np.ndarray) -> tuple[float, float, float]:
+    """``(eps'', p'', lambda'')`` of the model above, with the paper's disturbance.
+
+    ``eps_rate`` enters travel alone (the ``J_lambda'(eps) eps' lambda'`` term); elevation
+    and pitch are eq. (1) and do not depend on it.
+    """
     ds = pf[P_DS]
     w0 = ds * 0.01 * math.sin(10.0 * t)
     w1 = ds * 0.01 * math.sin(5.0 * t)
@@ -108,8 +120,12 @@ def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t
     a_eps = (K_f * L_a * math.cos(p) * (u0 + u1) - pf[P_MH] * pf[P_G] * L_a * math.sin(eps)
              - pf[P_MX] * pf[P_G] * math.cos(eps) + w0) / pf[P_JEPS]
     a_p = (K_f * pf[P_LH] * (u0 - u1) + w1) / pf[P_JP]
-    J_lam = pf[P_J0] + pf[P_JC] * math.cos(2.0 * eps) + pf[P_JS] * math.sin(2.0 * eps)
-    a_lam = (-K_f * L_a * math.cos(eps) * math.sin(p) * (u0 + u1) - pf[P_BL] * lam_rate) / J_lam
+    c2, s2 = math.cos(2.0 * eps), math.sin(2.0 * eps)
+    J_lam = pf[P_J0] + pf[P_JC] * c2 + pf[P_JS] * s2
+    dJ_lam = 2.0 * (pf[P_JS] * c2 - pf[P_JC] * s2)  # d J_lambda / d eps
+    torque = (-K_f * L_a * math.cos(eps) * math.sin(p) * (u0 + u1)
+              + K_f * pf[P_LH] * math.sin(eps) * (u0 - u1) - pf[P_BL] * lam_rate)
+    a_lam = (torque - dJ_lam * eps_rate * lam_rate) / J_lam
     return a_eps, a_p, a_lam
 
 
@@ -137,15 +153,16 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
     for sidx in range(int(pf[P_SUB])):
         ts = t + sidx * h
         e0, e1, e2, e3, e4, e5 = x_next[0], x_next[1], x_next[2], x_next[3], x_next[4], x_next[5]
-        a2, a3, a5 = accelerations(e0, e1, e5, ua, ub, ts, pf)
+        a2, a3, a5 = accelerations(e0, e1, e2, e5, ua, ub, ts, pf)
         k20, k21, k25 = e2 + 0.5 * h * a2, e3 + 0.5 * h * a3, e5 + 0.5 * h * a5
-        b2, b3, b5 = accelerations(e0 + 0.5 * h * e2, e1 + 0.5 * h * e3, k25, ua, ub,
+        b2, b3, b5 = accelerations(e0 + 0.5 * h * e2, e1 + 0.5 * h * e3, k20, k25, ua, ub,
                                    ts + 0.5 * h, pf)
         k30, k31, k35 = e2 + 0.5 * h * b2, e3 + 0.5 * h * b3, e5 + 0.5 * h * b5
-        c2, c3, c5 = accelerations(e0 + 0.5 * h * k20, e1 + 0.5 * h * k21, k35, ua, ub,
+        c2, c3, c5 = accelerations(e0 + 0.5 * h * k20, e1 + 0.5 * h * k21, k30, k35, ua, ub,
                                    ts + 0.5 * h, pf)
         k40, k41, k45 = e2 + h * c2, e3 + h * c3, e5 + h * c5
-        d2, d3, d5 = accelerations(e0 + h * k30, e1 + h * k31, k45, ua, ub, ts + h, pf)
+        d2, d3, d5 = accelerations(e0 + h * k30, e1 + h * k31, k40, k45, ua, ub, ts + h,
+                                   pf)
         x_next[0] = e0 + (h / 6.0) * (e2 + 2.0 * k20 + 2.0 * k30 + k40)
         x_next[1] = e1 + (h / 6.0) * (e3 + 2.0 * k21 + 2.0 * k31 + k41)
         x_next[2] = e2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
