@@ -148,8 +148,40 @@ def test_paper_gains_cannot_converge():
     assert smc["x0_norm"] == pytest.approx(math.hypot(math.radians(30), math.radians(18)))
 
 
-def test_sliding_motion_eigs():
-    Lam = np.array([[2.0, 0.5], [0.0, 4.0]])
+def _surface_rates(N1: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """[eps', p'] of the state on s = N1 x = 0 with these angles: N1 [a; v] = 0 solved
+    for v with numpy (no code of the analysis)."""
+    return -np.linalg.solve(N1[:, 2:], N1[:, :2] @ angles)
+
+
+def test_sliding_motion_eigs_are_the_motion_on_the_shipped_surface(corrected):
+    """The eigenvalues that the analysis reports for the shipped corrected design are
+    those of the angle dynamics on its surface ``s = N1 x = 0``, built here column by
+    column from N1 itself (1e-9). Bl is not symmetric, so a transposed Y1 (``y1_of``)
+    moves them; with the design's own Lambda it would not (the old test's blind spot).
+    """
+    N1 = corrected.N1
+    S_true = np.column_stack([_surface_rates(N1, e) for e in np.eye(2)])
+    want = np.linalg.eigvals(S_true)
+    got = An.sliding_motion_eigs(MODEL.B, An.y1_of(corrected))
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(want), atol=1e-9)
+
+
+def test_sliding_motion_follows_minus_lambda_for_a_nonsymmetric_lambda():
+    """On the surface of ``N1 = sliding_matrix(B, y1_from_lambda(B, Lambda))`` (eq. (13))
+    the angles obey ``a' = -Lambda a``: integrated with solve_ivp from (0.3, -0.2) rad
+    over 1 s they end at ``expm(-Lambda t) a0`` (1e-8), which ``expm(-Lambda^T t) a0``
+    misses by 3e-2: a transposed Y1, whose eigenvalues are the same, fails here.
+    """
+    from scipy.integrate import solve_ivp
+    from scipy.linalg import expm
+
+    Lam = np.array([[2.0, 1.5], [0.0, 4.0]])
+    N1 = sliding_matrix(MODEL.B, y1_from_lambda(MODEL.B, Lam))
+    a0 = np.array([0.3, -0.2])
+    sol = solve_ivp(lambda t, a: _surface_rates(N1, a), (0.0, 1.0), a0, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(sol.y[:, -1], expm(-Lam) @ a0, rtol=0, atol=1e-8)
+    assert np.max(np.abs(expm(-Lam.T) @ a0 - expm(-Lam) @ a0)) > 1e-2
     lam = An.sliding_motion_eigs(MODEL.B, y1_from_lambda(MODEL.B, Lam))
     np.testing.assert_allclose(np.sort(lam.real), [-4.0, -2.0], atol=1e-12)
 

@@ -613,13 +613,25 @@ def test_design_model_is_eqs_5_and_8_written_out(change):
 
 
 def test_y1_from_lambda_places_the_sliding_motion():
-    """Y1 = [-Bl^-1 Lambda, 0] puts the sliding motion Bl Y1[:, :2] at -Lambda for a scalar,
-    a pair and a matrix Lambda (1e-12); any other shape is one line naming it."""
+    """Y1 = [-Bl^-1 Lambda, 0] puts the sliding motion at -Lambda for a scalar, a pair and
+    a matrix Lambda (1e-12); any other shape is one line naming it.
+
+    The motion is read off the surface itself, not off ``sliding_motion_matrix``: with
+    ``N1 = B^+ - Y1 (I - B B^+)`` (eq. (13), written here with ``pinv``) the state
+    ``[a; v]`` with ``N1 [a; v] = 0`` has ``v = -Lambda a`` for both unit angle vectors,
+    so the matrix is ``-Lambda`` itself, not only its eigenvalues (a transposed Y1 has
+    the same eigenvalues and fails here).
+    """
     B = design.design_model().B
+    Bp = np.linalg.pinv(B)
     L = np.array([[2.0, 0.5], [-0.3, 4.0]])
     for lam, target in ((3.0, 3.0 * np.eye(2)), ((2, 4), np.diag([2.0, 4.0])), (L, L)):
         Y1 = design.y1_from_lambda(B, lam)
         np.testing.assert_array_equal(Y1[:, 2:], 0.0)
+        N1 = Bp - Y1 @ (np.eye(4) - B @ Bp)
+        for a in np.eye(2):
+            v = -np.linalg.solve(N1[:, 2:], N1[:, :2] @ a)
+            np.testing.assert_allclose(v, -target @ a, rtol=0, atol=1e-12)
         np.testing.assert_allclose(design.sliding_motion_matrix(B, Y1), -target, atol=1e-12)
     with pytest.raises(ValueError, match=r"^Lambda: expected a scalar, 2 values or a 2x2 "
                                          r"matrix, found shape \(1, 3\)$"):
