@@ -43,6 +43,42 @@ def composite_system(g: Gains, Cx: np.ndarray, Ce: np.ndarray):
     return A, Bw, np.hstack([Cx, Ce])
 
 
+def assert_nuio_unbiased(g: Gains, seed: int = 0) -> None:
+    """Eq. (11) by what it is for, not by the formula that computes it: the NUIO (9)
+    ``z' = M z + G u0 + N gbar + L y``, ``xhat = z + H y`` on the augmented plant (8)
+    ``xbar' = Abar xbar + Bbar u0 + gbar``, ``y = Cbar xbar`` (d = 0).
+
+    * Started exact (``z = xbar - H y``) it stays exact whatever xbar, u0 and the
+      nonlinearity gbar are: the error rate is 0 (the coefficients of z, u0, y and
+      gbar in (10) vanish), to 1e-9 of the terms' size, at 5 random points;
+    * an error e moves as ``e' = (Abar - H Cbar Abar - L1 Cbar) e``, eq. (12).
+
+    Only the plant matrices and the gains' own M, N, G, L, H, L1 enter: a wrong M, N, G
+    or L of ``observer_matrices`` fails here, while comparing ``Gains.from_design`` with
+    ``observer_matrices`` could not.
+    """
+    A, Bb, C = MODEL.Abar, MODEL.Bbar, MODEL.Cbar
+    rng = np.random.default_rng(seed)
+
+    def error_rate(xbar, e, u0, gbar):
+        xhat = xbar - e
+        y = C @ xbar
+        z = xhat - g.H @ y
+        xbar_dot = A @ xbar + Bb @ u0 + gbar
+        z_dot = g.M @ z + g.G @ u0 + g.N @ gbar + g.L @ y
+        return xbar_dot - (z_dot + g.H @ (C @ xbar_dot))
+
+    for _ in range(5):
+        xbar, u0, gbar, e = rng.normal(size=6), rng.normal(size=2), rng.normal(size=6), \
+            rng.normal(size=6)
+        scale = max(np.abs(g.M).max(), np.abs(g.L).max(), 1.0) * 10.0
+        np.testing.assert_allclose(error_rate(xbar, np.zeros(6), u0, gbar), 0.0, rtol=0,
+                                   atol=1e-9 * scale)
+        want = (A - g.H @ C @ A - g.L1 @ C) @ e
+        np.testing.assert_allclose(error_rate(xbar, e, u0, np.zeros(6)), want, rtol=0,
+                                   atol=1e-9 * scale)
+
+
 def hurwitz(A: np.ndarray) -> bool:
     return bool(np.max(np.linalg.eigvals(A).real) < 0.0)
 
@@ -224,9 +260,7 @@ def test_theorem4_gains_recovered_and_eq11_applied(thm4_fixed):
     np.testing.assert_allclose(v["R"] @ g.H[4:], v["M4"], atol=1e-8 * np.abs(v["M4"]).max())
     np.testing.assert_allclose(v["Q"] @ g.L1[:4], v["M3"], atol=1e-8 * np.abs(v["M3"]).max())
     np.testing.assert_allclose(v["R"] @ g.L1[4:], v["M5"], atol=1e-8 * np.abs(v["M5"]).max())
-    om = observer_matrices(g.H, g.L1, MODEL)
-    for key in ("M", "N", "G", "L"):
-        np.testing.assert_allclose(getattr(g, key), om[key], atol=1e-12)
+    assert_nuio_unbiased(g)
     Theta = theta_matrix(MODEL.B, g.N1)
     assert hurwitz(Theta @ MODEL.A - MODEL.B @ g.Kx)
     assert hurwitz(g.M)
@@ -386,10 +420,10 @@ def test_corrected_integrated_design():
     assert prov["gamma"] == pytest.approx(1.1 * prov["gamma_min"], rel=1e-12)
     assert prov["gamma_min"] >= S.gamma_lower_bound(4)
     assert prov["lmi_max_eig"] < 0.0
-    # deterministic: a fresh solve (bypassing the cache) gives the same gains to solver precision
-    fresh = S._corrected_integrated(S.CORRECTED_DESIGN)
-    for key in ("Kx", "H", "L1", "M", "L"):
-        np.testing.assert_allclose(getattr(fresh, key), getattr(g, key), rtol=1e-9, atol=1e-9)
+    # The observer is eq. (11)'s (an independent check of M, N, G, L). A fresh solve
+    # compared with the cached one ran the same function twice (plumbing); the solve's
+    # stability across runs and machines is the shipped-file test below.
+    assert_nuio_unbiased(g, seed=1)
     Theta = theta_matrix(MODEL.B, g.N1)
     lam_c = np.linalg.eigvals(Theta @ MODEL.A - MODEL.B @ g.Kx)
     lam_o = np.linalg.eigvals(g.M)
