@@ -560,3 +560,17 @@ def test_realism_switches_and_chain_variables_set_the_run(tmp_path):
     bad = BASE + "[vary.sensor.delay_periods]\nvalues = [1.5]\n"
     with pytest.raises(StudyError, match="takes whole numbers of periods"):
         load_study(_write(tmp_path, bad, "bad2.toml"))
+
+
+@pytest.mark.parametrize("arg", ["progress", "stop_requested"])
+def test_run_study_refuses_a_callback_that_is_not_callable_before_writing(tmp_path, arg):
+    """docs/studies.md's "From Python" snippet passed ``progress=True``: the study folder
+    and its study.sqlite were written, then the first batch raised "'bool' object is not
+    callable". Now a TypeError names the argument and nothing is written."""
+    study = Study.from_dict({"plant": "analytic", "designs": ["integrated"],
+                             "cases": ["case1"], "duration": 0.1})
+    out = tmp_path / "s"
+    with pytest.raises(TypeError, match=rf"^run_study: {arg} must be a callable or None, "
+                                        r"got bool True$"):
+        st.run_study(study, out, jobs=1, **{arg: True})
+    assert not out.exists()

@@ -112,7 +112,13 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
 
     Raises:
         StudyError: ``out`` holds a different study, or is in use.
+        TypeError: ``progress`` or ``stop_requested`` is given and is not callable
+            (refused before anything is written).
     """
+    for arg, value in (("progress", progress), ("stop_requested", stop_requested)):
+        if value is not None and not callable(value):
+            raise TypeError(f"run_study: {arg} must be a callable or None, got "
+                            f"{type(value).__name__} {value!r}")
     t0 = time.perf_counter()
     out = Path(out)
     jobs = jobs or default_jobs()
