@@ -92,6 +92,11 @@ def test_every_design_and_case_has_twenty_seeds_and_seed_zero_is_the_reported_ru
 STABLE, SAT, SIMILAR = 1.0, 0.01, 1.25
 TRANSIENT = ("settling_censored_s", "overshoot_deg", "iae5_deg_s")
 REP, NOT, ND, PART, NA = "reproduced", "not reproduced", "not distinguishable", "partly", "n/a"
+SAME = "no practical difference"
+# The practical thresholds, written out again: 5 % of the larger mean, at least these.
+REL = 0.05
+FLOOR = {"settling_censored_s": 0.1, "overshoot_deg": 0.1, "iae5_deg_s": 0.5, "fe_rms_V": 0.005,
+         "rms_elev_last10_deg": 0.05, "rms_pitch_last10_deg": 0.05, "effort_rms_V": 0.05}
 
 
 def interval(values):
@@ -103,10 +108,13 @@ def interval(values):
     return m, m - half, m + half
 
 
-def cmp(a, b):
-    """-1 if interval a lies below b, +1 above, 0 if they overlap."""
-    _, alo, ahi = interval(a)
-    _, blo, bhi = interval(b)
+def cmp(a, b, key):
+    """"same" if the means differ by less than the key's practical threshold; else -1 if
+    interval a lies below b, +1 above, 0 if they overlap."""
+    am, alo, ahi = interval(a)
+    bm, blo, bhi = interval(b)
+    if abs(am - bm) < max(FLOOR[key], REL * max(abs(am), abs(bm))):
+        return "same"
     return -1 if ahi < blo else 1 if alo > bhi else 0
 
 
@@ -134,16 +142,17 @@ class Recompute:
         return None if runs is None else any(self.stab(r) for r in runs)
 
     def best(self, case, others, keys):
-        if any(self.get(case, o) is not None and cmp(self.values(case, "integrated", k),
-                                                     self.values(case, o, k)) == 1
-               for k in keys for o in others):
+        rel = [cmp(self.values(case, "integrated", k), self.values(case, o, k), k)
+               for k in keys for o in others if self.get(case, o) is not None]
+        if 1 in rel:
             return NOT
         if any(self.get(case, o) is None for o in others):
             return NA
-        if all(cmp(self.values(case, "integrated", k), self.values(case, o, k)) == -1
-               for k in keys for o in others):
-            return REP
-        return ND
+        if 0 in rel:
+            return ND
+        if "same" in rel:
+            return PART if -1 in rel else SAME
+        return REP
 
     def osc(self, case):
         runs = self.get(case, "separated")
@@ -159,7 +168,9 @@ def combine(outcomes):
         return NA
     if all(o == REP for o in outcomes):
         return REP
-    return PART if PART in outcomes else ND
+    if all(o == SAME for o in outcomes):
+        return SAME
+    return ND if ND in outcomes else PART
 
 
 def parts(flags):
@@ -176,9 +187,9 @@ def expected(cid, R):
             return NA
         flags, undecided = [], False
         for key in ("iae5_deg_s", "overshoot_deg", "settling_censored_s"):
-            rel = [cmp(R.values(c, "separated", key), R.values(c, "integrated", key))
+            rel = [cmp(R.values(c, "separated", key), R.values(c, "integrated", key), key)
                    for c in cases]
-            if -1 in rel:
+            if -1 in rel or "same" in rel:
                 flags.append(False)
             elif all(r == 1 for r in rel):
                 flags.append(True)
@@ -192,7 +203,7 @@ def expected(cid, R):
     if cid == "6.1-similar-effort":
         means = [statistics.fmean(R.values("case1", d, "effort_rms_V"))
                  for d in ("nominal", "separated", "integrated") if R.get("case1", d)]
-        if max(means) / min(means) > SIMILAR:
+        if max(means) / min(means) > SIMILAR:  # 'similar' is its own threshold
             return NOT
         return NA if len(means) < 3 else REP
     if cid == "6.1-best-transient":
@@ -227,13 +238,13 @@ def expected(cid, R):
         stab_out = NOT if False in stab else NA if None in stab else REP
         best = combine([R.best(c, ("nominal", "separated"), TRANSIENT) for c in cases])
         return combine([stab_out, best])
-    if cid == "6-summary-integrated-no-saturation":
-        return REP if all(r["sat_fraction"] == 0.0 for c in cases
+    if cid == "6-summary-integrated-no-saturation":  # avoids: at most SAT, the same split
+        return REP if all(r["sat_fraction"] <= SAT for c in cases
                           for r in R.get(c, "integrated")) else NOT
     if cid == "6-summary-separated-no-saturation":
         if R.get("case2", "separated") is None:
             return NA
-        return REP if all(r["sat_fraction"] == 0.0 for c in ("case2", "case3")
+        return REP if all(r["sat_fraction"] <= SAT for c in ("case2", "case3")
                           for r in R.get(c, "separated")) else NOT
     if cid == "6-summary-separated-pitch":
         return combine([R.osc("case2"), R.osc("case3")])
@@ -272,7 +283,7 @@ def test_every_claim_verdict_follows_from_its_numbers(report):
         assert c["outcome"] == expected(c["id"], Recompute(samples, c["source"])), \
             (c["id"], c["source"], c["verdict"])
         head = {REP: "reproduced", NOT: "**not reproduced**", ND: "not distinguishable",
-                PART: "partly", NA: "n/a"}[c["outcome"]]
+                PART: "partly", NA: "n/a", SAME: SAME}[c["outcome"]]
         assert c["verdict"].startswith(head)
         for cd, by_key in c["stats"].items():
             case, design = cd.split("/")
@@ -310,8 +321,10 @@ def test_the_overclaims_of_the_issue_are_not_reproduced(report):
 # -- the criteria on made-up numbers: each can pass and fail ------------------------------
 
 
-def _world(changes=None):
-    """Per-seed samples of a made-up world in which every claim of the paper holds."""
+def _world(changes=None, spread=None):
+    """Per-seed samples of a made-up world in which every claim of the paper holds
+    (seed k multiplies every value by 1 + 1e-3 k, or by ``1 + spread k / 20`` where
+    ``spread`` names a (case, design))."""
     base = {
         "nominal": dict(rms_elev_last10_deg=10.0, rms_pitch_last10_deg=32.0, stop_hit=True,
                         sat_fraction=0.2, fe_rms_V=3.0, settling_censored_s=20.0,
@@ -326,14 +339,15 @@ def _world(changes=None):
     case1 = {"nominal": dict(rms_elev_last10_deg=0.2, rms_pitch_last10_deg=0.3, stop_hit=False,
                              sat_fraction=0.0, settling_censored_s=3.0, iae5_deg_s=30.0),
              "separated": dict(rms_pitch_last10_deg=0.4, settling_censored_s=4.0)}
-    changes = changes or {}
+    changes, spread = changes or {}, spread or {}
     samples = {}
     for case in ("case1", "case2", "case3"):
         for design, vals in base.items():
             vals = {**vals, **(case1.get(design, {}) if case == "case1" else {}),
                     **changes.get((case, design), {})}
+            w = spread.get((case, design), 0.02) / N_SEEDS
             samples[("corrected", case, design)] = [
-                {**{k: (v * (1 + 1e-3 * k_) if isinstance(v, float) and v else v)
+                {**{k: (v * (1 + w * k_) if isinstance(v, float) and v else v)
                     for k, v in vals.items()}, "seed": k_, "diverged": False,
                  "settling_time_s": None} for k_ in range(N_SEEDS)]
     return samples
@@ -354,13 +368,60 @@ def test_criteria_pass_in_a_world_where_the_paper_holds_and_fail_when_it_does_no
     assert stab["6-summary-separated-pitch"] == NOT
     assert stab["6.3-separated-pitch"] == REP
     tie = _outcomes(_world({("case1", "integrated"): dict(settling_censored_s=3.0)}))
-    assert tie["6.1-best-transient"] == ND
-    assert tie["6-summary-best-transient"] == ND
+    assert tie["6.1-best-transient"] == PART  # better on two measures, the same on one
+    assert tie["6-summary-best-transient"] == PART
+    # settling 2.8 +- 0.59 s against nominal's 3.03 s: 0.23 s apart (above the 0.15 s
+    # threshold), intervals overlapping
+    overlap = _outcomes(_world({("case1", "integrated"): dict(settling_censored_s=1.85)},
+                               spread={("case1", "integrated"): 1.08}))
+    assert overlap["6.1-best-transient"] == ND
     sat = _outcomes(_world({("case3", "separated"): dict(sat_fraction=0.04)}))
     assert sat["6-summary-separated-no-saturation"] == NOT
     assert sat["6-summary-integrated-no-saturation"] == REP
     effort = _outcomes(_world({("case1", "separated"): dict(effort_rms_V=1.3)}))
     assert effort["6.1-similar-effort"] == NOT
+
+
+def test_a_difference_below_the_practical_threshold_is_no_difference_whatever_the_intervals():
+    """Logic: the issue's claim 9 (IAE 20.1 against 20.0 deg s, 0.5 %: intervals apart
+    because seeds varied only the noise) is no practical difference; 10 % is a difference.
+    One saturation threshold: 0.39 % of the periods avoids saturation, 1.5 % suffers it."""
+    close = _outcomes(_world({("case1", "nominal"): dict(iae5_deg_s=20.1)}))
+    assert close["6.1-best-transient"] == PART
+    fe = _outcomes(_world({("case2", "separated"): dict(fe_rms_V=0.1005)}))
+    assert fe["6.2-better-fe"] == SAME
+    fe10 = _outcomes(_world({("case2", "separated"): dict(fe_rms_V=0.11)}))
+    assert fe10["6.2-better-fe"] == REP
+    little = _outcomes(_world({(c, "separated"): dict(sat_fraction=0.0039)
+                               for c in ("case2", "case3")}))
+    assert little["6-summary-separated-no-saturation"] == REP
+    more = _outcomes(_world({("case2", "separated"): dict(sat_fraction=0.015)}))
+    assert more["6-summary-separated-no-saturation"] == NOT
+    nominal = _outcomes(_world({("case2", "nominal"): dict(sat_fraction=0.0039)}))
+    assert nominal["6.2-nominal-saturates"] == PART  # at the stops, but avoids saturation
+
+
+def test_seeds_other_than_the_first_vary_onset_pose_and_parameters_within_table_2():
+    """Logic: seed_settings leaves the first seed at the paper's setting and draws, for
+    every other seed, a fault onset delay in [0, 1] s, a pose within 1.5 deg of 30/18 deg
+    and each Table 2 parameter within half a unit of its printed last digit."""
+    from heli_mj_controllers.params import NOMINAL
+
+    assert C.seed_settings(0, 0) == {} and C.seed_settings(7, 7) == {}
+    drawn = [C.seed_settings(k, 0) for k in range(1, 40)]
+    assert drawn[0] == C.seed_settings(1, 0)  # a pure function of the seed
+    assert len({d["fault_shift_s"] for d in drawn}) == len(drawn)
+    printed = {"J_eps": 0.91, "J_p": 0.0364, "K_f": 0.5, "m_h": 1.01, "L_a": 0.66, "L_h": 0.177}
+    half_unit = {"J_eps": 0.005, "J_p": 0.00005, "K_f": 0.05, "m_h": 0.005, "L_a": 0.005,
+                 "L_h": 0.0005}
+    for d in drawn:
+        assert 0.0 <= d["fault_shift_s"] <= 1.0
+        assert abs(d["x0_deg"][0] - 30.0) <= 1.5 and abs(d["x0_deg"][1] - 18.0) <= 1.5
+        assert d["x0_deg"][2:] == [0.0, 0.0]
+        for k, v in d["plant_params"].items():
+            assert getattr(NOMINAL, k) == printed[k]
+            assert abs(v - printed[k]) <= half_unit[k]
+    assert set(drawn[0]["plant_params"]) == set(printed)
 
 
 def test_stats_interval_is_the_student_t_interval():

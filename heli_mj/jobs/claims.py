@@ -9,9 +9,22 @@ so a test can recompute each of them from ``results.json``.
 
 Statistics (:class:`Stats`): over the ``n`` seeds of one (gains, case, design), the
 mean, the sample standard deviation (``ddof = 1``), the 95 % Student-t interval of the
-mean (``mean +- t_{0.975, n-1} sd / sqrt(n)``) and the range. Two designs are
-*distinguishable* on a metric when their intervals do not overlap; "better" and
-"best" need that, with the lower mean (every metric here is lower-is-better).
+mean (``mean +- t_{0.975, n-1} sd / sqrt(n)``) and the range. Two designs differ on a
+metric when their means differ by at least the metric's *practical threshold*
+(:func:`practical_threshold`: :data:`PRACTICAL_REL` of the larger mean, at least
+:data:`PRACTICAL_ABS` of the metric); a smaller difference is "no practical difference"
+whatever the intervals. A practical difference is *distinguishable* when the intervals do
+not overlap; "better" and "best" need both, with the lower mean (every metric here is
+lower-is-better). Saturation has one threshold, :data:`SAT_LIMIT_FRACTION` of the
+control periods: at or below it a run "avoids saturation", above it it "suffers" it.
+
+Seeds (:func:`seed_settings`): the first seed is the paper's setting (the run the
+report's figures show); every other seed also draws, from its own stream, a fault onset
+delay (:data:`ONSET_SHIFT_S`), an initial pose around the paper's 30/18 deg
+(:data:`POSE_SPREAD_DEG`) and plant parameters within the precision Table 2 prints
+(:data:`TABLE2_TOLERANCE`), besides its own sensor noise: the claims are statements
+about designs, and a design's advantage that a 0.001 noise seed alone can show is not
+one a rig would see.
 
 Per-seed sample (:func:`sample`, units in the key): the metrics of
 :mod:`heli_mj.records.metrics` that the claims read, and four computed from the
@@ -41,7 +54,28 @@ from heli_mj.records.trajectory import Trajectory
 INTERVAL = "95 % Student-t interval of the mean over seeds"
 CONFIDENCE = 0.95
 STABLE_DEG = 1.0  #: RMS over the last 10 s below this: the angle is stabilised (deg)
-SAT_LIMIT_FRACTION = 0.01  #: "inputs at the limits": more than this fraction of periods
+SAT_LIMIT_FRACTION = 0.01  #: saturation threshold: "suffers" above, "avoids" at or below
+PRACTICAL_REL = 0.05  #: a difference below this fraction of the larger mean is no difference
+#: Smallest difference that matters, per metric (units of the metric): below the
+#: resolution a reader of the paper's figures could see.
+PRACTICAL_ABS = {"settling_censored_s": 0.1, "overshoot_deg": 0.1, "iae5_deg_s": 0.5,
+                 "fe_rms_V": 0.005, "rms_elev_last10_deg": 0.05, "rms_pitch_last10_deg": 0.05,
+                 "effort_rms_V": 0.05, "sat_fraction": SAT_LIMIT_FRACTION}
+ONSET_SHIFT_S = (0.0, 1.0)  #: fault onset delay of a seed other than the first, s (uniform)
+POSE_SPREAD_DEG = 1.5  #: initial elevation and pitch: the paper's 30 / 18 deg +- this (uniform)
+#: Half a unit of the last digit Table 2 prints, per parameter (the plant's values are
+#: uniform within +- this; the controller keeps the nominal design).
+TABLE2_TOLERANCE = {"J_eps": 0.005, "J_p": 0.00005, "K_f": 0.05, "m_h": 0.005, "L_a": 0.005,
+                    "L_h": 0.0005}
+SEED_STREAM = 0x5EED  #: first word of each seed's SeedSequence for the varied settings
+SEED_VARIATION = (
+    "the first seed is the paper's setting; every other seed draws its own sensor noise, a "
+    f"fault onset delay uniform in [{ONSET_SHIFT_S[0]:g}, {ONSET_SHIFT_S[1]:g}] s, an initial "
+    f"pose of 30 and 18 deg +- {POSE_SPREAD_DEG:g} deg (uniform), and plant parameters uniform "
+    "within half a unit of the last digit Table 2 prints (" + ", ".join(
+        f"{k} +- {v:g}" for k, v in TABLE2_TOLERANCE.items()) + "; the controllers keep the "
+    "nominal design)")
+
 SIMILAR_FACTOR = 1.25  #: "similar efforts": largest mean within this factor of the smallest
 IAE_WINDOW_S = 5.0  #: window of the transient integral, s
 TRANSIENT = ("settling_censored_s", "overshoot_deg", "iae5_deg_s")
@@ -53,12 +87,14 @@ NOT_REPRODUCED = "not reproduced"
 NOT_DISTINGUISHABLE = "not distinguishable"
 PARTLY = "partly"
 NOT_APPLICABLE = "n/a"
-OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICABLE)
+NO_DIFFERENCE = "no practical difference"
+OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICABLE,
+            NO_DIFFERENCE)
 
 SOURCES = ("paper", "corrected")
 DESIGNS = ("nominal", "separated", "integrated")
 CASES = ("case1", "case2", "case3")
-SAMPLE_KEYS = ("seed", "rms_elev_last10_deg", "rms_pitch_last10_deg", "settling_time_s",
+SAMPLE_KEYS = ("seed", "varied", "rms_elev_last10_deg", "rms_pitch_last10_deg", "settling_time_s",
                "settling_censored_s", "overshoot_deg", "iae5_deg_s", "effort_rms_V",
                "sat_fraction", "stop_hit", "stop_time_s", "fe_rms_V", "diverged")
 UNITS = {"rms_elev_last10_deg": "deg", "rms_pitch_last10_deg": "deg", "settling_censored_s": "s",
@@ -91,13 +127,33 @@ def transient_metrics(traj: Trajectory) -> dict[str, float]:
     return {"overshoot_deg": overshoot, "iae5_deg_s": iae, "effort_rms_V": effort}
 
 
-def sample(metrics: Mapping[str, Any], traj: Trajectory, duration: float, seed: int
-           ) -> dict[str, Any]:
-    """The per-seed record the claims read (:data:`SAMPLE_KEYS`)."""
+def seed_settings(seed: int, first_seed: int) -> dict[str, Any]:
+    """The RunConfig settings that seed ``seed`` varies besides its noise (module docstring):
+    none for ``first_seed`` (the paper's setting), else ``fault_shift_s``, ``x0_deg`` and
+    ``plant_params``, drawn from ``SeedSequence([SEED_STREAM, seed])``."""
+    if seed == first_seed:
+        return {}
+    from heli_mj_controllers.params import NOMINAL, initial_state
+
+    rng = np.random.default_rng(np.random.SeedSequence([SEED_STREAM, int(seed)]))
+    shift = float(rng.uniform(*ONSET_SHIFT_S))
+    pose = np.degrees(np.asarray(initial_state(), dtype=float)[:2])
+    pose = pose + rng.uniform(-POSE_SPREAD_DEG, POSE_SPREAD_DEG, 2)
+    params = {k: float(getattr(NOMINAL, k) + rng.uniform(-tol, tol))
+              for k, tol in TABLE2_TOLERANCE.items()}
+    return {"fault_shift_s": shift, "x0_deg": [float(pose[0]), float(pose[1]), 0.0, 0.0],
+            "plant_params": params}
+
+
+def sample(metrics: Mapping[str, Any], traj: Trajectory, duration: float, seed: int,
+           varied: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The per-seed record the claims read (:data:`SAMPLE_KEYS`); ``varied``: the settings
+    the seed varied (:func:`seed_settings`), kept with it."""
     settle = metrics.get("settling_time_s")
     out = {k: metrics.get(k) for k in SAMPLE_KEYS if k in metrics}
     out.update(transient_metrics(traj))
     out["seed"] = int(seed)
+    out["varied"] = dict(varied or {})
     out["settling_censored_s"] = float(duration) if settle is None else float(settle)
     return {k: out.get(k) for k in SAMPLE_KEYS}
 
@@ -132,13 +188,25 @@ def stats(values: Sequence[float | None]) -> Stats:
                  missing)
 
 
-def order(a: Stats, b: Stats) -> str:
-    """``"lower"`` / ``"higher"`` when a's interval lies below / above b's, else ``"overlap"``.
+def practical_threshold(key: str, a: Stats, b: Stats) -> float:
+    """The smallest difference of means that counts on ``key`` (units of the metric):
+    :data:`PRACTICAL_REL` of the larger |mean|, at least ``PRACTICAL_ABS[key]``."""
+    larger = max(abs(a.mean), abs(b.mean)) if math.isfinite(a.mean) and math.isfinite(b.mean) \
+        else 0.0
+    return max(PRACTICAL_ABS.get(key, 0.0), PRACTICAL_REL * larger)
+
+
+def order(a: Stats, b: Stats, threshold: float = 0.0) -> str:
+    """``"same"`` when the means differ by less than ``threshold`` (no practical
+    difference, whatever the intervals); else ``"lower"`` / ``"higher"`` when a's interval
+    lies below / above b's, else ``"overlap"``.
 
     A sample with runs that have no value (diverged) counts as higher than one without.
     """
     if a.missing != b.missing and (a.missing == 0 or b.missing == 0):
         return "higher" if a.missing else "lower"
+    if abs(a.mean - b.mean) < threshold:
+        return "same"
     if a.hi < b.lo:
         return "lower"
     if a.lo > b.hi:
@@ -234,7 +302,20 @@ def _angle_oscillates(r: Mapping[str, Any]) -> bool:
 
 
 def _no_sat(r: Mapping[str, Any]) -> bool:
-    return r.get("sat_fraction") == 0.0
+    """Avoids saturation: at most :data:`SAT_LIMIT_FRACTION` of the periods at the limit."""
+    v = r.get("sat_fraction")
+    return v is not None and v <= SAT_LIMIT_FRACTION
+
+
+def _sat(r: Mapping[str, Any]) -> bool:
+    """Suffers saturation: more than :data:`SAT_LIMIT_FRACTION` of the periods at the limit."""
+    return (r.get("sat_fraction") or 0.0) > SAT_LIMIT_FRACTION
+
+
+def _compare(ctx: _Context, case: str, a: str, b: str, key: str) -> str:
+    """:func:`order` of design a against b on ``key``, at the key's practical threshold."""
+    sa, sb = ctx.stat(case, a, key), ctx.stat(case, b, key)
+    return order(sa, sb, practical_threshold(key, sa, sb))
 
 
 def _stat_text(ctx: _Context, case: str, designs: Sequence[str], key: str) -> str:
@@ -252,20 +333,27 @@ def _best(ctx: _Context, case: str, target: str, others: Sequence[str], keys: Se
     if not ctx.has(case, target):
         return NOT_APPLICABLE, f"{target} not run", ""
     numbers = [_stat_text(ctx, case, [target, *others], k) for k in keys]
-    worse, undecided, missing = [], [], [o for o in others if not ctx.has(case, o)]
+    worse, undecided, same, better = [], [], [], 0
+    missing = [o for o in others if not ctx.has(case, o)]
     for key in keys:
-        a = ctx.stat(case, target, key)
         for o in others:
             if not ctx.has(case, o):
                 continue
-            rel = order(a, ctx.stat(case, o, key))
+            rel = _compare(ctx, case, target, o, key)
             if rel == "higher":
                 worse.append(f"{o} lower {LABELS.get(key, key)}")
             elif rel == "overlap":
                 undecided.append(f"{LABELS.get(key, key)} vs {o}")
+            elif rel == "same":
+                same.append(f"{LABELS.get(key, key)} vs {o}")
+            else:
+                better += 1
+    numbers.append("practical thresholds: " + ", ".join(
+        f"{LABELS.get(k, k)} {_fmt(_threshold_of(ctx, case, target, others, k))}"
+        f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}" for k in keys))
     if worse:
         lowest = [LABELS.get(k, k) for k in keys
-                  if all(order(ctx.stat(case, target, k), ctx.stat(case, o, k)) == "lower"
+                  if all(_compare(ctx, case, target, o, k) == "lower"
                          for o in others if ctx.has(case, o))]
         if lowest and len(keys) > 1:
             worse.append(f"{target} lowest on {', '.join(lowest)}")
@@ -273,9 +361,23 @@ def _best(ctx: _Context, case: str, target: str, others: Sequence[str], keys: Se
     if missing:
         return NOT_APPLICABLE, f"{', '.join(missing)} not run", "\n".join(numbers)
     if undecided:
-        return NOT_DISTINGUISHABLE, "intervals overlap: " + ", ".join(undecided), \
-            "\n".join(numbers)
+        reason = "intervals overlap: " + ", ".join(undecided)
+        if same:
+            reason += "; no practical difference: " + ", ".join(same)
+        return NOT_DISTINGUISHABLE, reason, "\n".join(numbers)
+    if same:
+        if better:
+            return PARTLY, "no practical difference: " + ", ".join(same), "\n".join(numbers)
+        return NO_DIFFERENCE, ", ".join(same), "\n".join(numbers)
     return REPRODUCED, "", "\n".join(numbers)
+
+
+def _threshold_of(ctx: _Context, case: str, target: str, others: Sequence[str], key: str
+                  ) -> float:
+    """The largest practical threshold of ``key`` between target and any of others."""
+    a = ctx.stat(case, target, key)
+    return max((practical_threshold(key, a, ctx.stat(case, o, key))
+                for o in others if ctx.has(case, o)), default=math.nan)
 
 
 def _combine(outcomes: Sequence[str]) -> str:
@@ -286,7 +388,11 @@ def _combine(outcomes: Sequence[str]) -> str:
         return NOT_APPLICABLE
     if all(o == REPRODUCED for o in outcomes):
         return REPRODUCED
-    return PARTLY if PARTLY in outcomes else NOT_DISTINGUISHABLE
+    if all(o == NO_DIFFERENCE for o in outcomes):
+        return NO_DIFFERENCE
+    if NOT_DISTINGUISHABLE in outcomes:
+        return NOT_DISTINGUISHABLE
+    return PARTLY
 
 
 def _parts(held: Sequence[tuple[str, bool | None]]) -> tuple[str, str]:
@@ -323,7 +429,7 @@ def _no_seed(ctx: _Context, case: str, design: str, what: str,
 def _verdict(outcome: str, reason: str) -> str:
     head = {REPRODUCED: "reproduced", NOT_REPRODUCED: "**not reproduced**",
             NOT_DISTINGUISHABLE: "not distinguishable", PARTLY: "partly",
-            NOT_APPLICABLE: "n/a"}[outcome]
+            NOT_APPLICABLE: "n/a", NO_DIFFERENCE: "no practical difference"}[outcome]
     return f"{head}: {reason}" if reason else head
 
 
@@ -410,8 +516,7 @@ def _nominal_saturates(case: str) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
         a, ta = _all_seeds(ctx, case, "nominal", "at a stop", lambda r: bool(r.get("stop_hit")))
         u, tu = _all_seeds(ctx, case, "nominal", f"inputs at +-12 V in > "
-                           f"{SAT_LIMIT_FRACTION:.0%} of periods",
-                           lambda r: (r.get("sat_fraction") or 0.0) > SAT_LIMIT_FRACTION)
+                           f"{SAT_LIMIT_FRACTION:.0%} of periods", _sat)
         outcome, reason = _parts([("angles at the stops in every seed", a),
                                   ("inputs at the limits in every seed", u)])
         numbers = f"{ta}; {tu}\n" + _stat_text(ctx, case, ["nominal"], "sat_fraction")
@@ -421,7 +526,8 @@ def _nominal_saturates(case: str) -> Callable[[_Context], tuple[str, str, str]]:
 
 def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
-        res = [_all_seeds(ctx, c, design, "no period at +-12 V", _no_sat) for c in cases]
+        res = [_all_seeds(ctx, c, design, f"at most {SAT_LIMIT_FRACTION:.0%} of periods at "
+                          "+-12 V", _no_sat) for c in cases]
         numbers = "; ".join(f"{c}: {t}" for c, (_, t) in zip(cases, res, strict=True))
         for c in cases:
             if ctx.has(c, design):
@@ -471,12 +577,14 @@ def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
         return NOT_APPLICABLE, "separated not run", ""
     held, undecided, numbers = [], [], []
     for word, key in words:
-        rel = [order(ctx.stat(c, "separated", key), ctx.stat(c, "integrated", key))
-               for c in CASES]
+        rel = [_compare(ctx, c, "separated", "integrated", key) for c in CASES]
         numbers += [f"{c}: {_stat_text(ctx, c, ['separated', 'integrated'], key)}"
                     for c in CASES]
-        if "lower" in rel:
-            held.append((f"{word} ({LABELS[key]} higher than integrated in every case)", False))
+        if "lower" in rel or "same" in rel:
+            same = [c for c, r in zip(CASES, rel, strict=True) if r == "same"]
+            note = f"; no practical difference in {', '.join(same)}" if same else ""
+            held.append((f"{word} ({LABELS[key]} higher than integrated in every case{note})",
+                         False))
         elif all(r == "higher" for r in rel):
             held.append((f"{word} ({LABELS[key]} higher than integrated in every case)", True))
         else:
@@ -493,7 +601,7 @@ CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str
     ("5.1-separated-slow", "5.1",
      "Without taking the estimation error into account [the separated design] will have slow "
      "transient performance with large overshoot and long settling time",
-     "three properties, each checked in every case against integrated (disjoint intervals): "
+     "three properties, each checked in every case against integrated (higher by at least the practical threshold, with disjoint intervals): "
      "slow transient = higher integral of |elevation| + |pitch| over the first 5 s; large "
      "overshoot = higher overshoot past zero; long settling = higher settling time (never "
      "settling counts as the run's duration)",
@@ -510,12 +618,12 @@ CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str
      _c_similar_effort),
     ("6.1-best-transient", "6.1",
      "Case 1: the proposed integrated design has the best transient angle responses",
-     f"integrated lower than nominal and than separated, with disjoint intervals, on each of "
+     f"integrated lower than nominal and than separated, by at least the practical threshold, with disjoint intervals, on each of "
      f"{TRANSIENT_TEXT}",
      _best_transient("case1")),
     ("6.2-better-fe", "6.2",
      "Case 2: the proposed integrated design has better FE performance than the separated design",
-     "FE RMS (||f0 - f_hat|| over 2-20 s) of integrated lower than separated, disjoint intervals",
+     "FE RMS (||f0 - f_hat|| over 2-20 s) of integrated lower than separated, by at least the practical threshold, with disjoint intervals",
      _better("case2", ["separated"], ["fe_rms_V"])),
     ("6.2-only-integrated", "6.2",
      "Case 2: only the proposed integrated design can stabilise both the elevation and pitch "
@@ -532,17 +640,17 @@ CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str
     ("6.2-nominal-saturates", "6.2",
      "Case 2: the nominal design suffers from saturations in the angles and control inputs",
      f"nominal: contact with a stop in every seed, and an input at +-12 V in more than "
-     f"{SAT_LIMIT_FRACTION:.0%} of the control periods in every seed",
+     f"{SAT_LIMIT_FRACTION:.0%} of the control periods (the saturation threshold) in every seed",
      _nominal_saturates("case2")),
     ("6.3-better-fe", "6.3",
      "Case 3: compared with the other two approaches, the integrated approach achieves better "
      "performances of FE ...",
-     "FE RMS of integrated lower than nominal and than separated, disjoint intervals",
+     "FE RMS of integrated lower than nominal and than separated, by at least the practical threshold, with disjoint intervals",
      _better("case3", ["nominal", "separated"], ["fe_rms_V"])),
     ("6.3-better-stabilisation", "6.3",
      "Case 3: ... and output stabilisation",
      "RMS elevation and RMS pitch over the last 10 s of integrated each lower than nominal and "
-     "than separated, disjoint intervals",
+     "than separated, by at least the practical threshold, with disjoint intervals",
      _better("case3", ["nominal", "separated"], ["rms_elev_last10_deg", "rms_pitch_last10_deg"])),
     ("6.3-nominal-saturates", "6.3",
      "Case 3: the nominal design has saturations in the angles and control inputs",
@@ -564,12 +672,14 @@ CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str
     ("6-summary-integrated-no-saturation", "6 (summary)",
      "... and meanwhile [the integrated design] avoids actuator saturation, no matter if "
      "actuator faults exist or not",
-     "integrated: no control period with an applied input at +-12 V, in every seed of cases 1-3",
+     f"integrated: at most {SAT_LIMIT_FRACTION:.0%} of the control periods with an applied "
+     f"input at +-12 V (the saturation threshold), in every seed of cases 1-3",
      _no_saturation("integrated", CASES)),
     ("6-summary-separated-no-saturation", "6 (summary)",
      "Although the separated design can also avoid actuator saturation in the presence of "
      "actuator faults",
-     "separated: no control period at +-12 V, in every seed of cases 2 and 3",
+     f"separated: at most {SAT_LIMIT_FRACTION:.0%} of the control periods at +-12 V, in every "
+     "seed of cases 2 and 3",
      _no_saturation("separated", ("case2", "case3"))),
     ("6-summary-separated-pitch", "6 (summary)",
      "... it [the separated design] suffers from pitch angle oscillation",
@@ -579,7 +689,7 @@ CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str
     ("6-summary-better-fe", "6 (summary)",
      "The proposed integrated design approach achieves more accurate fault estimation than the "
      "separated design",
-     "FE RMS of integrated lower than separated, disjoint intervals, in cases 2 and 3 (the "
+     "FE RMS of integrated lower than separated, by at least the practical threshold, with disjoint intervals, in cases 2 and 3 (the "
      "cases with faults)",
      _per_case(lambda c: _better(c, ["separated"], ["fe_rms_V"]), ("case2", "case3"))),
 )

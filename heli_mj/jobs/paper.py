@@ -295,11 +295,12 @@ def _run_all(todo: list[tuple[str, str, str]], extra_seeds: list[tuple[str, str,
             claims.sample(exp.metrics, exp.trajectory, duration, seed))
         tick()
     for case, source, design, k in extra_seeds:
+        varied = claims.seed_settings(k, seed)
         cfg = RunConfig(plant="analytic", case=case, design=design, gains=source,
-                        duration=duration, seed=k)
+                        duration=duration, seed=k, **varied)
         exp = run_experiment(cfg, gains=gains[source][design])
         samples[(source, case, design)].append(
-            claims.sample(exp.metrics, exp.trajectory, duration, k))
+            claims.sample(exp.metrics, exp.trajectory, duration, k, varied))
         tick()
     for runs_of in samples.values():
         runs_of.sort(key=lambda r: r["seed"])
@@ -431,6 +432,10 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
             no_region_min=role.get("no_regions"), eps3_paper_min=role.get("eps3_paper"))
     extra = {
         "seeds": seeds,
+        "seed_variation": claims.SEED_VARIATION,
+        "practical_threshold": {"relative": claims.PRACTICAL_REL,
+                                "absolute": claims.PRACTICAL_ABS},
+        "saturation_threshold": claims.SAT_LIMIT_FRACTION,
         "interval": claims.INTERVAL,
         "claims": [c.to_dict() for c in all_claims],
         "seed_samples": {"/".join(k): v for k, v in samples.items()},
@@ -497,10 +502,17 @@ def _render(runs, figures, lmi, consistency, reports, corrected, corrected_error
 
     L.append("## Claims of Sections 5-6, checked\n")
     L.append(f"Each claim is stated with all of its words and checked by the criterion in its "
-             f"row. Simulation claims are checked over {len(seeds)} noise seeds per design and "
-             f"case; numbers are `mean +- sd [lo, hi]` with [lo, hi] the {claims.INTERVAL}. "
-             f"'better'/'best'/'higher' need the lower (higher) mean with disjoint intervals; "
-             f"overlapping intervals give 'not distinguishable'. 'stabilised': RMS of both "
+             f"row. Simulation claims are checked over {len(seeds)} seeds per design and "
+             f"case. What varies across seeds: {claims.SEED_VARIATION}. Numbers are "
+             f"`mean +- sd [lo, hi]` with [lo, hi] the {claims.INTERVAL}. Each comparison "
+             f"has a practical threshold, stated in its row: {claims.PRACTICAL_REL:.0%} of the "
+             f"larger mean, at least a floor per metric; means closer than it are 'no "
+             f"practical difference', whatever the intervals. 'better'/'best'/'higher' need "
+             f"the lower (higher) mean by at least the threshold, with disjoint intervals; "
+             f"overlapping intervals give 'not distinguishable'. Saturation has one "
+             f"threshold: a run with more than {claims.SAT_LIMIT_FRACTION:.0%} of its control "
+             f"periods at +-12 V suffers saturation, one with at most that avoids it. "
+             f"'stabilised': RMS of both "
              f"angles over the last 10 s below {claims.STABLE_DEG:g} deg. 'n/a': the claim "
              f"needs the separated design, for which the paper prints no gains. The verdicts "
              f"are computed by `heli_mj/jobs/claims.py` from the per-seed metrics stored in "
@@ -532,7 +544,8 @@ def _render(runs, figures, lmi, consistency, reports, corrected, corrected_error
              "fault compensation and no switching term (see `controllers/designs.py`).\n")
 
     L.append(f"## Every design over {len(seeds)} seeds\n")
-    L.append(f"`mean +- sd` over seeds {seeds[0]}-{seeds[-1]} (the claims table gives the "
+    L.append(f"`mean +- sd` over seeds {seeds[0]}-{seeds[-1]} ({claims.SEED_VARIATION}; the "
+             f"claims table gives the "
              f"intervals). settling: a run that never settles counts {duration:g} s; overshoot: "
              f"the largest excursion of either angle past zero; IAE: integral of |elevation| + "
              f"|pitch| over the first {claims.IAE_WINDOW_S:g} s; input: RMS of the applied "
