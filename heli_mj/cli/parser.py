@@ -229,8 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=nonneg_int, default=0,
                    help="noise seed of the figures and the single-run tables (default 0)")
     p.add_argument("--seeds", type=positive_int, default=20,
-                   help="noise seeds per design, case and gain set behind the claims table "
-                        "(default 20: --seed, --seed + 1, ...)")
+                   help="seeds per design, case and gain set behind the claims table "
+                        "(default 20: --seed, --seed + 1, ...; each past the first also "
+                        "varies the fault onset, the initial pose and the plant parameters)")
     return parser
 
 

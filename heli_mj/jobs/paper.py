@@ -4,8 +4,9 @@ Runs nominal, separated and integrated on the three cases, with the printed
 gains (where the paper prints them) and with the corrected design, draws
 figures like the paper's Figs. 4-8 (noise seed ``seed``), checks every claim of
 Sections 5-6 (LMI feasibility at the paper's values; stabilisation, saturation,
-fault-estimation accuracy and the comparison of designs over ``n_seeds`` noise
-seeds, with the criteria of :mod:`heli_mj.jobs.claims`) and says, with numbers,
+fault-estimation accuracy and the comparison of designs over ``n_seeds`` seeds that
+vary the noise, the fault onset, the initial pose and the plant parameters, with the
+criteria and practical thresholds of :mod:`heli_mj.jobs.claims`) and says, with numbers,
 what reproduces and what does not. It also lists the corrected design's parameters
 with their reasons, puts Theorem 4's gamma floor beside the computed minimal
 gammas, runs the paper's boundary layer (theta0 = 0.001) with the corrected gains
@@ -344,7 +345,7 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
         duration: Seconds per run.
         seed: Noise seed of the runs of the figures and the metrics table.
         n_seeds: Seeds ``seed .. seed + n_seeds - 1`` of the claims (the first is the run
-            above, reused).
+            above, reused; the others also vary what :func:`claims.seed_settings` draws).
         progress: ``progress(done, total)`` after each run.
         stop_requested: Polled before each run; True stops the job (see Returns).
     """
@@ -868,7 +869,9 @@ def _summary_lines(runs, lmi, reports, all_claims, extra, corrected) -> list[str
             f"not from switching. The paper's boundary layer would run behind the 7 Hz filter: "
             f"with the corrected gains and the paper's theta0 = 0.001 (rho0/theta0 = "
             f"{p7['linear_gain']:.3g} 1/s) the linearised loop has spectral radius "
-            f"{p7['spectral_radius_with_filter']:.5f} (stable; "
+            f"{p7['spectral_radius_with_filter']:.5f} (stable with these gains, not with "
+            f"every Hurwitz design: rho0 grows with Kx through Remark 3, and the separated "
+            f"design's Kx scaled to max |Kx| = 66 is unstable there, docs/paper-notes.md; "
             f"{p7['spectral_radius_without_filter']:.3g} without the filter), and at the "
             f"paper's {g77['linear_gain']:.3g} 1/s {g77['spectral_radius_with_filter']:.5f}. "
             f"Its cost is noise in u0: {_noise(p7['noise_rms_u0_V'])} V RMS linearised at "
