@@ -36,6 +36,9 @@ def test_compare_cli_prints_the_table_and_mismatch_shows(capsys, tmp_path):
     # At nominal the rig matches eq. (1) at eps = p = 0; the residual comes from travel
     # coupling and soft stops and stays small next to the signal.
     assert nominal["elevation"]["rms"] < 0.05 * nominal["elevation"]["analytic_rms"]
+    # and travel agrees to 10 % of its swing (0.36 deg RMS of 5.7 measured over these 4 s;
+    # before the travel equation kept d/dt(J_lambda lambda'), issue 18, 7.7 deg RMS of 13.6)
+    assert nominal["travel"]["rms"] < 0.1 * nominal["travel"]["analytic_rms"]
     assert main(["compare", "--duration", "4", "--set", "counterweight_offset=0.03",
                  "--out", str(tmp_path / "cw")]) == 0
     shifted = {r["signal"]: r for r in json.loads((tmp_path / "cw" / "compare.json").read_text())["residuals"]}
