@@ -348,9 +348,10 @@ def _best(ctx: _Context, case: str, target: str, others: Sequence[str], keys: Se
                 same.append(f"{LABELS.get(key, key)} vs {o}")
             else:
                 better += 1
-    numbers.append("practical thresholds: " + ", ".join(
-        f"{LABELS.get(k, k)} {_fmt(_threshold_of(ctx, case, target, others, k))}"
-        f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}" for k in keys))
+    if any(ctx.has(case, o) for o in others):
+        numbers.append("practical thresholds: " + ", ".join(
+            f"{LABELS.get(k, k)} {_fmt(_threshold_of(ctx, case, target, others, k))}"
+            f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}" for k in keys))
     if worse:
         lowest = [LABELS.get(k, k) for k in keys
                   if all(_compare(ctx, case, target, o, k) == "lower"
