@@ -97,7 +97,10 @@ class RunConfig(Model):
     """paper, corrected, corrected-quanser (the corrected design on the quanser preset's
     nominal model) or a gains .json file (built-in designs)."""
     controller: str | None = None
-    """A user controller ``MODULE:FACTORY`` or ``path/file.py:FACTORY`` (replaces design)."""
+    """A user controller (replaces design): ``MODULE:FACTORY``, ``path/file.py:FACTORY``,
+    an FMU ``path/controller.fmu`` or a controller in another process ``tcp://HOST:PORT``."""
+    controller_params: dict[str, float] = {}
+    """Parameters of an FMU controller for this run (FMU parameter name -> value)."""
     duration: bounded(0.0, MAX_DURATION_S, lo_open=True, unit="s") = 20.0
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     dt_control: bounded(0.0, 1.0, lo_open=True, unit="s") = 1e-3
@@ -135,7 +138,7 @@ class RunConfig(Model):
                                  f"got {x0[i]!r}")
         return [float(v) for v in x0]
 
-    @field_validator("plant_params", "mismatch")
+    @field_validator("plant_params", "mismatch", "controller_params")
     @classmethod
     def _numbers(cls, table: dict[str, float]) -> dict[str, float]:
         return {k: float(v) for k, v in table.items()}
@@ -143,15 +146,27 @@ class RunConfig(Model):
     @field_validator("controller")
     @classmethod
     def _spec(cls, spec: str | None) -> str | None:
-        if spec is not None:
-            module, sep, factory = spec.rpartition(":")
-            if not sep or not module or not factory.isidentifier():
-                raise ValueError("expected MODULE:FACTORY or path/to/file.py:FACTORY, got "
-                                 f"{spec!r}")
+        if spec is None or spec.startswith("tcp://") or spec.lower().endswith(".fmu"):
+            if spec is not None:
+                from heli_mj.loop.controller import ControllerError
+                from heli_mj.loop.factory import check_spec
+
+                try:
+                    check_spec(spec)
+                except ControllerError as exc:
+                    raise ValueError(str(exc)) from None
+            return spec
+        module, sep, factory = spec.rpartition(":")
+        if not sep or not module or not factory.isidentifier():
+            raise ValueError("expected MODULE:FACTORY, path/to/file.py:FACTORY, "
+                             f"path/to/controller.fmu or tcp://HOST:PORT, got {spec!r}")
         return spec
 
     @model_validator(mode="after")
     def _consistent(self) -> RunConfig:
+        if self.controller_params and not (self.controller or "").lower().endswith(".fmu"):
+            raise ValueError("controller_params: parameters are for an FMU controller "
+                             "(controller = path/to/controller.fmu)")
         if self.mismatch and self.plant != "mujoco":
             raise ValueError("mismatch: options need plant = mujoco (the analytic model has none)")
         params = self.plant_heli_params()

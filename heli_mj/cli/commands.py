@@ -277,6 +277,29 @@ def _parse_sets(items: list[str]) -> tuple[dict[str, float], dict[str, float]]:
     return params, mismatch
 
 
+def _parse_controller_params(items: list[str]) -> dict[str, float]:
+    """``--controller-param NAME=VALUE`` as a table of numbers (one line if malformed)."""
+    import math
+
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"heli-mj: --controller-param expects NAME=VALUE, got {item!r}")
+        try:
+            value = float(text)
+        except ValueError:
+            raise UsageError(f"heli-mj: --controller-param {name}: expected a number, "
+                             f"got {text!r}") from None
+        if not math.isfinite(value):
+            raise UsageError(f"heli-mj: --controller-param {name}: expected a finite number, "
+                             f"got {text!r}")
+        if name in out:
+            raise UsageError(f"heli-mj: --controller-param {name}: given twice")
+        out[name] = value
+    return out
+
+
 def _config_from_args(args: argparse.Namespace, plant: str | None = None):
     from heli_mj.settings import RunConfig
 
@@ -289,6 +312,8 @@ def _config_from_args(args: argparse.Namespace, plant: str | None = None):
         {"plant": plant, "rig": args.rig, "case": args.case, "design": args.design,
          "gains": args.gains,
          "controller": args.controller, "duration": args.duration, "seed": args.seed,
+         **({"controller_params": _parse_controller_params(args.controller_param)}
+            if getattr(args, "controller_param", None) else {}),
          "dt_control": args.dt_control, "dt_plant": args.dt_plant, "plant_params": params,
          "mismatch": mismatch, "loop": args.loop,
          **({"x0_deg": args.x0_deg} if args.x0_deg is not None else {}),
@@ -357,7 +382,14 @@ def load_config_file(path: Path):
 def _default_out(cfg, suffix: str = "") -> Path:
     from heli_mj.settings import label
 
-    who = (label(cfg.controller.rpartition(":")[0]) if cfg.controller else cfg.design)
+    from heli_mj.loop.factory import external_kind
+
+    kind = external_kind(cfg.controller) if cfg.controller else None
+    who = (cfg.design if not cfg.controller
+           else label(Path(cfg.controller).stem) if kind == "fmu"
+           else "tcp-" + label(cfg.controller[len("tcp://"):].partition("?")[0]).replace(":", "-")
+           if kind == "lockstep"
+           else label(cfg.controller.rpartition(":")[0]))
     stamp = time.strftime("%Y%m%d-%H%M%S")
     base = Path("runs") / f"{stamp}-{label(cfg.case)}-{Path(who).stem}-{suffix or cfg.plant}"
     out, i = base, 2
@@ -380,15 +412,30 @@ def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
         print(f"heli-mj run: interrupted by {interrupt.signal_name} before the run started; "
               "nothing written", file=sys.stderr)
         return interrupt.exit_code
+    live = None
+    if args.live is not None:
+        from heli_mj.records.live import LiveView, LiveViewError
+
+        if not 0 <= args.live <= 65535:
+            raise UsageError(f"heli-mj run: --live {args.live}: a port is 0-65535")
+        try:
+            live = LiveView(port=args.live)
+        except LiveViewError as exc:
+            raise UsageError(f"heli-mj run: {exc}") from None
+        print(f"live view: open {live.url} in Foxglove (Open connection, Foxglove WebSocket)",
+              flush=True)
     bars = PhaseBars(f"{cfg.plant} {cfg.case}")
     try:
         result = record_run(cfg, out, video=not args.no_video, mcap=not args.no_mcap,
                             overlay=not args.no_overlay_run, plots=not args.no_plots,
                             progress=bars,
                             stop_requested=interrupt, prepare=lambda: prepare_loop(interrupt),
-                            worker_init=ignore_signals_in_worker)
+                            worker_init=ignore_signals_in_worker,
+                            realtime=args.realtime, live=live)
     finally:
         bars.close()
+        if live is not None:
+            live.close()
     print(run_summary(result, interrupt.signal_name))
     if result.interrupted:
         return interrupt.exit_code

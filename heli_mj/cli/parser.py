@@ -94,8 +94,11 @@ def _add_run_options(p: argparse.ArgumentParser, *, plant: bool = True) -> None:
                         "(default corrected)")
     p.add_argument("--controller", default=None, metavar="MODULE:FACTORY",
                    help="your own controller instead of --design: MODULE:FACTORY or "
-                        "path/to/file.py:FACTORY, called as FACTORY(params, Ts) "
-                        "(docs/controllers.md)")
+                        "path/to/file.py:FACTORY, called as FACTORY(params, Ts); an FMU "
+                        "path/to/controller.fmu (FMI 2.0/3.0 co-simulation); or a controller "
+                        "in another process, tcp://HOST:PORT (docs/controllers.md)")
+    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter of an FMU controller for this run (repeatable)")
     p.add_argument("--duration", type=positive_float, default=20.0,
                    help="simulated seconds (default 20)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="noise seed (default 0)")
@@ -188,6 +191,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the analytic run used for the MuJoCo-vs-analytic overlay")
     p.add_argument("--list-settings", action="store_true",
                    help="list every --set name with its unit and default, and exit")
+    p.add_argument("--realtime", type=positive_float, nargs="?", const=1.0, default=None,
+                   metavar="FACTOR",
+                   help="pace the run to the wall clock, FACTOR times real time (default 1 "
+                        "when given without a number); overruns go to metrics.json")
+    p.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="serve the run live to the Foxglove app on ws://127.0.0.1:PORT "
+                        "(default 8765; 0: any free port), with the MCAP's topics")
 
     p = sub.add_parser("compare", help="one scenario on both plants, with residuals")
     _add_run_options(p, plant=False)

@@ -123,7 +123,7 @@ def make_run_controller(cfg: RunConfig, gains: Gains | None = None,
         from heli_mj.plants.presets import get_preset
 
         return load_controller(cfg.controller, get_preset(cfg.rig).params, cfg.dt_control,
-                               base), None
+                               base, cfg.controller_params), None
     gains = gains if gains is not None else resolve_gains(cfg.gains, cfg.design)
     scenario = scenario if scenario is not None else resolve_case(cfg.case, cfg)
     travel = scenario.reference is not None and scenario.reference.has_axis("travel")
@@ -161,14 +161,22 @@ def run_experiment(cfg: RunConfig, *, gains: Gains | None = None, model: Any = N
         controller, gains = make_run_controller(cfg, gains, scenario=scenario)
     plant = make_plant(cfg, params, model)
     simulate_kw.setdefault("loop", cfg.loop)
-    traj = simulate(plant, controller, scenario.faults, cfg.x0(), cfg.duration,
-                    sensor=cfg.sensor_chain(), seed=cfg.seed, command_path=cfg.command_path(),
-                    sensor_fault_table=scenario.sensor_table(),
-                    reference_table=scenario.reference_table(), **simulate_kw)
+    try:
+        traj = simulate(plant, controller, scenario.faults, cfg.x0(), cfg.duration,
+                        sensor=cfg.sensor_chain(), seed=cfg.seed,
+                        command_path=cfg.command_path(),
+                        sensor_fault_table=scenario.sensor_table(),
+                        reference_table=scenario.reference_table(), **simulate_kw)
+    finally:
+        close = getattr(controller, "close", None)
+        if callable(close):  # optional: a controller that holds an FMU, a socket
+            close()
     metrics = compute_metrics(traj, u_max=params.u_max, plant=cfg.plant, case=scenario.name,
                               design=design_label(cfg, controller), gains=label(cfg.gains)
                               if cfg.controller is None else controller_name(controller),
                               duration=cfg.duration, command_limit=cfg.command.limit_V)
+    if "realtime" in traj.meta:
+        metrics.update(traj.meta["realtime"])
     if scenario.reference is not None:
         from heli_mj.records.tracking import tracking_metrics
 

@@ -138,7 +138,8 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
                progress: Progress | None = None,
                stop_requested: Callable[[], bool] | None = None,
                prepare: Callable[[], None] | None = None,
-               worker_init: Callable[[], None] | None = None) -> RunResult:
+               worker_init: Callable[[], None] | None = None,
+               realtime: float | None = None, live: Any = None) -> RunResult:
     """Run ``cfg`` and write everything a researcher opens afterwards into ``out``.
 
     Args:
@@ -154,6 +155,10 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
             compiles or loads the compiled loop there, after any input error).
         worker_init: Called first in each helper process (the video's render workers);
             the CLI passes one that leaves SIGINT and SIGTERM to this process.
+        realtime: Hold the simulation to this many times the wall clock
+            (:class:`heli_mj.loop.pacing.Pacer`; the numbers do not change, the overruns
+            go to ``metrics.json``); None: as fast as it goes.
+        live: A :class:`heli_mj.records.live.LiveView` to stream the run to as it runs.
 
     Raises:
         ConfigError: Bad input (one line), before anything is written; its subclass
@@ -184,6 +189,19 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
     if mcap:
         logger = _open_log(cfg, out, gains, model, xml, controller)
         result.files["mcap"] = out / "run.mcap"
+    live_log = None if live is None else _open_log(cfg, out, gains, model, xml, controller,
+                                                   live=live)
+    sinks = [log for log in (logger, live_log) if log is not None]
+
+    def on_block(traj: Any, start: int, stop_row: int) -> None:
+        for log in sinks:
+            log.write(traj, start, stop_row)
+
+    pacer = None
+    if realtime is not None:
+        from heli_mj.loop.pacing import Pacer
+
+        pacer = Pacer(realtime)
     exp: Experiment | None = None
     try:
         # -- simulate
@@ -193,8 +211,8 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
             report("simulate", done, total)
 
         exp = run_experiment(cfg, gains=gains, model=model, controller=controller,
-                             on_block=logger.write if logger else None, progress=on_progress,
-                             stop_requested=stop)
+                             on_block=on_block if sinks else None, progress=on_progress,
+                             stop_requested=stop, pacer=pacer)
         result.experiment = exp
         traj = exp.trajectory
         if traj.interrupted or (stop() and traj.n < n):
@@ -223,6 +241,11 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
                 result.files.update(done)
             report(phase, 1, 1)
     finally:
+        if live_log is not None:
+            try:
+                _finish_log(live_log, exp, result, layout_file=False)
+            finally:
+                live_log.close()
         if logger is not None:
             _close_log(logger, exp, result)
     if result.interrupted and exp is not None:
@@ -232,7 +255,8 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
 
 
 def _open_log(cfg: RunConfig, out: Path, gains: Any, model: Any, xml: str | None,
-              controller: Any) -> Any:
+              controller: Any, live: Any = None) -> Any:
+    """The run's MCAP log (``run.mcap.partial``), or with ``live`` its live view."""
     from heli_mj.records.mcap_log import RunLogger, default_metadata
 
     attachments: dict[str, str | bytes] = {"config.json": json.dumps(cfg.to_dict(), indent=2)}
@@ -244,39 +268,50 @@ def _open_log(cfg: RunConfig, out: Path, gains: Any, model: Any, xml: str | None
         attachments["scenario.toml"] = resolve_case(cfg.case, cfg).to_toml()
     from heli_mj.loop.controller import signal_shapes
 
-    return RunLogger(out / "run.mcap.partial",
-                     metadata=default_metadata(seed=str(cfg.seed), plant=cfg.plant,
-                                               case=cfg.case, design=cfg.controller or cfg.design,
-                                               gains=cfg.gains),
-                     attachments=attachments, model=model,
-                     signal_shapes=signal_shapes(controller))
+    kwargs = {"metadata": default_metadata(seed=str(cfg.seed), plant=cfg.plant, case=cfg.case,
+                                           design=cfg.controller or cfg.design,
+                                           gains=cfg.gains),
+              "attachments": attachments, "model": model,
+              "signal_shapes": signal_shapes(controller)}
+    if live is not None:
+        return live.logger(**kwargs)
+    return RunLogger(out / "run.mcap.partial", **kwargs)
 
 
 def _close_log(logger: Any, exp: Experiment | None, result: RunResult) -> None:
     try:
-        if exp is not None:
-            from heli_mj.records.events import run_events
-            from heli_mj.records.foxglove_layout import LAYOUT_FILE, run_layout, write_layout
-
-            traj = exp.trajectory
-            cfg = exp.config
-            layout = run_layout({k: v.shape[1:] for k, v in traj.signals.items()},
-                                camera="video" in result.files or cfg.plant == "mujoco")
-            result.files["layout"] = write_layout(result.out / LAYOUT_FILE, layout)
-            logger.attach_layout(layout)
-            if traj.n:
-                logger.log_events(run_events(traj, exp.scenario.faults,
-                                             u_max=cfg.plant_heli_params().u_max))
-            t_end = float(traj.t[-1]) if traj.n else 0.0
-            if result.interrupted:
-                logger.log(t_end, "WARNING", f"run interrupted during {result.interrupted_in} "
-                                             f"at t = {t_end:.3f} s")
-            if traj.diverged:
-                logger.log(t_end, "ERROR", f"run diverged: {traj.meta['diverged_reason']}")
-            logger.log(t_end, "INFO", "metrics " + json.dumps(exp.metrics))
+        _finish_log(logger, exp, result)
     finally:
         logger.close()
         os.replace(result.out / "run.mcap.partial", result.out / "run.mcap")
+
+
+def _finish_log(logger: Any, exp: Experiment | None, result: RunResult,
+                layout_file: bool = True) -> None:
+    """The layout, the events, the interruption and the metrics at the end of a log
+    (``layout_file``: also write the layout beside the run)."""
+    if exp is None:
+        return
+    from heli_mj.records.events import run_events
+    from heli_mj.records.foxglove_layout import LAYOUT_FILE, run_layout, write_layout
+
+    traj = exp.trajectory
+    cfg = exp.config
+    layout = run_layout({k: v.shape[1:] for k, v in traj.signals.items()},
+                        camera="video" in result.files or cfg.plant == "mujoco")
+    if layout_file:
+        result.files["layout"] = write_layout(result.out / LAYOUT_FILE, layout)
+    logger.attach_layout(layout)
+    if traj.n:
+        logger.log_events(run_events(traj, exp.scenario.faults,
+                                     u_max=cfg.plant_heli_params().u_max))
+    t_end = float(traj.t[-1]) if traj.n else 0.0
+    if result.interrupted:
+        logger.log(t_end, "WARNING", f"run interrupted during {result.interrupted_in} "
+                                     f"at t = {t_end:.3f} s")
+    if traj.diverged:
+        logger.log(t_end, "ERROR", f"run diverged: {traj.meta['diverged_reason']}")
+    logger.log(t_end, "INFO", "metrics " + json.dumps(exp.metrics))
 
 
 def _write_outputs(exp: Experiment, out: Path, cfg: RunConfig, result: RunResult

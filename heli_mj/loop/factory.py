@@ -1,5 +1,10 @@
 """Bring your own controller: load ``MODULE:FACTORY`` or ``path/to/file.py:FACTORY``.
 
+Two kinds of controller come from other toolchains and need no factory: an FMU
+(``path/to/controller.fmu``, :mod:`heli_mj.loop.fmu_controller`) and a controller in
+another process (``tcp://HOST:PORT``, :mod:`heli_mj.loop.lockstep`); :func:`external_kind`
+tells them apart, and :func:`load_controller` and :func:`source_info` take all three.
+
 The factory is called as ``FACTORY(params, Ts)`` with the design model's parameters
 (:class:`heli_mj_controllers.params.HeliParams`, the nominal Table 2 unless a preset says
 otherwise) and the control period in seconds, and returns a controller of the public
@@ -22,6 +27,26 @@ from pathlib import Path
 from typing import Any
 
 from heli_mj.loop.controller import ControllerError, check_controller
+
+
+def external_kind(spec: str) -> str | None:
+    """``"fmu"`` for ``*.fmu``, ``"lockstep"`` for ``tcp://...``, None for Python."""
+    if spec.startswith("tcp://"):
+        return "lockstep"
+    if spec.lower().endswith(".fmu"):
+        return "fmu"
+    return None
+
+
+def check_spec(spec: str) -> None:
+    """Raise :class:`ControllerError` (one line) unless ``spec`` is well formed."""
+    kind = external_kind(spec)
+    if kind == "lockstep":
+        from heli_mj.loop.lockstep import parse_address
+
+        parse_address(spec)
+    elif kind is None:
+        split_spec(spec)
 
 
 def split_spec(spec: str) -> tuple[str, str]:
@@ -78,8 +103,35 @@ def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
     return module, Path(file) if file else None
 
 
-def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None) -> Any:
-    """Build the controller of ``spec`` for ``params`` and ``Ts`` (checked, not yet reset)."""
+def _fmu_path(spec: str, base: Path | None) -> Path:
+    path = Path(spec)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    return path.resolve()
+
+
+def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None,
+                    controller_params: dict[str, float] | None = None) -> Any:
+    """Build the controller of ``spec`` for ``params`` and ``Ts`` (checked, not yet reset).
+
+    ``controller_params`` are an FMU's parameters for this run (refused for the others).
+    """
+    kind = external_kind(spec)
+    if controller_params and kind != "fmu":
+        raise ControllerError(f"controller {spec}: controller parameters are for FMU "
+                              "controllers (a Python factory takes its own arguments)")
+    if kind == "fmu":
+        from heli_mj.loop.fmu_controller import FmuController
+
+        controller = FmuController(_fmu_path(spec, base), Ts, controller_params, spec=spec)
+        check_controller(controller, Ts)
+        return controller
+    if kind == "lockstep":
+        from heli_mj.loop.lockstep import LockstepController
+
+        controller = LockstepController(spec, Ts)
+        check_controller(controller, Ts)
+        return controller
     module, _ = load_module(spec, base)
     _, factory_name = split_spec(spec)
     factory = getattr(module, factory_name, None)
@@ -106,7 +158,20 @@ def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None)
 
 
 def source_info(spec: str, base: Path | None = None) -> dict[str, Any]:
-    """Where the controller's code lives and the sha256 of that file."""
+    """Where the controller's code lives and the sha256 of that file (for an FMU: its
+    FMI identity too; for a lockstep controller: its address)."""
+    kind = external_kind(spec)
+    if kind == "fmu":
+        from heli_mj.loop.fmu_controller import fmu_identity
+
+        path = _fmu_path(spec, base)
+        if not path.is_file():
+            raise ControllerError(f"controller {spec}: no such file: {spec}")
+        return fmu_identity(path, spec)
+    if kind == "lockstep":
+        from heli_mj.loop.lockstep import lockstep_identity
+
+        return lockstep_identity(spec)
     _, path = load_module(spec, base)
     info: dict[str, Any] = {"spec": spec}
     if path is not None and path.is_file():

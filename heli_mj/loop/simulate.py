@@ -202,6 +202,7 @@ def simulate(
     block_size: int = 1000,
     progress: Callable[[int, int], None] | None = None,
     stop_requested: Callable[[], bool] | None = None,
+    pacer: Any = None,
 ) -> Trajectory:
     """Run the closed loop for ``duration`` seconds and return every signal.
 
@@ -220,6 +221,8 @@ def simulate(
         block_size: control periods per block.
         progress: called with ``(rows done, rows total)`` after each block.
         stop_requested: polled after each block; True ends the run (interrupted).
+        pacer: a :class:`heli_mj.loop.pacing.Pacer` to hold the run to the wall clock
+            (blocks of its size, a wait after each; the numbers do not change).
 
     Raises:
         ValueError: rates that disagree, a bad ``loop``.
@@ -230,6 +233,8 @@ def simulate(
     n = control_periods(Ts, plant.dt_control, duration)
     if block_size < 1:
         raise ValueError(f"block_size must be >= 1, got {block_size}")
+    if pacer is not None:
+        block_size = pacer.block_size(Ts)
     controller.reset()
     tick, cc, cs, compiled = _controller_stage(controller, loop)
     ep = Episode(plant, faults, x0, n, Ts=Ts, sensor=sensor, seed=seed,
@@ -239,6 +244,8 @@ def simulate(
     args = (Ts, tick, cc, cs, *ep.stage_args())
     layout, rec, contact, pk = ep.layout, ep.rec, ep.contact, ep.pk
     wall0 = time.perf_counter()
+    if pacer is not None:
+        pacer.start(Ts)
     done = 0
     code = 0
     interrupted = False
@@ -264,6 +271,8 @@ def simulate(
                 flushed = done
             if progress is not None:
                 progress(done, n)
+            if pacer is not None:
+                pacer.wait(done)
             stop_now = stop_requested is not None and stop_requested()
             rows, code = (ahead.result() if ahead is not None
                           else (0, 0) if stop_now
@@ -293,6 +302,8 @@ def simulate(
         "duration_requested": float(duration),
         "loop": "compiled" if compiled else "plain",
     })
+    if pacer is not None:
+        traj.meta["realtime"] = pacer.metrics()
     if on_block is not None and flushed < traj.n:
         on_block(traj, flushed, traj.n)
     if progress is not None:

@@ -889,6 +889,11 @@ class RunLogger:
         write_path: How messages are encoded and written (module docstring):
             ``"auto"``, ``"chunk"``, ``"public"`` or ``"protobuf"``. All write the same
             bytes.
+        writer: Instead of a file at ``path``, any object with the methods of
+            ``mcap.writer.Writer`` that a run uses (``start``, ``register_schema``,
+            ``register_channel``, ``add_message``, ``add_metadata``, ``add_attachment``,
+            ``flush``, ``finish``): the live view (:mod:`heli_mj.records.live`) serves the
+            same topics and schemas this way. Messages go one by one (``"protobuf"``).
     """
 
     def __init__(self, path: str | Path, *, metadata: Mapping[str, str] | None = None,
@@ -897,7 +902,8 @@ class RunLogger:
                  tf_rate_hz: float | None = 100.0, scene: bool = True,
                  chunk_size: int = CHUNK_SIZE,
                  signal_shapes: Mapping[str, tuple[int, ...]] | None = None,
-                 compression: str = "zstd", write_path: str = "auto") -> None:
+                 compression: str = "zstd", write_path: str = "auto",
+                 writer: Any = None) -> None:
         if write_path not in WRITE_PATHS:
             raise ValueError(f"write_path must be one of {', '.join(WRITE_PATHS)}, "
                              f"got {write_path!r}")
@@ -905,7 +911,6 @@ class RunLogger:
             raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}, "
                              f"got {compression!r}")
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         metadata = {str(k): str(v) for k, v in (metadata or {}).items()}
         if k_f is None:
             k_f = float(metadata.get("K_f", NOMINAL.K_f))
@@ -919,17 +924,26 @@ class RunLogger:
         self._camera_kind: str | None = None
         self._seq: dict[str, int] = {}
 
-        self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        try:
-            self._writer = Writer(self._file, chunk_size=chunk_size,
-                                  compression=COMPRESSIONS[compression])
+        self._file: IO[bytes] | None = None
+        if writer is not None:
+            self._writer = writer
+            write_path = "protobuf"
             self._writer.start(profile="", library=f"heli-mj/{_package_version()}")
-            self._blocks = BlockAppender(self._writer,
-                                         "public" if write_path == "protobuf" else write_path)
-        except BaseException:
-            self._file.close()
-            raise
-        self.write_path = "protobuf" if write_path == "protobuf" else self._blocks.path
+            self._blocks = None
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+            try:
+                self._writer = Writer(self._file, chunk_size=chunk_size,
+                                      compression=COMPRESSIONS[compression])
+                self._writer.start(profile="", library=f"heli-mj/{_package_version()}")
+                self._blocks = BlockAppender(
+                    self._writer, "public" if write_path == "protobuf" else write_path)
+            except BaseException:
+                self._file.close()
+                raise
+        self.write_path = ("protobuf" if write_path == "protobuf" or self._blocks is None
+                           else self._blocks.path)
         self._channels: dict[str, int] = {}
         self._scalar: list[tuple[str, FlatMessage]] = []
         for topic, spec in _FIXED_TOPICS:
@@ -1263,7 +1277,8 @@ class RunLogger:
         try:
             self._writer.finish()
         finally:
-            self._file.close()
+            if self._file is not None:
+                self._file.close()
 
     def __enter__(self) -> RunLogger:
         return self

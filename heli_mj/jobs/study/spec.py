@@ -673,12 +673,25 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
     controllers = []
     for spec in f.controllers:
         from heli_mj.loop.controller import ControllerError
-        from heli_mj.loop.factory import source_info, split_spec
+        from heli_mj.loop.factory import check_spec, external_kind, source_info, split_spec
 
         try:
-            target, factory = split_spec(spec)
+            check_spec(spec)
         except ControllerError as exc:
             raise _Bad("controllers", str(exc)) from None
+        kind = external_kind(spec)
+        if kind == "lockstep":  # another process: nothing to fingerprint but the address
+            fingerprints[spec] = spec
+            controllers.append(spec)
+            continue
+        if kind == "fmu":
+            path = (base_dir / spec).resolve()
+            if not path.is_file():
+                raise _Bad("controllers", f"{spec}: no such file (relative to the study file)")
+            fingerprints[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+            controllers.append(str(path))
+            continue
+        target, factory = split_spec(spec)
         resolved = spec
         if target.endswith(".py") or "/" in target:
             path = (base_dir / target).resolve()

@@ -1,0 +1,138 @@
+"""The live view: a run served to the Foxglove app as it happens (``--live``).
+
+:class:`LiveView` starts `foxglove-sdk <https://docs.foxglove.dev/docs/sdk>`_'s
+WebSocket server on localhost (``ws://127.0.0.1:8765`` by default; the ``live`` extra)
+and hands out, per run, a :class:`~heli_mj.records.mcap_log.RunLogger` whose writer is
+that server instead of a file (:class:`LiveSink`). So the live view has exactly the
+topics, schemas, channel metadata and message bytes of the run's MCAP (one code path
+writes both), and the run's Foxglove layout applies to it unchanged: open the app,
+"Open connection", Foxglove WebSocket, ``ws://localhost:8765``.
+
+Messages carry the simulation time as their log time, as in the MCAP. A live run is
+streamed at the rate of its blocks (one simulated second at a time without pacing; with
+``--realtime`` every 10 ms of simulated time, which is what a person watching wants).
+A study (:meth:`LiveView.study_status`) publishes its progress on ``/study/progress``
+and streams its runs one after another on the same channels.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from typing import Any
+
+DEFAULT_PORT = 8765
+TOPIC_STUDY = "/study/progress"
+
+
+class LiveViewError(RuntimeError):
+    """The live view cannot start (one line: no foxglove-sdk, the port is taken)."""
+
+
+def _foxglove() -> Any:
+    try:
+        import foxglove
+    except ImportError:
+        raise LiveViewError("--live needs foxglove-sdk: pip install 'heli-mj[live]'") from None
+    return foxglove
+
+
+class LiveSink:
+    """The methods of ``mcap.writer.Writer`` that a run uses, publishing to a server.
+
+    Schemas and channels are registered as the MCAP writer would; every message goes to
+    the WebSocket clients that subscribed to its channel. Metadata and attachments (the
+    MJCF, the config) are the MCAP's only.
+    """
+
+    def __init__(self, context: Any) -> None:
+        self._fox = _foxglove()
+        self._context = context
+        self._schemas: dict[int, Any] = {}
+        self._channels: dict[int, Any] = {}
+        self._by_topic: dict[str, Any] = {}
+
+    def start(self, profile: str = "", library: str = "") -> None:
+        pass
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        self._schemas[sid] = self._fox.Schema(name=name, encoding=encoding, data=bytes(data))
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: Mapping[str, str] | None = None) -> int:
+        channel = self._by_topic.get(topic)
+        if channel is None:  # one channel per topic for the whole session (runs reuse it)
+            channel = self._fox.Channel(topic, schema=self._schemas[schema_id],
+                                        message_encoding=message_encoding,
+                                        context=self._context, metadata=dict(metadata or {}))
+            self._by_topic[topic] = channel
+        cid = len(self._channels) + 1
+        self._channels[cid] = channel
+        return cid
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int = 0,
+                    sequence: int = 0) -> None:
+        self._channels[channel_id].log(bytes(data), log_time=int(log_time))
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        pass
+
+    def add_attachment(self, **_: Any) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def finish(self) -> None:
+        pass
+
+
+class LiveView:
+    """A Foxglove WebSocket server on ``host:port`` for the runs of one command.
+
+    Args:
+        host: where to listen (localhost by default: the view is for this machine).
+        port: the port (0: any free one; :attr:`port` says which).
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> None:
+        fox = _foxglove()
+        self._context = fox.Context()
+        try:
+            self._server = fox.start_server(name="heli-mj", host=host, port=port,
+                                            context=self._context)
+        except Exception as exc:  # noqa: BLE001 - the SDK raises its own errors
+            raise LiveViewError(f"--live: cannot serve on {host}:{port}: "
+                                f"{' '.join(str(exc).split())[:200]}") from None
+        self.host = host
+        self.port = int(self._server.port)
+        self._sink = LiveSink(self._context)
+        self._study: Any = None
+
+    @property
+    def url(self) -> str:
+        """What to give the Foxglove app ("Open connection", Foxglove WebSocket)."""
+        return f"ws://{self.host}:{self.port}"
+
+    def logger(self, **kwargs: Any) -> Any:
+        """A :class:`~heli_mj.records.mcap_log.RunLogger` that writes to this server
+        (``kwargs`` as for a file: metadata, model, signal_shapes, ...)."""
+        from heli_mj.records.mcap_log import RunLogger
+
+        kwargs.pop("write_path", None)
+        return RunLogger("live.mcap", writer=self._sink, **kwargs)
+
+    def study_status(self, done: int, total: int, **extra: Any) -> None:
+        """Publish a study's progress (JSON on :data:`TOPIC_STUDY`)."""
+        fox = _foxglove()
+        if self._study is None:
+            self._study = fox.Channel(TOPIC_STUDY, context=self._context)
+        self._study.log(json.dumps({"done": int(done), "total": int(total), **extra}))
+
+    def close(self) -> None:
+        """Stop the server (idempotent)."""
+        server, self._server = self._server, None
+        if server is not None:
+            server.stop()
