@@ -187,6 +187,65 @@ def environments(duration: float, bare: Row) -> list[Row]:
     return rows
 
 
+def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
+    """The example law of ``examples/fmu`` in-process, as an FMU and in lockstep over TCP
+    (a Python and a C server), on the MuJoCo rig in the plain loop: periods per second,
+    and each as a fraction of bare ``mj_step``. Skipped where fmpy, gcc or the examples
+    (a source checkout) are missing."""
+    import shutil
+    import signal
+
+    from heli_mj.loop.simulate import simulate
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    if shutil.which("gcc") is None or not (examples / "fmu" / "build.py").is_file():
+        return [Row("toolchain controllers", 0.0, note="skipped: needs gcc and a checkout")]
+    sys.path.insert(0, str(examples / "fmu"))
+    try:
+        import build as fmu_build
+        import pid as fmu_pid
+    finally:
+        sys.path.pop(0)
+    cfg, plant, _, sc = _case3("mujoco", duration)
+    x0, kw = cfg.x0(), {"loop": "plain"}
+    rows = []
+
+    simulate(plant, fmu_pid.PID(cfg.dt_control), sc.faults, x0, 0.1, **kw)  # warm up
+
+    def row(name: str, controller: Any) -> None:
+        wall = _best(lambda: simulate(plant, controller, sc.faults, x0, duration, **kw), 1)
+        r = Row(name, wall, duration, f"{duration / cfg.dt_control / wall:,.0f} periods/s")
+        r.ratio = bare.wall_s / wall
+        rows.append(r)
+
+    row("MuJoCo plain loop, the example law in Python (examples/fmu/pid.py)",
+        fmu_pid.PID(cfg.dt_control))
+    try:
+        from heli_mj.loop.fmu_controller import FmuController
+
+        fmu = FmuController(fmu_build.build_fmu(tmp, 2), cfg.dt_control)
+        row("MuJoCo plain loop, the same law as an FMI 2.0 FMU (fmpy)", fmu)
+    except Exception as exc:  # noqa: BLE001 - a missing extra skips the row
+        rows.append(Row("FMU controller", 0.0, note=f"skipped: {exc}"))
+    from heli_mj.loop.lockstep import LockstepController
+
+    exe = tmp / "pid_server"
+    subprocess.run(["gcc", "-O2", "-ffp-contract=off", f"-I{examples / 'fmu'}", "-o", str(exe),
+                    str(examples / "lockstep" / "pid_server.c")], check=True)
+    for what, cmd in (("Python", [sys.executable, str(examples / "lockstep" / "pid_server.py")]),
+                      ("C", [str(exe)])):
+        proc = subprocess.Popen([*cmd, "0"], stdout=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            port = int(proc.stdout.readline().split()[-1])  # type: ignore[union-attr]
+            row(f"MuJoCo plain loop, the same law in lockstep over TCP ({what} process)",
+                LockstepController(f"tcp://127.0.0.1:{port}", cfg.dt_control))
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return rows
+
+
 def video(model: Any, traj: Any, tmp: Path) -> Row:
     from heli_mj.plants.rig import build_spec
     from heli_mj.records.video import render_video, scene_model
@@ -273,6 +332,9 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         if not stop():
             say("bench: environments")
             rows += environments(duration, bare)
+        if not stop():
+            say("bench: controllers from other toolchains")
+            rows += toolchains(duration, bare, tmp)
         if not stop():
             say("bench: video")
             try:
