@@ -401,6 +401,21 @@ def _default_out(cfg, suffix: str = "") -> Path:
 # -- run --------------------------------------------------------------------------------
 
 
+def _live_view(port: int, command: str) -> Any:
+    """A started :class:`~heli_mj.records.live.LiveView` on ``port``, announced."""
+    from heli_mj.records.live import LiveView, LiveViewError
+
+    if not 0 <= port <= 65535:
+        raise UsageError(f"heli-mj {command}: --live {port}: a port is 0-65535")
+    try:
+        live = LiveView(port=port)
+    except LiveViewError as exc:
+        raise UsageError(f"heli-mj {command}: {exc}") from None
+    print(f"live view: open {live.url} in Foxglove (Open connection, Foxglove WebSocket)",
+          flush=True)
+    return live
+
+
 def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
     if args.list_settings:
         return _list_settings(args.rig)
@@ -412,18 +427,7 @@ def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
         print(f"heli-mj run: interrupted by {interrupt.signal_name} before the run started; "
               "nothing written", file=sys.stderr)
         return interrupt.exit_code
-    live = None
-    if args.live is not None:
-        from heli_mj.records.live import LiveView, LiveViewError
-
-        if not 0 <= args.live <= 65535:
-            raise UsageError(f"heli-mj run: --live {args.live}: a port is 0-65535")
-        try:
-            live = LiveView(port=args.live)
-        except LiveViewError as exc:
-            raise UsageError(f"heli-mj run: {exc}") from None
-        print(f"live view: open {live.url} in Foxglove (Open connection, Foxglove WebSocket)",
-              flush=True)
+    live = _live_view(args.live, "run") if args.live is not None else None
     bars = PhaseBars(f"{cfg.plant} {cfg.case}")
     try:
         result = record_run(cfg, out, video=not args.no_video, mcap=not args.no_mcap,
@@ -593,13 +597,22 @@ def cmd_study(args: argparse.Namespace, interrupt: Interrupt) -> int:
     if args.jobs == 0:
         raise StudyError("--jobs must be >= 1")
     prepare_loop(interrupt)
+    live = _live_view(args.live, "study") if getattr(args, "live", None) is not None else None
     bar = LazyBar(unit="run", desc=study.name)
+
+    def progress(done: int, total: int) -> None:
+        bar(done, total)
+        if live is not None:
+            live.study_status(done, total, study=study.name)
+
     try:
         result = run_study(study, out, jobs=args.jobs, scheduler=args.scheduler,
-                           progress=bar, log_runs=args.log_runs, stop_requested=interrupt,
+                           progress=progress, log_runs=args.log_runs, stop_requested=interrupt,
                            worker_init=ignore_signals_in_worker)
     finally:
         bar.close()
+        if live is not None:
+            live.close()
     if result.interrupted:
         print(f"heli-mj study: interrupted by {interrupt.signal_name or 'SIGINT'}: "
               f"{result.stored} of {result.total} runs stored in {out}; rerun the same "

@@ -213,6 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None,
                    help="Dask scheduler address tcp://HOST:PORT, or 'local' for a LocalCluster")
     p.add_argument("--log-runs", action="store_true", help="write an MCAP log for every run")
+    p.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="publish the study's progress live to the Foxglove app on "
+                        "ws://127.0.0.1:PORT (default 8765), topic /study/progress")
     p.add_argument("--report", type=Path, default=None, metavar="DIR",
                    help="rebuild summary.md and the maps of DIR from its stored results")
 
