@@ -420,3 +420,52 @@ def test_the_live_view_serves_the_mcap_topics_and_messages(tmp_path):
     assert len(got) >= 20
     for _, log_time, payload in got:
         assert state[log_time] == payload
+
+
+def test_a_study_publishes_its_progress_on_the_live_view():
+    """/study/progress carries JSON {done, total, ...} that a WebSocket client reads."""
+    pytest.importorskip("foxglove")
+    websockets = pytest.importorskip("websockets")
+    from heli_mj.records.live import TOPIC_STUDY, LiveView
+
+    live = LiveView(port=0)
+    stop = threading.Event()
+
+    def publish() -> None:
+        k = 0
+        while not stop.is_set():
+            live.study_status(k, 100, study="s")
+            k += 1
+            time.sleep(0.02)
+
+    async def client() -> list[dict]:
+        got: list[dict] = []
+        async with websockets.connect(f"ws://127.0.0.1:{live.port}",
+                                      subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+                                      ) as ws:
+            while len(got) < 3:
+                msg = await asyncio.wait_for(ws.recv(), timeout=10)
+                if isinstance(msg, str):
+                    op = json.loads(msg)
+                    ids = [c["id"] for c in op.get("channels", []) if c["topic"] == TOPIC_STUDY]
+                    if ids or "Unknown channel" in op.get("message", ""):
+                        await asyncio.sleep(0.2)
+                        cid = ids[0] if ids else channel[0]
+                        channel[:] = [cid]
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": 1, "channelId": cid}]}))
+                elif msg[0] == 1:
+                    got.append(json.loads(bytes(msg[13:])))
+        return got
+
+    channel: list[int] = []
+    thread = threading.Thread(target=publish)
+    thread.start()
+    try:
+        got = asyncio.run(client())
+    finally:
+        stop.set()
+        thread.join()
+        live.close()
+    assert all(g["total"] == 100 and g["study"] == "s" for g in got)
+    assert [g["done"] for g in got] == sorted(g["done"] for g in got)
