@@ -42,7 +42,10 @@ def classify(exc: BaseException) -> tuple[int, str]:
 
     if isinstance(exc, UsageError):
         return EXIT_USAGE, _one(str(exc))
-    if isinstance(exc, ConfigError | ScenarioError | GainsError | ControllerError):
+    from heli_mj.identify.errors import IdentifyError
+
+    if isinstance(exc, ConfigError | ScenarioError | GainsError | ControllerError
+                  | IdentifyError):
         return EXIT_USAGE, _one(f"heli-mj: error: {exc}")
     if isinstance(exc, OSError):
         if exc.errno == errno.ENOSPC:
@@ -763,4 +766,11 @@ COMMANDS: dict[str, Callable[[argparse.Namespace, Interrupt], int]] = {
     "sensitivity": cmd_sensitivity,
     "bench": cmd_bench,
     "inspect": cmd_inspect,
+    "identify": lambda args, interrupt: _identify(args, interrupt),
 }
+
+
+def _identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
+    from heli_mj.cli.identify import cmd_identify
+
+    return cmd_identify(args, interrupt)

@@ -210,6 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", type=Path,
                    help="an .mcap file, or a run folder (its run.mcap, else run.mcap.partial)")
     _add_search_parsers(sub)
+    from heli_mj.cli.identify import add_parser as _add_identify_parser
+
+    _add_identify_parser(sub)
 
     p = sub.add_parser("bench", help="speed of the closed loops, logging, video and studies")
     p.add_argument("--quick", action="store_true", help="shorter runs (a smoke test)")

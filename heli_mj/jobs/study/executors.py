@@ -273,3 +273,14 @@ def _make_executor(jobs: int, scheduler: str | None,
     if jobs == 1:
         return _InProcess()
     return _Pool(jobs, worker_init)
+
+
+def submit_call(executor: Any, fn: Callable[[Any], Any], arg: Any) -> Any:
+    """``fn(arg)`` on ``executor`` (``fn`` a module-level function, ``arg`` picklable): a
+    future its ``done``/``result``/``cancel`` take; in process, the result itself. For
+    work that is not a study batch but shares its workers (``heli-mj identify``)."""
+    if isinstance(executor, _InProcess):
+        return fn(arg)
+    if isinstance(executor, _Pool):
+        return executor.ex.submit(fn, arg)
+    return executor.client.submit(fn, arg, pure=False)
