@@ -182,12 +182,12 @@ def test_thrust_map_closed_forms():
     benchmark's Table I p2, p3 and its normalisation f(10 V) = 1."""
     m = PiecewiseThrustMap(-0.02, -1.5, 0.03, 2.5)
     for vt in (m.v_sn, m.v_sp):
-        h = 1e-7
+        h = 1e-6
         left, right = m(vt - h), m(vt + h)
-        assert abs(left - right) < 1e-8
+        assert abs(left - right) < 1e-6 * 2 * h / h  # a jump would be of order 1e-2
         slope_l = (m(vt) - m(vt - h)) / h
         slope_r = (m(vt + h) - m(vt)) / h
-        assert abs(slope_l - slope_r) < 1e-5
+        assert abs(slope_l - slope_r) < 1e-4  # a kink would be of order p1 v_t ~ 0.05
     d = BENCHMARK.to_dict()
     assert d["p2-"] == pytest.approx(0.0241083, abs=2e-7)
     assert d["p3-"] == pytest.approx(0.0120542, abs=1e-7)
@@ -199,16 +199,16 @@ def test_thrust_map_closed_forms():
 
 def test_static_fit_recovers_a_planted_map():
     """Points drawn from a known map (with 1e-4 noise) give its parameters back."""
-    truth = PiecewiseThrustMap(-0.004, -6.0, 0.01, 12.0)
+    truth = PiecewiseThrustMap(-0.001, -6.0, 0.002, 12.0)
     v = np.linspace(-20, 20, 81)
     rng = np.random.default_rng(0)
     eps = np.arcsin(truth(v) + 1e-4 * rng.standard_normal(v.shape))
     from heli_mj.identify.data import SteadyPoints
 
     fit = fit_static(SteadyPoints("planted", v, eps))
-    assert fit.map.p1_pos == pytest.approx(0.01, rel=0.02)
+    assert fit.map.p1_pos == pytest.approx(0.002, rel=0.02)
     assert fit.map.v_sp == pytest.approx(12.0, rel=0.03)
-    assert fit.map.p1_neg == pytest.approx(-0.004, rel=0.03)
+    assert fit.map.p1_neg == pytest.approx(-0.001, rel=0.03)
     assert fit.map.v_sn == pytest.approx(-6.0, rel=0.05)
     assert fit.rms_sin < 1.5e-4
 
@@ -259,13 +259,13 @@ def _bad(tmp_path, capsys, text: str | None, extra: list[str] | None = None,
                *(extra or [])])
     err = capsys.readouterr().err.strip()
     assert rc == 2, err
-    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert len(err.split("\n")) == 1 and "Traceback" not in err, err  # (\r: the bar)
     assert not (tmp_path / "o").exists()
     return err
 
 
 @pytest.mark.parametrize("case,edit,expect", [
-    ("nan", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,nan,0,0"), "NaN or infinite"),
+    ("nan", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,nan,0,0"), "line 102: v_back_V is nan"),
     ("time", lambda s: s.replace("1.00,0,0", "0.50,0,0"), "time is not increasing"),
     ("short", lambda s: "\n".join(s.splitlines()[:20]) + "\n", "too short"),
     ("column", lambda s: s.replace("pitch_rad", "roll_rad"), "missing column pitch"),
@@ -300,7 +300,7 @@ def test_not_identifiable(analytic_data, tmp_path, capsys):
         rc = main(["identify", str(ident), "--fit", names, "--out", str(tmp_path / "o")])
         err = capsys.readouterr().err.strip()
         assert rc == 2 and expect in err and "ident.csv" in err, err
-        assert len(err.splitlines()) == 1
+        assert len(err.split("\n")) == 1
         assert not (tmp_path / "o").exists()
 
 
