@@ -315,22 +315,23 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "identify", str(ident),
                              "--fit", "K_f,J_eps,J_p", "--global-budget", "100000",
                              "--encoder-counts", "4096,4096,8192", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
     try:
+        os.set_blocking(proc.stderr.fileno(), False)
         end = time.monotonic() + 120
-        seen = ""
-        while "identify: cma" not in seen and time.monotonic() < end:
-            chunk = proc.stderr.read1(4096) if hasattr(proc.stderr, "read1") else ""
-            seen += chunk if isinstance(chunk, str) else chunk.decode()
+        seen = b""
+        while b"identify: cma" not in seen and time.monotonic() < end:
+            seen += proc.stderr.read() or b""
             if proc.poll() is not None:
                 break
-            time.sleep(0.05)
-        assert "identify: cma" in seen, seen
-        time.sleep(0.5)
-        assert not out.exists() or not [p for p in out.iterdir()
-                                        if not p.name.startswith(".")]
+            time.sleep(0.02)
+        assert b"identify: cma" in seen, seen  # the global search has begun
+        time.sleep(0.3)
+        assert not out.exists() or not list(out.iterdir())
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        os.set_blocking(proc.stderr.fileno(), True)
+        _, err_bytes = proc.communicate(timeout=60)
+        err = (seen + err_bytes).decode()
     finally:
         if proc.poll() is None:
             proc.kill()

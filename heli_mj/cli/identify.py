@@ -72,10 +72,10 @@ def cmd_identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
         encoder_counts=tuple(args.encoder_counts) if args.encoder_counts else None,
         global_budget=args.global_budget, max_evaluations=args.max_evaluations,
         seed=args.seed, jobs=args.jobs, name=args.name)
-    bar = LazyBar(unit="rollout", desc="identify")
+    bar = _StageBar(LazyBar)
     try:
         result = identify(req, stop_requested=interrupt, worker_init=ignore_signals_in_worker,
-                          progress=lambda stage, done, total: _tick(bar, stage, done))
+                          progress=bar)
     finally:
         bar.close()
     print(summary(result))
@@ -87,9 +87,24 @@ def cmd_identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
     return 0
 
 
-def _tick(bar: Any, stage: str, done: int) -> None:
-    bar.kw["desc"] = f"identify: {stage}"
-    bar(done, 0)
+class _StageBar:
+    """``progress(stage, rollouts, 0)`` as one rollout counter per stage."""
+
+    def __init__(self, bar_class: Any) -> None:
+        self.bar_class, self.stage, self.bar = bar_class, None, None
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.bar = self.bar_class(unit="rollout", desc=f"identify: {stage}")
+            self.offset = done - 1
+        self.bar(done - self.offset, 0)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def summary(result: Any) -> str:
