@@ -1,4 +1,9 @@
-"""``heli-mj identify``: its options and its command (docs/identify.md)."""
+"""``heli-mj identify``: its options and its command (docs/identify.md).
+
+``parser.py`` and ``commands.py`` call in here; nothing here imports them back (the
+architecture test forbids import circles): the command takes the ``--set`` parser and
+the bar class from its caller.
+"""
 
 from __future__ import annotations
 
@@ -10,8 +15,38 @@ from typing import Any
 from heli_mj.cli.signals import Interrupt, ignore_signals_in_worker
 
 
+def _int(text: str, least: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {least}, got {text!r}")
+    return value
+
+
+def nonneg_int(text: str) -> int:
+    return _int(text, 0)
+
+
+def positive_int(text: str) -> int:
+    return _int(text, 1)
+
+
+def counts(text: str) -> list[int]:
+    values = [_int(v, 0) for v in text.split(",")]
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected three integers E,P,T, got {text!r}")
+    return values
+
+
+def out_folder(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder, got an empty string")
+    return Path(text)
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from heli_mj.cli.parser import counts, nonneg_int, out_folder, positive_int
     from heli_mj.plants.presets import RIGS
 
     p = sub.add_parser("identify", help="calibrate a rig preset to your own hardware from "
@@ -56,12 +91,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=out_folder, required=True, help="output folder, new or empty")
 
 
-def cmd_identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
-    from heli_mj.cli.commands import LazyBar, _parse_sets
+def cmd_identify(args: argparse.Namespace, interrupt: Interrupt, *, parse_sets: Any,
+                 bar_class: Any) -> int:
+    """``parse_sets``: ``--set`` items to (plant parameters, mismatch) (``commands._parse_sets``);
+    ``bar_class``: a ``progress(done, total)`` bar (``commands.LazyBar``)."""
     from heli_mj.identify import parameters as P
     from heli_mj.identify.job import IdentifyRequest, identify
 
-    plant_params, mismatch = _parse_sets(args.set)
+    plant_params, mismatch = parse_sets(args.set)
     req = IdentifyRequest(
         out=args.out, identification=tuple(args.data), validation=tuple(args.validate),
         steady=args.steady, fit=tuple(P.parse_names(args.fit)) if args.fit else (),
@@ -72,7 +109,7 @@ def cmd_identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
         encoder_counts=tuple(args.encoder_counts) if args.encoder_counts else None,
         global_budget=args.global_budget, max_evaluations=args.max_evaluations,
         seed=args.seed, jobs=args.jobs, name=args.name)
-    bar = _StageBar(LazyBar)
+    bar = _StageBar(bar_class)
     try:
         result = identify(req, stop_requested=interrupt, worker_init=ignore_signals_in_worker,
                           progress=bar)

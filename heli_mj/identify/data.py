@@ -28,8 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from heli_mj_controllers.tomlfile import read_text
+
 from heli_mj.identify.errors import IdentifyError
 
 #: Fewer samples than this, or a shorter span, cannot fix a dynamic parameter.

@@ -35,8 +35,13 @@ from heli_mj.identify import parameters as P
 from heli_mj.identify.data import ExperimentData, load_experiment, load_steady
 from heli_mj.identify.errors import IdentifyError
 from heli_mj.identify.fit import DIFF_STEP, FitResult, FitStopped, Objective, fit
-from heli_mj.identify.report import (DOF_NAMES, overlay_figure, report_markdown, rig_file_text,
-                                     rms_deg)
+from heli_mj.identify.report import (
+    DOF_NAMES,
+    overlay_figure,
+    report_markdown,
+    rig_file_text,
+    rms_deg,
+)
 from heli_mj.identify.rollout import ModelSpec, simulate
 from heli_mj.identify.uncertainty import jacobian, require_identifiable, uncertainty
 

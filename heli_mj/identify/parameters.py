@@ -31,6 +31,7 @@ DEFAULT_FACTOR = 3.0
 
 def _classes() -> dict[str, Any]:
     from heli_mj_controllers.params import HeliParams
+
     from heli_mj.plants.rig import Mismatch
 
     return {PLANT: HeliParams, MISMATCH: Mismatch}
