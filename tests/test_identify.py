@@ -141,6 +141,13 @@ def test_recovery_analytic(analytic_data, tmp_path):
     rig = tomllib.loads(text)
     assert rig["name"] == "recovered" and rig["base"] == "paper"
     assert set(rig["set"]) == set(ANALYTIC_TRUTH)
+    # what --rig FILE will apply: every [set] entry is a valid --set of a run
+    from heli_mj.cli.commands import _parse_sets
+    from heli_mj.settings import RunConfig
+
+    params, mismatch = _parse_sets([f"{k}={v!r}" for k, v in rig["set"].items()])
+    cfg = RunConfig.from_dict({"plant": "mujoco", "plant_params": params, "mismatch": mismatch})
+    assert cfg.plant_heli_params().K_f == pytest.approx(rig["set"]["K_f"], rel=1e-12)
     assert text.startswith("# heli-mj rig file (docs/rigs.md)\n")
     assert "95 % interval" in text
     assert (tmp_path / "fit" / "overlay.png").stat().st_size > 1000
@@ -345,3 +352,25 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     assert set(tomllib.loads(rig)["set"]) == {"K_f", "J_eps", "J_p"}
     assert "**INTERRUPTED**" in (out / "report.md").read_text()
     assert "Traceback" not in err
+
+
+# -- a heli-mj run as data -------------------------------------------------------------------
+
+
+def test_run_folder_and_mcap_as_data(tmp_path):
+    """Plumbing: a heli-mj run folder (its MCAP) reads as an experiment of the run's own
+    sampling, initial pose and length, and identify takes it end to end. (A run carries the
+    paper's synthetic disturbance, which a replay leaves out, so its fit is no physics check.)"""
+    from heli_mj.identify.data import load_experiment
+
+    out = tmp_path / "run"
+    assert main(["run", "--plant", "analytic", "--duration", "1", "--no-video", "--no-plots",
+                 "--no-overlay-run", "--out", str(out)]) == 0
+    for path in (out, out / "run.mcap"):
+        exp = load_experiment(path)
+        assert exp.n == 1000 and exp.dt == pytest.approx(1e-3, rel=1e-9)
+        assert np.degrees(exp.angles[0, :2]) == pytest.approx([30.0, 18.0], abs=0.2)
+        assert np.isfinite(exp.v).all() and np.abs(exp.v).max() > 0.1
+    fit = tmp_path / "fit"
+    assert main(["identify", str(out), "--fit", "K_f", "--out", str(fit)]) == 0
+    assert (fit / "rig.toml").is_file() and (fit / "report.md").is_file()

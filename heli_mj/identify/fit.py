@@ -124,8 +124,13 @@ class Objective:
 def run_cma(obj: Objective, z0: np.ndarray, budget: int, seed: int,
             popsize: int | None = None) -> None:
     """CMA-ES in the unit box for at most ``budget`` evaluations (best kept by ``obj``)."""
-    import cma
+    try:
+        import cma
+    except ImportError:
+        from heli_mj.identify.errors import IdentifyError
 
+        raise IdentifyError("--global-budget needs CMA-ES: pip install 'heli-mj[identify]'"
+                            ) from None
     opts = {"bounds": [0.0, 1.0], "maxfevals": budget, "seed": int(seed) + 1,
             "verbose": -9, "tolfun": 1e-12, "tolx": 1e-6}
     if popsize:
