@@ -254,6 +254,36 @@ def studies(n_analytic: int, n_mujoco: int, duration: float, tmp: Path) -> list[
     return rows
 
 
+def identification(duration: float, repeat: int) -> list[Row]:
+    """``heli-mj identify``'s unit of work, a rollout (recorded voltages replayed open loop
+    through the plant, :func:`heli_mj.identify.rollout.simulate`), against a study's, one
+    run of the same length in this process; ratio = run wall / rollout wall (the rollouts
+    per second of a fit against the study's runs per second, one worker each)."""
+    from heli_mj.identify.data import ExperimentData
+    from heli_mj.identify.rollout import ModelSpec, simulate
+    from heli_mj.jobs.experiment import RunConfig, run_experiment
+
+    n = int(round(duration / 1e-3)) + 1
+    t = np.arange(n) * 1e-3
+    v = np.zeros((n, 2))
+    v[(t % 4.0) >= 2.0] = 1.0  # collective steps
+    exp = ExperimentData("bench", t, v, np.zeros((n, 3)))
+    rows = []
+    for plant in ("analytic", "mujoco"):
+        spec = ModelSpec(plant, "paper")
+        simulate(spec, {}, exp)  # build and load once
+        t_roll = _best(lambda spec=spec: simulate(spec, {}, exp), repeat)
+        cfg = RunConfig(plant=plant, duration=duration)
+        run_experiment(cfg)
+        t_run = _best(lambda cfg=cfg: run_experiment(cfg), repeat)
+        row = Row(f"identify rollout, {plant}, {duration:g} s", t_roll, duration,
+                  f"{1 / t_roll:.1f} rollouts/s; one study run of the same length here: "
+                  f"{1e3 * t_run:.0f} ms ({1 / t_run:.1f} runs/s)")
+        row.ratio = t_run / t_roll
+        rows.append(row)
+    return rows
+
+
 def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None,
               stop_requested: Callable[[], bool] | None = None) -> str:
     """Measure every row and return the table (``quick``: shorter runs, a smoke test)."""
@@ -285,7 +315,11 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         if not stop():
             say("bench: studies")
             rows += studies(100 if quick else 1000, 20 if quick else 200, duration, tmp)
-    return render(rows, quick)
+        if not stop():
+            say("bench: identification rollouts")
+            rows += identification(duration, repeat)
+    return render(rows, quick) + ("\nidentify rollouts: ratio = one study run's wall / one "
+                                  "rollout's wall (rollouts/s against the study's runs/s)")
 
 
 def render(rows: list[Row], quick: bool) -> str:
