@@ -773,4 +773,5 @@ COMMANDS: dict[str, Callable[[argparse.Namespace, Interrupt], int]] = {
 def _identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
     from heli_mj.cli.identify import cmd_identify
 
-    return cmd_identify(args, interrupt, parse_sets=_parse_sets, bar_class=LazyBar)
+    return cmd_identify(args, interrupt, parse_sets=_parse_sets, bar_class=LazyBar,
+                        prepare=lambda: prepare_loop(interrupt))

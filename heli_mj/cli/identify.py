@@ -92,9 +92,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_identify(args: argparse.Namespace, interrupt: Interrupt, *, parse_sets: Any,
-                 bar_class: Any) -> int:
+                 bar_class: Any, prepare: Any) -> int:
     """``parse_sets``: ``--set`` items to (plant parameters, mismatch) (``commands._parse_sets``);
-    ``bar_class``: a ``progress(done, total)`` bar (``commands.LazyBar``)."""
+    ``bar_class``: a ``progress(done, total)`` bar (``commands.LazyBar``); ``prepare``: compile
+    or load the plants' compiled code, announced (``commands.prepare_loop``)."""
     from heli_mj.identify import parameters as P
     from heli_mj.identify.job import IdentifyRequest, identify
 
@@ -112,7 +113,7 @@ def cmd_identify(args: argparse.Namespace, interrupt: Interrupt, *, parse_sets: 
     bar = _StageBar(bar_class)
     try:
         result = identify(req, stop_requested=interrupt, worker_init=ignore_signals_in_worker,
-                          progress=bar)
+                          progress=bar, prepare=prepare)
     finally:
         bar.close()
     print(summary(result))

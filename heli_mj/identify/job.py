@@ -102,8 +102,11 @@ def _check_out(out: Path) -> None:
 
 def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None = None,
              progress: Callable[[str, int, int], None] | None = None,
-             worker_init: Callable[[], None] | None = None) -> IdentifyResult:
-    """The job of the module docstring."""
+             worker_init: Callable[[], None] | None = None,
+             prepare: Callable[[], None] | None = None) -> IdentifyResult:
+    """The job of the module docstring; ``prepare`` (the CLI's announced compile or load of
+    the compiled plant code) is called once the inputs are checked, before the first
+    rollout."""
     stop = stop_requested or (lambda: False)
     if req.plant not in ("analytic", "mujoco"):
         raise IdentifyError(f"--plant {req.plant}: expected analytic or mujoco")
@@ -139,6 +142,8 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
     executor = None
     try:
         if pset is not None:
+            if prepare is not None:
+                prepare()
             if req.jobs > 1:
                 from heli_mj.jobs.study.executors import _make_executor
 
