@@ -374,3 +374,21 @@ def test_run_folder_and_mcap_as_data(tmp_path):
     fit = tmp_path / "fit"
     assert main(["identify", str(out), "--fit", "K_f", "--out", str(fit)]) == 0
     assert (fit / "rig.toml").is_file() and (fit / "report.md").is_file()
+
+
+@pytest.mark.parametrize("plant", ["analytic", "mujoco"])
+def test_replay_matches_the_loop(plant):
+    """Plumbing (the same plant code on both sides): the applied voltages of a closed-loop
+    run (without the paper's disturbance), replayed open loop, give the run's angles back:
+    sample k is the state at t_k and its voltages act over [t_k, t_k+1), as in the loop.
+    The only difference is the start estimate (a + c t^2 over three samples)."""
+    from heli_mj.identify.data import ExperimentData
+    from heli_mj.identify.rollout import ModelSpec, simulate
+    from heli_mj.jobs.experiment import run_experiment
+    from heli_mj.settings import RunConfig
+
+    cfg = RunConfig.from_dict({"plant": plant, "duration": 1.0, "disturbance_scale": 0.0})
+    tr = run_experiment(cfg).trajectory
+    exp = ExperimentData("run", tr.t, tr.u, tr.x[:, [0, 1, 4]])
+    sim = simulate(ModelSpec(plant, "paper"), {}, exp)
+    assert np.abs(sim - exp.angles).max() < 1e-6
