@@ -321,6 +321,7 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     out = tmp_path / "fit"
     proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "identify", str(ident),
                              "--fit", "K_f,J_eps,J_p", "--global-budget", "100000",
+                             "--plant", "mujoco",  # slower rollouts: CMA-ES is still going
                              "--encoder-counts", "4096,4096,8192", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
     try:
@@ -333,7 +334,7 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
                 break
             time.sleep(0.02)
         assert b"identify: cma" in seen, seen  # the global search has begun
-        time.sleep(0.3)
+        time.sleep(0.1)
         assert not out.exists() or not list(out.iterdir())
         proc.send_signal(signal.SIGINT)
         os.set_blocking(proc.stderr.fileno(), True)
