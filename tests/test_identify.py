@@ -393,3 +393,21 @@ def test_replay_matches_the_loop(plant):
     exp = ExperimentData("run", tr.t, tr.u, tr.x[:, [0, 1, 4]])
     sim = simulate(ModelSpec(plant, "paper"), {}, exp)
     assert np.abs(sim - exp.angles).max() < 1e-6
+
+
+def test_a_refused_candidate_is_a_penalty_and_a_refused_start_an_error(analytic_data, tmp_path,
+                                                                      capsys):
+    """A MuJoCo rig with J_eps below what its helicopter and arm give cannot be built: inside
+    a search that candidate reads pi everywhere (the fit moves away); as the start, it is
+    one line, exit 2."""
+    from heli_mj.identify.data import load_csv
+    from heli_mj.identify.rollout import ModelSpec, simulate
+
+    ident, _ = analytic_data
+    exp = load_csv(ident)
+    sim = simulate(ModelSpec("mujoco", "paper"), {"plant_params": {"J_eps": 0.1}}, exp)
+    assert (sim == math.pi).all()
+    rc = main(["identify", str(ident), "--fit", "K_f", "--set", "J_eps=0.1", "--plant",
+               "mujoco", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "J_eps" in err and len(err.split("\n")) == 1, err

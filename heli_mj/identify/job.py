@@ -42,7 +42,7 @@ from heli_mj.identify.report import (
     rig_file_text,
     rms_deg,
 )
-from heli_mj.identify.rollout import ModelSpec, simulate
+from heli_mj.identify.rollout import ModelSpec, check_buildable, simulate
 from heli_mj.identify.uncertainty import jacobian, require_identifiable, uncertainty
 
 
@@ -150,6 +150,7 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
                 executor = _make_executor(req.jobs, None, worker_init)
             obj = Objective(spec, pset, ident, dofs, executor=executor, stop_requested=stop,
                             progress=progress)
+            check_buildable(spec, pset.settings(pset.values(pset.start())), ident[0].dt)
             try:
                 z0 = pset.start()
                 r0 = obj(z0)

@@ -9,7 +9,9 @@ the rig does). Sample ``k`` of the result is the plant's angles at ``t_k``, befo
 voltages of sample ``k`` act. The paper's synthetic disturbance is off (a real rig has
 none of it); sensor noise and quantisation belong to the data, not to the model.
 
-A rollout whose plant diverges (MuJoCo warning, non-finite state) reads pi from there on:
+A rollout whose plant diverges (MuJoCo warning, non-finite state) reads pi from there on,
+and a candidate the plant refuses to be built with (a MuJoCo rig whose ``J_eps`` is below
+what its helicopter and arm alone give, inside the box of a search) reads pi everywhere:
 a large, finite residual that the fit moves away from.
 
 The replay loop over the samples is compiled (:func:`replay_analytic`,
@@ -88,13 +90,30 @@ def run_config(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float
         "identify")
 
 
+def check_buildable(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float) -> None:
+    """:class:`IdentifyError` (the plant's own line) if the start cannot be built."""
+    from heli_mj.identify.errors import IdentifyError
+    from heli_mj.jobs.experiment import make_plant
+    from heli_mj.settings import ConfigError
+
+    try:
+        cfg = run_config(spec, settings, dt)
+        make_plant(cfg, cfg.plant_heli_params())
+    except (ConfigError, ValueError) as exc:
+        raise IdentifyError(f"the start of the fit: {exc}") from None
+
+
 def simulate(spec: ModelSpec, settings: dict[str, dict[str, float]],
              exp: ExperimentData) -> np.ndarray:
     """The plant's [elevation, pitch, travel] at each sample of ``exp``, rad, (n, 3)."""
     from heli_mj.jobs.experiment import make_plant
+    from heli_mj.settings import ConfigError
 
-    cfg = run_config(spec, settings, exp.dt)
-    plant = make_plant(cfg, cfg.plant_heli_params())
+    try:
+        cfg = run_config(spec, settings, exp.dt)
+        plant = make_plant(cfg, cfg.plant_heli_params())
+    except (ConfigError, ValueError):
+        return np.full((exp.n, 3), math.pi)
     start = start_angles(exp)
     lim = cfg.plant_heli_params()
     x0 = np.array([min(max(start[0], -lim.elev_limit), lim.elev_limit),
