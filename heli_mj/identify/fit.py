@@ -9,8 +9,9 @@ box of :class:`~heli_mj.identify.parameters.ParameterSet`.
    start values, ``sigma0`` 0.25 of the box; each generation's candidates are rolled out
    together, on the study executors (:mod:`heli_mj.jobs.study.executors`) when
    ``jobs`` > 1 (a rollout is one plant run: the same work as a study run).
-2. **Local fit**: scipy's ``least_squares`` (``trf``, the box as bounds, forward
-   differences of step 1e-5 of the box) from the best point so far.
+2. **Local fit**: scipy's ``least_squares`` (``trf``, the box as bounds) from the best
+   point so far, with forward differences of step 1e-5 of the box whose columns are rolled
+   out together (on the workers too).
 
 Every evaluation is kept: the best point so far is what a stop returns.
 ``stop_requested`` is polled before every rollout batch; once it is up the fit ends
@@ -118,7 +119,18 @@ class Objective:
         return out
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
-        return self.residuals([z])[0]
+        r = self.residuals([z])[0]
+        self._last = (np.array(z, dtype=float), r)
+        return r
+
+    def jac(self, z: np.ndarray) -> np.ndarray:
+        """Forward differences at ``z``, every column rolled out together (on the workers
+        when there are several): :func:`heli_mj.identify.uncertainty.jacobian`."""
+        from heli_mj.identify.uncertainty import jacobian
+
+        last = getattr(self, "_last", None)
+        r0 = last[1] if last is not None and np.array_equal(last[0], z) else self(z)
+        return jacobian(self, np.asarray(z, dtype=float), r0, DIFF_STEP)
 
 
 def run_cma(obj: Objective, z0: np.ndarray, budget: int, seed: int,
@@ -166,7 +178,7 @@ def fit(spec: ModelSpec, pset: ParameterSet, experiments: Sequence[ExperimentDat
             obj.stage = "cma"
             run_cma(obj, z0, global_budget, seed, popsize)
         obj.stage = "least_squares"
-        least_squares(obj, obj.best_z, bounds=(0.0, 1.0), method="trf", diff_step=DIFF_STEP,
+        least_squares(obj, obj.best_z, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
                       x_scale=1.0, max_nfev=max_evaluations, xtol=1e-8, ftol=1e-8,
                       gtol=1e-8)
     except FitStopped:
