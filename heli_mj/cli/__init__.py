@@ -1,5 +1,5 @@
 """Command-line interface: ``heli-mj run | compare | synth | paper | lab | study | falsify |
-boundary | sensitivity | inspect | bench``.
+boundary | sensitivity | inspect | bench | identify``.
 
 The only place that parses arguments, installs signal handlers, prints, and maps
 errors to exit codes (``docs/architecture.md``):
