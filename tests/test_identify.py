@@ -365,13 +365,23 @@ def test_run_folder_and_mcap_as_data(tmp_path):
     from heli_mj.identify.data import load_experiment
 
     out = tmp_path / "run"
-    assert main(["run", "--plant", "analytic", "--duration", "1", "--no-video", "--no-plots",
+    assert main(["run", "--plant", "analytic", "--duration", "3", "--no-video", "--no-plots",
                  "--no-overlay-run", "--out", str(out)]) == 0
     for path in (out, out / "run.mcap"):
         exp = load_experiment(path)
-        assert exp.n == 1000 and exp.dt == pytest.approx(1e-3, rel=1e-9)
+        assert exp.n == 3000 and exp.dt == pytest.approx(1e-3, rel=1e-9)
         assert np.degrees(exp.angles[0, :2]) == pytest.approx([30.0, 18.0], abs=0.2)
         assert np.isfinite(exp.v).all() and np.abs(exp.v).max() > 0.1
+    # a killed run's log (cut in half): the samples of its whole chunks, a prefix of the run
+    cut = tmp_path / "killed"
+    cut.mkdir()
+    data = (out / "run.mcap").read_bytes()
+    (cut / "run.mcap.partial").write_bytes(data[: len(data) // 2])
+    part = load_experiment(cut)
+    assert 50 <= part.n < 3000
+    full = load_experiment(out)
+    assert np.array_equal(part.angles, full.angles[: part.n])
+    assert np.array_equal(part.v, full.v[: part.n])
     fit = tmp_path / "fit"
     assert main(["identify", str(out), "--fit", "K_f", "--out", str(fit)]) == 0
     assert (fit / "rig.toml").is_file() and (fit / "report.md").is_file()

@@ -10,8 +10,9 @@ voltages and the measured angles, in s, V and rad. It comes from
   ``# units: time=s, voltage=V, angle=deg`` or by the caller (``time_unit``,
   ``angle_unit``); a unit declared nowhere, or twice differently, is refused;
 * a heli-mj run folder or its MCAP log (``run.mcap``, or ``run.mcap.partial`` of a killed
-  run, read up to its last whole chunk): the applied voltages of ``/heli/command`` and the
-  angles of ``/heli/state``.
+  run, read up to its last whole chunk by
+  :func:`heli_mj.records.mcap_log.read_messages`): the applied voltages of
+  ``/heli/command`` and the angles of ``/heli/state``.
 
 :class:`SteadyPoints` are steady-state (total voltage, elevation) pairs for the static
 thrust map, as in the CTU file: columns ``vs_V`` and ``eps_ss_rad`` (or ``_deg``), or
@@ -246,7 +247,7 @@ def checked(exp: ExperimentData) -> ExperimentData:
 
 def load_mcap(path: str | Path) -> ExperimentData:
     """An experiment from a heli-mj MCAP log (or the run folder that holds it)."""
-    from heli_mj.records.mcap_log import TOPIC_COMMAND, TOPIC_STATE
+    from heli_mj.records.mcap_log import TOPIC_COMMAND, TOPIC_STATE, read_messages
 
     path = Path(path)
     if path.is_dir():
@@ -258,23 +259,16 @@ def load_mcap(path: str | Path) -> ExperimentData:
               TOPIC_COMMAND: ("applied_front", "applied_back")}
     rows: dict[str, dict[int, list[float]]] = {topic: {} for topic in fields}
     try:
-        from mcap.reader import make_reader
-        from mcap_protobuf.decoder import DecoderFactory
-
-        with open(path, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            for _s, channel, message, proto in reader.iter_decoded_messages(
-                    topics=list(fields)):
-                rows[channel.topic][message.log_time] = [float(getattr(proto, k))
-                                                         for k in fields[channel.topic]]
-    except IdentifyError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any reader failure: a file we cannot use
-        if not any(rows.values()):
-            raise IdentifyError(f"{path}: cannot read it as a heli-mj MCAP log "
-                                f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
-                                ) from None
-        # a log cut off mid-chunk: keep the messages read before the damage
+        messages, _closed = read_messages(path, fields)
+    except (ValueError, OSError) as exc:
+        raise IdentifyError(f"{path}: cannot read it as a heli-mj MCAP log "
+                            f"({' '.join(str(exc).split())[:160]})") from None
+    try:
+        for topic, ns, msg in messages:
+            rows[topic][ns] = [float(getattr(msg, k)) for k in fields[topic]]
+    except AttributeError as exc:
+        raise IdentifyError(f"{path}: its {topic} messages lack a field ({exc}): not a heli-mj "
+                            "run log?") from None
     stamps = sorted(set(rows[TOPIC_STATE]) & set(rows[TOPIC_COMMAND]))
     if not stamps:
         raise IdentifyError(f"{path}: no /heli/state and /heli/command messages (not a heli-mj "

@@ -166,6 +166,7 @@ __all__ = [
     "RunLogger",
     "controller_message",
     "default_metadata",
+    "read_messages",
     "read_summary",
 ]
 
@@ -1410,3 +1411,47 @@ def _recover(path: Path) -> dict[str, Any]:
         "recovered": True,
         "note": note,
     }
+
+
+def read_messages(path: str | Path, topics: Iterable[str]) -> tuple[list[tuple[str, int, Any]],
+                                                                     bool]:
+    """The decoded messages of ``topics``, ``(topic, log_time ns, message)`` in file order,
+    from every whole chunk: a file whose writer was killed is read up to its last complete
+    chunk, as :func:`read_summary` recovers it. Returns the messages and whether the file
+    was read to its footer. Raises ``ValueError`` if the file is not MCAP at all."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    path = Path(path)
+    wanted = set(topics)
+    factory = DecoderFactory()
+    schemas: dict[int, Schema] = {}
+    decoders: dict[int, Any] = {}
+    out: list[tuple[str, int, Any]] = []
+    closed = False
+    with open(path, "rb") as f:
+        head = f.read(len(_MCAP_MAGIC))
+        if not _MCAP_MAGIC.startswith(head) or not head:
+            raise ValueError(f"{path.name} is not an MCAP file (it starts {head!r})")
+        f.seek(0)
+        records = StreamReader(f, emit_chunks=True).records
+        while True:
+            try:
+                rec = next(records)
+                inner = breakup_chunk(rec, validate_crc=True) if isinstance(rec, Chunk) else [rec]
+            except StopIteration:
+                break
+            except _READ_ERRORS:
+                break
+            for r in inner:
+                if isinstance(r, Schema):
+                    schemas[r.id] = r
+                elif isinstance(r, Channel) and r.topic in wanted:
+                    decoders[r.id] = (r.topic, factory.decoder_for(r.message_encoding,
+                                                                   schemas.get(r.schema_id)))
+                elif isinstance(r, Message) and r.channel_id in decoders:
+                    topic, decode = decoders[r.channel_id]
+                    if decode is not None:
+                        out.append((topic, int(r.log_time), decode(r.data)))
+            if isinstance(rec, Footer):
+                closed = True
+    return out, closed
