@@ -152,6 +152,11 @@ def test_recovery_analytic(analytic_data, tmp_path):
     assert "95 % interval" in text
     assert (tmp_path / "fit" / "overlay.png").stat().st_size > 1000
     assert "| validation |" in res.files["report"].read_text()
+    # the floor the report estimates from the data alone: the planted noise (1 mrad), to
+    # 15 % (quantisation adds to it where the angle moves)
+    for _, floor in res.info["floors"]:
+        for f in floor:
+            assert f == pytest.approx(math.degrees(NOISE), rel=0.15), floor
 
 
 MUJOCO_TRUTH = {"K_f": 0.58, "J_p": 0.0437}  # +16 %, +20 %

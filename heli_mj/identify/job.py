@@ -37,6 +37,7 @@ from heli_mj.identify.errors import IdentifyError
 from heli_mj.identify.fit import DIFF_STEP, FitResult, FitStopped, Objective, fit
 from heli_mj.identify.report import (
     DOF_NAMES,
+    noise_floor_deg,
     overlay_figure,
     report_markdown,
     rig_file_text,
@@ -217,13 +218,15 @@ def _fitted(info: dict[str, Any], spec: ModelSpec, pset: P.ParameterSet,
                            "unit": p.unit, "lo": p.lo, "hi": p.hi} for p in pset.parameters]
     info["warnings"] = warnings
     settings = pset.settings(values)
-    rows, overlay = [], []
+    rows, overlay, floors = [], [], []
     for set_name, exps in (("identification", ident), ("validation", valid)):
         for e in exps:
             sim = simulate(spec, settings, e)
             rows.append((set_name, Path(e.source).name, rms_deg(sim, e.angles)))
             overlay.append((set_name, e.source, e.t, e.angles, sim))
+            floors.append((Path(e.source).name, noise_floor_deg(e.angles)))
     info["rms_rows"] = rows
+    info["floors"] = floors
     info["_overlay"] = overlay
     info["settings"] = settings
 

@@ -39,6 +39,16 @@ def rms_deg(sim: np.ndarray, meas: np.ndarray) -> tuple[float, float, float]:
                  if np.isfinite(d[:, i]).all() else math.nan for i in range(3))
 
 
+def noise_floor_deg(meas: np.ndarray) -> tuple[float, float, float]:
+    """The white measurement noise of each angle, deg, estimated from the data alone:
+    ``std(second difference) / sqrt(6)`` (white noise of variance s^2 gives second
+    differences of variance 6 s^2; a smooth motion sampled fast adds almost nothing). A
+    model that explains the data leaves an RMS near this floor."""
+    d2 = np.diff(meas, n=2, axis=0)
+    return tuple(float(np.degrees(np.std(d2[:, i]) / math.sqrt(6.0)))
+                 if np.isfinite(d2[:, i]).all() else math.nan for i in range(3))
+
+
 def rig_file_text(name: str, description: str, base: str, values: Mapping[str, float],
                   intervals: Mapping[str, tuple[float, float]] | None = None,
                   units: Mapping[str, str] | None = None, interrupted: bool = False,
@@ -109,7 +119,11 @@ def report_markdown(info: Mapping[str, Any]) -> str:
         if info.get("warnings"):
             L.append("")
         L += ["## Fit RMS per degree of freedom (simulated minus measured)", ""]
-        L += rms_table(info["rms_rows"])
+        L += rms_table(info["rms_rows"] + [("noise floor (from the data)", e, r)
+                                           for e, r in info.get("floors", [])])
+        L += ["", "The noise floor is the white measurement noise estimated from each "
+              "recording alone (second differences); an RMS near it means the model explains "
+              "the data, an RMS well above it an effect the model lacks."]
         L += ["", "The benchmark's own model against its rig (Brentari et al. 2018, Figs. 4-5; "
               "another rig and other experiments, for scale):", "",
               "| data set | model | elevation | pitch | travel |", "|---|---|---|---|---|"]
