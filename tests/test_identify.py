@@ -299,6 +299,12 @@ def test_bad_names_and_missing_file(tmp_path, capsys):
     assert "LO < HI" in err
     err = _bad(tmp_path, capsys, GOOD, ["--fit", "elev_damping"])
     assert "mujoco" in err
+    err = _bad(tmp_path, capsys, GOOD, ["--set", "J_p=-1"])
+    assert "J_p" in err and "must be > 0" in err
+    err = _bad(tmp_path, capsys, GOOD, ["--rig", "quanser", "--set", "J_eps=1"])
+    assert "J_eps" in err and "follows from its masses" in err
+    err = _bad(tmp_path, capsys, GOOD, ["--set", "elev_damping=0.1"])
+    assert "--plant mujoco" in err
     err = _bad(tmp_path, capsys, None, name="absent.csv")
     assert "absent.csv" in err and "not found" in err
 

@@ -162,8 +162,14 @@ def build(names: list[str], bounds: dict[str, tuple[float, float]], *, rig: str,
     extra = sorted(set(bounds) - set(names))
     if extra:
         raise IdentifyError(f"--bounds {', '.join(extra)}: not a fitted parameter (--fit)")
-    base_params = preset.plant_params({k: v for k, v in fixed.get(PLANT, {}).items()})
-    base_mismatch = Mismatch.from_dict(fixed.get(MISMATCH, {}))
+    if fixed.get(MISMATCH) and plant != "mujoco":
+        raise IdentifyError(f"--set {', '.join(fixed[MISMATCH])}: a MuJoCo mismatch option; "
+                            "the analytic plant has none (--plant mujoco)")
+    try:
+        base_params = preset.plant_params(dict(fixed.get(PLANT, {})))
+        base_mismatch = Mismatch.from_dict(fixed.get(MISMATCH, {}))
+    except ValueError as exc:  # a bad fixed value, or a field the preset derives
+        raise IdentifyError(f"--set: {' '.join(str(exc).split())}") from None
     out = []
     for name in names:
         kind = kind_of(name)
