@@ -286,6 +286,7 @@ def _bad(tmp_path, capsys, text: str | None, extra: list[str] | None = None,
      "unknown angle unit 'grad'"),
     ("text", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,x,0,0"), "'x' is not a number"),
     ("uneven", lambda s: s.replace("1.00,", "1.003,"), "not uniformly sampled"),
+    ("twice", lambda s: "# units: angle=deg\n" + s, "column elevation_rad says angle in rad"),
 ])
 def test_bad_data(tmp_path, capsys, case, edit, expect):
     err = _bad(tmp_path, capsys, edit(GOOD))
@@ -432,3 +433,18 @@ def test_a_refused_candidate_is_a_penalty_and_a_refused_start_an_error(analytic_
                "mujoco", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "J_eps" in err and len(err.split("\n")) == 1, err
+
+
+def test_bad_steady_points(tmp_path, capsys):
+    """One side of the map without points cannot be fitted; a steady file without its
+    voltage column is refused; both one line naming the file, exit 2."""
+    for name, text, expect in (
+            ("one-side.csv", "vs_V,eps_ss_rad\n1,0.1\n2,0.2\n3,0.3\n4,0.4\n",
+             "negative side of the thrust map is not identifiable"),
+            ("no-voltage.csv", "volts,eps_ss_rad\n1,0.1\n2,0.2\n3,0.3\n4,0.4\n",
+             "missing column vs_V")):
+        (tmp_path / name).write_text(text)
+        rc = main(["identify", "--steady", str(tmp_path / name), "--out", str(tmp_path / "o")])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and name in err and expect in err and len(err.split("\n")) == 1, err
+        assert not (tmp_path / "o").exists()

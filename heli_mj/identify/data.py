@@ -171,6 +171,12 @@ def _columns(path: Path, header: list[str], names: dict[str, str], declared: dic
         if base in out:
             raise IdentifyError(f"{path}: column {base} given twice")
         kind = names[base]
+        if unit is not None:
+            for where, other in (("'# units:' line", declared.get(kind)),
+                                 ("options", given.get(kind))):
+                if other is not None and other != unit:
+                    raise IdentifyError(f"{path}: column {raw} says {kind} in {unit}, the "
+                                        f"{where} {other}")
         if unit is None:
             unit = declared.get(kind) or given.get(kind)
             if declared.get(kind) and given.get(kind) and declared[kind] != given[kind]:
