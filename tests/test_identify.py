@@ -326,6 +326,7 @@ def test_not_identifiable(analytic_data, tmp_path, capsys):
 # -- Ctrl-C ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     """SIGINT mid-fit: no file under a final name before it, then exit 130 and the best
     fit so far written, marked interrupted, with nothing left under a temporary name."""
@@ -448,3 +449,19 @@ def test_bad_steady_points(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert rc == 2 and name in err and expect in err and len(err.split("\n")) == 1, err
         assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_workers_give_the_serial_fit(analytic_data, tmp_path):
+    """Plumbing: CMA-ES generations and Jacobian columns on two study workers (a process
+    pool) give the very fit of one process: rollouts are deterministic and the search
+    sees them in the same order."""
+    ident, _ = analytic_data
+    fits = []
+    for jobs in (1, 2):
+        res = identify(IdentifyRequest(out=tmp_path / f"j{jobs}", identification=(ident,),
+                                       fit=("K_f", "J_p"), dofs=("elevation", "pitch"),
+                                       global_budget=14, max_evaluations=10, jobs=jobs,
+                                       encoder_counts=COUNTS))
+        fits.append([p["value"] for p in res.info["parameters"]])
+    assert fits[0] == fits[1]
