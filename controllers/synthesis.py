@@ -49,7 +49,6 @@ from typing import Any, Literal
 
 import cvxpy as cp
 import numpy as np
-
 from heli_mj_controllers.gains import Gains
 from heli_mj_controllers.model import (
     DesignModel,
@@ -77,13 +76,46 @@ SOLVER_OPTIONS: dict[str, Any] = {
 }
 
 
+#: Settings tried, in order, when CLARABEL fails (raises or ends on a status that is
+#: neither a solution nor a certificate of infeasibility): clarabel 0.11 ends on
+#: ``NumericalError`` for Theorem 4 at eps1 = 25 with :data:`SOLVER_OPTIONS`, where a
+#: stronger static regularisation finds the certificate of infeasibility that 0.10 finds.
+#: A solve that succeeds on the first try never reaches them (so no design changes).
+SOLVER_RETRY_OPTIONS: tuple[dict[str, Any], ...] = (
+    {**SOLVER_OPTIONS, "static_regularization_constant": 1e-7},
+    {**SOLVER_OPTIONS, "static_regularization_constant": 1e-6},
+)
+
+#: The verdicts a :class:`SynthesisError` carries.
+INFEASIBLE = "infeasible"  #: a certificate of infeasibility, a structural or a DC-gain reason
+SOLVER_FAILED = "solver failed"  #: no solution and no certificate: feasibility is unknown
+NOT_VERIFIED = "not verified"  #: the solver's solution fails the re-verification in numpy
+VERDICTS = (INFEASIBLE, SOLVER_FAILED, NOT_VERIFIED)
+
+
 class SynthesisError(RuntimeError):
     """An LMI has no (verified) solution.
 
     The message is one line: theorem, variant, parameters and the reason (the
     solver status, the structural reason when it is known, or the re-verified
     largest eigenvalue).
+
+    Attributes:
+        verdict: One of :data:`VERDICTS`: ``"infeasible"`` only where infeasibility is
+            known (the solver's certificate, a structural or DC-gain reason);
+            ``"solver failed"`` where the solver gave neither a solution nor a
+            certificate (after :data:`SOLVER_RETRY_OPTIONS`); ``"not verified"`` where
+            its solution fails the re-verification.
     """
+
+    def __init__(self, message: str, verdict: str = INFEASIBLE) -> None:
+        if verdict not in VERDICTS:
+            raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
+        super().__init__(message)
+        self.verdict = verdict
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (str(self), self.verdict))
 
 
 @dataclass(frozen=True)
@@ -178,8 +210,10 @@ def _fmt_params(params: Mapping[str, Any]) -> str:
     return ", ".join(parts)
 
 
-def _fail(theorem: str, variant: str, params: Mapping[str, Any], reason: str) -> SynthesisError:
-    return SynthesisError(f"Theorem {theorem} ({variant}): {_fmt_params(params)}: {reason}")
+def _fail(
+    theorem: str, variant: str, params: Mapping[str, Any], reason: str, verdict: str = INFEASIBLE
+) -> SynthesisError:
+    return SynthesisError(f"Theorem {theorem} ({variant}): {_fmt_params(params)}: {reason}", verdict)
 
 
 def _jsonable_params(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -232,28 +266,52 @@ def _min_eig(S: np.ndarray) -> float:
     return float(np.min(np.linalg.eigvalsh((S + S.T) / 2)))
 
 
-def _solve(
-    problem: cp.Problem, theorem: str, variant: str, params: Mapping[str, Any], structural: str | None
-) -> tuple[str, float]:
-    t0 = time.perf_counter()
+def _solve_once(problem: cp.Problem, options: Mapping[str, Any]) -> str:
+    """One CLARABEL solve: its status, or ``"error: ..."`` where cvxpy raises."""
     try:
         with warnings.catch_warnings():
             # cvxpy warns on inaccurate solutions; the status is reported (and re-verified) below
             warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=cp.CLARABEL, **SOLVER_OPTIONS)
+            problem.solve(solver=cp.CLARABEL, **options)
     except cp.error.SolverError as exc:
-        reason = f"solver error ({exc})".replace("\n", " ")
-        if structural:
-            reason += f"; structural: {structural}"
-        raise _fail(theorem, variant, params, reason) from None
-    elapsed = time.perf_counter() - t0
-    status = str(problem.status)
-    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        reason = f"solver status {status}"
-        if structural:
-            reason += f"; structural: {structural}"
-        raise _fail(theorem, variant, params, reason)
-    return status, elapsed
+        return "error: " + str(exc).replace("\n", " ")
+    return str(problem.status)
+
+
+_SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+_CERTIFIED_INFEASIBLE = (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
+
+
+def _solve(
+    problem: cp.Problem, theorem: str, variant: str, params: Mapping[str, Any], structural: str | None
+) -> tuple[str, float]:
+    """Solve with :data:`SOLVER_OPTIONS`, then :data:`SOLVER_RETRY_OPTIONS` while the
+    solver ends with neither a solution nor a certificate of infeasibility.
+
+    Raises:
+        SynthesisError: verdict ``"infeasible"`` on a certificate of infeasibility (or a
+            structural reason), ``"solver failed"`` when every attempt failed.
+    """
+    t0 = time.perf_counter()
+    failures: list[str] = []
+    for options in (SOLVER_OPTIONS, *SOLVER_RETRY_OPTIONS):
+        status = _solve_once(problem, options)
+        if status in _SOLVED:
+            return status, time.perf_counter() - t0
+        if status in _CERTIFIED_INFEASIBLE:
+            reason = f"solver status {status}"
+            if failures:
+                reason += f" (after: {'; '.join(failures)})"
+            if structural:
+                reason += f"; structural: {structural}"
+            raise _fail(theorem, variant, params, reason)
+        extra = {k: v for k, v in options.items() if SOLVER_OPTIONS.get(k) != v}
+        failures.append(f"{status} with {extra or 'the fixed settings'}")
+    if structural:
+        # the structural reason proves infeasibility whatever the solver did
+        raise _fail(theorem, variant, params,
+                    f"solver failed ({'; '.join(failures)}); structural: {structural}")
+    raise _fail(theorem, variant, params, f"solver failed ({'; '.join(failures)})", SOLVER_FAILED)
 
 
 def _verify(
@@ -267,15 +325,18 @@ def _verify(
     """Raise unless the rebuilt LMI is negative definite and the Lyapunov matrices positive."""
     lmi_max = _max_eig(lmi)
     if not lmi_max < 0.0:
-        raise _fail(theorem, variant, params, f"re-verified largest eigenvalue {lmi_max:+.1e} >= 0")
+        raise _fail(theorem, variant, params, f"re-verified largest eigenvalue {lmi_max:+.1e} >= 0",
+                    NOT_VERIFIED)
     for name, X in positive.items():
         lo = _min_eig(X)
         if not lo > 0.0:
-            raise _fail(theorem, variant, params, f"re-verified {name} smallest eigenvalue {lo:+.1e} <= 0")
+            raise _fail(theorem, variant, params,
+                        f"re-verified {name} smallest eigenvalue {lo:+.1e} <= 0", NOT_VERIFIED)
     for name, worst in region_eigs.items():
         if not worst < 0.0:
             raise _fail(
-                theorem, variant, params, f"re-verified {name} pole-region LMI largest eigenvalue {worst:+.1e} >= 0"
+                theorem, variant, params,
+                f"re-verified {name} pole-region LMI largest eigenvalue {worst:+.1e} >= 0", NOT_VERIFIED
             )
     return lmi_max
 

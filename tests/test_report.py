@@ -384,7 +384,8 @@ def test_gamma_floor_table_lies_below_every_minimal_gamma_and_hugs_it(report):
     assert len(rows) >= 8
     for r in rows:
         if not math.isfinite(r["floor"]):
-            assert not r["feasible"], r
+            # infeasible by a certificate: a solver crash ("solver failed") is no agreement
+            assert not r["feasible"] and r["verdict"] == "infeasible", r
             continue
         if r["feasible"]:
             assert r["floor"] < r["min_gamma"], r

@@ -12,10 +12,15 @@ import math
 
 import numpy as np
 import pytest
-
 from heli_mj_controllers import synthesis as S
 from heli_mj_controllers.gains import Gains, observer_matrices, paper_gains
-from heli_mj_controllers.model import design_model, sliding_matrix, theta_matrix, y1_from_lambda, y1_paper
+from heli_mj_controllers.model import (
+    design_model,
+    sliding_matrix,
+    theta_matrix,
+    y1_from_lambda,
+    y1_paper,
+)
 from heli_mj_controllers.params import NOMINAL
 
 MODEL = design_model()
@@ -504,8 +509,64 @@ def test_theorem4_floor_has_no_gamma_below_sigma_squared():
     assert sigma2 == pytest.approx(30.4169, rel=1e-5)
     assert S.theorem4_gamma_floor(sigma2 * 0.999) == math.inf
     assert S.theorem4_gamma_floor(1e12) == pytest.approx(2.0 / B1, rel=1e-9)
-    with pytest.raises(S.SynthesisError, match="infeasible"):
+    with pytest.raises(S.SynthesisError, match="solver status infeasible") as info:
         S.theorem4(variant="matched", min_gamma=True, eps1=25.0)
+    # a certificate of infeasibility, not a solver crash (clarabel 0.11 crashed here with
+    # the fixed settings and the message still matched "infeasible" through other words)
+    assert info.value.verdict == S.INFEASIBLE
+
+
+def _failing_solver(monkeypatch, calls: list | None = None):
+    """Every CLARABEL attempt ends as cvxpy's SolverError would (what clarabel 0.11 did)."""
+    def fail(problem, options):
+        if calls is not None:
+            calls.append(dict(options))
+        return "error: Solver 'CLARABEL' failed."
+    monkeypatch.setattr(S, "_solve_once", fail)
+
+
+def test_a_solver_crash_is_solver_failed_not_infeasible(monkeypatch):
+    """A solver that gives neither a solution nor a certificate is retried with the other
+    settings and then reported as "solver failed", never as infeasible."""
+    calls: list = []
+    _failing_solver(monkeypatch, calls)
+    with pytest.raises(S.SynthesisError) as info:
+        S.theorem4(variant="matched", min_gamma=True, eps1=50.0)
+    assert info.value.verdict == S.SOLVER_FAILED
+    msg = str(info.value)
+    assert "solver failed" in msg and "infeasible" not in msg
+    assert calls == [S.SOLVER_OPTIONS, *S.SOLVER_RETRY_OPTIONS]
+    # the verdict survives pickling (study workers send errors across processes)
+    import pickle
+    assert pickle.loads(pickle.dumps(info.value)).verdict == S.SOLVER_FAILED
+
+
+def test_a_solver_crash_on_a_structurally_infeasible_lmi_is_still_infeasible(monkeypatch):
+    """The structural reason proves infeasibility whatever the solver does."""
+    _failing_solver(monkeypatch)
+    with pytest.raises(S.SynthesisError, match="structural") as info:
+        S.theorem4(variant="printed")
+    assert info.value.verdict == S.INFEASIBLE
+
+
+def test_the_retry_settings_find_the_certificate_the_fixed_settings_miss(monkeypatch):
+    """clarabel 0.11 ends on NumericalError at eps1 = 25 with the fixed settings; whatever
+    the installed version, some attempt of the sequence must certify infeasibility."""
+    import cvxpy as cp
+
+    statuses = []
+    orig = S._solve_once
+
+    def spy(problem, options):
+        statuses.append(orig(problem, options))
+        return statuses[-1]
+
+    monkeypatch.setattr(S, "_solve_once", spy)
+    with pytest.raises(S.SynthesisError) as info:
+        S.theorem4(variant="matched", min_gamma=True, eps1=25.0)
+    assert info.value.verdict == S.INFEASIBLE
+    assert statuses[-1] in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
+    assert all(st.startswith("error") for st in statuses[:-1])
 
 
 @pytest.mark.parametrize("eps1, eps3", [(50.0, 0.015), (500.0, 0.015), (5e4, 0.0015)])

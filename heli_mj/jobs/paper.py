@@ -24,12 +24,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from heli_mj_controllers import analysis, synthesis
 from heli_mj_controllers.faults import BUILTIN
-from heli_mj_controllers.gains import Gains, GainsError, corrected_gains, observer_matrices, paper_gains
+from heli_mj_controllers.gains import (
+    Gains,
+    GainsError,
+    corrected_gains,
+    observer_matrices,
+    paper_gains,
+)
 from heli_mj_controllers.model import design_model
 from heli_mj_controllers.params import NOMINAL, initial_state
+
 from heli_mj.jobs import claims
 from heli_mj.jobs.claims import Claim
 from heli_mj.jobs.experiment import RunConfig, run_experiment
@@ -62,7 +68,9 @@ def _try_synth(label: str, fn, **kw) -> dict[str, Any]:
     try:
         res = fn(NOMINAL, **kw)
     except (synthesis.SynthesisError, GainsError) as exc:
-        return {"label": label, "feasible": False, "reason": str(exc),
+        # the verdict says whether infeasibility is known or the solver failed
+        verdict = getattr(exc, "verdict", synthesis.INFEASIBLE)
+        return {"label": label, "feasible": False, "verdict": verdict, "reason": str(exc),
                 "seconds": time.perf_counter() - t0}
     return {"label": label, "feasible": True, "gamma": res.gamma, "lmi_max_eig": res.lmi_max_eig,
             "seconds": time.perf_counter() - t0}
@@ -165,14 +173,15 @@ def gamma_floor_table(corrected: Gains | None) -> list[dict[str, Any]]:
         entry = _try_synth(pt["label"], synthesis.theorem4, variant="matched", min_gamma=True,
                            **kw)
         rows.append({**pt, "min_gamma": entry.get("gamma"), "feasible": entry["feasible"],
-                     "reason": entry.get("reason"),
+                     "verdict": entry.get("verdict"), "reason": entry.get("reason"),
                      "floor": synthesis.theorem4_gamma_floor(pt["eps1"])})
     if corrected is not None:
         prov = corrected.provenance
         rows.append({"label": "corrected design (pole regions, Lambda; its provenance)",
                      "eps1": design["eps1"], "eps3": design["eps3"], "regions": True,
                      "role": "corrected",
-                     "min_gamma": prov.get("gamma_min"), "feasible": True, "reason": None,
+                     "min_gamma": prov.get("gamma_min"), "feasible": True, "verdict": None,
+                     "reason": None,
                      "floor": synthesis.theorem4_gamma_floor(design["eps1"])})
     for r in rows:
         r["Lambda"] = list(r["Lambda"]) if "Lambda" in r else None
@@ -601,7 +610,12 @@ def _noise(values: list[float]) -> str:
 def _lmi_text(entry: dict[str, Any]) -> str:
     if entry["feasible"]:
         return f"feasible, gamma {entry['gamma']:.4g}, largest LMI eigenvalue {entry['lmi_max_eig']:.2e}"
-    return "infeasible: " + entry["reason"].replace("|", "/")
+    return f"{_verdict(entry)}: " + entry["reason"].replace("|", "/")
+
+
+def _verdict(entry: dict[str, Any]) -> str:
+    """'feasible', or the failed solve's verdict ('infeasible', 'solver failed', 'not verified')."""
+    return "feasible" if entry["feasible"] else entry.get("verdict") or synthesis.INFEASIBLE
 
 
 def _region(r: dict[str, Any] | None) -> str:
@@ -711,7 +725,7 @@ def _floor_lines(rows: list[dict[str, Any]], lmi: dict[str, Any]) -> list[str]:
          "computed / floor |",
          "|---|---|---|---|---|---|---|"]
     for r in rows:
-        g = _fmt(r["min_gamma"], 5) if r["feasible"] else "infeasible"
+        g = _fmt(r["min_gamma"], 5) if r["feasible"] else _verdict(r)
         L.append(f"| {r['label']} | {r['eps1']:g} | {r['eps3']:g} | "
                  f"{'yes' if r['regions'] else 'no'} | {g} | "
                  f"{_fmt(r['floor'], 5) if math.isfinite(r['floor']) else 'none (infeasible)'} | "
@@ -806,13 +820,13 @@ def _summary_lines(runs, lmi, reports, all_claims, extra, corrected) -> list[str
                  f"sliding motion with eigenvalues {_eigs(reports['paper']['sliding_motion_eigs'])}"
                  f" (not asymptotically stable), so the angles cannot converge once s = 0.")
     lines.append(f"- **The printed LMIs are infeasible at the paper's values.** Theorem 4: "
-                 f"{'feasible' if lmi['thm4_printed']['feasible'] else 'infeasible'} (printed), "
-                 f"{'feasible' if lmi['thm4_matched']['feasible'] else 'infeasible'} (matched, "
+                 f"{_verdict(lmi['thm4_printed'])} (printed), "
+                 f"{_verdict(lmi['thm4_matched'])} (matched, "
                  f"gamma = 1); at the paper's eps1 = 50, eps3 = 0.015 the matched LMI's minimal "
                  f"gamma is {_fmt(lmi['thm4_matched_min'].get('gamma'), 4)}, just above its floor "
                  f"{floor50:.4g} (gamma_min(eps1) below) and far above the DC bound "
                  f"{lmi['thm4_gamma_bound']:.4g}. Theorem 2 at gamma_s1 = 0.55: "
-                 f"{'feasible' if lmi['thm2']['feasible'] else 'infeasible'} (bound "
+                 f"{_verdict(lmi['thm2'])} (bound "
                  f"{lmi['thm2_gamma_bound']:.4g}).")
     rec = extra["corrected_design"].get("integrated")
     if all(corr_int):
