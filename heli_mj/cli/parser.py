@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import math
 from pathlib import Path
 from typing import NoReturn
 
 from heli_mj_controllers.designs import DESIGNS
+
 from heli_mj.plants.presets import RIGS
 
 
@@ -139,9 +141,19 @@ def _add_run_options(p: argparse.ArgumentParser, *, plant: bool = True) -> None:
                         "(the same numbers)")
 
 
+def installed_version() -> str:
+    """The version of the installed ``heli-mj`` distribution (its metadata, not a copy)."""
+    try:
+        return importlib.metadata.version("heli-mj")
+    except importlib.metadata.PackageNotFoundError:
+        return "(not installed: no heli-mj distribution metadata)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="heli-mj", description="heli-mj: a testbed for fault-tolerant "
                      "control of the Quanser 3-DOF helicopter (analytic model and MuJoCo rig).")
+    parser.add_argument("--version", action="version", version=f"heli-mj {installed_version()}",
+                        help="the installed distribution's version, and exit")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
     p = sub.add_parser("synth", help="synthesise gains (Theorems 2-4)")
