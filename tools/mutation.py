@@ -136,18 +136,26 @@ def run(max_children: int | None) -> int:
     return code
 
 
+#: Source folders that install under another name (setup.py).
+_IMPORTED_AS = {"controllers": "heli_mj_controllers", "assets": "heli_mj/assets"}
+
+
 def named(tests: list[str]) -> int:
     """Run ``tests`` on a copy of the tree, then on a copy with each mutant of :data:`NAMED`."""
     env = dict(os.environ, NUMBA_DISABLE_JIT="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     survived = 0
     for label, edits in (("no mutation (must pass)", ()), *NAMED):
         with tempfile.TemporaryDirectory() as tmp:
+            # controllers/ and assets/ are imported as heli_mj_controllers and heli_mj.assets:
+            # copied under those names, so
+            # the copy on PYTHONPATH (not the editable install's source) is what imports
             for item in ("controllers", "heli_mj", "tests", "assets", "examples"):
-                shutil.copytree(ROOT / item, Path(tmp) / item,
+                shutil.copytree(ROOT / item, Path(tmp) / _IMPORTED_AS.get(item, item),
                                 ignore=shutil.ignore_patterns("__pycache__"))
             shutil.copy(ROOT / "pyproject.toml", tmp)
             for path, text, replacement in edits:
-                target = Path(tmp) / path
+                folder, _, rest = path.partition("/")
+                target = Path(tmp) / _IMPORTED_AS.get(folder, folder) / rest
                 source = target.read_text()
                 if source.count(text) != 1:
                     raise SystemExit(f"{path}: the text of {label!r} is not there once")
