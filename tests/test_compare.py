@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-
 from heli_mj_controllers.designs import SIGNAL_SHAPES
+
 from heli_mj.cli import main
 from heli_mj.jobs.compare import residuals
 from heli_mj.records.trajectory import Trajectory
@@ -41,3 +41,24 @@ def test_compare_cli_prints_the_table_and_mismatch_shows(capsys, tmp_path):
     shifted = {r["signal"]: r for r in json.loads((tmp_path / "cw" / "compare.json").read_text())["residuals"]}
     # a counterweight offset needs trim thrust: the inputs move away from the analytic ones
     assert shifted["u front"]["rms"] > 5 * nominal["u front"]["rms"]
+
+
+def test_a_controller_without_a_fault_estimate_prints_a_dash_not_nan():
+    """Issue 18: a controller with no fault estimate records f_hat = NaN; compare printed
+    ``nan`` in its rows (and wrote NaN, which is not JSON). Now: "-" and null."""
+    from heli_mj.jobs.compare import residual_lines
+
+    a = Trajectory.empty(50, signals=SIGNAL_SHAPES)
+    b = Trajectory.empty(50, signals=SIGNAL_SHAPES)
+    for tr in (a, b):
+        tr.x[:] = 0.1
+        tr.u[:] = 1.0
+        tr.fhat[:] = np.nan
+    rows = {r["signal"]: r for r in residuals(a, b)}
+    assert rows["f_hat front"]["rms"] is None and rows["f_hat back"]["max"] is None
+    assert rows["elevation"]["rms"] == 0.0
+    json.dumps(list(rows.values()), allow_nan=False)
+    text = "\n".join(residual_lines(list(rows.values())))
+    assert "nan" not in text.lower()
+    fhat = next(ln for ln in text.splitlines() if ln.startswith("f_hat front"))
+    assert fhat.split()[-3:] == ["-", "-", "-"]

@@ -286,3 +286,28 @@ def test_a_fault_touching_zero_is_not_ended() -> None:
     fa[:, 1] = np.sin(0.5 * t) + 0.5 * np.sin(t)
     assert np.abs(fa[6280:6286, 1]).min() < 1e-9
     assert plots.markers_from_faults(t, fa) == [FaultMarker(0.001, "onset", ("back",))]
+
+
+def test_a_plot_that_fails_midway_leaves_nothing_under_its_final_name(tmp_path: Path,
+                                                                        monkeypatch) -> None:
+    """Issue 18: ``plots._save`` wrote the PNG in place, so a failure (a full disk, a kill)
+    left a partial file under the final name. Now it writes a temporary name and renames."""
+    from matplotlib.figure import Figure
+
+    def broken(self, fname, **kw):
+        data = b"\x89PNG partial"
+        if hasattr(fname, "write"):
+            fname.write(data)
+        else:
+            Path(fname).write_bytes(data)
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", broken)
+    target = tmp_path / "angles.png"
+    with pytest.raises(OSError, match="No space"):
+        plots.plot_angles({"run": run(2.0)}, target)
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.undo()
+    plots.plot_angles({"run": run(2.0)}, target)
+    assert [p.name for p in tmp_path.iterdir()] == ["angles.png"]
+    not_blank(target)

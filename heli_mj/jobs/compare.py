@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from heli_mj.jobs.experiment import RunConfig, resolve_case, resolve_gains, run_experiment  # noqa: E402
+from heli_mj.records.files import atomic_file  # noqa: E402
 from heli_mj.records.trajectory import Trajectory  # noqa: E402
 
 SIGNALS = (
@@ -38,11 +39,31 @@ def residuals(mj: Trajectory, an: Trajectory) -> list[dict[str, float | str]]:
     n = min(mj.n, an.n)
     rows = []
     for name, unit, get in SIGNALS:
-        d = get(mj)[:n] - get(an)[:n]
+        a, b = get(mj)[:n], get(an)[:n]
+        if not (np.isfinite(a).any() and np.isfinite(b).any()):
+            # a controller without a fault estimate records NaN: there is nothing to compare
+            rows.append({"signal": name, "unit": unit, "rms": None, "max": None,
+                         "analytic_rms": None})
+            continue
+        d = a - b
         rows.append({"signal": name, "unit": unit, "rms": float(np.sqrt(np.mean(d * d))),
                      "max": float(np.max(np.abs(d))),
-                     "analytic_rms": float(np.sqrt(np.mean(get(an)[:n] ** 2)))})
+                     "analytic_rms": float(np.sqrt(np.mean(b**2)))})
     return rows
+
+
+def _cell(value: float | None, width: int) -> str:
+    """A number of the residual table, or "-" where the signal does not exist."""
+    return f"{'-':>{width}}" if value is None else f"{value:>{width}.4g}"
+
+
+def residual_lines(rows: list[dict[str, float | str | None]]) -> list[str]:
+    """The residual table as printed by ``heli-mj compare``."""
+    lines = [f"{'signal':<12} {'unit':<4} {'RMS resid':>10} {'max resid':>10} {'RMS analytic':>13}"]
+    for r in rows:
+        lines.append(f"{r['signal']:<12} {r['unit']:<4} {_cell(r['rms'], 10)} "
+                     f"{_cell(r['max'], 10)} {_cell(r['analytic_rms'], 13)}")
+    return lines
 
 
 def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path:
@@ -67,8 +88,11 @@ def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path
     fig.suptitle(title + "\n(red, right axis: MuJoCo - analytic, the model mismatch)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:
+        with atomic_file(path) as f:  # no partial PNG under the final name
+            fig.savefig(f, format="png", dpi=100)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -94,11 +118,7 @@ def compare_plants(cfg: RunConfig, out: Path,
     (out / "compare.json").write_text(json.dumps(
         {"config": cfg.to_dict(), "residuals": rows,
          "metrics": {"mujoco": mj.metrics, "analytic": an.metrics}}, indent=2) + "\n")
-    lines = [f"heli-mj compare: {title}, {cfg.duration:g} s",
-             f"{'signal':<12} {'unit':<4} {'RMS resid':>10} {'max resid':>10} {'RMS analytic':>13}"]
-    for r in rows:
-        lines.append(f"{r['signal']:<12} {r['unit']:<4} {r['rms']:>10.4g} {r['max']:>10.4g} "
-                     f"{r['analytic_rms']:>13.4g}")
+    lines = [f"heli-mj compare: {title}, {cfg.duration:g} s", *residual_lines(rows)]
     if mj.trajectory.n and an.trajectory.n:
         lines.append(f"travel ends at {np.degrees(mj.trajectory.x_final[4]):.1f} deg on the rig, "
                      f"{np.degrees(an.trajectory.x_final[4]):.1f} deg on the analytic model "
