@@ -218,6 +218,10 @@ BASE = 'plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\ncases =
         (BASE + "[vary.params.K_f]\nvalues = [1.0]\n[report]\nmap = [\"params.K_f\", \"seed\"]\n",
          "'seed' is not a varied quantity of this study"),
         (BASE + "[report]\nmetric = \"speed\"\n", "report.metric: unknown metric 'speed'"),
+        # issue 18: map and an empty maps were accepted silently (only a non-empty maps was caught)
+        (BASE + "[vary.params.K_f]\nvalues = [1.0, 2.0]\n[vary.params.J_eps]\nvalues = [1.0]\n"
+                "[report]\nmap = [\"params.K_f\", \"params.J_eps\"]\nmaps = []\n",
+         "report: give map = [x, y] or maps = [[x, y], ...], not both"),
         (BASE + "duration = \n", "TOML syntax error"),
     ],
 )

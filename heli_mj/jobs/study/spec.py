@@ -1012,7 +1012,7 @@ def _parse_report(r: ReportSpec, variables: Sequence[Variable],
     if r.metric != "success" and r.metric not in NUMERIC_METRICS and r.metric not in rho:
         raise _Bad("report.metric", f"unknown metric {r.metric!r}; expected success or one of "
                                     f"{', '.join([*NUMERIC_METRICS, *rho])}")
-    if r.map is not None and r.maps:
+    if r.map is not None and "maps" in r.model_fields_set:  # maps = [] too: both were given
         raise _Bad("report", "give map = [x, y] or maps = [[x, y], ...], not both")
     pairs = [r.map] if r.map is not None else r.maps
     where = "report.map" if r.map is not None else "report.maps"
