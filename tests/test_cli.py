@@ -346,3 +346,28 @@ def test_a_user_controller_returning_nan_ends_the_run_diverged_with_the_reason(t
     m = json.loads((out / "metrics.json").read_text())
     assert rc == 1 and m["diverged"] is True
     assert m["diverged_reason"] == "controller output is not finite"
+
+
+def test_a_nan_command_on_the_rig_prints_no_mujoco_warning(tmp_path):
+    """Issue 18: on the MuJoCo rig a NaN command reached mj_step, whose C code printed
+    "WARNING: Nan, Inf or huge value in CTRL" and wrote MUJOCO_LOG.TXT into the working
+    folder. The loop now ends the run before a plant sees the command: nothing printed by
+    MuJoCo, no log file, and the run still ends diverged with its reason (a subprocess, so
+    that output from C is seen)."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "heli_mj.cli", "run", "--duration", "1", "--no-video",
+         "--no-plots", "--controller", "bad.py:nan", "--out", str(out)],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600,
+        env=dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl")))
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 1, text[-2000:]
+    assert "Nan, Inf" not in text and "WARNING" not in text, text[-2000:]
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] is True and m["diverged_reason"] == "controller output is not finite"

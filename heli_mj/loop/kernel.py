@@ -26,6 +26,7 @@ on first use (:mod:`heli_mj.loop.prepare`, with a progress callback), so a secon
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -78,7 +79,15 @@ def actuate(k: int, t: float, ws: np.ndarray, mc: np.ndarray, ms: np.ndarray,
     apply_fault_table_into(faults, t, u0, v)
     is_mujoco = iv[V_MUJOCO] != 0
     stops = iv[V_STOPS] != 0
-    if is_mujoco:
+    if not (math.isfinite(uc[0]) and math.isfinite(uc[1])):
+        # the run ends here ("controller output is not finite", below) before a plant sees
+        # the command: MuJoCo would print its own warning and write MUJOCO_LOG.TXT
+        for i in range(x_next.shape[0]):
+            x_next[i] = math.nan
+        for i in range(2):
+            u[i] = math.nan
+        plant_code = 0
+    elif is_mujoco:
         plant_code = mujoco_period(t, v, iv[V_STEP], iv[V_MODEL], iv[V_DATA], mj[0], mj[1],
                                    mj[2], mj[3], mj[4], mj[5], warn, ix, pf, x_next, u, cnow,
                                    extra)
