@@ -73,24 +73,79 @@ def _one(text: str) -> str:
 
 
 class LazyBar:
-    """A tqdm bar as a ``progress(done, total)`` callback, shown from its first call."""
+    """A tqdm bar as a ``progress(done, total)`` callback, shown from its first call.
+
+    When stderr is not a terminal (a log, a pipe, CI) there is no bar, whose carriage
+    returns would flood the log: one line when the phase ends (or is left unfinished)
+    and at most one line per :attr:`LOG_INTERVAL_S` seconds in between.
+    """
+
+    #: Seconds between the progress lines written to a stderr that is not a terminal.
+    LOG_INTERVAL_S = 60.0
 
     def __init__(self, **kw: Any) -> None:
         self.kw = kw
         self.bar: Any = None
+        self.plain: _PlainProgress | None = None
 
     def __call__(self, done: int, total: int) -> None:
-        if self.bar is None:
-            from tqdm import tqdm
+        if self.bar is None and self.plain is None:
+            if not _stderr_is_terminal():
+                self.plain = _PlainProgress(self.kw.get("desc", "progress"),
+                                            self.kw.get("unit", "it"), self.LOG_INTERVAL_S)
+            else:
+                from tqdm import tqdm
 
-            self.bar = tqdm(total=total, dynamic_ncols=True, smoothing=0.1, leave=False,
-                            **self.kw)
+                self.bar = tqdm(total=total, dynamic_ncols=True, smoothing=0.1, leave=False,
+                                **self.kw)
+        if self.plain is not None:
+            self.plain(done, total)
+            return
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
+        if self.plain is not None:
+            self.plain.close()
+            self.plain = None
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced or closed stream
+        return False
+
+
+class _PlainProgress:
+    """Progress as whole lines, for a stderr that is not a terminal."""
+
+    def __init__(self, desc: str, unit: str, interval_s: float) -> None:
+        self.desc, self.unit, self.interval_s = desc, unit, interval_s
+        self.t0 = self.last = time.monotonic()
+        self.done = self.total = 0
+        self.ended = False
+
+    def __call__(self, done: int, total: int) -> None:
+        self.done, self.total = done, total
+        now = time.monotonic()
+        if done >= total:
+            self._line(f"done, {done} {self.unit} in {now - self.t0:.1f} s")
+            self.ended = True
+        elif now - self.last >= self.interval_s:
+            self._line(f"{done}/{total} {self.unit}")
+            self.last = now
+
+    def close(self) -> None:
+        if not self.ended and self.total:
+            self._line(f"left at {self.done}/{self.total} {self.unit}")
+            self.ended = True
+
+    def _line(self, text: str) -> None:
+        if not self.ended:
+            print(f"{self.desc}: {text}", file=sys.stderr, flush=True)
 
 
 class PhaseBars:
