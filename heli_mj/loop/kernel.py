@@ -31,9 +31,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.faults import apply_fault_table_into
+
 from heli_mj.actuation.command import command
 from heli_mj.plants.analytic import analytic_period
 from heli_mj.plants.base import divergence_code
