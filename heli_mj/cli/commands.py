@@ -76,8 +76,9 @@ class LazyBar:
     """A tqdm bar as a ``progress(done, total)`` callback, shown from its first call.
 
     When stderr is not a terminal (a log, a pipe, CI) there is no bar, whose carriage
-    returns would flood the log: one line when the phase ends (or is left unfinished)
-    and at most one line per :attr:`LOG_INTERVAL_S` seconds in between.
+    returns would flood the log: a phase shorter than :attr:`LOG_INTERVAL_S` writes
+    nothing; a longer one writes a line per :attr:`LOG_INTERVAL_S` seconds and one when
+    it ends (or is left unfinished).
     """
 
     #: Seconds between the progress lines written to a stderr that is not a terminal.
@@ -127,25 +128,28 @@ class _PlainProgress:
         self.t0 = self.last = time.monotonic()
         self.done = self.total = 0
         self.ended = False
+        self.printed = False  # a phase that printed nothing ends silently too
 
     def __call__(self, done: int, total: int) -> None:
         self.done, self.total = done, total
         now = time.monotonic()
         if done >= total:
-            self._line(f"done, {done} {self.unit} in {now - self.t0:.1f} s")
+            if self.printed:
+                self._line(f"done, {done} {self.unit} in {now - self.t0:.0f} s")
             self.ended = True
         elif now - self.last >= self.interval_s:
             self._line(f"{done}/{total} {self.unit}")
             self.last = now
 
     def close(self) -> None:
-        if not self.ended and self.total:
+        if not self.ended and self.printed:
             self._line(f"left at {self.done}/{self.total} {self.unit}")
-            self.ended = True
+        self.ended = True
 
     def _line(self, text: str) -> None:
         if not self.ended:
             print(f"{self.desc}: {text}", file=sys.stderr, flush=True)
+            self.printed = True
 
 
 class PhaseBars:
@@ -738,8 +742,16 @@ def cmd_boundary(args: argparse.Namespace, interrupt: Interrupt) -> int:
 
 def cmd_sensitivity(args: argparse.Namespace, interrupt: Interrupt) -> int:
     """``heli-mj sensitivity FILE.toml --requirement NAME [--samples N] [--method M]``."""
-    from heli_mj.jobs.falsify.sensitivity import ranking_rows, sensitivity
+    from heli_mj.jobs.falsify.sensitivity import (
+        check_samples,
+        ranking_rows,
+        samples_warning,
+        sensitivity,
+    )
 
+    check_samples(args.method, args.samples)  # before the study and the loop are loaded
+    if (warning := samples_warning(args.method, args.samples)) is not None:
+        print(f"heli-mj sensitivity: warning: {warning}", file=sys.stderr)
     study, out, kw = _search_setup(args, interrupt, "sensitivity")
     bar = LazyBar(unit="run", desc=f"sensitivity {args.requirement}")
     try:

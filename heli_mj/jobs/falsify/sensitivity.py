@@ -116,6 +116,38 @@ class SensitivityResult:
         return sum(a.runs for a in self.arms)
 
 
+#: Fewest samples whose indices the report calls reliable. Saltelli's estimators of S1
+#: and ST have a standard error of order 1/sqrt(N) (index units, the indices lie in
+#: [0, 1]): N = 64 keeps it near 0.1; below, an index can leave [0, 1] (N = 4 gave
+#: ST = 2.077 +- 1.645). Morris: Campolongo et al. (2007) use 10 trajectories or more.
+RELIABLE_SAMPLES = {"sobol": 64, "morris": 10}
+
+
+def check_samples(method: str, samples: int) -> None:
+    """Refuse a method or sample count that cannot run (before anything is loaded).
+
+    Raises:
+        StudyError: an unknown method, a Sobol N that is not a power of 2, N outside [2, 4096].
+    """
+    if method not in METHODS:
+        raise StudyError(f"--method must be sobol or morris, got {method!r}")
+    if method == "sobol" and (samples < 2 or samples & (samples - 1)):
+        raise StudyError(f"--samples must be a power of 2 for Sobol (2, 4, 8, ... 1024), got "
+                         f"{samples}")
+    if not 2 <= samples <= 4096:
+        raise StudyError(f"--samples must be in [2, 4096], got {samples}")
+
+
+def samples_warning(method: str, samples: int) -> str | None:
+    """One line when ``samples`` is below :data:`RELIABLE_SAMPLES` (the run still goes on)."""
+    least = RELIABLE_SAMPLES[method]
+    if samples >= least:
+        return None
+    what = "base samples" if method == "sobol" else "trajectories"
+    return (f"{samples} {what} is too few for reliable {method} indices (their error is of "
+            f"order 1/sqrt(N) and an index may leave [0, 1]): use --samples {least} or more")
+
+
 def runs_needed(d: int, samples: int, method: str) -> int:
     """Runs per design: N (d + 2) for Sobol (first and total order), N (d + 1) for Morris."""
     return samples * (d + 2) if method == "sobol" else samples * (d + 1)
@@ -140,13 +172,7 @@ def sensitivity(study: Study, out: str | Path, requirement: str, *, samples: int
         StudyError: a bad method or sample count, fewer than two varied quantities, no
             such requirement, SALib missing, a failed executor.
     """
-    if method not in METHODS:
-        raise StudyError(f"--method must be sobol or morris, got {method!r}")
-    if method == "sobol" and (samples < 2 or samples & (samples - 1)):
-        raise StudyError(f"--samples must be a power of 2 for Sobol (2, 4, 8, ... 1024), got "
-                         f"{samples}")
-    if not 2 <= samples <= 4096:
-        raise StudyError(f"--samples must be in [2, 4096], got {samples}")
+    check_samples(method, samples)
     req = study.requirement(requirement)
     space = SearchSpace.from_study(study, what="a sensitivity analysis")
     if space.dim < 2:
@@ -257,7 +283,9 @@ def write_report(result: SensitivityResult) -> Path:
                                + (" (x base value)" if v["relative"] else "")
                                for v in result.space),
          f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
-         f"{result.wall_s:.1f} s", "",
+         f"{result.wall_s:.1f} s",
+         *([f"- **warning**: {w}"] if (w := samples_warning(result.method, result.samples))
+           else []), "",
          "## Ranking", "",
          ("Variables by their total-order index ST: the share of the robustness's variance "
           "they explain, interactions included (S1: alone)." if result.method == "sobol" else
@@ -279,7 +307,9 @@ def write_report(result: SensitivityResult) -> Path:
     path = out / f"sensitivity-{name}.md"
     atomic_write(path, "\n".join(L) + "\n")
     data = {"study": result.study, "requirement": result.requirement, "method": result.method,
-            "samples": result.samples, "seed": result.seed, "box": result.space,
+            "samples": result.samples,
+            "samples_warning": samples_warning(result.method, result.samples),
+            "seed": result.seed, "box": result.space,
             "runs": result.runs, "designs": [
                 {"design": a.arm.label, "runs": a.runs, "ranking": a.ranking,
                  "indices": a.indices, "note": a.note,
