@@ -27,6 +27,20 @@ def _scenario(examples: Path, case: str) -> str:
     return str(examples / f"{CASES[case]}.toml")
 
 
+#: Where ``heli-mj lab`` starts every run: at rest and level (deg, deg/s), not at the
+#: paper's 30/18 deg (docs/tracking.md). A plain ``heli-mj run --case
+#: examples/scenarios/lab.toml`` needs ``--x0-deg 0,0,0,0`` to be the same run.
+LAB_X0_DEG = (0.0, 0.0, 0.0, 0.0)
+
+
+def lab_config(plant: str, case: str, design: str, *, duration: float = 60.0, seed: int = 0,
+               examples: Path | None = None) -> RunConfig:
+    """The run of the grid for ``plant``, ``case`` (case1-3) and ``design``."""
+    examples = examples or Path(__file__).resolve().parents[2] / "examples" / "scenarios"
+    return RunConfig(plant=plant, case=_scenario(examples, case), design=design,
+                     duration=duration, seed=seed, x0_deg=list(LAB_X0_DEG))
+
+
 def lab_report(out: str | Path, *, duration: float = 60.0, seed: int = 0,
                examples: Path | None = None,
                progress: Callable[[int, int], None] | None = None,
@@ -43,8 +57,7 @@ def lab_report(out: str | Path, *, duration: float = 60.0, seed: int = 0,
     for i, (plant, case, design) in enumerate(todo):
         if stop_requested is not None and stop_requested():
             break
-        cfg = RunConfig(plant=plant, case=_scenario(examples, case), design=design,
-                        duration=duration, seed=seed, x0_deg=[0.0, 0.0, 0.0, 0.0])
+        cfg = lab_config(plant, case, design, duration=duration, seed=seed, examples=examples)
         exp = run_experiment(cfg)
         tm = exp.metrics["tracking"]
         costs.append({"plant": plant, "case": case, "design": design,
