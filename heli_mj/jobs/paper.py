@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 from heli_mj_controllers import analysis, synthesis
-from heli_mj_controllers.faults import BUILTIN
+from heli_mj_controllers.faults import BUILTIN, builtin_scenario
 from heli_mj_controllers.gains import (
     Gains,
     GainsError,
@@ -337,6 +337,32 @@ def _run_all(todo: list[tuple[str, str, str]], extra_seeds: list[tuple[str, str,
     return runs, samples, literal_runs, boundary_runs
 
 
+def _case_figures(runs: list[_Run], out: Path, fig_dir: Path) -> dict[str, dict[str, dict[str, str]]]:
+    """The angle, effort and fault figures of each case and gain source; the markers come
+    from the case's scenario, as in run plots (``heli_mj.records.fault_state``)."""
+    figures: dict[str, dict[str, dict[str, str]]] = {}
+    for case in BUILTIN:
+        figures[case] = {}
+        for source in ("paper", "corrected"):
+            sel = {f"{r.design}": r.traj for r in runs if r.case == case and r.source == source}
+            if not sel:
+                continue
+            title = f"{CASE_TITLES[case]}, {source} gains"
+            stem = fig_dir / f"{case}-{source}"
+            fe = {k: v for k, v in sel.items() if k != "nominal"}
+            # the case's scenario gives the markers (heli_mj.records.fault_state), as in run plots
+            sc = builtin_scenario(case)
+            figures[case][source] = {
+                "angles": str(plot_angles(sel, Path(f"{stem}-angles.png"), title,
+                                          scenario=sc).relative_to(out)),
+                "efforts": str(plot_efforts(sel, Path(f"{stem}-efforts.png"), title,
+                                            scenario=sc).relative_to(out)),
+                "faults": str(plot_fault_estimates(fe or sel, Path(f"{stem}-faults.png"),
+                                                   title, scenario=sc).relative_to(out)),
+            }
+    return figures
+
+
 def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: int = 20,
                  progress: Callable[[int, int], None] | None = None,
                  stop_requested: Callable[[], bool] | None = None) -> Path | None:
@@ -403,22 +429,7 @@ def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: i
     except _Stopped:
         return None
 
-    figures: dict[str, dict[str, dict[str, str]]] = {}
-    for case in BUILTIN:
-        figures[case] = {}
-        for source in ("paper", "corrected"):
-            sel = {f"{r.design}": r.traj for r in runs if r.case == case and r.source == source}
-            if not sel:
-                continue
-            title = f"{CASE_TITLES[case]}, {source} gains"
-            stem = fig_dir / f"{case}-{source}"
-            fe = {k: v for k, v in sel.items() if k != "nominal"}
-            figures[case][source] = {
-                "angles": str(plot_angles(sel, Path(f"{stem}-angles.png"), title).relative_to(out)),
-                "efforts": str(plot_efforts(sel, Path(f"{stem}-efforts.png"), title).relative_to(out)),
-                "faults": str(plot_fault_estimates(fe or sel, Path(f"{stem}-faults.png"),
-                                                   title).relative_to(out)),
-            }
+    figures = _case_figures(runs, out, fig_dir)
 
     lmi = lmi_checks()
     consistency = printed_consistency(paper_gains())

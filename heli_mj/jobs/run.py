@@ -327,7 +327,8 @@ def _video(exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[
     info = render_video(model, exp.trajectory, out / "video.mp4",
                         u_max=exp.config.plant_heli_params().u_max,
                         on_frame=logger.write_camera_h264 if logger is not None else None,
-                        stop_requested=stop, worker_init=worker_init)
+                        stop_requested=stop, worker_init=worker_init,
+                        scenario=exp.scenario.faults)
     if info.interrupted:
         return None
     return {"video": info.path}

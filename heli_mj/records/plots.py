@@ -46,6 +46,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from heli_mj.records.fault_state import fault_episodes  # noqa: E402
 from heli_mj.records.files import atomic_file  # noqa: E402
 from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
 
@@ -150,26 +151,6 @@ def _group(events: list[tuple[float, str, int]]) -> list[FaultMarker]:
     return [FaultMarker(t, kind, tuple(MOTORS[m] for m in sorted(motors)))
             for (t, kind), motors in sorted(grouped.items(), key=lambda kv: (kv[0][0],
                                                                               order[kv[0][1]]))]
-
-
-def fault_episodes(scenario: Any) -> dict[str, list[tuple[float, float]]]:
-    """Per motor, the intervals ``[start, end)`` in which some fault component is active.
-
-    Overlapping or touching components of one motor make one episode.
-
-    Args:
-        scenario: A :class:`heli_mj_controllers.faults.Scenario` (anything with ``components``
-            having ``motor``, ``onset`` and ``end``).
-    """
-    out: dict[str, list[tuple[float, float]]] = {name: [] for name in MOTORS}
-    for m, name in enumerate(MOTORS):
-        spans = sorted((c.onset, c.end) for c in scenario.components if c.motor == m)
-        for start, end in spans:
-            if out[name] and start <= out[name][-1][1]:
-                out[name][-1] = (out[name][-1][0], max(out[name][-1][1], end))
-            else:
-                out[name].append((start, end))
-    return out
 
 
 def fault_markers(scenario: Any, t_end: float = math.inf) -> list[FaultMarker]:

@@ -70,6 +70,7 @@ from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
 from heli_mj_controllers.params import NOMINAL  # noqa: E402
 
+from .fault_state import faulty_at  # noqa: E402
 from .files import temporary_name  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402
 
@@ -353,7 +354,8 @@ class _Overlay:
 
     def lines(self, t: float, u_ctrl: np.ndarray, u: np.ndarray, v: np.ndarray,
               fa: np.ndarray, x: np.ndarray | None = None,
-              r: np.ndarray | None = None) -> list[Line]:
+              r: np.ndarray | None = None, *,
+              faulty: tuple[bool, ...] | None = None) -> list[Line]:
         """A small table: time and fault state, then per motor ``u_ctrl``, ``fa``, ``u``.
 
         ``command`` is the controller's output, ``fault`` the actuator fault
@@ -361,7 +363,10 @@ class _Overlay:
         ``SAT`` marks a clipped input. With the fault compensated the command moves
         against the fault and the applied input stays where it was.
         """
-        active = bool(np.any(np.isfinite(fa) & (fa != 0.0)))
+        if faulty is None:  # no scenario: read the recorded fault
+            active = bool(np.any(np.isfinite(fa) & (fa != 0.0)))
+        else:  # the rule of heli_mj.records.fault_state: the scenario's components
+            active = any(faulty)
         out: list[Line] = [[(f"t = {t:6.2f} s   ", _WHITE),
                             ("fault active" if active else "no fault", _ALERT if active else _DIM)],
                            [("       command   fault  applied", _DIM)]]
@@ -868,7 +873,8 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
                  floor_half_size: float | None = 1.5, sky: bool = True,
                  workers: int | None = None,
                  stop_requested: StopRequested | None = None,
-                 worker_init: Callable[[], None] | None = None) -> VideoInfo:
+                 worker_init: Callable[[], None] | None = None,
+                 scenario: Any | None = None) -> VideoInfo:
     """Replay ``traj`` on ``model`` and write an H.264 mp4.
 
     Args:
@@ -896,6 +902,8 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
         crf: x264 constant rate factor (lower is better and bigger).
         preset: x264 preset.
         u_max: Input limit, V, for the saturation marker.
+        scenario: The run's fault scenario: the overlay's "fault active" follows its
+            components (:mod:`heli_mj.records.fault_state`); None: the recorded fault.
         jpeg_quality: JPEG quality for ``frame_format="jpeg"``.
         floor_half_size: Infinite floor planes of the world are drawn as squares of
             this half size, m (a software renderer spends most of its time filling the
@@ -952,7 +960,9 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
         tracking = bool(np.any(traj.r != 0.0))  # the reference, only where there is one
         x, r = traj.x[rows], traj.r[rows]
         lines = [text.lines(float(times[k]), u_ctrl[k], u[k], v[k], fa[k],
-                            *((x[k], r[k]) if tracking else ()))
+                            *((x[k], r[k]) if tracking else ()),
+                            faulty=None if scenario is None else faulty_at(scenario,
+                                                                           float(times[k])))
                  for k in range(len(rows))]
     job = _Job(model=model, width=width, height=height, camera=camera,
                qpos=_frame_qpos(model, traj, rows), lines=lines, u_max=u_max, sky=sky)
