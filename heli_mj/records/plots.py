@@ -40,12 +40,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
+from heli_mj.records.fault_state import fault_episodes  # noqa: E402
+from heli_mj.records.files import atomic_file  # noqa: E402
 from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
 
 __all__ = ["FaultMarker", "envelope", "fault_episodes", "fault_markers", "markers_from_faults",
@@ -149,26 +151,6 @@ def _group(events: list[tuple[float, str, int]]) -> list[FaultMarker]:
     return [FaultMarker(t, kind, tuple(MOTORS[m] for m in sorted(motors)))
             for (t, kind), motors in sorted(grouped.items(), key=lambda kv: (kv[0][0],
                                                                               order[kv[0][1]]))]
-
-
-def fault_episodes(scenario: Any) -> dict[str, list[tuple[float, float]]]:
-    """Per motor, the intervals ``[start, end)`` in which some fault component is active.
-
-    Overlapping or touching components of one motor make one episode.
-
-    Args:
-        scenario: A :class:`heli_mj_controllers.faults.Scenario` (anything with ``components``
-            having ``motor``, ``onset`` and ``end``).
-    """
-    out: dict[str, list[tuple[float, float]]] = {name: [] for name in MOTORS}
-    for m, name in enumerate(MOTORS):
-        spans = sorted((c.onset, c.end) for c in scenario.components if c.motor == m)
-        for start, end in spans:
-            if out[name] and start <= out[name][-1][1]:
-                out[name][-1] = (out[name][-1][0], max(out[name][-1][1], end))
-            else:
-                out[name].append((start, end))
-    return out
 
 
 def fault_markers(scenario: Any, t_end: float = math.inf) -> list[FaultMarker]:
@@ -309,9 +291,13 @@ def _legend(fig: Figure, handles: list[Any], title: str | None = None) -> None:
 def _save(fig: Figure, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    # zlib level 1: a third faster than the default 6, files 6-11 % larger.
-    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
-    plt.close(fig)
+    # zlib level 1: a third faster than the default 6, files 6-11 % larger. Written under
+    # a temporary name and renamed, so no partial PNG ever sits under the final name.
+    try:
+        with atomic_file(path) as f:
+            fig.savefig(f, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
+    finally:
+        plt.close(fig)
     return path
 
 
