@@ -17,6 +17,11 @@ is rejected in steady state. ``control.lqr`` on the augmented (6-state) model wi
 Q = diag(1/eps_max^2, 1/p_max^2, 0.1, 0.1, q_i, q_i) and R = I/u_max^2 (Bryson's rule)
 gives K; the law is u = -K [x - x_r; q], computed every sample and integrated with
 forward Euler at Ts. It knows nothing of faults: it is the non-FTC baseline.
+
+Speed. ``step`` runs 1000 times a simulated second, so it is written in plain Python
+floats: each numpy call on a 6-vector costs about a microsecond of overhead, and the
+numpy form of the same law (``-K @ np.concatenate([e, q])``) spent 15 us a period in
+them, more than the physics (``docs/controllers.md``, "A fast Python controller").
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ class LQRIntegral:
 
     def __init__(self, K: np.ndarray, Ts: float) -> None:
         self.K = np.asarray(K, dtype=float)
+        self._k = [tuple(row) for row in self.K.tolist()]  # Python floats, row by row
         self.Ts = Ts
         self.reset()
 
@@ -43,9 +49,15 @@ class LQRIntegral:
         self.e = np.zeros(4)
 
     def step(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        self.e = y[:4] - r[:4]
-        u = -self.K @ np.concatenate([self.e, self.q])
-        self.q = self.q + self.Ts * self.e[:2]
+        y0, y1, y2, y3 = y.tolist()[:4]
+        r0, r1, r2, r3 = r.tolist()[:4]
+        e0, e1, e2, e3 = y0 - r0, y1 - r1, y2 - r2, y3 - r3
+        q0, q1 = self.q.tolist()
+        (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5) = self._k
+        u = np.array((-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * q0 + a5 * q1),
+                      -(b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * q0 + b5 * q1)))
+        self.e = np.array((e0, e1, e2, e3))
+        self.q = np.array((q0 + self.Ts * e0, q1 + self.Ts * e1))
         return u
 
     def signals(self) -> dict[str, np.ndarray]:

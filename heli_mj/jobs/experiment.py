@@ -106,6 +106,20 @@ def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
         raise ConfigError(str(exc)) from None
 
 
+def rig_info(cfg: RunConfig) -> Any:
+    """The rig of ``cfg`` as a user controller's factory sees it
+    (:class:`heli_mj.loop.rig_info.RigInfo`): the preset's nominal rig with the parameters a
+    user controller is given, the control period, the encoders and the command limit the
+    run applies. Nothing of the run's mismatch or faults."""
+    from heli_mj.loop.rig_info import describe_rig
+    from heli_mj.plants.presets import get_preset
+
+    preset = get_preset(cfg.rig)
+    return describe_rig(preset, preset.params, cfg.dt_control, plant=cfg.plant,
+                        encoder_counts=tuple(cfg.sensor.encoder_counts),
+                        command_limit_V=cfg.command.limit_V)
+
+
 def make_run_controller(cfg: RunConfig, gains: Gains | None = None,
                         base: Path | None = None, scenario: RunScenario | None = None
                         ) -> tuple[Any, Gains | None]:
@@ -123,7 +137,7 @@ def make_run_controller(cfg: RunConfig, gains: Gains | None = None,
         from heli_mj.plants.presets import get_preset
 
         return load_controller(cfg.controller, get_preset(cfg.rig).params, cfg.dt_control,
-                               base), None
+                               base, rig=rig_info(cfg)), None
     gains = gains if gains is not None else resolve_gains(cfg.gains, cfg.design)
     scenario = scenario if scenario is not None else resolve_case(cfg.case, cfg)
     travel = scenario.reference is not None and scenario.reference.has_axis("travel")

@@ -94,10 +94,17 @@ def check_controller(controller: Any, Ts: float) -> None:
 class PythonTick:
     """A controller as a loop stage ``tick(t, y, r, cc, cs, u_out, sig_out)`` (plain loop)."""
 
-    def __init__(self, controller: Any) -> None:
+    def __init__(self, controller: Any, reference: Any = None) -> None:
+        from heli_mj.tasks import derivatives
+
         self.controller = controller
         self.name = controller_name(controller)
         self.shapes = signal_shapes(controller)
+        try:
+            self.order = derivatives.reference_order(controller)
+        except ValueError as exc:
+            raise ControllerError(f"controller {self.name}: {exc}") from None
+        self.width_r = derivatives.width(self.order)
         self.fields: list[tuple[str, int, int, tuple[int, ...]]] = []
         off = 0
         for key, shape in self.shapes.items():
@@ -107,6 +114,11 @@ class PythonTick:
         self.width = off
         self._step = controller.step
         self._signals = getattr(controller, "signals", None) if self.fields else None
+        # a reference given as a Python callable (the plain loop only): it replaces the
+        # table's r in place, so the record holds it too
+        self._reference = (None if reference is None
+                           else derivatives.as_reference_function(reference))
+        self._higher = np.zeros(self.width_r - 6)
 
     def __call__(self, t: float, y: np.ndarray, r: np.ndarray, cc: np.ndarray, cs: np.ndarray,
                  u_out: np.ndarray, sig: np.ndarray) -> None:
@@ -116,13 +128,32 @@ class PythonTick:
             exc.t = t
             raise
 
+    def _reference_into(self, t: float, r: np.ndarray) -> None:
+        v = np.asarray(self._reference(t), dtype=np.float64)
+        if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
+            raise ValueError(f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got "
+                             f"shape {v.shape}")
+        r[:] = v[:6]
+        self._higher[:] = v[6:self.width_r] if v.shape[0] > 6 else 0.0
+
     def _sample(self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray,
                 sig: np.ndarray) -> None:
+        if self._reference is not None:
+            self._reference_into(t, r)
+        rr = r.copy() if self.order == 1 else np.concatenate((r, self._higher))
         try:
-            u = self._step(t, y.copy(), r.copy())
+            u = self._step(t, y.copy(), rr)
         except Exception as exc:  # noqa: BLE001 - any failure of user code is one line
             raise ControllerError(f"controller {self.name}: step() raised at t = {t:.4f} s: "
                                   f"{type(exc).__name__}: {_one_line(exc)}") from exc
+        if type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (2,):
+            u_out[:] = u  # the common case, without a conversion
+        else:
+            self._convert_output(u, u_out)
+        if self._signals is not None:
+            self._copy_signals(t, sig)
+
+    def _convert_output(self, u: Any, u_out: np.ndarray) -> None:
         try:
             a = np.asarray(u, dtype=np.float64)
         except (TypeError, ValueError):
@@ -133,8 +164,6 @@ class PythonTick:
                                   "expected (2,) (front, back volts)")
         u_out[0] = a[0]
         u_out[1] = a[1]
-        if self._signals is not None:
-            self._copy_signals(t, sig)
 
     def _copy_signals(self, t: float, sig: np.ndarray) -> None:
         try:
@@ -143,6 +172,10 @@ class PythonTick:
             raise ControllerError(f"controller {self.name}: signals() raised at t = {t:.4f} s: "
                                   f"{type(exc).__name__}: {_one_line(exc)}") from exc
         for key, off, size, shape in self.fields:
+            v = values.get(key) if isinstance(values, dict) else None
+            if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == shape:
+                sig[off:off + size] = v.reshape(size)  # the common case, checked
+                continue
             if key not in values:
                 raise ControllerError(f"controller {self.name}: signals() has no {key!r} "
                                       "(declared in signal_shapes)")

@@ -3,7 +3,11 @@
 The factory is called as ``FACTORY(params, Ts)`` with the design model's parameters
 (:class:`heli_mj_controllers.params.HeliParams`, the nominal Table 2 unless a preset says
 otherwise) and the control period in seconds, and returns a controller of the public
-interface (:mod:`heli_mj.loop.controller`, ``docs/controllers.md``).
+interface (:mod:`heli_mj.loop.controller`, ``docs/controllers.md``). A factory that
+declares a parameter named ``rig`` (or a third positional parameter) also gets the rig's
+description, a :class:`heli_mj.loop.rig_info.RigInfo` (trim voltage, arm moment, travel
+inertia, damping, encoders, ...): ``FACTORY(params, Ts, rig=rig)``. The signature is read
+once, when the controller is loaded (:func:`wants_rig`).
 
 Every way this can fail is one line naming the controller (:class:`ControllerError`):
 a file or module that does not exist or does not import, a missing factory, a factory
@@ -17,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import inspect
 import sys
 from pathlib import Path
 from typing import Any
@@ -78,8 +83,42 @@ def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
     return module, Path(file) if file else None
 
 
-def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None) -> Any:
-    """Build the controller of ``spec`` for ``params`` and ``Ts`` (checked, not yet reset)."""
+def wants_rig(factory: Any) -> str | None:
+    """How ``factory`` takes the rig description: ``"keyword"`` (a parameter named ``rig``),
+    ``"positional"`` (a third positional parameter of another name) or None (``(params,
+    Ts)`` only, today's factories; also when the signature cannot be read)."""
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return None
+    positional = []
+    for p in sig.parameters.values():
+        if p.name == "rig" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY):
+            return "keyword"
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD):
+            positional.append(p)
+        elif p.kind is p.VAR_POSITIONAL:
+            return None
+    return "positional" if len(positional) >= 3 else None
+
+
+def default_rig(params: Any, Ts: float) -> Any:
+    """The description of the preset whose parameters are ``params`` (the paper rig's
+    numbers beyond them when none is), for callers that name no rig."""
+    from heli_mj.loop.rig_info import describe_rig
+    from heli_mj.plants.presets import PAPER, PRESETS
+
+    preset = next((p for p in PRESETS.values() if p.params == params), PAPER)
+    return describe_rig(preset, params, Ts)
+
+
+def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None,
+                    rig: Any = None) -> Any:
+    """Build the controller of ``spec`` for ``params`` and ``Ts`` (checked, not yet reset).
+
+    ``rig``: the :class:`~heli_mj.loop.rig_info.RigInfo` handed to a factory that asks for
+    it (:func:`wants_rig`); None: :func:`default_rig`.
+    """
     module, _ = load_module(spec, base)
     _, factory_name = split_spec(spec)
     factory = getattr(module, factory_name, None)
@@ -87,10 +126,19 @@ def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None)
         raise ControllerError(f"controller {spec}: the module has no {factory_name!r}")
     if not callable(factory):
         raise ControllerError(f"controller {spec}: {factory_name} is not callable")
+    how = wants_rig(factory)
+    if how is not None and rig is None:
+        rig = default_rig(params, Ts)
     try:
-        controller = factory(params, Ts)
+        if how == "keyword":
+            controller = factory(params, Ts, rig=rig)
+        elif how == "positional":
+            controller = factory(params, Ts, rig)
+        else:
+            controller = factory(params, Ts)
     except Exception as exc:  # noqa: BLE001 - user code: one line
-        raise ControllerError(f"controller {spec}: {factory_name}(params, Ts) raised "
+        call = "(params, Ts)" if how is None else "(params, Ts, rig)"
+        raise ControllerError(f"controller {spec}: {factory_name}{call} raised "
                               f"{type(exc).__name__}: {_short(exc)}") from None
     try:
         check_controller(controller, Ts)

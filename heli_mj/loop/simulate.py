@@ -65,19 +65,40 @@ def control_periods(Ts: float, plant_dt: float, duration: float) -> int:
     return int(round(duration / Ts))
 
 
-def _controller_stage(controller: Any, loop: str) -> tuple[Any, np.ndarray, np.ndarray, bool]:
-    """``(tick, constants, state, compiled)`` for ``loop``."""
+def _controller_stage(controller: Any, loop: str, reference: Any = None
+                      ) -> tuple[Any, np.ndarray, np.ndarray, bool]:
+    """``(tick, constants, state, compiled)`` for ``loop``.
+
+    ``reference``: a Python callable reference (runs in the plain loop), or None.
+    """
     kernel = getattr(controller, "kernel", None)
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
-    if loop != "plain" and callable(kernel):
+    if reference is not None and loop == "compiled":
+        raise ValueError("loop = 'compiled' cannot call a reference given as a Python "
+                         "callable; it runs in the plain loop (loop = 'auto' or 'plain')")
+    if (loop != "plain" and callable(kernel) and reference is None
+            and getattr(controller, "reference_order", 1) == 1):
         tick, cc, cs = kernel()
         return (compiled_tick(tick), np.ascontiguousarray(cc, dtype=np.float64),
                 np.ascontiguousarray(cs, dtype=np.float64), True)
     if loop == "compiled":
         raise ValueError("loop = 'compiled' needs a controller with kernel() (a compiled "
                          "tick); Python controllers run in the plain loop")
-    return PythonTick(controller), np.zeros(0), np.zeros(0), False
+    return PythonTick(controller, reference), np.zeros(0), np.zeros(0), False
+
+
+def _split_reference(reference: Any, reference_table: np.ndarray | None
+                     ) -> tuple[np.ndarray | None, Any]:
+    """``(segment table, Python callable)`` of ``simulate``'s ``reference`` argument."""
+    if reference is None:
+        return reference_table, None
+    if reference_table is not None and np.asarray(reference_table).size:
+        raise ValueError("give the reference once: reference or reference_table, not both")
+    table = getattr(reference, "table", None)
+    if callable(table) and hasattr(reference, "knots") and not callable(reference):
+        return table(), None  # a profile (heli_mj.tasks.reference.Reference): compiled
+    return None, reference
 
 
 class Episode:
@@ -197,6 +218,7 @@ def simulate(
     command_path: CommandPath = NO_COMMAND_PATH,
     sensor_fault_table: np.ndarray | None = None,
     reference_table: np.ndarray | None = None,
+    reference: Any = None,
     loop: str = "auto",
     on_block: BlockCallback | None = None,
     block_size: int = 1000,
@@ -215,6 +237,10 @@ def simulate(
         command_path: limit, slew and delay of the command (none by default).
         sensor_fault_table, reference_table: (K, 8) sensor faults and (K, 5) reference
             segments (none by default: healthy sensors, regulation to zero).
+        reference: the reference of this run instead of ``reference_table``: a profile
+            (:class:`heli_mj.tasks.reference.Reference`) or a Python callable ``f(t)``
+            returning 6 or 15 values (:mod:`heli_mj.tasks.derivatives`; it runs the
+            plain loop). A controller with ``reference_order`` gets the derivatives.
         loop: ``"auto"``, ``"compiled"`` or ``"plain"`` (module docstring).
         on_block: called with ``(traj, start, stop)`` after each block of rows.
         block_size: control periods per block.
@@ -230,8 +256,9 @@ def simulate(
     n = control_periods(Ts, plant.dt_control, duration)
     if block_size < 1:
         raise ValueError(f"block_size must be >= 1, got {block_size}")
+    reference_table, reference_fn = _split_reference(reference, reference_table)
     controller.reset()
-    tick, cc, cs, compiled = _controller_stage(controller, loop)
+    tick, cc, cs, compiled = _controller_stage(controller, loop, reference_fn)
     ep = Episode(plant, faults, x0, n, Ts=Ts, sensor=sensor, seed=seed,
                  command_path=command_path, sensor_fault_table=sensor_fault_table,
                  reference_table=reference_table, signal_shapes=signal_shapes(controller))

@@ -23,9 +23,18 @@ import numpy as np
 from heli_mj_controllers._jit import jit
 
 RATE_LIMIT = 100.0  # rad/s: beyond this a run is declared diverged (runaway)
+#: Travel, the axis without stops, runs away at a lower rate or after a few turns: an arm
+#: turning at 2 turns/s (720 deg/s), or 3 whole turns (1080 deg) away from travel 0,
+#: is a controller that lost travel (e.g. a travel loop of the wrong sign: an outside PID
+#: spun the rig 2207 deg in 20 s), never a task. The paper's runs stay within 20 deg and
+#: 0.1 rad/s, the lab profile within 60 deg and 6 deg/s: the thresholds sit 18 to 120 times
+#: beyond them, so no paper or built-in result changes.
+TRAVEL_TURNS_LIMIT = 3.0  # turns: |lambda| > 3 * 2 pi rad is a runaway
+TRAVEL_RATE_LIMIT = 4.0 * math.pi  # rad/s (2 turns/s): |lambda'| beyond it is a runaway
 
 #: Divergence codes of the plants' period functions and :func:`divergence_code`.
 STATE_NOT_FINITE, RATE_RUNAWAY, ANGLE_RUNAWAY, CONTROL_NOT_FINITE, TRAVEL_RUNAWAY = 1, 2, 3, 4, 5
+TRAVEL_TURNS = 6
 MUJOCO_WARNING = 10  # + the mjtWarning index
 
 
@@ -46,7 +55,10 @@ def divergence_reason(code: int) -> str | None:
         RATE_RUNAWAY: f"runaway: a rate exceeded {RATE_LIMIT} rad/s",
         ANGLE_RUNAWAY: "runaway: an angle exceeded pi",
         CONTROL_NOT_FINITE: "controller output is not finite",
-        TRAVEL_RUNAWAY: f"runaway: travel rate exceeded {RATE_LIMIT} rad/s",
+        TRAVEL_RUNAWAY: f"runaway: travel rate exceeded {TRAVEL_RATE_LIMIT:.4g} rad/s "
+                        f"({TRAVEL_RATE_LIMIT / (2 * math.pi):g} turns/s)",
+        TRAVEL_TURNS: f"runaway: travel exceeded {TRAVEL_TURNS_LIMIT:g} turns "
+                      f"({360 * TRAVEL_TURNS_LIMIT:g} deg)",
     }.get(code, f"diverged (code {code})")
 
 
@@ -67,8 +79,11 @@ def divergence_code(x: np.ndarray, u0a: float, u0b: float, stops: bool) -> int:
         return RATE_RUNAWAY
     if (not stops) and (abs(x[0]) > math.pi or abs(x[1]) > math.pi):
         return ANGLE_RUNAWAY
-    if x.shape[0] > 5 and not (math.isfinite(x[4]) and abs(x[5]) <= RATE_LIMIT):
-        return TRAVEL_RUNAWAY
+    if x.shape[0] > 5:
+        if not (math.isfinite(x[4]) and abs(x[5]) <= TRAVEL_RATE_LIMIT):
+            return TRAVEL_RUNAWAY
+        if abs(x[4]) > TRAVEL_TURNS_LIMIT * 2.0 * math.pi:
+            return TRAVEL_TURNS
     return 0
 
 
