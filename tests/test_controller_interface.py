@@ -360,3 +360,29 @@ def test_a_travel_loop_of_the_wrong_sign_is_a_divergence():
     assert tr.meta["diverged_reason"] in (divergence_reason(TRAVEL_TURNS),
                                           divergence_reason(TRAVEL_RUNAWAY))
     assert tr.n < 20000
+
+
+# -- the ported lab LQR (examples/controllers/lqr_lab.py) ---------------------------
+
+
+def test_the_ported_lab_lqr_tracks_travel_on_the_quanser_rig():
+    """Written from docs/controllers.md and the rig alone: on the analytic quanser rig it
+    holds level on the trim and follows a 20 deg travel step within 2 deg after 15 s (the
+    travel sign of the table; with it wrong the run would be a runaway)."""
+    pytest.importorskip("control")
+    from heli_mj.tasks.reference import Reference
+
+    cfg = RunConfig(plant="analytic", rig="quanser",
+                    controller=str(ROOT / "examples/controllers/lqr_lab.py") + ":make")
+    from heli_mj.jobs.experiment import make_run_controller
+
+    ctrl, _ = make_run_controller(cfg)
+    assert ctrl.with_travel
+    step = Reference.from_degrees({"travel": [[0, 0], [1, 0], [1, 20]]})
+    tr = simulate(make_plant(cfg, cfg.plant_heli_params()), ctrl, builtin_scenario("case1"),
+                  np.zeros(4), 20.0, reference=step)
+    assert not tr.diverged
+    late = tr.t >= 15.0
+    assert np.abs(np.degrees(tr.x[late, 4]) - 20.0).max() < 2.0
+    assert np.abs(np.degrees(tr.x[late, 0])).max() < 1.0
+    assert np.mean(tr.u[late]) == pytest.approx(ctrl.rig.trim_voltage_V, rel=0.05)
