@@ -45,22 +45,22 @@ class LQRIntegral:
         self.reset()
 
     def reset(self) -> None:
-        self.q = np.zeros(2)
-        self.e = np.zeros(4)
+        self.q = [0.0, 0.0]
+        self.e = [0.0, 0.0, 0.0, 0.0]
 
     def step(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        y0, y1, y2, y3 = y.tolist()[:4]
-        r0, r1, r2, r3 = r.tolist()[:4]
+        y0, y1, y2, y3, _, _ = y.tolist()
+        r0, r1, r2, r3, _, _ = r.tolist()
         e0, e1, e2, e3 = y0 - r0, y1 - r1, y2 - r2, y3 - r3
-        q0, q1 = self.q.tolist()
+        q0, q1 = self.q
         (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5) = self._k
         u = np.array((-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * q0 + a5 * q1),
                       -(b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * q0 + b5 * q1)))
-        self.e = np.array((e0, e1, e2, e3))
-        self.q = np.array((q0 + self.Ts * e0, q1 + self.Ts * e1))
+        self.e = [e0, e1, e2, e3]
+        self.q = [q0 + self.Ts * e0, q1 + self.Ts * e1]
         return u
 
-    def signals(self) -> dict[str, np.ndarray]:
+    def signals(self) -> dict[str, list[float]]:
         return {"integral": self.q, "error": self.e}
 
 

@@ -145,10 +145,12 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
 
     user = _user_controller(cfg)
     if user is not None:
-        row = Row("MuJoCo plain loop, user LQR (examples/controllers/lqr.py)",
-                  _best(lambda: simulate(plant, user, sc.faults, x0, duration, **kw), 1),
-                  duration, "a user controller in Python: its own code plus the loop")
-        row.ratio = bare.wall_s / row.wall_s
+        simulate(plant, user, sc.faults, x0, 0.1, **kw)  # warm: first calls, caches
+        row = Row("Python controller (LQR example) in the plain loop / bare mj_step",
+                  _best(lambda: simulate(plant, user, sc.faults, x0, duration, **kw),
+                        max(repeat, 2)),
+                  duration, "examples/controllers/lqr.py: its own code plus the loop")
+        row.ratio, row.target = bare.wall_s / row.wall_s, (">=", 0.6)
         rows.append(row)
 
     _, aplant, actrl, asc = _case3("analytic", duration)

@@ -114,6 +114,8 @@ class PythonTick:
         self.width = off
         self._step = controller.step
         self._signals = getattr(controller, "signals", None) if self.fields else None
+        self._fast = (None if any(len(shape) > 1 for shape in self.shapes.values()) else
+                      [(key, off, size, len(shape) == 1) for key, off, size, shape in self.fields])
         # a reference given as a Python callable (the plain loop only): it replaces the
         # table's r in place, so the record holds it too
         self._reference = (None if reference is None
@@ -146,9 +148,11 @@ class PythonTick:
         except Exception as exc:  # noqa: BLE001 - any failure of user code is one line
             raise ControllerError(f"controller {self.name}: step() raised at t = {t:.4f} s: "
                                   f"{type(exc).__name__}: {_one_line(exc)}") from exc
-        if type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (2,):
-            u_out[:] = u  # the common case, without a conversion
-        else:
+        try:  # the common case: two numbers, copied without a conversion
+            if len(u) != 2:
+                raise ValueError
+            u_out[:] = u
+        except Exception:  # noqa: BLE001 - the checked path says what is wrong
             self._convert_output(u, u_out)
         if self._signals is not None:
             self._copy_signals(t, sig)
@@ -171,11 +175,22 @@ class PythonTick:
         except Exception as exc:  # noqa: BLE001
             raise ControllerError(f"controller {self.name}: signals() raised at t = {t:.4f} s: "
                                   f"{type(exc).__name__}: {_one_line(exc)}") from exc
+        if self._fast is not None:
+            try:  # the common case: scalars and vectors of the declared lengths
+                for key, off, size, vector in self._fast:
+                    v = values[key]
+                    if vector:
+                        if len(v) != size:
+                            raise ValueError
+                        sig[off:off + size] = v
+                    elif type(v) is float or type(v) is int:
+                        sig[off] = v
+                    else:
+                        raise ValueError
+                return
+            except Exception:  # noqa: BLE001 - the checked path below says what is wrong
+                pass
         for key, off, size, shape in self.fields:
-            v = values.get(key) if isinstance(values, dict) else None
-            if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == shape:
-                sig[off:off + size] = v.reshape(size)  # the common case, checked
-                continue
             if key not in values:
                 raise ControllerError(f"controller {self.name}: signals() has no {key!r} "
                                       "(declared in signal_shapes)")
