@@ -386,3 +386,29 @@ def test_the_ported_lab_lqr_tracks_travel_on_the_quanser_rig():
     assert np.abs(np.degrees(tr.x[late, 4]) - 20.0).max() < 2.0
     assert np.abs(np.degrees(tr.x[late, 0])).max() < 1.0
     assert np.mean(tr.u[late]) == pytest.approx(ctrl.rig.trim_voltage_V, rel=0.05)
+
+
+@pytest.mark.parametrize(("signal", "match"), [
+    ([1.0, 2.0, 3.0], r"signal 'e' has shape \(3,\), declared \(2,\)"),
+    ("ab", "signal 'e' is not numeric"),
+    (np.zeros((2, 1)), r"signal 'e' has shape \(2, 1\), declared \(2,\)"),
+])
+def test_plumbing_the_fast_signal_copy_still_refuses_wrong_shapes(signal, match):
+    """Plumbing: the plain loop's unchecked copy of lists and arrays falls back to the
+    checked path, which names the signal."""
+
+    class C:
+        Ts = 1e-3
+        signal_shapes = {"e": (2,)}
+
+        def reset(self):
+            pass
+
+        def step(self, t, y, r):
+            return [1.0, 1.0]  # a list of two numbers is an output too
+
+        def signals(self):
+            return {"e": signal}
+
+    with pytest.raises(ControllerError, match=match):
+        simulate(AnalyticPlant(), C(), builtin_scenario("case1"), np.zeros(4), 0.01)
