@@ -142,6 +142,32 @@ def run_block(k0: int, k1: int, Ts: float, ctrl: Any, cc: np.ndarray, cs: np.nda
 _COMPILED: dict[str, Callable[..., tuple[int, int]]] = {}
 
 
+def _entry_point(fn: Any, args: tuple) -> Any:
+    """The compiled entry point of the numba dispatcher ``fn`` for the types of ``args``,
+    or ``fn`` itself when it has none yet (not compiled or loaded for them in this
+    process; ``NUMBA_DISABLE_JIT=1``). Calling it skips the dispatcher's per-call overload
+    resolution; the machine code, and so every number, is the same."""
+    overloads = getattr(fn, "overloads", None)
+    if overloads is None:
+        return fn
+    result = overloads.get(tuple(fn.typeof_pyval(a) for a in args))
+    return fn if result is None else result.entry_point
+
+
+def plain_run_block(observe_args: tuple, actuate_args: tuple) -> Callable[..., tuple[int, int]]:
+    """:func:`run_block` as Python (the plain loop): the very same code object, with its
+    two compiled stages bound to their entry points for this run's argument types
+    (``observe_args``, ``actuate_args``: one period's arguments, only their types are
+    read), so a period spends no time in numba's dispatch (``heli-mj bench``, the Python
+    controller row)."""
+    import types
+
+    scope = dict(run_block.__globals__)
+    scope["observe"] = _entry_point(observe, observe_args)
+    scope["actuate"] = _entry_point(actuate, actuate_args)
+    return types.FunctionType(run_block.__code__, scope, "run_block", run_block.__defaults__)
+
+
 def tick_signature() -> Any:
     """The numba signature of a compiled controller: ``ctrl(t, y, r, cc, cs, u_ctrl, sig)``."""
     from numba import types

@@ -43,7 +43,7 @@ from heli_mj.loop.kernel import (
     compiled_run_block,
     compiled_tick,
     observe,
-    run_block,
+    plain_run_block,
 )
 from heli_mj.plants.base import divergence_reason
 from heli_mj.records.trajectory import RecordLayout, Trajectory
@@ -154,6 +154,16 @@ class Episode:
                 self.table, self.pk.pf, self.pk.x, self.ws, mj_arrays, warn, ix, self.iv,
                 self.cflags, self.rec, self.contact)
 
+    def plain_block(self) -> Callable[..., tuple[int, int]]:
+        """:func:`~heli_mj.loop.kernel.run_block` as Python for these arrays (its stages
+        called through their compiled entry points, :func:`~heli_mj.loop.kernel.plain_run_block`)."""
+        mj_arrays, warn, ix = self.pk.mj
+        return plain_run_block(
+            (0, 0.0, self.pk.x, self.sc, self.ss, self.noise, self.sft, self.burst, self.ref,
+             self.ws[W_Y:W_R], self.ws[W_R:W_XN]),
+            (0, 0.0, self.ws, self.mc, self.ms, self.table, self.pk.pf, self.pk.x, mj_arrays,
+             warn, ix, self.iv, self.cflags, self.rec, self.contact))
+
     # -- one period at a time (environments) ---------------------------------------
 
     @property
@@ -262,8 +272,8 @@ def simulate(
     ep = Episode(plant, faults, x0, n, Ts=Ts, sensor=sensor, seed=seed,
                  command_path=command_path, sensor_fault_table=sensor_fault_table,
                  reference_table=reference_table, signal_shapes=signal_shapes(controller))
-    block = compiled_run_block() if compiled else run_block
     args = (Ts, tick, cc, cs, *ep.stage_args())
+    block = compiled_run_block() if compiled else ep.plain_block()
     layout, rec, contact, pk = ep.layout, ep.rec, ep.contact, ep.pk
     wall0 = time.perf_counter()
     done = 0
