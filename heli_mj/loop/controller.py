@@ -115,7 +115,7 @@ class PythonTick:
         self._step = controller.step
         self._signals = getattr(controller, "signals", None) if self.fields else None
         self._fast = (None if any(len(shape) > 1 for shape in self.shapes.values()) else
-                      [(key, off, size, len(shape) == 1) for key, off, size, shape in self.fields])
+                      [(key, size, len(shape) == 1) for key, _, size, shape in self.fields])
         # a reference given as a Python callable (the plain loop only): it replaces the
         # table's r in place, so the record holds it too
         self._reference = (None if reference is None
@@ -151,7 +151,7 @@ class PythonTick:
         try:  # the common case: two numbers, copied without a conversion
             if len(u) != 2:
                 raise ValueError
-            u_out[:] = u
+            u_out[...] = u
         except Exception:  # noqa: BLE001 - the checked path says what is wrong
             self._convert_output(u, u_out)
         if self._signals is not None:
@@ -176,17 +176,21 @@ class PythonTick:
             raise ControllerError(f"controller {self.name}: signals() raised at t = {t:.4f} s: "
                                   f"{type(exc).__name__}: {_one_line(exc)}") from exc
         if self._fast is not None:
-            try:  # the common case: scalars and vectors of the declared lengths
-                for key, off, size, vector in self._fast:
+            try:  # the common case: numbers and vectors of the declared lengths, one copy
+                flat: list = []
+                for key, size, vector in self._fast:
                     v = values[key]
                     if vector:
+                        if type(v) is not list:
+                            v = v.tolist() if type(v) is np.ndarray else list(v)
                         if len(v) != size:
                             raise ValueError
-                        sig[off:off + size] = v
+                        flat += v
                     elif type(v) is float or type(v) is int:
-                        sig[off] = v
+                        flat.append(v)
                     else:
                         raise ValueError
+                sig[...] = flat
                 return
             except Exception:  # noqa: BLE001 - the checked path below says what is wrong
                 pass
