@@ -412,3 +412,16 @@ def test_plumbing_the_fast_signal_copy_still_refuses_wrong_shapes(signal, match)
 
     with pytest.raises(ControllerError, match=match):
         simulate(AnalyticPlant(), C(), builtin_scenario("case1"), np.zeros(4), 0.01)
+
+
+def test_a_run_takes_a_callable_reference_from_the_python_api():
+    """run_experiment(cfg, reference=f): the built-in design follows f in the plain loop."""
+    from heli_mj.jobs.experiment import run_experiment
+
+    prof = SmoothProfile.from_degrees({"elevation": [[0, 0], [1, 5]]})
+    exp = run_experiment(RunConfig(plant="analytic", case="case1", duration=2.0),
+                         reference=prof)
+    tr = exp.trajectory
+    assert tr.meta["loop"] == "plain"
+    np.testing.assert_array_equal(tr.r[-1], prof(1.999)[:6])
+    assert abs(math.degrees(tr.x[-1, 0]) - 5.0) < 0.5
