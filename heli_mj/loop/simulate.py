@@ -84,7 +84,8 @@ def _controller_stage(controller: Any, loop: str, reference: Any = None
                 np.ascontiguousarray(cs, dtype=np.float64), True)
     if loop == "compiled":
         raise ValueError("loop = 'compiled' needs a controller with kernel() (a compiled "
-                         "tick); Python controllers run in the plain loop")
+                         "tick) and reference_order 1; Python controllers run in the plain "
+                         "loop")
     return PythonTick(controller, reference), np.zeros(0), np.zeros(0), False
 
 
