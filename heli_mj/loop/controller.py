@@ -125,7 +125,23 @@ class PythonTick:
     def __call__(self, t: float, y: np.ndarray, r: np.ndarray, cc: np.ndarray, cs: np.ndarray,
                  u_out: np.ndarray, sig: np.ndarray) -> None:
         try:
-            self._sample(t, y, r, u_out, sig)
+            if self._reference is not None:
+                self._reference_into(t, r)
+            rr = r.copy() if self.order == 1 else np.concatenate((r, self._higher))
+            try:
+                u = self._step(t, y.copy(), rr)
+            except Exception as exc:  # noqa: BLE001 - any failure of user code is one line
+                raise ControllerError(f"controller {self.name}: step() raised at t = "
+                                      f"{t:.4f} s: {type(exc).__name__}: "
+                                      f"{_one_line(exc)}") from exc
+            try:  # the common case: two numbers, copied without a conversion
+                if len(u) != 2:
+                    raise ValueError
+                u_out[...] = u
+            except Exception:  # noqa: BLE001 - the checked path says what is wrong
+                self._convert_output(u, u_out)
+            if self._signals is not None:
+                self._copy_signals(t, sig)
         except ControllerError as exc:
             exc.t = t
             raise
@@ -137,25 +153,6 @@ class PythonTick:
                              f"shape {v.shape}")
         r[:] = v[:6]
         self._higher[:] = v[6:self.width_r] if v.shape[0] > 6 else 0.0
-
-    def _sample(self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray,
-                sig: np.ndarray) -> None:
-        if self._reference is not None:
-            self._reference_into(t, r)
-        rr = r.copy() if self.order == 1 else np.concatenate((r, self._higher))
-        try:
-            u = self._step(t, y.copy(), rr)
-        except Exception as exc:  # noqa: BLE001 - any failure of user code is one line
-            raise ControllerError(f"controller {self.name}: step() raised at t = {t:.4f} s: "
-                                  f"{type(exc).__name__}: {_one_line(exc)}") from exc
-        try:  # the common case: two numbers, copied without a conversion
-            if len(u) != 2:
-                raise ValueError
-            u_out[...] = u
-        except Exception:  # noqa: BLE001 - the checked path says what is wrong
-            self._convert_output(u, u_out)
-        if self._signals is not None:
-            self._copy_signals(t, sig)
 
     def _convert_output(self, u: Any, u_out: np.ndarray) -> None:
         try:
