@@ -191,7 +191,7 @@ def make_environment(seed: int | None = None, reward: core.Reward | None = None,
                      **options: Any) -> control.Environment:
     """A dm_control environment of the rig (options: :mod:`heli_mj.envs.core`)."""
     from heli_mj.jobs.experiment import make_plant
-    from heli_mj.plants.rig import Mismatch, build_model
+    from heli_mj.plants.rig import build_model, effective_mismatch
 
     options.setdefault("plant", "mujoco")
     if options["plant"] != "mujoco":
@@ -199,7 +199,7 @@ def make_environment(seed: int | None = None, reward: core.Reward | None = None,
     rng = np.random.default_rng(seed)
     cfg = core.run_config(options, rng)
     cfg = cfg.replace(seed=int(rng.integers(2**31 - 1)) if seed is not None else cfg.seed)
-    raw = build_model(cfg.plant_heli_params(), Mismatch.from_dict(cfg.mismatch),
+    raw = build_model(cfg.plant_heli_params(), effective_mismatch(cfg.rig, cfg.mismatch),
                       timestep=cfg.dt_plant, preset=cfg.rig)
     plant = make_plant(cfg, cfg.plant_heli_params(), model=raw)
     physics = HeliPhysics.from_model(wrapper.MjModel(raw))

@@ -117,10 +117,10 @@ def _rig_model(cfg: RunConfig) -> tuple[Any, str | None]:
     attachment, so the attached MJCF is the model that ran)."""
     if cfg.plant != "mujoco":
         return None, None
-    from heli_mj.plants.rig import Mismatch, build_spec
+    from heli_mj.plants.rig import build_spec, effective_mismatch
 
     try:
-        spec = build_spec(cfg.plant_heli_params(), Mismatch.from_dict(cfg.mismatch),
+        spec = build_spec(cfg.plant_heli_params(), effective_mismatch(cfg.rig, cfg.mismatch),
                           timestep=cfg.dt_plant, preset=cfg.rig)
         return spec.compile(), spec.to_xml()
     except ValueError as exc:  # MuJoCo's compiler: "Error: ... Element name 'x', id 6, line 84"

@@ -37,10 +37,14 @@ from numba.extending import intrinsic
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
+from heli_mj.actuation.thrust_map import equivalent_voltage
 from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
 
 # Offsets of the float parameters of mujoco_period.
-Q_DS, Q_SUB, Q_LO0, Q_HI0, Q_LO1, Q_HI1, Q_GAIN0, Q_GAIN1, Q_LEN = range(9)
+# Q_MAP: 1 when the thrust map is not linear (heli_mj.actuation.thrust_map), its knees
+# and reverse slope ratio after it.
+(Q_DS, Q_SUB, Q_LO0, Q_HI0, Q_LO1, Q_HI1, Q_GAIN0, Q_GAIN1, Q_MAP, Q_KNEE, Q_KNEE_R, Q_RATIO,
+ Q_LEN) = range(13)
 # Integer indices: qpos elevation, pitch, travel; qvel elevation, pitch, travel;
 # actuator front, back; sensordata elevation limit, pitch limit.
 I_QE, I_QP, I_QT, I_VE, I_VP, I_VT, I_AF, I_AB, I_LE, I_LP, I_LEN = range(11)
@@ -99,10 +103,14 @@ def mujoco_before(t: float, v: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray, i
                   pf: np.ndarray, u_out: np.ndarray) -> None:
     """What a period sets before MuJoCo steps: ``ctrl = v``, the disturbance torques, and
     the applied (clamped) input into ``u_out``."""
-    ctrl[ix[I_AF]] = v[0]
-    ctrl[ix[I_AB]] = v[1]
     u_out[0] = min(max(v[0], pf[Q_LO0]), pf[Q_HI0])
     u_out[1] = min(max(v[1], pf[Q_LO1]), pf[Q_HI1])
+    if pf[Q_MAP] != 0.0:  # the equivalent voltage of the clamped input (MuJoCo's clamp: a no-op)
+        ctrl[ix[I_AF]] = equivalent_voltage(u_out[0], pf[Q_KNEE], pf[Q_KNEE_R], pf[Q_RATIO])
+        ctrl[ix[I_AB]] = equivalent_voltage(u_out[1], pf[Q_KNEE], pf[Q_KNEE_R], pf[Q_RATIO])
+    else:
+        ctrl[ix[I_AF]] = v[0]
+        ctrl[ix[I_AB]] = v[1]
     ds = pf[Q_DS]
     qfrc[ix[I_VE]] = ds * 0.01 * math.sin(10.0 * t)
     qfrc[ix[I_VP]] = ds * 0.01 * math.sin(5.0 * t)
@@ -168,10 +176,10 @@ class MujocoPlant:
                  dt_control: float = 1e-3, timestep: float | None = None,
                  disturbance_scale: float = 1.0, model: mujoco.MjModel | None = None,
                  preset: Any = "paper") -> None:
-        from heli_mj.plants.rig import Mismatch, build_model
+        from heli_mj.plants.rig import build_model, effective_mismatch
 
+        mm = effective_mismatch(preset, mismatch)
         if model is None:
-            mm = mismatch if isinstance(mismatch, Mismatch) else Mismatch.from_dict(mismatch or {})
             model = build_model(params, mm, timestep=timestep, preset=preset)
         self.model = model
         self.data = mujoco.MjData(model)
@@ -202,6 +210,10 @@ class MujocoPlant:
         pf[Q_LO0], pf[Q_HI0] = self.ctrlrange[0]
         pf[Q_LO1], pf[Q_HI1] = self.ctrlrange[1]
         pf[Q_GAIN0], pf[Q_GAIN1] = self.thrust_gain
+        if not mm.thrust_map_linear:
+            pf[Q_MAP] = 1.0
+            pf[Q_KNEE], pf[Q_KNEE_R] = mm.thrust_knee_V, mm.thrust_knee_reverse_V
+            pf[Q_RATIO] = mm.thrust_reverse_ratio
         self.pf = pf
         self.x = np.zeros(6)
         self._x_next = np.zeros(6)

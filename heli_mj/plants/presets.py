@@ -121,6 +121,44 @@ def fit_arm(m_heli: float, L_a: float, L_w: float, J_eps: float, M_x: float) -> 
 
 
 @dataclass(frozen=True)
+class LumpedLayout:
+    """The point masses of the Trento/LAAS benchmark (Brentari, Bosetti, Queinnec, Zaccarian
+    2018, LAAS report 18040, Section II, Table II), kg and m: ``m1`` at (-l1, 0, -d1) and
+    ``m2`` at (l2, 0, 0) in the arm frame, ``m3`` split in halves at (0, +-l3, -d2) in the
+    helicopter frame (on the pitch axis at l2). ``m1 = (l2 / l1)(m2 + m3)`` balances the
+    arm at level (:func:`balanced_lumped`)."""
+
+    m1: float
+    m2: float
+    m3: float
+    l1: float
+    l2: float
+    l3: float
+    d1: float
+    d2: float
+
+    def pendulum_moment(self) -> float:
+        """sum m (-z) at level, kg m: ``m1 d1 + m3 d2`` (the gravity torque is ``-g`` times
+        it times ``sin(eps)`` at pitch 0)."""
+        return self.m1 * self.d1 + self.m3 * self.d2
+
+    def elevation_inertia(self) -> float:
+        """About the elevation axis at pitch 0, kg m^2."""
+        return (self.m1 * (self.l1**2 + self.d1**2) + self.m2 * self.l2**2
+                + self.m3 * (self.l2**2 + self.d2**2))
+
+    def pitch_inertia(self) -> float:
+        """About the pitch axis, kg m^2: ``m3 (l3^2 + d2^2)``."""
+        return self.m3 * (self.l3**2 + self.d2**2)
+
+
+def balanced_lumped(m2: float, m3: float, l1: float, l2: float, l3: float, d1: float,
+                    d2: float) -> LumpedLayout:
+    """The layout with ``m1 = (l2 / l1)(m2 + m3)`` (level at rest without thrust)."""
+    return LumpedLayout(m1=l2 / l1 * (m2 + m3), m2=m2, m3=m3, l1=l1, l2=l2, l3=l3, d1=d1, d2=d2)
+
+
+@dataclass(frozen=True)
 class RigPreset:
     """One rig: its nominal model, its mass layout, its hardware and its sources."""
 
@@ -139,6 +177,18 @@ class RigPreset:
     """HeliParams fields that follow from the layout (``plant_params`` cannot change them)."""
     about: str
     """One line: what the rig is and where its numbers come from."""
+    effects: tuple[tuple[str, float], ...] = ()
+    """The rig's own MuJoCo options (``heli_mj.plants.rig.Mismatch`` names and values):
+    identified friction, drag torque, thrust map. A run's ``mismatch`` overrides them."""
+    control_model: tuple[tuple[str, float], ...] = ()
+    """The lumped coefficients of a reduced control model that the analytic plant of this
+    rig is (``heli_mj.plants.control_model``); empty: eq. (1) with travel."""
+    force_scale: float = 1.0
+    """N of thrust per scaled unit of force, for rigs whose map is in scaled units."""
+
+    def mismatch_defaults(self) -> dict[str, float]:
+        """:attr:`effects` as a table."""
+        return dict(self.effects)
 
     # -- the model -------------------------------------------------------------
 
@@ -160,8 +210,11 @@ class RigPreset:
 
     @property
     def arm_moment(self) -> float:
-        """``M_x``, sum m x of the arm at elevation 0, kg m (0 on the paper rig)."""
-        return 0.0 if self.layout is None else self.layout.moment(self.params.L_a)
+        """``M_x``, sum m x of the arm at elevation 0, kg m (0 on the paper rig and on a
+        balanced lumped layout)."""
+        if self.layout is None or isinstance(self.layout, LumpedLayout):
+            return 0.0
+        return self.layout.moment(self.params.L_a)
 
     def gravity_torque(self, eps: float, params: HeliParams | None = None) -> float:
         """Gravity torque on the elevation axis at rest, N m (module docstring)."""
@@ -184,6 +237,12 @@ class RigPreset:
         p = params or self.params
         if self.layout is None:
             return {"J_eps": p.J_eps, "J_p": p.J_p}
+        if isinstance(self.layout, LumpedLayout):
+            lay = self.layout
+            J_travel = (YOKE_IZZ + lay.m1 * lay.l1**2 + (lay.m2 + lay.m3) * lay.l2**2
+                        + lay.m3 * lay.l3**2)
+            return {"J_eps": lay.elevation_inertia(), "J_p": lay.pitch_inertia(),
+                    "J_travel": J_travel}
         lay = self.layout
         J_eps = lay.point_inertia(p.L_a)
         J_p = lay.m_heli * p.L_h**2
@@ -204,6 +263,16 @@ class RigPreset:
             return None
         p = params or self.params
         lay = self.layout
+        if isinstance(lay, LumpedLayout):
+            # Points at x_i, z_i (arm frame, pitch 0): r^2 = (x cos eps - z sin eps)^2 +
+            # y^2, so J0 = J_yoke + sum (m (x^2 + z^2) / 2 + m y^2), Jc = sum m (x^2 - z^2) / 2,
+            # Js = -sum m x z.
+            pts = ((lay.m1, -lay.l1, 0.0, -lay.d1), (lay.m2, lay.l2, 0.0, 0.0),
+                   (lay.m3, lay.l2, lay.l3, -lay.d2))
+            J0 = YOKE_IZZ + sum(m * (x * x + z * z) / 2.0 + m * y * y for m, x, y, z in pts)
+            Jc = sum(m * (x * x - z * z) / 2.0 for m, x, y, z in pts)
+            Js = -sum(m * x * z for m, x, y, z in pts)
+            return (J0, Jc, Js)
         # (m x^2, Ixx, Izz) of the helicopter (ixx = izz = J_p: motors at +-y), the arm's
         # point mass and the counterweight (a cylinder with its axis vertical).
         parts = ((lay.m_heli * p.L_a**2, p.J_p, p.J_p),
@@ -226,6 +295,7 @@ class RigPreset:
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "params": self.params.to_dict(),
                 "layout": None if self.layout is None else vars(self.layout).copy(),
+                **({"effects": dict(self.effects)} if self.effects else {}),
                 "arm_moment_kg_m": self.arm_moment, "trim_voltage_V": self.trim_voltage(),
                 "encoder_counts": list(self.encoder_counts),
                 "command_limit_V": self.command_limit_V, "sample_rate_hz": self.sample_rate_hz,
@@ -295,7 +365,80 @@ QUANSER = RigPreset(
           "sheet (ranges)",
 )
 
-PRESETS: dict[str, RigPreset] = {p.name: p for p in (PAPER, QUANSER)}
+# -- trento: the identified benchmark rig (Brentari, Bosetti, Queinnec, Zaccarian 2018,
+#    "Benchmark model of Quanser's 3 DOF Helicopter", LAAS report 18040, HAL hal-01711135;
+#    numbers of its parameters.mat, docs/rigs.md) ---------------------------------------
+
+#: Table II / parameters.mat: lengths m, masses kg.
+TRENTO_LAYOUT = balanced_lumped(m2=1.00337277, m3=0.77109008, l1=0.52, l2=0.65, l3=0.18,
+                                d1=0.192, d2=0.00285)
+#: Input scale c: N of thrust per scaled unit (parameters.mat ``input``). The benchmark's
+#: scaled force is 1 at 10 V total; c f~ in N (not f~ / c) is what makes its mechanical
+#: and control models agree statically (b~_e = l2 c / J_eps to 2 %, docs/rigs.md).
+TRENTO_FORCE_SCALE = 1.2722661
+#: Table I, the C1 thrust map of the total voltage, scaled units per V and per V^2.
+TRENTO_P1_POS, TRENTO_P2_POS = 0.0277778, 0.111111
+TRENTO_P1_NEG, TRENTO_P2_NEG = -0.0120542, 0.0241083
+#: Table II: joint viscous friction, N m s (per rad), and the drag torque per N, m.
+TRENTO_R_LAMBDA, TRENTO_R_EPS, TRENTO_R_THETA = 0.25, 0.05, 0.0031
+TRENTO_K_GF = -0.0676
+#: Table I: the reduced control model's lumped coefficients (eq. 5).
+TRENTO_CONTROL_MODEL = (("c_l", 0.27372405), ("b_l", 0.25748517), ("a_e1", 2.35558829),
+                        ("a_e2", 0.79899417), ("c_e", 0.05373498), ("b_e", 0.56496232),
+                        ("a_t", 0.85866291), ("c_t", 0.04816904), ("b_t", 7.33999296))
+
+
+def _trento_map() -> tuple[float, float, float, float]:
+    from heli_mj.actuation.thrust_map import benchmark_map
+
+    return benchmark_map(TRENTO_P1_POS, TRENTO_P2_POS, TRENTO_P1_NEG, TRENTO_P2_NEG)
+
+
+def _trento_params() -> HeliParams:
+    """Eq. (1)'s terms of the benchmark rig: ``K_f`` the forward slope of the thrust map
+    above its knee (c p2+ N per motor volt), the pendulum ``m_h L_a = m1 d1 + m3 d2``
+    with ``L_a = l2``, the inertias at pitch 0."""
+    lay = TRENTO_LAYOUT
+    slope = _trento_map()[0]
+    return HeliParams(
+        J_eps=lay.elevation_inertia(),
+        J_p=lay.pitch_inertia(),
+        K_f=TRENTO_FORCE_SCALE * slope,
+        m_h=lay.pendulum_moment() / lay.l2,
+        L_a=lay.l2,
+        L_h=lay.l3,
+        g=9.81,
+        u_max=12.0,
+        elev_limit_deg=31.75,
+        pitch_limit_deg=32.0,
+    )
+
+
+def _trento_effects() -> tuple[tuple[str, float], ...]:
+    _, knee, knee_rev, ratio = _trento_map()
+    return (("travel_damping", TRENTO_R_LAMBDA), ("elev_damping", TRENTO_R_EPS),
+            ("pitch_damping", TRENTO_R_THETA), ("drag_torque_front", TRENTO_K_GF),
+            ("drag_torque_back", TRENTO_K_GF), ("thrust_knee_V", knee),
+            ("thrust_knee_reverse_V", knee_rev), ("thrust_reverse_ratio", ratio))
+
+
+TRENTO = RigPreset(
+    name="trento",
+    params=_trento_params(),
+    layout=TRENTO_LAYOUT,
+    encoder_counts=(4189, 4189, 4189),
+    command_limit_V=12.0,
+    sample_rate_hz=1000.0,
+    fixed=("J_eps", "J_p", "m_h", "L_a", "L_h"),
+    about="The Trento/LAAS benchmark rig identified from a real Quanser 3-DOF helicopter "
+          "(Brentari, Bosetti, Queinnec, Zaccarian 2018, LAAS report 18040): point masses, "
+          "viscous friction, same-handed drag torque, C1 thrust map",
+    effects=_trento_effects(),
+    control_model=TRENTO_CONTROL_MODEL,
+    force_scale=TRENTO_FORCE_SCALE,
+)
+
+PRESETS: dict[str, RigPreset] = {p.name: p for p in (PAPER, QUANSER, TRENTO)}
 RIGS: tuple[str, ...] = tuple(PRESETS)
 
 
@@ -309,5 +452,5 @@ def get_preset(name: str | RigPreset) -> RigPreset:
         raise PresetError(f"unknown rig {name!r}; expected one of {', '.join(RIGS)}") from None
 
 
-__all__ = ["ArmLayout", "PAPER", "PRESETS", "PresetError", "QUANSER", "RIGS", "RigPreset",
+__all__ = ["ArmLayout", "LumpedLayout", "PAPER", "TRENTO", "balanced_lumped", "PRESETS", "PresetError", "QUANSER", "RIGS", "RigPreset",
            "fit_arm", "get_preset"]

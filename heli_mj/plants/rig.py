@@ -96,10 +96,37 @@ class Mismatch:
     """Counterweight moved towards the pivot (+: nose heavy), m."""
     travel_damping: bounded(0.0, 100.0, unit="N m s/rad") = 0.1
     """Viscous damping of the travel hinge, N m s/rad."""
+    travel_friction: bounded(0.0, 100.0, unit="N m") = 0.0
+    """Dry friction (frictionloss) of the travel hinge, N m."""
+    drag_torque_front: bounded(-1.0, 1.0, unit="N m/N") = 0.0
+    """Drag torque of the front propeller about its thrust axis per N of thrust, N m/N
+    (its sign is the propeller's handedness; added to rotor_torque_ratio)."""
+    drag_torque_back: bounded(-1.0, 1.0, unit="N m/N") = 0.0
+    """Drag torque of the back propeller per N of thrust, N m/N (same sign as the front:
+    same-handed, the torques add; opposite: counter-rotating, they cancel)."""
+    thrust_knee_V: bounded(0.0, 100.0, unit="V") = 0.0
+    """Forward knee of the voltage-to-thrust map per motor, V: quadratic below, linear
+    above (0: linear; heli_mj.actuation.thrust_map)."""
+    thrust_knee_reverse_V: bounded(0.0, 100.0, unit="V") = 0.0
+    """Reverse knee of the voltage-to-thrust map per motor, V (0: linear in reverse)."""
+    thrust_reverse_ratio: bounded(0.0, 1.0, lo_open=True) = 1.0
+    """Slope of the reverse thrust over the forward slope (1: symmetric)."""
+    thrust_scale: bounded(0.0, 10.0, lo_open=True) = 1.0
+    """Thrust of both motors over the nominal map (1: the map as identified)."""
+    counterweight_drop: bounded(-1.0, 1.0, unit="m") = 0.0
+    """Counterweight moved below the elevation axis (+: down, a pendulum), m."""
+    helicopter_drop: bounded(-1.0, 1.0, unit="m") = 0.0
+    """Helicopter centre of mass moved below the pitch axis (+: down), m."""
     stop_timeconst: bounded(0.0, 1.0, lo_open=True, unit="s") = 0.002
     """solreflimit time constant of both stops, s."""
     stop_dampratio: bounded(0.0, 10.0, lo_open=True) = 1.0
     """solreflimit damping ratio of both stops."""
+
+    @property
+    def thrust_map_linear(self) -> bool:
+        """The map is ``q(v) = v`` (the motor path stays as it was before the map existed)."""
+        return (self.thrust_knee_V == 0.0 and self.thrust_knee_reverse_V == 0.0
+                and self.thrust_reverse_ratio == 1.0)
 
     @classmethod
     def fields(cls) -> tuple[str, ...]:
@@ -116,6 +143,17 @@ class Mismatch:
 
 
 NO_MISMATCH = Mismatch()
+
+
+def effective_mismatch(preset: Any, table: Mapping[str, Any] | Mismatch | None = None) -> Mismatch:
+    """The MuJoCo options of a run on ``preset``: the rig's own effects
+    (:attr:`heli_mj.plants.presets.RigPreset.effects`; none on ``paper`` and ``quanser``)
+    overridden by the run's ``table``. A :class:`Mismatch` is taken as it is."""
+    from heli_mj.plants.presets import get_preset
+
+    if isinstance(table, Mismatch):
+        return table
+    return Mismatch.from_dict({**get_preset(preset).mismatch_defaults(), **dict(table or {})})
 
 
 # ---------------------------------------------------------------------------
@@ -247,6 +285,42 @@ def _arm_line_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
     spec.geom("arm_tube").fromto = [-layout.L_w - radius, 0.0, 0.0, params.L_a - 0.06, 0.0, 0.0]
 
 
+def _lumped_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
+                   mismatch: Mismatch) -> None:
+    """The point masses of the Trento/LAAS benchmark (Brentari et al. 2018, Section II;
+    :class:`heli_mj.plants.presets.LumpedLayout`): ``m1`` at (-l1, 0, -d1) and ``m2`` at
+    (l2, 0, 0) in the arm frame, ``m3`` in two halves at (0, +-l3, -d2) in the helicopter
+    frame (origin on the pitch axis at l2). Our arm frame is the benchmark's (elevation
+    about -y lifts +x, pitch about +x lifts the front motor at +y, travel about +z), so
+    q = [travel, elevation, pitch] maps one to one onto its [lambda, epsilon, theta].
+
+    Every mass is a point: the arm's at l2 on the arm body, the counterweight's on its
+    body, the helicopter's halves as one body of mass m3 at (0, 0, -d2) with
+    ``diaginertia (m3 l3^2, 0, m3 l3^2)``. The travel yoke of the XML stays (0.00025 kg
+    m^2 about the travel axis, on it).
+    """
+    arm = spec.body("arm")
+    heli = spec.body("helicopter")
+    cw = spec.body("counterweight")
+    arm.mass = layout.m2
+    arm.ipos = [layout.l2, 0.0, 0.0]
+    arm.inertia = [0.0, 0.0, 0.0]
+    heli.pos = [layout.l2, 0.0, 0.0]
+    heli.mass = layout.m3
+    heli.ipos = [0.0, 0.0, -layout.d2]
+    i_half = layout.m3 * layout.l3**2
+    heli.inertia = [i_half, 1e-12, i_half]  # 1e-12: as the counterweight's (below)
+    _place_rotors(spec, layout.l3)
+    cw.mass = layout.m1
+    # MuJoCo refuses a moving body whose welded subtree has no inertia: 1e-12 kg m^2 (1e-12
+    # of the rig's inertias, below every test tolerance) stands for the point.
+    cw.inertia = [1e-12, 1e-12, 1e-12]
+    cw.pos = [-layout.l1 + mismatch.counterweight_offset, 0.0, -layout.d1]
+    spec.geom("counterweight_link").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, layout.d1]
+    radius = float(spec.geom("counterweight_mass").size[0])
+    spec.geom("arm_tube").fromto = [-layout.l1 - radius, 0.0, 0.0, layout.l2 - 0.06, 0.0, 0.0]
+
+
 def _angle(spec: mujoco.MjSpec, deg: float) -> float:
     """An angle in the unit the spec's compiler expects."""
     return deg if spec.compiler.degree else math.radians(deg)
@@ -304,6 +378,8 @@ def build_spec(
         joint.damping = [damping, 0.0, 0.0]
         joint.solref_limit = [mismatch.stop_timeconst, mismatch.stop_dampratio]
     travel.damping = [mismatch.travel_damping, 0.0, 0.0]
+    if mismatch.travel_friction > 0.0:
+        travel.frictionloss = mismatch.travel_friction
 
     # Motors: thrust K_f along the rotor axis, reaction torque about it, optional lag.
     # RK4 integrates the plain filter to ~2e-9 V after a 10 V step (tests/test_rig.py,
@@ -313,10 +389,16 @@ def build_spec(
         lag_dyntype = mujoco.mjtDyn.mjDYN_FILTER
     else:
         lag_dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
-    for name, sign in (("front", 1.0), ("back", -1.0)):
+    # The thrust map (heli_mj.actuation.thrust_map) turns the applied voltage into an
+    # equivalent voltage in the period function; the gear carries K_f times its scale,
+    # and the drag torque per N of thrust: rotor_torque_ratio (+front / -back, a
+    # counter-rotating pair) plus each propeller's own drag torque (its handedness).
+    gain = params.K_f * mismatch.thrust_scale
+    for name, sign, drag in (("front", 1.0, mismatch.drag_torque_front),
+                             ("back", -1.0, mismatch.drag_torque_back)):
         act = spec.actuator(name)
         act.ctrlrange = [-params.u_max, params.u_max]
-        act.gear = [0.0, 0.0, params.K_f, 0.0, 0.0, sign * mismatch.rotor_torque_ratio * params.K_f]
+        act.gear = [0.0, 0.0, gain, 0.0, 0.0, (sign * mismatch.rotor_torque_ratio + drag) * gain]
         if mismatch.motor_lag_s > 0.0:
             act.dyntype = lag_dyntype
             dynprm = np.zeros(len(act.dynprm))
@@ -325,8 +407,20 @@ def build_spec(
 
     if layout is None:
         _mass_layout(spec, params, mismatch)
+    elif hasattr(layout, "m1"):
+        _lumped_layout(spec, params, layout, mismatch)
     else:
         _arm_line_layout(spec, params, layout, mismatch)
+    if mismatch.counterweight_drop != 0.0:
+        cw = spec.body("counterweight")
+        pos = np.array(cw.pos, dtype=float)
+        pos[2] -= mismatch.counterweight_drop
+        cw.pos = pos
+    if mismatch.helicopter_drop != 0.0:
+        heli = spec.body("helicopter")
+        ipos = np.array(heli.ipos, dtype=float)
+        ipos[2] -= mismatch.helicopter_drop
+        heli.ipos = ipos
     return spec
 
 
