@@ -249,7 +249,7 @@ def test_every_option_of_every_command_has_help_text():
     assert not blank, blank
 
 
-@pytest.mark.parametrize("rig", ["paper", "quanser"])
+@pytest.mark.parametrize("rig", ["paper", "quanser", "trento"])
 def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys, rig):
     """Plumbing: ``run --list-settings`` has a row per ``--set`` name with the default,
     the unit declared on the field (pydantic's ``json_schema_extra``) and its description;
@@ -272,11 +272,12 @@ def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys
             info = cls.__pydantic_fields__[f.name]
             unit = (info.json_schema_extra or {}).get("unit", "")
             words = rows[f.name].split()
-            default = getattr(preset.params if cls is HeliParams else Mismatch(), f.name)
+            default = getattr(preset.params if cls is HeliParams else
+                              Mismatch(**preset.mismatch_defaults()), f.name)
             assert float(words[1]) == pytest.approx(default, rel=1e-5), f.name
             assert " ".join(words[2:]).startswith(unit), (f.name, unit, rows[f.name])
             assert info.description and rows[f.name].rstrip().endswith(info.description)
-    assert rows["J_p"].split()[2:4] == ["kg", "m^2"]
+    assert "J_p" in preset.fixed or rows["J_p"].split()[2:4] == ["kg", "m^2"]
 
 
 BAD_CONTROLLERS = '''

@@ -44,16 +44,15 @@ def equivalent_voltage(v: float, knee: float, knee_reverse: float, reverse_ratio
     return -reverse_ratio * v * v / (2.0 * knee_reverse)
 
 
-def benchmark_map(p1_pos: float, p2_pos: float, p1_neg: float, p2_neg: float
+def benchmark_map(p2_pos: float, v_sp: float, p2_neg: float, v_sn: float
                   ) -> tuple[float, float, float, float]:
-    """``(slope, knee, knee_reverse, reverse_ratio)`` per motor from the benchmark's total-voltage
-    coefficients (``F = p1 v_s^2`` below the knee, ``p2 v_s + p3`` beyond; ``p3`` follows).
+    """``(slope, knee, knee_reverse, reverse_ratio)`` per motor from the benchmark's
+    total-voltage map: its linear slopes ``p2`` and its knees ``v_sp > 0``, ``v_sn < 0``
+    (V of total voltage); ``p1 = p2 / (2 v_th)`` and ``p3 = -p1 v_th^2`` follow (C1).
 
     ``slope`` is the forward slope in scaled units per motor volt (``p2+``); the knees
-    per motor are half the total-voltage knees ``v_th = p2 / (2 p1)``.
+    per motor are half the total-voltage knees.
     """
-    v_sp = p2_pos / (2.0 * p1_pos)
-    v_sn = p2_neg / (2.0 * p1_neg)  # negative
     return p2_pos, 0.5 * v_sp, -0.5 * v_sn, p2_neg / p2_pos
 
 

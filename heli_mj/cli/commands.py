@@ -416,7 +416,10 @@ def _list_settings(rig: str = "paper") -> int:
             default = f"{getattr(preset.params, name):.6g}"
         print(f"    {name:<22} {default!s:>10} {unit:<10} {what}")
     print("  MuJoCo mismatch options (--plant mujoco):")
+    effects = preset.mismatch_defaults()
     for name, unit, default, what in mismatch:
+        if name in effects:  # the rig's own effect (heli_mj.plants.presets.RigPreset.effects)
+            default = f"{effects[name]:.6g}"
         print(f"    {name:<22} {default!s:>10} {unit:<10} {what}")
     return 0
 

@@ -376,9 +376,10 @@ TRENTO_LAYOUT = balanced_lumped(m2=1.00337277, m3=0.77109008, l1=0.52, l2=0.65, 
 #: scaled force is 1 at 10 V total; c f~ in N (not f~ / c) is what makes its mechanical
 #: and control models agree statically (b~_e = l2 c / J_eps to 2 %, docs/rigs.md).
 TRENTO_FORCE_SCALE = 1.2722661
-#: Table I, the C1 thrust map of the total voltage, scaled units per V and per V^2.
-TRENTO_P1_POS, TRENTO_P2_POS = 0.0277778, 0.111111
-TRENTO_P1_NEG, TRENTO_P2_NEG = -0.0120542, 0.0241083
+#: Table I, the C1 thrust map of the total voltage: linear slopes (scaled units per V) and
+#: knees (V); the quadratic coefficients p1 = p2 / (2 v_th) follow (0.0277778, -0.0120542).
+TRENTO_P2_POS, TRENTO_V_SP = 0.111111, 2.0
+TRENTO_P2_NEG, TRENTO_V_SN = 0.0241083, -1.0
 #: Table II: joint viscous friction, N m s (per rad), and the drag torque per N, m.
 TRENTO_R_LAMBDA, TRENTO_R_EPS, TRENTO_R_THETA = 0.25, 0.05, 0.0031
 TRENTO_K_GF = -0.0676
@@ -391,7 +392,7 @@ TRENTO_CONTROL_MODEL = (("c_l", 0.27372405), ("b_l", 0.25748517), ("a_e1", 2.355
 def _trento_map() -> tuple[float, float, float, float]:
     from heli_mj.actuation.thrust_map import benchmark_map
 
-    return benchmark_map(TRENTO_P1_POS, TRENTO_P2_POS, TRENTO_P1_NEG, TRENTO_P2_NEG)
+    return benchmark_map(TRENTO_P2_POS, TRENTO_V_SP, TRENTO_P2_NEG, TRENTO_V_SN)
 
 
 def _trento_params() -> HeliParams:

@@ -98,16 +98,13 @@ class Mismatch:
     travel_friction: bounded(0.0, 100.0, unit="N m") = 0.0
     """Dry friction (frictionloss) of the travel hinge, N m."""
     drag_torque_front: bounded(-1.0, 1.0, unit="N m/N") = 0.0
-    """Drag torque of the front propeller about its thrust axis per N of thrust, N m/N
-    (its sign is the propeller's handedness; added to rotor_torque_ratio)."""
+    """Front propeller's drag torque about its axis per N of thrust (sign: handedness), N m/N."""
     drag_torque_back: bounded(-1.0, 1.0, unit="N m/N") = 0.0
-    """Drag torque of the back propeller per N of thrust, N m/N (same sign as the front:
-    same-handed, the torques add; opposite: counter-rotating, they cancel)."""
+    """Back propeller's drag torque per N of thrust (same sign as front: they add), N m/N."""
     thrust_knee_V: bounded(0.0, 100.0, unit="V") = 0.0
-    """Forward knee of the voltage-to-thrust map per motor, V: quadratic below, linear
-    above (0: linear; heli_mj.actuation.thrust_map)."""
+    """Knee of the thrust map per motor: quadratic below, linear above (0: linear), V."""
     thrust_knee_reverse_V: bounded(0.0, 100.0, unit="V") = 0.0
-    """Reverse knee of the voltage-to-thrust map per motor, V (0: linear in reverse)."""
+    """Knee of the thrust map in reverse per motor (0: linear in reverse), V."""
     thrust_reverse_ratio: bounded(0.0, 1.0, lo_open=True) = 1.0
     """Slope of the reverse thrust over the forward slope (1: symmetric)."""
     thrust_scale: bounded(0.0, 10.0, lo_open=True) = 1.0

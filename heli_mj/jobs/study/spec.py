@@ -917,9 +917,9 @@ def _base_value(name: str, base: RunConfig) -> float:
     if name.startswith("params."):
         return float(getattr(base.plant_heli_params(), name.split(".", 1)[1]))
     if name.startswith("mismatch."):
-        from heli_mj.plants.rig import Mismatch
+        from heli_mj.plants.rig import effective_mismatch
 
-        return float(getattr(Mismatch.from_dict(base.mismatch), name.split(".", 1)[1]))
+        return float(getattr(effective_mismatch(base.rig, base.mismatch), name.split(".", 1)[1]))
     if name in CHAIN_VARIABLES:
         group, field_name = name.split(".", 1)
         value = getattr(getattr(base, group), field_name)
