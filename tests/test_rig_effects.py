@@ -65,7 +65,8 @@ def test_trento_plant_thrust_is_c_times_the_map():
         plant.step(0.0, np.array([v, v]))
         thrust = plant.extras()["actuator_force"]
         want = TRENTO.force_scale * _F(2.0 * v) / 2.0
-        assert thrust == pytest.approx([want, want], rel=2e-6, abs=1e-9), v
+        # 1e-5: the printed p1 carry 6 digits (p1- = -0.0120542 against p2- / 2 = 0.01205415)
+        assert thrust == pytest.approx([want, want], rel=1e-5, abs=1e-9), v
 
 
 def _travel_torque_of_thrust(mm: Mismatch, eps: float) -> tuple[float, float]:
