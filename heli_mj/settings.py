@@ -87,9 +87,10 @@ class RunConfig(Model):
     """A fully resolved run (see the module docstring); JSON round-trips."""
 
     plant: Literal[PLANTS] = "analytic"  # type: ignore[valid-type]
-    rig: Literal[RIGS] = "paper"  # type: ignore[valid-type]
-    """The rig both plants are built as: ``paper`` (Table 2) or ``quanser`` (its published
-    figures); ``plant_params`` override the rig's nominal parameters."""
+    rig: Annotated[str, Field(min_length=1)] = "paper"
+    """The rig both plants are built as: a preset (``paper``: Table 2, ``quanser``: its
+    published figures, ``trento``: the identified benchmark rig) or a rig file (.toml,
+    docs/rigs.md); ``plant_params`` override the rig's nominal parameters."""
     case: Annotated[str, Field(min_length=1)] = "case3"
     """A built-in case (case1-case3) or a scenario .toml file."""
     design: Literal[DESIGNS] = "integrated"  # type: ignore[valid-type]
@@ -139,6 +140,13 @@ class RunConfig(Model):
     @classmethod
     def _numbers(cls, table: dict[str, float]) -> dict[str, float]:
         return {k: float(v) for k, v in table.items()}
+
+    @field_validator("rig")
+    @classmethod
+    def _rig(cls, rig: str) -> str:
+        if rig not in RIGS:
+            get_preset(rig)  # a rig file that reads, else one line naming it
+        return rig
 
     @field_validator("controller")
     @classmethod

@@ -42,7 +42,9 @@ def classify(exc: BaseException) -> tuple[int, str]:
 
     if isinstance(exc, UsageError):
         return EXIT_USAGE, _one(str(exc))
-    if isinstance(exc, ConfigError | ScenarioError | GainsError | ControllerError):
+    from heli_mj.plants.presets import PresetError
+
+    if isinstance(exc, ConfigError | ScenarioError | GainsError | ControllerError | PresetError):
         return EXIT_USAGE, _one(f"heli-mj: error: {exc}")
     if isinstance(exc, OSError):
         if exc.errno == errno.ENOSPC:
@@ -334,7 +336,7 @@ def load_config_file(path: Path):
     data = read_json(path, "config", _Err)
     if isinstance(data, dict) and isinstance(data.get("replay"), dict):
         data = dict(data["replay"])
-        for key in ("case", "gains"):
+        for key in ("case", "gains", "rig"):
             if isinstance(data.get(key), str) and data[key].endswith((".toml", ".json")):
                 data[key] = str(path.parent / data[key])
         spec = data.get("controller")

@@ -76,10 +76,12 @@ def _add_run_options(p: argparse.ArgumentParser, *, plant: bool = True) -> None:
     if plant:
         p.add_argument("--plant", choices=("analytic", "mujoco"), default="mujoco",
                        help="the plant: the MuJoCo rig (default) or the paper's analytic model")
-    p.add_argument("--rig", choices=RIGS, default="paper",
-                   help="the rig both plants are built as: paper (Table 2, default) or quanser "
+    p.add_argument("--rig", default="paper", metavar="RIG",
+                   help="the rig both plants are built as: paper (Table 2, default), quanser "
                         "(Quanser's compiled lab model: thrust constant, arms, inertias, 24 V "
-                        "amplifier; nose heavy, +7.46 V trim per motor; assets/README.md)")
+                        "amplifier; nose heavy, +7.46 V trim per motor; assets/README.md), "
+                        "trento (the identified Trento/LAAS benchmark rig; docs/rigs.md) or a "
+                        "rig FILE.toml (docs/rigs.md)")
     p.add_argument("--case", default="case3",
                    help="fault scenario: case1, case2, case3 (the paper's) or a scenario "
                         "FILE.toml with actuator faults, sensor faults and a reference "

@@ -196,6 +196,8 @@ def replay_config(exp: Experiment) -> dict[str, Any]:
     replay.update(case="scenario.toml", fault_scale=1.0, fault_shift_s=0.0)
     if exp.gains is not None:
         replay["gains"] = "gains.json"
+    if exp.config.rig.endswith(".toml"):  # a rig file: replayed from its flattened copy
+        replay["rig"] = "rig.toml"
     return replay
 
 
@@ -216,10 +218,19 @@ def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = Non
         paths["gains"] = out / "gains.json"
         atomic_write(paths["gains"], json.dumps(exp.gains.to_dict(), indent=2) + "\n")
     atomic_write(paths["scenario"], exp.scenario.to_toml())
+    rig_file = None
+    if exp.config.rig.endswith(".toml"):
+        from heli_mj.plants.rigfile import rig_record
+
+        rig_file = rig_record(exp.config.rig)
+        paths["rig"] = out / "rig.toml"
+        atomic_write(paths["rig"], rig_file["flattened"])
     doc = {"config": exp.config.to_dict(), "replay": replay_config(exp),
            "about": "config: the run as asked for; replay: the same run from the files "
                     "beside this one (heli-mj run --config config.json). x0_deg is "
                     "[elevation, pitch, elevation rate, pitch rate] in deg and deg/s."}
+    if rig_file is not None:
+        doc["rig_file"] = rig_file
     doc.update(extra or {})
     atomic_write(paths["config"], json.dumps(doc, indent=2) + "\n")
     return paths

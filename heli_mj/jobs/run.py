@@ -56,7 +56,7 @@ from heli_mj.records.files import atomic_write
 
 PHASES = ("setup", "simulate", "outputs", "plots", "overlay", "video")
 #: The files a run writes (what ``replace`` removes, never anything else).
-RUN_FILES = ("run.mcap", "run.mcap.partial", "video.mp4", "metrics.json", "config.json",
+RUN_FILES = ("run.mcap", "run.mcap.partial", "video.mp4", "metrics.json", "config.json", "rig.toml",
              "gains.json", "scenario.toml", "angles.png", "efforts.png", "fault_estimates.png",
              "overlay_mujoco_vs_analytic.png", "foxglove-layout.json", "controller.py")
 

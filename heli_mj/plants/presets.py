@@ -444,13 +444,36 @@ RIGS: tuple[str, ...] = tuple(PRESETS)
 
 
 def get_preset(name: str | RigPreset) -> RigPreset:
-    """The preset ``name``; :class:`PresetError` (one line) for an unknown name."""
+    """The preset ``name``, or the rig of a rig file (a path ending in ``.toml``,
+    :mod:`heli_mj.plants.rigfile`); :class:`PresetError` (one line) for an unknown name."""
     if isinstance(name, RigPreset):
         return name
+    if isinstance(name, str) and name.endswith(".toml"):
+        import os
+
+        from heli_mj.plants.rigfile import RigFileError, load_preset
+
+        try:
+            st = os.stat(name)
+        except OSError:
+            raise RigFileError(f"{name}: rig file not found") from None
+        return _rig_file_preset(name, st.st_mtime_ns, st.st_size, load_preset)
     try:
         return PRESETS[name]
     except (KeyError, TypeError):
-        raise PresetError(f"unknown rig {name!r}; expected one of {', '.join(RIGS)}") from None
+        raise PresetError(f"unknown rig {name!r}; expected one of {', '.join(RIGS)} or a rig "
+                          "file (.toml)") from None
+
+
+_RIG_FILES: dict[tuple[str, int, int], RigPreset] = {}
+
+
+def _rig_file_preset(name: str, mtime_ns: int, size: int, load: Any) -> RigPreset:
+    """A rig file's preset, read once per version of the file (settings look it up often)."""
+    key = (name, mtime_ns, size)
+    if key not in _RIG_FILES:
+        _RIG_FILES[key] = load(name)
+    return _RIG_FILES[key]
 
 
 __all__ = ["ArmLayout", "LumpedLayout", "PAPER", "TRENTO", "balanced_lumped", "PRESETS", "PresetError", "QUANSER", "RIGS", "RigPreset",

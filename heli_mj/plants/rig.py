@@ -46,9 +46,10 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from pydantic.dataclasses import dataclass
+
 from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj_controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
-from pydantic.dataclasses import dataclass
 
 
 def _assets(package: Path | None = None) -> Path:

@@ -474,8 +474,8 @@ def run_id(config: Mapping[str, Any], fingerprints: Mapping[str, str] | None = N
     d = dict(config)
     if d.get("rig") == "paper":  # the default rig: the run ids from before rigs stay
         del d["rig"]
-    for key in ("gains", "case"):
-        if fingerprints and d[key] in fingerprints:
+    for key in ("gains", "case", "rig"):
+        if fingerprints and d.get(key) in fingerprints:
             d[key] = f"file:{Path(d[key]).name}:{fingerprints[d[key]][:16]}"
     d["x0_deg"] = [float(x) for x in d["x0_deg"]]
     payload = _canonical({"schema": SCHEMA, "config": d})
@@ -578,7 +578,8 @@ class StudyFile(Model):
     name: Name = "study"
     description: str = ""
     plant: Literal[PLANTS]  # type: ignore[valid-type]
-    rig: Literal[RIGS] = "paper"  # type: ignore[valid-type]
+    rig: Annotated[str, Field(min_length=1)] = "paper"
+    """A preset name or a rig file (.toml, relative to the study file)."""
     designs: list[Literal[DESIGNS]] = []  # type: ignore[valid-type]
     controllers: list[Annotated[str, Field(min_length=1)]] = []
     gains: Names = ["corrected"]
@@ -693,8 +694,23 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
                 raise _Bad("controllers", str(exc)) from None
         controllers.append(resolved)
     base = _parse_base(f.base, f.plant)
+    rig = f.rig
+    if rig.endswith(".toml"):
+        path = (base_dir / rig).resolve()
+        if not path.is_file():
+            raise _Bad("rig", f"{rig}: no such rig file (relative to the study file)")
+        rig = str(path)
+        from heli_mj.plants.rigfile import RigFileError, flattened_text
+
+        try:  # the rig the runs see, its chain of bases included
+            fingerprints[rig] = hashlib.sha256(flattened_text(path).encode()).hexdigest()
+        except RigFileError as exc:
+            raise _Bad("rig", str(exc)) from None
+    elif rig not in RIGS:
+        raise _Bad("rig", f"unknown rig {rig!r}; expected one of {', '.join(RIGS)} or a rig "
+                          "file (.toml)")
     try:
-        base_cfg = RunConfig.from_dict({"plant": f.plant, "rig": f.rig, "case": cases[0],
+        base_cfg = RunConfig.from_dict({"plant": f.plant, "rig": rig, "case": cases[0],
                                         "design": (f.designs or ["integrated"])[0],
                                         "gains": gains[0], "duration": f.duration,
                                         **_base_kwargs(base)}, "base")
@@ -707,7 +723,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
     samples = f.samples or 1
     requirements = _parse_requirements(f.requirements, base_dir, base_cfg)
     report = _parse_report(f.report, variables, requirements)
-    study = Study(name=f.name, plant=f.plant, rig=f.rig, designs=tuple(f.designs),
+    study = Study(name=f.name, plant=f.plant, rig=rig, designs=tuple(f.designs),
                   gains=tuple(gains),
                   cases=tuple(cases), duration=f.duration, seed=f.seed, samples=samples,
                   base=base, variables=tuple(variables), report=report,
