@@ -93,7 +93,8 @@ def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
         try:
             return AnalyticPlant(params, dt_control=cfg.dt_control, dt=cfg.dt_plant or 1e-3,
                                  disturbance_scale=cfg.disturbance_scale, travel=travel,
-                                 arm_moment=preset.arm_moment)
+                                 arm_moment=preset.arm_moment,
+                                 control_model=preset.analytic_control_model())
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     from heli_mj.plants.mujoco_rig import MujocoPlant

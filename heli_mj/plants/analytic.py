@@ -45,11 +45,15 @@ import numpy as np
 
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
+from heli_mj.actuation.thrust_map import equivalent_voltage
 from heli_mj.plants.base import PlantKernel, divergence_code, full_state
 
 # Offsets of the packed float parameters of analytic_period.
+# P_CM and after: the reduced control model of a rig that has one (0: eq. (1) with travel;
+# heli_mj.plants.control_model): its nine coefficients and its thrust map.
 (P_JEPS, P_JP, P_KF, P_MH, P_LA, P_LH, P_G, P_UMAX, P_ELIM, P_PLIM, P_DS, P_H, P_SUB, P_J0,
- P_JC, P_JS, P_BL, P_MX, P_LEN) = range(19)
+ P_JC, P_JS, P_BL, P_MX, P_CM, P_CL, P_BLAM, P_AE1, P_AE2, P_CE, P_BE, P_AT, P_CT, P_BT,
+ P_FSLOPE, P_KNEE, P_KNEE_R, P_RATIO, P_LEN) = range(33)
 
 
 @dataclass(frozen=True)
@@ -70,6 +74,33 @@ class TravelModel:
 
 
 NOMINAL_TRAVEL = TravelModel()
+
+
+@dataclass(frozen=True)
+class ControlModel:
+    """The reduced "control model" of the Trento/LAAS benchmark (Brentari, Bosetti,
+    Queinnec, Zaccarian 2018, eq. 5, Table I): lumped coefficients in 1/s and 1/s^2 per
+    scaled unit of force, and the thrust map that makes the scaled forces
+    (``force_slope`` scaled units per motor volt above the knee, :mod:`heli_mj.actuation.thrust_map`)::
+
+        lambda'' = -c_l lambda' - b_l cos(eps) sin(theta) f~_s
+        eps''    = -a_e1 sin(eps) - a_e2 sin(eps) cos(theta) - c_e eps' + b_e cos(theta) f~_s
+        theta''  = -a_t cos(eps) sin(theta) - c_t theta' + b_t f~_d
+    """
+
+    c_l: float
+    b_l: float
+    a_e1: float
+    a_e2: float
+    c_e: float
+    b_e: float
+    a_t: float
+    c_t: float
+    b_t: float
+    force_slope: float
+    knee: float = 0.0
+    knee_reverse: float = 0.0
+    reverse_ratio: float = 1.0
 
 
 def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[bool, bool]:
@@ -116,6 +147,37 @@ def accelerations(eps: float, p: float, lam_rate: float, u0: float, u1: float, t
 accelerations = jit(accelerations)
 
 
+def control_model_accelerations(eps: float, p: float, eps_rate: float, p_rate: float,
+                                lam_rate: float, fs: float, fd: float, t: float,
+                                pf: np.ndarray) -> tuple[float, float, float]:
+    """``(eps'', p'', lambda'')`` of the benchmark's reduced control model (Brentari et al.
+    2018, eq. 5) with the scaled forces ``fs = f~1 + f~2``, ``fd = f~1 - f~2`` and the
+    paper's disturbance torques over the rig's inertias."""
+    ds = pf[P_DS]
+    w0 = ds * 0.01 * math.sin(10.0 * t) / pf[P_JEPS]
+    w1 = ds * 0.01 * math.sin(5.0 * t) / pf[P_JP]
+    a_eps = (-pf[P_AE1] * math.sin(eps) - pf[P_AE2] * math.sin(eps) * math.cos(p)
+             - pf[P_CE] * eps_rate + pf[P_BE] * math.cos(p) * fs + w0)
+    a_p = -pf[P_AT] * math.cos(eps) * math.sin(p) - pf[P_CT] * p_rate + pf[P_BT] * fd + w1
+    a_lam = -pf[P_CL] * lam_rate - pf[P_BLAM] * math.cos(eps) * math.sin(p) * fs
+    return a_eps, a_p, a_lam
+
+
+control_model_accelerations = jit(control_model_accelerations)
+
+
+def _accelerations(eps: float, p: float, eps_rate: float, p_rate: float, lam_rate: float,
+                   ua: float, ub: float, fs: float, fd: float, t: float,
+                   pf: np.ndarray) -> tuple[float, float, float]:
+    """The model of ``pf``: eq. (1) with travel, or a rig's reduced control model."""
+    if pf[P_CM] != 0.0:
+        return control_model_accelerations(eps, p, eps_rate, p_rate, lam_rate, fs, fd, t, pf)
+    return accelerations(eps, p, lam_rate, ua, ub, t, pf)
+
+
+_accelerations = jit(_accelerations)
+
+
 def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stops: bool,
                     x_next: np.ndarray, u_out: np.ndarray, contact: np.ndarray) -> int:
     """One control period from ``x`` with ``v`` held: RK4 substeps, stops, saturation.
@@ -130,6 +192,13 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
     u_out[0] = ua
     u_out[1] = ub
     h = pf[P_H]
+    fs = 0.0
+    fd = 0.0
+    if pf[P_CM] != 0.0:  # the scaled forces of the control model, held over the period
+        fa = pf[P_FSLOPE] * equivalent_voltage(ua, pf[P_KNEE], pf[P_KNEE_R], pf[P_RATIO])
+        fb = pf[P_FSLOPE] * equivalent_voltage(ub, pf[P_KNEE], pf[P_KNEE_R], pf[P_RATIO])
+        fs = fa + fb
+        fd = fa - fb
     for i in range(6):
         x_next[i] = x[i]
     c0 = False
@@ -137,15 +206,16 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
     for sidx in range(int(pf[P_SUB])):
         ts = t + sidx * h
         e0, e1, e2, e3, e4, e5 = x_next[0], x_next[1], x_next[2], x_next[3], x_next[4], x_next[5]
-        a2, a3, a5 = accelerations(e0, e1, e5, ua, ub, ts, pf)
+        a2, a3, a5 = _accelerations(e0, e1, e2, e3, e5, ua, ub, fs, fd, ts, pf)
         k20, k21, k25 = e2 + 0.5 * h * a2, e3 + 0.5 * h * a3, e5 + 0.5 * h * a5
-        b2, b3, b5 = accelerations(e0 + 0.5 * h * e2, e1 + 0.5 * h * e3, k25, ua, ub,
-                                   ts + 0.5 * h, pf)
+        b2, b3, b5 = _accelerations(e0 + 0.5 * h * e2, e1 + 0.5 * h * e3, k20, k21, k25, ua,
+                                    ub, fs, fd, ts + 0.5 * h, pf)
         k30, k31, k35 = e2 + 0.5 * h * b2, e3 + 0.5 * h * b3, e5 + 0.5 * h * b5
-        c2, c3, c5 = accelerations(e0 + 0.5 * h * k20, e1 + 0.5 * h * k21, k35, ua, ub,
-                                   ts + 0.5 * h, pf)
+        c2, c3, c5 = _accelerations(e0 + 0.5 * h * k20, e1 + 0.5 * h * k21, k30, k31, k35, ua,
+                                    ub, fs, fd, ts + 0.5 * h, pf)
         k40, k41, k45 = e2 + h * c2, e3 + h * c3, e5 + h * c5
-        d2, d3, d5 = accelerations(e0 + h * k30, e1 + h * k31, k45, ua, ub, ts + h, pf)
+        d2, d3, d5 = _accelerations(e0 + h * k30, e1 + h * k31, k40, k41, k45, ua, ub, fs, fd,
+                                    ts + h, pf)
         x_next[0] = e0 + (h / 6.0) * (e2 + 2.0 * k20 + 2.0 * k30 + k40)
         x_next[1] = e1 + (h / 6.0) * (e3 + 2.0 * k21 + 2.0 * k31 + k41)
         x_next[2] = e2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
@@ -165,7 +235,8 @@ analytic_period = jit(analytic_period)
 
 
 def pack_params(params: HeliParams, travel: TravelModel, dt: float, substeps: int,
-                disturbance_scale: float, arm_moment: float = 0.0) -> np.ndarray:
+                disturbance_scale: float, arm_moment: float = 0.0,
+                control_model: ControlModel | None = None) -> np.ndarray:
     pf = np.zeros(P_LEN)
     pf[[P_JEPS, P_JP, P_KF, P_MH, P_LA, P_LH, P_G]] = (
         params.J_eps, params.J_p, params.K_f, params.m_h, params.L_a, params.L_h, params.g)
@@ -173,6 +244,13 @@ def pack_params(params: HeliParams, travel: TravelModel, dt: float, substeps: in
     pf[P_DS], pf[P_H], pf[P_SUB] = disturbance_scale, dt, substeps
     pf[P_J0], pf[P_JC], pf[P_JS], pf[P_BL] = travel.J0, travel.Jc, travel.Js, travel.damping
     pf[P_MX] = arm_moment
+    if control_model is not None:
+        cm = control_model
+        pf[P_CM] = 1.0
+        pf[[P_CL, P_BLAM, P_AE1, P_AE2, P_CE, P_BE, P_AT, P_CT, P_BT]] = (
+            cm.c_l, cm.b_l, cm.a_e1, cm.a_e2, cm.c_e, cm.b_e, cm.a_t, cm.c_t, cm.b_t)
+        pf[[P_FSLOPE, P_KNEE, P_KNEE_R, P_RATIO]] = (cm.force_slope, cm.knee, cm.knee_reverse,
+                                                    cm.reverse_ratio)
     return pf
 
 
@@ -191,7 +269,8 @@ class AnalyticPlant:
 
     def __init__(self, params: HeliParams = NOMINAL, dt_control: float = 1e-3,
                  dt: float = 1e-3, disturbance_scale: float = 1.0, stops: bool = True,
-                 travel: TravelModel = NOMINAL_TRAVEL, arm_moment: float = 0.0) -> None:
+                 travel: TravelModel = NOMINAL_TRAVEL, arm_moment: float = 0.0,
+                 control_model: ControlModel | None = None) -> None:
         substeps = dt_control / dt if dt > 0 else 0.0  # dt <= 0 (or NaN): refused below
         if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise ValueError(
@@ -205,8 +284,9 @@ class AnalyticPlant:
         self.disturbance_scale = float(disturbance_scale)
         self.stops = stops
         self.arm_moment = float(arm_moment)
+        self.control_model = control_model
         self.pf = pack_params(params, travel, self.dt, self.substeps, self.disturbance_scale,
-                              self.arm_moment)
+                              self.arm_moment, control_model)
         self.x = np.zeros(6)
         self._x_next = np.zeros(6)
         self._u = np.zeros(2)

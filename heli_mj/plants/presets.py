@@ -190,6 +190,20 @@ class RigPreset:
         """:attr:`effects` as a table."""
         return dict(self.effects)
 
+    def analytic_control_model(self) -> Any:
+        """The :class:`heli_mj.plants.analytic.ControlModel` of the analytic plant, with
+        this rig's thrust map (its effects), or ``None``: eq. (1) with travel."""
+        if not self.control_model:
+            return None
+        from heli_mj.plants.analytic import ControlModel
+
+        e = self.mismatch_defaults()
+        return ControlModel(**dict(self.control_model),
+                            force_slope=self.params.K_f / self.force_scale,
+                            knee=e.get("thrust_knee_V", 0.0),
+                            knee_reverse=e.get("thrust_knee_reverse_V", 0.0),
+                            reverse_ratio=e.get("thrust_reverse_ratio", 1.0))
+
     # -- the model -------------------------------------------------------------
 
     def plant_params(self, overrides: dict[str, float] | None = None) -> HeliParams:
