@@ -257,7 +257,7 @@ def _validate(data: Any, source: str) -> GainsFile:
 
 #: Rigs with a shipped corrected design: ``paper`` (Table 2, ``--gains corrected``) and
 #: ``quanser`` (its preset's nominal model, ``--gains corrected-quanser``).
-CORRECTED_RIGS = ("paper", "quanser")
+CORRECTED_RIGS = ("paper", "quanser", "trento")
 
 
 def corrected_gains(design: str = "integrated", rig: str = "paper") -> Gains:

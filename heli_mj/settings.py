@@ -31,7 +31,7 @@ from heli_mj.plants.presets import RIGS, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
 
 PLANTS = ("analytic", "mujoco")
-GAIN_SOURCES = ("paper", "corrected", "corrected-quanser")
+GAIN_SOURCES = ("paper", "corrected", "corrected-quanser", "corrected-trento")
 LOOPS = ("auto", "compiled", "plain")
 MAX_DURATION_S = 86_400.0  # a day of simulated time: far beyond any study, far below overflow
 MAX_RATE_DEG_S = 5000.0  # initial rates; the runaway limit is 100 rad/s = 5730 deg/s

@@ -92,7 +92,8 @@ def _add_run_options(p: argparse.ArgumentParser, *, plant: bool = True) -> None:
     p.add_argument("--gains", default="corrected",
                    help="gains of the built-in design: paper (as printed), corrected (the "
                         "shipped corrected design, made on Table 2), corrected-quanser (the "
-                        "same design made on the quanser rig's model) or a gains FILE.json "
+                        "same design made on the quanser rig's model), corrected-trento (on "
+                        "the trento rig's, docs/rigs.md) or a gains FILE.json "
                         "(default corrected)")
     p.add_argument("--controller", default=None, metavar="MODULE:FACTORY",
                    help="your own controller instead of --design: MODULE:FACTORY or "

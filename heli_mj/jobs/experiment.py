@@ -49,13 +49,15 @@ def resolve_gains(source: str, design: str) -> Gains:
                 "use --gains corrected or --gains FILE.json"
             )
         return paper_gains()
-    if source in ("corrected", "corrected-quanser"):
+    if source in ("corrected", "corrected-quanser", "corrected-trento"):
         from heli_mj_controllers.gains import corrected_gains
 
-        return corrected_gains(design, "quanser" if source == "corrected-quanser" else "paper")
+        return corrected_gains(design, source.removeprefix("corrected-")
+                               if source != "corrected" else "paper")
     path = Path(source)
     if path.suffix != ".json":
-        raise ConfigError(f"--gains: expected paper, corrected, corrected-quanser or a .json "
+        raise ConfigError(f"--gains: expected paper, corrected, corrected-quanser, "
+                          f"corrected-trento or a .json "
                           f"file, got {source!r}")
     try:
         return Gains.load(path)

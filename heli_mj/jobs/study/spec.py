@@ -644,7 +644,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             continue
         if not g.endswith(".json"):
             raise _Bad("gains", f"unknown gain source {g!r}; expected paper, corrected, "
-                                "corrected-quanser or a gains .json file")
+                                "corrected-quanser, corrected-trento or a gains .json file")
         path = (base_dir / g).resolve()
         if not path.is_file():
             raise _Bad("gains", f"gains file {g!r} not found (relative to the study file)")
