@@ -88,15 +88,17 @@ def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
 
     preset = get_preset(cfg.rig)
     if cfg.plant == "analytic":
-        from heli_mj.plants.analytic import NOMINAL_TRAVEL, AnalyticPlant, TravelModel
+        from heli_mj.plants.analytic import (NOMINAL_TRAVEL, AnalyticPlant, ControlModel,
+                                             TravelModel)
 
+        terms = preset.control_model_terms()
         coefficients = preset.travel_inertia(params)
         travel = NOMINAL_TRAVEL if coefficients is None else TravelModel(*coefficients)
         try:
             return AnalyticPlant(params, dt_control=cfg.dt_control, dt=cfg.dt_plant or 1e-3,
                                  disturbance_scale=cfg.disturbance_scale, travel=travel,
                                  arm_moment=preset.arm_moment,
-                                 control_model=preset.analytic_control_model())
+                                 control_model=None if terms is None else ControlModel(**terms))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     from heli_mj.plants.mujoco_rig import MujocoPlant

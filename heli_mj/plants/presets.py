@@ -190,19 +190,17 @@ class RigPreset:
         """:attr:`effects` as a table."""
         return dict(self.effects)
 
-    def analytic_control_model(self) -> Any:
-        """The :class:`heli_mj.plants.analytic.ControlModel` of the analytic plant, with
-        this rig's thrust map (its effects), or ``None``: eq. (1) with travel."""
+    def control_model_terms(self) -> dict[str, float] | None:
+        """The fields of the analytic plant's :class:`heli_mj.plants.analytic.ControlModel`:
+        the coefficients and this rig's thrust map (its effects); ``None``: eq. (1) with
+        travel."""
         if not self.control_model:
             return None
-        from heli_mj.plants.analytic import ControlModel
-
         e = self.mismatch_defaults()
-        return ControlModel(**dict(self.control_model),
-                            force_slope=self.params.K_f / self.force_scale,
-                            knee=e.get("thrust_knee_V", 0.0),
-                            knee_reverse=e.get("thrust_knee_reverse_V", 0.0),
-                            reverse_ratio=e.get("thrust_reverse_ratio", 1.0))
+        return {**dict(self.control_model), "force_slope": self.params.K_f / self.force_scale,
+                "knee": e.get("thrust_knee_V", 0.0),
+                "knee_reverse": e.get("thrust_knee_reverse_V", 0.0),
+                "reverse_ratio": e.get("thrust_reverse_ratio", 1.0)}
 
     # -- the model -------------------------------------------------------------
 
@@ -465,13 +463,13 @@ def get_preset(name: str | RigPreset) -> RigPreset:
     if isinstance(name, str) and name.endswith(".toml"):
         import os
 
-        from heli_mj.plants.rigfile import RigFileError, load_preset
-
+        if _RIG_FILE_LOADER is None:  # heli_mj.plants/__init__ registers it
+            raise PresetError(f"{name}: rig files need heli_mj.plants.rigfile")
         try:
             st = os.stat(name)
         except OSError:
-            raise RigFileError(f"{name}: rig file not found") from None
-        return _rig_file_preset(name, st.st_mtime_ns, st.st_size, load_preset)
+            raise PresetError(f"{name}: rig file not found") from None
+        return _rig_file_preset(name, st.st_mtime_ns, st.st_size, _RIG_FILE_LOADER)
     try:
         return PRESETS[name]
     except (KeyError, TypeError):
@@ -480,6 +478,14 @@ def get_preset(name: str | RigPreset) -> RigPreset:
 
 
 _RIG_FILES: dict[tuple[str, int, int], RigPreset] = {}
+_RIG_FILE_LOADER: Any = None
+
+
+def register_rig_file_loader(load: Any) -> None:
+    """``load(path) -> RigPreset`` reads rig files for :func:`get_preset`
+    (:mod:`heli_mj.plants.rigfile` registers itself: it imports this module, not back)."""
+    global _RIG_FILE_LOADER
+    _RIG_FILE_LOADER = load
 
 
 def _rig_file_preset(name: str, mtime_ns: int, size: int, load: Any) -> RigPreset:

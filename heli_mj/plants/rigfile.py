@@ -33,7 +33,7 @@ from typing import Any
 
 from pydantic import ValidationError, field_validator
 
-from heli_mj.plants.presets import PRESETS, PresetError, RigPreset
+from heli_mj.plants.presets import PRESETS, PresetError, RigPreset, register_rig_file_loader
 from heli_mj_controllers.validation import Model, Name, one_line
 
 HEADER = "# heli-mj rig file (docs/rigs.md)\n"
@@ -192,6 +192,8 @@ def rig_record(path: str | Path) -> dict[str, Any]:
     return {"path": str(path), "sha256": hashlib.sha256(text.encode()).hexdigest(),
             "content": text, "flattened": flattened_text(path)}
 
+
+register_rig_file_loader(load_preset)
 
 __all__ = ["RigFileError", "RigFileModel", "flattened_text", "is_rig_file", "load_preset",
            "preset_text", "resolve", "rig_record"]
