@@ -327,21 +327,23 @@ def test_bad_rig_names_give_one_line(capsys, tmp_path):
     from heli_mj.jobs.study import StudyError
     from heli_mj.jobs.study.spec import Study
 
-    with pytest.raises(PresetError, match=r"^unknown rig 'lab'; expected one of paper, quanser$"):
+    known = r"unknown rig 'lab'; expected one of paper, quanser, trento or a rig file \(\.toml\)"
+    with pytest.raises(PresetError, match=rf"^{known}$"):
         get_preset("lab")
     with pytest.raises(ValueError, match="unknown rig"):
         rig.build_spec(preset="lab")
-    with pytest.raises(ConfigError, match=r"^config: rig: must be one of 'paper' or 'quanser'"):
+    with pytest.raises(ConfigError, match=rf"^config: rig: {known}"):
         RunConfig.from_dict({"rig": "lab"})
-    with pytest.raises(ConfigError, match=r"environment options: rig: must be one of"):
+    with pytest.raises(ConfigError, match=rf"environment options: rig: {known}"):
         run_config({"rig": "lab"})
-    with pytest.raises(StudyError, match=r"^s.toml: rig: must be one of 'paper' or 'quanser'"):
+    with pytest.raises(StudyError, match=rf"^s.toml: rig: {known}"):
         Study.from_dict({"plant": "analytic", "rig": "lab", "designs": ["integrated"],
                          "cases": ["case1"]}, source="s.toml")
     for argv in (["run", "--rig", "lab"], ["compare", "--rig", "lab"], ["synth", "--rig", "lab"]):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and "invalid choice: 'lab'" in err, err
+        assert len(err.splitlines()) == 1 and ("invalid choice: 'lab'" in err or
+                                               "unknown rig 'lab'" in err), err
 
 
 def test_quanser_refuses_what_its_masses_fix():

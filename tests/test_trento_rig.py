@@ -162,3 +162,13 @@ def test_level_without_thrust_and_the_derived_counterweight():
     lay = get_preset("trento").layout
     assert lay.m1 == pytest.approx(2.21807856, rel=1e-8)
     assert TRENTO.arm_moment == 0.0
+
+
+def test_travel_inertia_coefficients_are_the_mass_matrix(rig):
+    """RigPreset.travel_inertia: J0 + Jc cos 2eps + Js sin 2eps is M[travel, travel] at pitch 0
+    (the point-mass derivation above)."""
+    J0, Jc, Js = TRENTO.travel_inertia()
+    for eps in (-0.5, -0.1, 0.0, 0.3, 0.55):
+        ref = _mass_matrix(np.array([0.0, eps, 0.0]))[0, 0]
+        assert J0 + Jc * math.cos(2 * eps) + Js * math.sin(2 * eps) == pytest.approx(ref,
+                                                                                    rel=1e-9)
