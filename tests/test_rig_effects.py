@@ -153,3 +153,23 @@ def test_effects_are_off_on_paper_and_quanser_and_on_on_trento():
     assert (mm.travel_damping, mm.elev_damping, mm.pitch_damping) == (0.25, 0.05, 0.0031)
     assert mm.drag_torque_front == mm.drag_torque_back == -0.0676
     assert mm.thrust_scale == 0.9 and not mm.thrust_map_linear
+
+
+def test_compiled_and_plain_loops_agree_with_the_thrust_map(tmp_path):
+    """Plumbing: the nonlinear thrust map is a stage of the one period function, so the
+    compiled loop and the plain loop give the same numbers on the trento rig."""
+    import json
+
+    from heli_mj.cli import main
+
+    got = []
+    for loop in ("compiled", "plain"):
+        out = tmp_path / loop
+        assert main(["run", "--rig", "trento", "--gains", "corrected-trento", "--set",
+                     "thrust_reverse_ratio=1", "--duration", "1", "--loop", loop,
+                     "--no-video", "--no-mcap", "--no-plots", "--no-overlay-run",
+                     "--out", str(out)]) == 0
+        m = json.loads((out / "metrics.json").read_text())
+        m.pop("wall_s")
+        got.append(m)
+    assert got[0] == got[1]
