@@ -97,3 +97,10 @@ def test_run_records_the_rig_file_and_its_replay_is_exact(tmp_path):
         a.pop(key)
         b.pop(key)
     assert a == b
+
+
+def test_a_missing_rig_file_is_one_line(capsys, tmp_path):
+    missing = str(tmp_path / "nowhere.toml")
+    assert main(["run", "--rig", missing, "--no-video", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nowhere.toml" in err[0] and "rig file not found" in err[0], err

@@ -467,8 +467,8 @@ def get_preset(name: str | RigPreset) -> RigPreset:
             raise PresetError(f"{name}: rig files need heli_mj.plants.rigfile")
         try:
             st = os.stat(name)
-        except OSError:
-            raise PresetError(f"{name}: rig file not found") from None
+        except (OSError, ValueError):  # ValueError: a NUL in the name
+            raise PresetError(f"{name!r}: rig file not found") from None
         return _rig_file_preset(name, st.st_mtime_ns, st.st_size, _RIG_FILE_LOADER)
     try:
         return PRESETS[name]
