@@ -43,9 +43,10 @@ def classify(exc: BaseException) -> tuple[int, str]:
     if isinstance(exc, UsageError):
         return EXIT_USAGE, _one(str(exc))
     from heli_mj.identify.errors import IdentifyError
+    from heli_mj.plants.presets import PresetError
 
     if isinstance(exc, ConfigError | ScenarioError | GainsError | ControllerError
-                  | IdentifyError):
+                  | IdentifyError | PresetError):
         return EXIT_USAGE, _one(f"heli-mj: error: {exc}")
     if isinstance(exc, OSError):
         if exc.errno == errno.ENOSPC:
@@ -421,7 +422,7 @@ def load_config_file(path: Path):
     data = read_json(path, "config", _Err)
     if isinstance(data, dict) and isinstance(data.get("replay"), dict):
         data = dict(data["replay"])
-        for key in ("case", "gains"):
+        for key in ("case", "gains", "rig"):
             if isinstance(data.get(key), str) and data[key].endswith((".toml", ".json")):
                 data[key] = str(path.parent / data[key])
         spec = data.get("controller")
@@ -529,7 +530,10 @@ def _list_settings(rig: str = "paper") -> int:
             default = f"{getattr(preset.params, name):.6g}"
         print(f"    {name:<22} {default!s:>10} {unit:<10} {what}")
     print("  MuJoCo mismatch options (--plant mujoco):")
+    effects = preset.mismatch_defaults()
     for name, unit, default, what in mismatch:
+        if name in effects:  # the rig's own effect (heli_mj.plants.presets.RigPreset.effects)
+            default = f"{effects[name]:.6g}"
         print(f"    {name:<22} {default!s:>10} {unit:<10} {what}")
     return 0
 

@@ -78,10 +78,12 @@ def _add_run_options(p: argparse.ArgumentParser, *, plant: bool = True) -> None:
     if plant:
         p.add_argument("--plant", choices=("analytic", "mujoco"), default="mujoco",
                        help="the plant: the MuJoCo rig (default) or the paper's analytic model")
-    p.add_argument("--rig", choices=RIGS, default="paper",
-                   help="the rig both plants are built as: paper (Table 2, default) or quanser "
+    p.add_argument("--rig", default="paper", metavar="RIG",
+                   help="the rig both plants are built as: paper (Table 2, default), quanser "
                         "(Quanser's compiled lab model: thrust constant, arms, inertias, 24 V "
-                        "amplifier; nose heavy, +7.46 V trim per motor; assets/README.md)")
+                        "amplifier; nose heavy, +7.46 V trim per motor; assets/README.md), "
+                        "trento (the identified Trento/LAAS benchmark rig; docs/rigs.md) or a "
+                        "rig FILE.toml (docs/rigs.md)")
     p.add_argument("--case", default="case3",
                    help="fault scenario: case1, case2, case3 (the paper's) or a scenario "
                         "FILE.toml with actuator faults, sensor faults and a reference "
@@ -92,7 +94,8 @@ def _add_run_options(p: argparse.ArgumentParser, *, plant: bool = True) -> None:
     p.add_argument("--gains", default="corrected",
                    help="gains of the built-in design: paper (as printed), corrected (the "
                         "shipped corrected design, made on Table 2), corrected-quanser (the "
-                        "same design made on the quanser rig's model) or a gains FILE.json "
+                        "same design made on the quanser rig's model), corrected-trento (on "
+                        "the trento rig's, docs/rigs.md) or a gains FILE.json "
                         "(default corrected)")
     p.add_argument("--controller", default=None, metavar="MODULE:FACTORY",
                    help="your own controller instead of --design: MODULE:FACTORY or "

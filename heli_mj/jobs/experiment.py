@@ -49,13 +49,15 @@ def resolve_gains(source: str, design: str) -> Gains:
                 "use --gains corrected or --gains FILE.json"
             )
         return paper_gains()
-    if source in ("corrected", "corrected-quanser"):
+    if source in ("corrected", "corrected-quanser", "corrected-trento"):
         from heli_mj_controllers.gains import corrected_gains
 
-        return corrected_gains(design, "quanser" if source == "corrected-quanser" else "paper")
+        return corrected_gains(design, source.removeprefix("corrected-")
+                               if source != "corrected" else "paper")
     path = Path(source)
     if path.suffix != ".json":
-        raise ConfigError(f"--gains: expected paper, corrected, corrected-quanser or a .json "
+        raise ConfigError(f"--gains: expected paper, corrected, corrected-quanser, "
+                          f"corrected-trento or a .json "
                           f"file, got {source!r}")
     try:
         return Gains.load(path)
@@ -86,14 +88,17 @@ def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
 
     preset = get_preset(cfg.rig)
     if cfg.plant == "analytic":
-        from heli_mj.plants.analytic import NOMINAL_TRAVEL, AnalyticPlant, TravelModel
+        from heli_mj.plants.analytic import (NOMINAL_TRAVEL, AnalyticPlant, ControlModel,
+                                             TravelModel)
 
+        terms = preset.control_model_terms()
         coefficients = preset.travel_inertia(params)
         travel = NOMINAL_TRAVEL if coefficients is None else TravelModel(*coefficients)
         try:
             return AnalyticPlant(params, dt_control=cfg.dt_control, dt=cfg.dt_plant or 1e-3,
                                  disturbance_scale=cfg.disturbance_scale, travel=travel,
-                                 arm_moment=preset.arm_moment)
+                                 arm_moment=preset.arm_moment,
+                                 control_model=None if terms is None else ControlModel(**terms))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     from heli_mj.plants.mujoco_rig import MujocoPlant
@@ -219,6 +224,8 @@ def replay_config(exp: Experiment) -> dict[str, Any]:
     replay.update(case="scenario.toml", fault_scale=1.0, fault_shift_s=0.0)
     if exp.gains is not None:
         replay["gains"] = "gains.json"
+    if exp.config.rig.endswith(".toml"):  # a rig file: replayed from its flattened copy
+        replay["rig"] = "rig.toml"
     return replay
 
 
@@ -239,10 +246,19 @@ def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = Non
         paths["gains"] = out / "gains.json"
         atomic_write(paths["gains"], json.dumps(exp.gains.to_dict(), indent=2) + "\n")
     atomic_write(paths["scenario"], exp.scenario.to_toml())
+    rig_file = None
+    if exp.config.rig.endswith(".toml"):
+        from heli_mj.plants.rigfile import rig_record
+
+        rig_file = rig_record(exp.config.rig)
+        paths["rig"] = out / "rig.toml"
+        atomic_write(paths["rig"], rig_file["flattened"])
     doc = {"config": exp.config.to_dict(), "replay": replay_config(exp),
            "about": "config: the run as asked for; replay: the same run from the files "
                     "beside this one (heli-mj run --config config.json). x0_deg is "
                     "[elevation, pitch, elevation rate, pitch rate] in deg and deg/s."}
+    if rig_file is not None:
+        doc["rig_file"] = rig_file
     doc.update(extra or {})
     atomic_write(paths["config"], json.dumps(doc, indent=2) + "\n")
     return paths
