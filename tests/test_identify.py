@@ -148,6 +148,13 @@ def test_recovery_analytic(analytic_data, tmp_path):
     params, mismatch = _parse_sets([f"{k}={v!r}" for k, v in rig["set"].items()])
     cfg = RunConfig.from_dict({"plant": "mujoco", "plant_params": params, "mismatch": mismatch})
     assert cfg.plant_heli_params().K_f == pytest.approx(rig["set"]["K_f"], rel=1e-12)
+    # and the file itself runs as --rig FILE: its plant is the fitted one
+    from heli_mj.jobs.experiment import run_experiment
+
+    exp = run_experiment(RunConfig(plant="analytic", rig=str(res.files["rig"]), duration=0.2))
+    assert exp.trajectory.n == 200
+    assert exp.config.plant_heli_params().K_f == pytest.approx(rig["set"]["K_f"], rel=1e-12)
+    assert exp.config.plant_heli_params().J_p == pytest.approx(rig["set"]["J_p"], rel=1e-12)
     assert text.startswith("# heli-mj rig file (docs/rigs.md)\n")
     assert "95 % interval" in text
     assert (tmp_path / "fit" / "overlay.png").stat().st_size > 1000
@@ -465,3 +472,20 @@ def test_workers_give_the_serial_fit(analytic_data, tmp_path):
                                        encoder_counts=COUNTS))
         fits.append([p["value"] for p in res.info["parameters"]])
     assert fits[0] == fits[1]
+
+
+def test_the_static_map_is_the_plants_map_of_half_the_voltage():
+    """identify's total-voltage map (linear in p1, for the fit) and the plant's per-motor
+    map (heli_mj.actuation.thrust_map, compiled) are two formulations of the benchmark's
+    C1 map: F(v_s) = 2 p2+ q(v_s / 2) with the knees and ratio of motor_settings(), at
+    1e-12 over both branches and both knees."""
+    from heli_mj.actuation.thrust_map import equivalent_voltage
+    from heli_mj.identify.thrust_map import BENCHMARK, PiecewiseThrustMap
+
+    for m in (BENCHMARK, PiecewiseThrustMap(-0.000581, -10.42, 0.001307, 18.79)):
+        s = m.motor_settings()
+        v = np.concatenate([np.linspace(-25, 25, 2001), [m.v_sn, m.v_sp, 0.0]])
+        plant = np.array([2.0 * m.p2_pos * equivalent_voltage(
+            x / 2.0, s["thrust_knee_V"], s["thrust_knee_reverse_V"], s["thrust_reverse_ratio"])
+            for x in v])
+        np.testing.assert_allclose(m(v), plant, rtol=1e-12, atol=1e-14)

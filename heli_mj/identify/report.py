@@ -146,7 +146,9 @@ def report_markdown(info: Mapping[str, Any]) -> str:
         b = BENCHMARK.to_dict()
         for k in ("p1-", "v_sn", "p1+", "v_sp", "p2-", "p3-", "p2+", "p3+"):
             L.append(f"| {k} | {f[k]:.6g} | {n[k]:.6g} | {b[k]:.6g} |")
-        L.append("")
+        L += ["", "The map's shape as the rig's per-motor `--set` values (docs/rigs.md; the "
+              "scale goes with the rig's K_f): " + ", ".join(
+                  f"`{k} = {v:.6g}`" for k, v in static["motor_settings"].items()), ""]
     return "\n".join(L) + "\n"
 
 

@@ -52,6 +52,7 @@ class StaticFit:
     def to_dict(self) -> dict[str, object]:
         return {"source": self.source, "fitted": self.map.to_dict(),
                 "normalised_at_10V": self.normalised.to_dict(),
+                "motor_settings": self.map.motor_settings(),
                 "map_at_10V": self.normalisation, "rms_sin": self.rms_sin,
                 "rms_deg": self.rms_deg, "points": self.n_points,
                 "v_range_V": list(self.v_range)}

@@ -70,6 +70,19 @@ class PiecewiseThrustMap:
         """Scaled so that the map is 1 at ``v_ref`` (the benchmark's normalisation)."""
         return self.scaled(1.0 / float(self(v_ref)))
 
+    def motor_settings(self) -> dict[str, float]:
+        """The map's shape as the plant's per-motor ``--set`` values (``thrust_knee_V``,
+        ``thrust_knee_reverse_V``, ``thrust_reverse_ratio``), by the plant's own
+        conversion (:func:`heli_mj.actuation.thrust_map.benchmark_map`); the thrust per
+        motor is then ``2 p2+`` (scaled units per V) times the plant's equivalent voltage
+        of half the total voltage."""
+        from heli_mj.actuation.thrust_map import benchmark_map
+
+        _, knee, knee_reverse, ratio = benchmark_map(self.p2_pos, self.v_sp, self.p2_neg,
+                                                     self.v_sn)
+        return {"thrust_knee_V": knee, "thrust_knee_reverse_V": knee_reverse,
+                "thrust_reverse_ratio": ratio}
+
     def to_dict(self) -> dict[str, float]:
         return {"p1-": self.p1_neg, "v_sn": self.v_sn, "p1+": self.p1_pos, "v_sp": self.v_sp,
                 "p2-": self.p2_neg, "p3-": self.p3_neg, "p2+": self.p2_pos, "p3+": self.p3_pos}
