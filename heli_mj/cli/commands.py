@@ -332,7 +332,9 @@ def load_config_file(path: Path):
         pass
 
     data = read_json(path, "config", _Err)
+    recorded: Any = None  # the controller as the run recorded it (its file's sha256)
     if isinstance(data, dict) and isinstance(data.get("replay"), dict):
+        recorded = data.get("controller")
         data = dict(data["replay"])
         for key in ("case", "gains"):
             if isinstance(data.get(key), str) and data[key].endswith((".toml", ".json")):
@@ -342,6 +344,7 @@ def load_config_file(path: Path):
             target, _, factory = spec.rpartition(":")
             if not Path(target).is_absolute():
                 data["controller"] = f"{path.parent / target}:{factory}"
+            _check_controller_file(path, Path(data["controller"].rpartition(":")[0]), recorded)
     if not isinstance(data, dict):
         raise ConfigError(f"--config: {path} does not hold a run configuration")
     cfg = RunConfig.from_dict(data, f"--config {path}")
@@ -352,6 +355,25 @@ def load_config_file(path: Path):
     except ConfigError as exc:
         raise ConfigError(f"--config {path}: {exc}") from None
     return cfg
+
+
+def _check_controller_file(config: Path, file: Path, recorded: Any) -> None:
+    """Refuse to replay a controller file that is not the one the run recorded."""
+    import hashlib
+
+    sha = recorded.get("sha256") if isinstance(recorded, dict) else None
+    if not isinstance(sha, str) or not file.is_file():
+        return  # nothing recorded to compare with; a missing file is the loader's line
+    try:
+        now = hashlib.sha256(file.read_bytes()).hexdigest()
+    except OSError:
+        return
+    if now != sha:
+        from heli_mj.settings import ConfigError
+
+        raise ConfigError(f"--config {config}: the controller file {file} is not the one "
+                          f"that ran (sha256 {now[:12]}..., recorded {sha[:12]}...); restore "
+                          "it, or run the edited controller anew with --controller")
 
 
 def _default_out(cfg, suffix: str = "") -> Path:
@@ -488,6 +510,10 @@ def cmd_compare(args: argparse.Namespace, interrupt: Interrupt) -> int:
     out = args.out or _default_out(cfg, "compare")
     text = compare_plants(cfg, out, stop_requested=interrupt,
                           prepare=lambda: prepare_loop(interrupt))
+    if text is None:
+        print(f"heli-mj compare: interrupted by {interrupt.signal_name or 'a signal'} before "
+              "both runs were complete; nothing written", file=sys.stderr)
+        return interrupt.exit_code
     print(text)
     return interrupt.exit_code if interrupt() else 0
 
@@ -521,6 +547,10 @@ def cmd_lab(args: argparse.Namespace, interrupt: Interrupt) -> int:
                            stop_requested=interrupt)
     finally:
         bar.close()
+    if not paths:
+        print(f"heli-mj lab: interrupted by {interrupt.signal_name or 'a signal'}: no report "
+              "written (it needs every run; an earlier report stays as it was)", file=sys.stderr)
+        return interrupt.exit_code
     print(f"lab report: {paths['report']}" + (f", figure {paths['figure']}"
                                               if "figure" in paths else ""))
     return interrupt.exit_code if interrupt() else 0
@@ -731,11 +761,14 @@ def cmd_inspect(args: argparse.Namespace, interrupt: Interrupt) -> int:
             raise UsageError(f"heli-mj inspect: {path}: no run.mcap or run.mcap.partial here")
         path = found[0]
     elif not path.is_file():
-        raise UsageError(f"heli-mj inspect: {path}: no such file")
+        raise UsageError(f"heli-mj inspect: {path}: " + _not_a_file(path))
     try:
         info = read_summary(path)
     except ValueError as exc:
         raise UsageError(f"heli-mj inspect: {exc}") from None
+    from heli_mj.records.mcap_log import check_crcs
+
+    damage = [] if info["recovered"] else check_crcs(path)
     span = (info["end_ns"] - info["start_ns"]) / 1e9 if info["message_count"] else 0.0
     print(f"{path}: {info['message_count']} messages over {span:.3f} s "
           f"(t = {info['start_ns'] / 1e9:.3f} .. {info['end_ns'] / 1e9:.3f} s)")
@@ -748,7 +781,28 @@ def cmd_inspect(args: argparse.Namespace, interrupt: Interrupt) -> int:
         print(f"  attachments: {', '.join(info['attachments'])}")
     if info["metadata"]:
         print(f"  metadata: {', '.join(info['metadata'])}")
+    if damage:
+        print(f"heli-mj inspect: {path}: DAMAGED: {'; '.join(damage[:3])}"
+              + (f" and {len(damage) - 3} more" if len(damage) > 3 else ""), file=sys.stderr)
+        return EXIT_USAGE
     return 0
+
+
+def _not_a_file(path: Path) -> str:
+    """What ``path`` is when it is not a regular file (a FIFO is not "no such file")."""
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return "no such file"
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    for test, what in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")):
+        if test(mode):
+            return f"is {what}, not an MCAP file"
+    return "is not a regular file"
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace, Interrupt], int]] = {

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -20,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from heli_mj.jobs.experiment import RunConfig, resolve_case, resolve_gains, run_experiment  # noqa: E402
+from heli_mj.records.files import atomic_file, atomic_write  # noqa: E402
 from heli_mj.records.trajectory import Trajectory  # noqa: E402
 
 SIGNALS = (
@@ -67,31 +69,52 @@ def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path
     fig.suptitle(title + "\n(red, right axis: MuJoCo - analytic, the model mismatch)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:
+        with atomic_file(path) as f:
+            fig.savefig(f, dpi=100, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
 def compare_plants(cfg: RunConfig, out: Path,
                    stop_requested: Callable[[], bool] | None = None,
-                   prepare: Callable[[], None] | None = None) -> str:
-    """Run ``cfg`` on both plants, write ``compare.json`` and the overlay; return the table."""
+                   prepare: Callable[[], None] | None = None) -> str | None:
+    """Run ``cfg`` on both plants, write ``compare.json`` and the overlay; return the table.
+
+    ``out`` must be new or empty (``records/folders.py``) and is held for the call. A
+    stop request before both runs are complete writes nothing (a comparison of a cut
+    run with a whole one would say nothing true) and returns None.
+    """
+    from heli_mj.records.folders import claim_folder
+
     mj_cfg = cfg.replace(plant="mujoco")
     an_cfg = mj_cfg.reference()
     resolve_case(cfg.case, cfg)
     gains = resolve_gains(cfg.gains, cfg.design) if cfg.controller is None else None
-    if prepare is not None:
-        prepare()
-    mj = run_experiment(mj_cfg, gains=gains, stop_requested=stop_requested)
-    an = run_experiment(an_cfg, gains=gains, stop_requested=stop_requested)
-    rows = residuals(mj.trajectory, an.trajectory)
+    stop = stop_requested or (lambda: False)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with claim_folder(out, "compare"):
+        if prepare is not None:
+            prepare()
+        if stop():
+            return None
+        mj = run_experiment(mj_cfg, gains=gains, stop_requested=stop)
+        if mj.trajectory.interrupted or stop():
+            return None
+        an = run_experiment(an_cfg, gains=gains, stop_requested=stop)
+        if an.trajectory.interrupted or stop():
+            return None
+        return _write_comparison(cfg, out, mj, an)
+
+
+def _write_comparison(cfg: RunConfig, out: Path, mj: Any, an: Any) -> str:
+    rows = residuals(mj.trajectory, an.trajectory)
     title = (f"{cfg.case}, {cfg.design} design, {cfg.gains} gains"
              + ("" if cfg.rig == "paper" else f", {cfg.rig} rig")
              + (f", mismatch {cfg.mismatch}" if cfg.mismatch else ""))
     plot = overlay_plot(mj.trajectory, an.trajectory, out / "compare.png", title)
-    (out / "compare.json").write_text(json.dumps(
+    atomic_write(out / "compare.json", json.dumps(
         {"config": cfg.to_dict(), "residuals": rows,
          "metrics": {"mujoco": mj.metrics, "analytic": an.metrics}}, indent=2) + "\n")
     lines = [f"heli-mj compare: {title}, {cfg.duration:g} s",

@@ -199,14 +199,15 @@ def replay_config(exp: Experiment) -> dict[str, Any]:
     return replay
 
 
-def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = None
-                  ) -> dict[str, Path]:
+def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = None,
+                  replay: dict[str, Any] | None = None) -> dict[str, Path]:
     """metrics.json, gains.json (built-in designs), scenario.toml and config.json in ``out``.
 
     ``config.json`` holds two blocks: ``config``, the run as it was asked for (the case
     and gains as named on the command line or in a study), and ``replay``, the same run
     pointing at the files written beside it (the scenario already scaled and shifted,
-    the gains that ran), which ``heli-mj run --config`` reads.
+    the gains that ran), which ``heli-mj run --config`` reads; ``replay`` changes that
+    block (a user controller's file copied beside it).
     """
     out.mkdir(parents=True, exist_ok=True)
     paths = {"metrics": out / "metrics.json", "scenario": out / "scenario.toml",
@@ -216,7 +217,7 @@ def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = Non
         paths["gains"] = out / "gains.json"
         atomic_write(paths["gains"], json.dumps(exp.gains.to_dict(), indent=2) + "\n")
     atomic_write(paths["scenario"], exp.scenario.to_toml())
-    doc = {"config": exp.config.to_dict(), "replay": replay_config(exp),
+    doc = {"config": exp.config.to_dict(), "replay": {**replay_config(exp), **(replay or {})},
            "about": "config: the run as asked for; replay: the same run from the files "
                     "beside this one (heli-mj run --config config.json). x0_deg is "
                     "[elevation, pitch, elevation rate, pitch rate] in deg and deg/s."}

@@ -31,11 +31,24 @@ def lab_report(out: str | Path, *, duration: float = 60.0, seed: int = 0,
                examples: Path | None = None,
                progress: Callable[[int, int], None] | None = None,
                stop_requested: Callable[[], bool] | None = None) -> dict[str, Path]:
-    """Run the lab task grid and write the report into ``out`` (see the module docstring)."""
-    from heli_mj.records.tracking_plots import lab_figure
+    """Run the lab task grid and write the report into ``out`` (see the module docstring).
+
+    ``out`` must be new, empty or an earlier ``lab`` folder (``records/folders.py``), held
+    for the call. The report needs every run: a stop request before the last writes
+    nothing (an earlier complete report stays as it was) and returns ``{}``.
+    """
+    from heli_mj.records.folders import claim_folder
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with claim_folder(out, "lab", resumable=True):
+        return _lab_report(out, duration, seed, examples, progress, stop_requested)
+
+
+def _lab_report(out: Path, duration: float, seed: int, examples: Path | None,
+                progress: Callable[[int, int], None] | None,
+                stop_requested: Callable[[], bool] | None) -> dict[str, Path]:
+    from heli_mj.records.tracking_plots import lab_figure
+
     examples = examples or Path(__file__).resolve().parents[2] / "examples" / "scenarios"
     todo = [(p, c, d) for p in PLANTS for c in CASES for d in DESIGNS]
     costs: list[dict[str, Any]] = []
@@ -54,6 +67,8 @@ def lab_report(out: str | Path, *, duration: float = 60.0, seed: int = 0,
             shown[design] = exp.trajectory
         if progress is not None:
             progress(i + 1, len(todo))
+    if len(costs) < len(todo) or (stop_requested is not None and stop_requested()):
+        return {}
     paths = {"results": out / "results.json", "report": out / "lab.md"}
     atomic_write(paths["results"], json.dumps(costs, indent=2) + "\n")
     if shown:

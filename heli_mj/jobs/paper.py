@@ -328,7 +328,17 @@ def _run_all(todo: list[tuple[str, str, str]], extra_seeds: list[tuple[str, str,
     return runs, samples, literal_runs, boundary_runs
 
 
-def write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: int = 20,
+def write_report(out: Path, **options: Any) -> Path | None:
+    """:func:`_write_report` into ``out`` claimed for the call: new, empty or an earlier
+    ``paper`` folder, never a folder of other files, never two at once
+    (``records/folders.py``)."""
+    from heli_mj.records.folders import claim_folder
+
+    with claim_folder(Path(out), "paper", resumable=True):
+        return _write_report(Path(out), **options)
+
+
+def _write_report(out: Path, *, duration: float = 20.0, seed: int = 0, n_seeds: int = 20,
                  progress: Callable[[int, int], None] | None = None,
                  stop_requested: Callable[[], bool] | None = None) -> Path | None:
     """Run everything and write ``out/report.md`` (+ figures and ``results.json``).

@@ -32,10 +32,10 @@ the ``progress(phase, done, total)`` callback.
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import json
 import os
-import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +53,7 @@ from heli_mj.jobs.experiment import (
 from heli_mj.jobs.resources import check as check_resources
 from heli_mj.jobs.resources import run_needs
 from heli_mj.records.files import atomic_write
+from heli_mj.records.folders import FolderClaim, FolderError, claim_folder
 
 PHASES = ("setup", "simulate", "outputs", "plots", "overlay", "video")
 #: The files a run writes (what ``replace`` removes, never anything else).
@@ -63,7 +64,7 @@ RUN_FILES = ("run.mcap", "run.mcap.partial", "video.mp4", "metrics.json", "confi
 Progress = Callable[[str, int, int], None]
 
 
-class RunFolderError(ConfigError):
+class RunFolderError(FolderError):
     """A run folder that cannot take this run (one line)."""
 
 
@@ -76,6 +77,8 @@ class RunResult:
     experiment: Experiment | None = None
     interrupted_in: str | None = None  # the phase a stop request cut short, if any
     notes: list[str] = field(default_factory=list)  # what was skipped and why
+    failed_in: str | None = None  # the phase an error ended, if any
+    error: BaseException | None = None  # that error
 
     @property
     def interrupted(self) -> bool:
@@ -86,30 +89,19 @@ class RunResult:
         return self.experiment is not None and self.experiment.trajectory.diverged
 
 
-def prepare_folder(out: Path, replace: bool = False) -> None:
-    """Make ``out`` ready for a run: new or empty, or (``replace``) cleaned of run files."""
-    if str(out) in ("", "."):
-        raise RunFolderError("--out: give a folder for the run (the current folder is not one)")
-    if out.exists() and not out.is_dir():
-        raise RunFolderError(f"--out {out}: exists and is not a folder")
-    if out.is_dir():
-        entries = [p for p in out.iterdir() if not p.name.startswith(".")]
-        if entries and not replace:
-            raise RunFolderError(f"--out {out}: exists and is not empty; runs never share a "
-                                 "folder (choose a new one, or leave --out out for a fresh one)")
-        for p in out.iterdir():
-            if p.name in RUN_FILES or (p.name.startswith(".") and p.name.endswith(".partial")):
-                if p.is_dir():
-                    shutil.rmtree(p)
-                else:
-                    p.unlink()
+def prepare_folder(out: Path, replace: bool = False) -> FolderClaim:
+    """Claim ``out`` for a run (``records/folders.py``): new or empty (dotfiles count),
+    or (``replace``) a run folder cleaned of its run files; the claim holds the folder's
+    lock until released, so a second run on the same folder is refused."""
+    claim = claim_folder(out, "run", replace=RUN_FILES if replace else None)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test.{os.getpid()}"
+        probe = Path(out) / f".write-test.{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
+        claim.release()
         raise RunFolderError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    return claim
 
 
 def _rig_model(cfg: RunConfig) -> tuple[Any, str | None]:
@@ -132,13 +124,25 @@ def _rig_model(cfg: RunConfig) -> tuple[Any, str | None]:
                           f"values ({what})") from None
 
 
-def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bool = True,
+def record_run(cfg: RunConfig, out: str | Path, **options: Any) -> RunResult:
+    """:func:`_record_run` holding the claim of ``out`` (``records/folders.py``) for its
+    whole life: a second run on the same folder is refused while this one writes."""
+    held: list[FolderClaim] = []
+    try:
+        return _record_run(cfg, out, held=held, **options)
+    finally:
+        for claim in held:
+            claim.release()
+
+
+def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bool = True,
                overlay: bool = True, plots: bool = True, gains: Any = None,
                replace: bool = False,
                progress: Progress | None = None,
                stop_requested: Callable[[], bool] | None = None,
                prepare: Callable[[], None] | None = None,
-               worker_init: Callable[[], None] | None = None) -> RunResult:
+               worker_init: Callable[[], None] | None = None,
+               held: list[FolderClaim] | None = None) -> RunResult:
     """Run ``cfg`` and write everything a researcher opens afterwards into ``out``.
 
     Args:
@@ -154,6 +158,13 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
             compiles or loads the compiled loop there, after any input error).
         worker_init: Called first in each helper process (the video's render workers);
             the CLI passes one that leaves SIGINT and SIGTERM to this process.
+        held: Receives the claim of ``out`` (released by :func:`record_run`).
+
+    A failure in any phase after setup (a full disk, a render error) finalises what
+    was written: the MCAP is closed under its final name, or removed where the disk is
+    full or it cannot be closed (a partial log must not hold the space), no file is
+    left under a temporary name, and ``metrics.json`` (once the simulation ran) says
+    ``failed_in`` (the phase) and ``error``; then the error is raised, naming the file.
 
     Raises:
         ConfigError: Bad input (one line), before anything is written; its subclass
@@ -174,7 +185,9 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
     check_resources(run_needs(cfg.duration, cfg.dt_control, mcap=mcap,
                               video=video and cfg.plant == "mujoco",
                               runs_in_memory=2 if overlay and cfg.plant == "mujoco" else 1), out)
-    prepare_folder(out, replace)
+    claim = prepare_folder(out, replace)
+    if held is not None:
+        held.append(claim)
     if prepare is not None:
         prepare()
     if stop():
@@ -182,9 +195,15 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
         return result
     logger = None
     if mcap:
-        logger = _open_log(cfg, out, gains, model, xml, controller)
+        try:
+            logger = _open_log(cfg, out, gains, model, xml, controller)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                (out / "run.mcap.partial").unlink()
+            raise _naming(exc, out / "run.mcap.partial") from None
         result.files["mcap"] = out / "run.mcap"
     exp: Experiment | None = None
+    phase = "simulate"
     try:
         # -- simulate
         n = int(round(cfg.duration / cfg.dt_control))
@@ -200,6 +219,7 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
         if traj.interrupted or (stop() and traj.n < n):
             result.interrupted_in = "simulate"
         # -- outputs: written now, complete, so a later kill loses none of them
+        phase = "outputs"
         result.files.update(_write_outputs(exp, out, cfg, result))
         # -- plots, overlay, video: each skipped once a stop is requested
         video_phase = functools.partial(_video, xml=xml, worker_init=worker_init)
@@ -222,8 +242,24 @@ def record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: boo
             else:
                 result.files.update(done)
             report(phase, 1, 1)
-    finally:
+        # -- the MCAP's summary and index (a full disk may strike here too)
+        phase = "log"
         if logger is not None:
+            closing, logger = logger, None
+            try:
+                _close_log(closing, exp, result)
+            except Exception:
+                logger = closing
+                raise
+    except Exception as exc:
+        result.failed_in = phase
+        result.error = _naming(exc, _phase_file(out, phase))
+        _finalise_failed(logger, exp, cfg, result)
+        if result.error is not exc:
+            raise result.error from None
+        raise
+    finally:
+        if logger is not None and result.failed_in is None:  # a KeyboardInterrupt
             _close_log(logger, exp, result)
     if result.interrupted and exp is not None:
         # metrics.json and config.json say the job was cut short, and where
@@ -250,6 +286,61 @@ def _open_log(cfg: RunConfig, out: Path, gains: Any, model: Any, xml: str | None
                                                gains=cfg.gains),
                      attachments=attachments, model=model,
                      signal_shapes=signal_shapes(controller))
+
+
+def _naming(exc: BaseException, path: Path | None) -> BaseException:
+    """``exc``, or for an OSError that names no file the same error naming ``path``
+    (a full disk in the MCAP writer or the video muxer says which file it was writing)."""
+    if isinstance(exc, OSError) and not exc.filename and path is not None and exc.errno:
+        return OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path))
+    return exc
+
+
+def _phase_file(out: Path, phase: str) -> Path | None:
+    """The file a phase writes most of (what a full disk there is charged to)."""
+    return {"simulate": out / "run.mcap.partial", "log": out / "run.mcap.partial",
+            "outputs": out / "metrics.json",
+            "plots": out / "angles.png", "overlay": out / "overlay_mujoco_vs_analytic.png",
+            "video": out / "video.mp4"}.get(phase)
+
+
+def _finalise_failed(logger: Any, exp: Experiment | None, cfg: RunConfig,
+                     result: RunResult) -> None:
+    """After an error in ``result.failed_in``: close or remove the MCAP, then say in
+    ``metrics.json`` what failed (best effort: the error itself is what is raised)."""
+    partial = result.out / "run.mcap.partial"
+    if logger is not None:
+        err = result.error
+        # a disk that filled while the log was written: the log is not the run's (the
+        # run did not finish) and holding its megabytes helps no one; a later phase's
+        # failure leaves a whole simulation worth closing, if the disk takes its summary
+        full = isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT) \
+            and result.failed_in in ("simulate", "log")
+        closed = False
+        if not full and not getattr(logger, "_closed", False):
+            with contextlib.suppress(Exception):
+                logger.log(float(exp.trajectory.t[-1]) if exp is not None and exp.trajectory.n
+                           else 0.0, "ERROR", f"run failed during {result.failed_in}: {err}")
+                _close_log(logger, exp, result)
+                closed = True
+        if not closed:
+            with contextlib.suppress(Exception):
+                logger.close()
+            with contextlib.suppress(OSError):
+                partial.unlink()
+            result.files.pop("mcap", None)
+            result.files.pop("layout", None)
+    error = " ".join(str(result.error).split())
+    with contextlib.suppress(Exception):
+        if exp is not None:
+            exp.metrics["failed_in"] = result.failed_in
+            exp.metrics["error"] = error
+            result.files.update(_write_outputs(exp, result.out, cfg, result))
+        else:  # nothing simulated to describe: what failed, and where
+            result.files["metrics"] = atomic_write(
+                result.out / "metrics.json",
+                json.dumps({"failed_in": result.failed_in, "error": error,
+                            "interrupted": False}, indent=2) + "\n")
 
 
 def _close_log(logger: Any, exp: Experiment | None, result: RunResult) -> None:
@@ -284,11 +375,34 @@ def _write_outputs(exp: Experiment, out: Path, cfg: RunConfig, result: RunResult
     exp.metrics["interrupted"] = bool(result.interrupted or exp.trajectory.interrupted)
     exp.metrics["interrupted_in"] = result.interrupted_in
     extra: dict[str, Any] = {}
+    replay: dict[str, Any] = {}
     if cfg.controller is not None:
         from heli_mj.loop.factory import source_info
 
-        extra["controller"] = source_info(cfg.controller)
-    return write_outputs(exp, out, extra)
+        extra["controller"] = info = source_info(cfg.controller)
+        copy = _copy_controller(cfg.controller, out)
+        if copy is not None:  # the run replays from its own copy, wherever it is opened
+            info["copy"] = copy
+            replay["controller"] = f"{copy}:{cfg.controller.rpartition(':')[2]}"
+    return write_outputs(exp, out, extra, replay)
+
+
+CONTROLLER_COPY = "controller.py"
+
+
+def _copy_controller(spec: str, out: Path) -> str | None:
+    """Copy the file of a ``path/file.py:factory`` controller into the run folder (once);
+    its name there, or None for a controller imported as a module."""
+    from heli_mj.loop.factory import _is_path, load_module, split_spec
+
+    if not _is_path(split_spec(spec)[0]):
+        return None
+    _, path = load_module(spec)
+    if path is None or not path.is_file():
+        return None
+    if not (out / CONTROLLER_COPY).exists():
+        atomic_write(out / CONTROLLER_COPY, path.read_bytes())
+    return CONTROLLER_COPY
 
 
 def _plots(exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[], bool],

@@ -138,7 +138,7 @@ from google.protobuf import descriptor_pb2
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
@@ -1343,6 +1343,49 @@ def read_summary(path: str | Path) -> dict[str, Any]:
         "recovered": False,
         "note": "",
     }
+
+
+def check_crcs(path: str | Path) -> list[str]:
+    """What the CRCs of a closed MCAP file say is damaged: one line per damaged chunk, or
+    for the data section or a record that cannot be read; ``[]`` for a whole file.
+
+    The summary of a file is read without decoding its chunks (:func:`read_summary`),
+    so a flipped bit inside one goes unseen there; this decodes every chunk and checks
+    its CRC, and the data section's CRC in ``DataEnd``.
+    """
+    problems: list[str] = []
+    chunks = 0
+    with open(path, "rb") as f:
+        records = StreamReader(f, emit_chunks=True, validate_crcs=True).records
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                break
+            except CRCValidationError:
+                if not problems:  # a damaged chunk spoils the section's CRC as well
+                    problems.append("the data section fails its CRC (damage outside the "
+                                    "chunks)")
+                break
+            except _READ_ERRORS as exc:
+                problems.append(f"a record after chunk {chunks} cannot be read "
+                                f"({_one_line_error(exc)})")
+                break
+            if isinstance(rec, Chunk):
+                chunks += 1
+                try:
+                    breakup_chunk(rec, validate_crc=True)
+                except Exception as exc:  # noqa: BLE001 - any decoding failure is damage
+                    problems.append(f"chunk {chunks} (messages at t = "
+                                    f"{rec.message_start_time / 1e9:.3f} .. "
+                                    f"{rec.message_end_time / 1e9:.3f} s) is damaged "
+                                    f"({_one_line_error(exc)})")
+    return problems
+
+
+def _one_line_error(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:120]}" if text else type(exc).__name__
 
 
 def _recover(path: Path) -> dict[str, Any]:

@@ -40,12 +40,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
+from heli_mj.records.files import atomic_file  # noqa: E402
 from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
 
 __all__ = ["FaultMarker", "envelope", "fault_episodes", "fault_markers", "markers_from_faults",
@@ -310,8 +311,11 @@ def _save(fig: Figure, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     # zlib level 1: a third faster than the default 6, files 6-11 % larger.
-    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
-    plt.close(fig)
+    try:  # a full disk leaves no half picture under the final name
+        with atomic_file(path) as f:
+            fig.savefig(f, dpi=DPI, format="png", pil_kwargs={"compress_level": 1})
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -66,9 +66,8 @@ import av  # noqa: E402
 import av.bitstream  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from PIL import Image, ImageDraw, ImageFont  # noqa: E402
-
 from heli_mj_controllers.params import NOMINAL  # noqa: E402
+from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
 from .files import temporary_name  # noqa: E402
 from .trajectory import Trajectory  # noqa: E402
@@ -803,8 +802,13 @@ class _Encoder:
             self.container.close()
 
     def _run(self) -> None:
+        ended = False  # the end marker was taken off the queue: drain no further
         try:
-            while (item := self.queue.get()) is not None:
+            while True:
+                item = self.queue.get()
+                if item is None:
+                    ended = True
+                    break
                 k, t, frame, finish, done = item
                 try:
                     if self.error is not None:
@@ -830,7 +834,9 @@ class _Encoder:
                 self.container.close()
         except BaseException as exc:  # noqa: BLE001 - handed to the calling thread
             self.error = exc
-            while (item := self.queue.get()) is not None:  # drain: the producer never blocks
+            # drain up to the end marker so the producer never blocks; a failure after it
+            # (flushing the encoder, closing the file on a full disk) waits for no other
+            while not ended and (item := self.queue.get()) is not None:
                 if item[4] is not None:
                     item[4]()
 

@@ -84,7 +84,7 @@ class Evaluator:
         self.out.mkdir(parents=True, exist_ok=True)
         self.gains = resolve_study_gains(self.study)
         try:
-            self._stack.enter_context(_folder_lock(self.out))
+            self._stack.enter_context(_folder_lock(self.out, "search"))
             self.store = self._stack.enter_context(Store.open_for(
                 self.out, self.study, run_identity(self.gains), kind="search",
                 extra=[ORIGIN]))

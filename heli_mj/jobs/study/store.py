@@ -275,16 +275,15 @@ def export_parquet(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
 
 
 @contextlib.contextmanager
-def _folder_lock(out: Path) -> Iterator[None]:
-    """One study process per folder (released by the OS even after ``kill -9``)."""
-    import fcntl
+def _folder_lock(out: Path, command: str = "study") -> Iterator[None]:
+    """One process per folder (released by the OS even after ``kill -9``), and only a
+    folder that ``command`` made (``records/folders.py``): a folder of unrelated files
+    is refused, never written into."""
+    from heli_mj.records.folders import FolderError, claim_folder
 
-    f = open(out / ".lock", "a+")  # noqa: SIM115 - held for the whole context
     try:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise StudyError(f"{out}: another heli-mj study is running in this folder") from None
+        claim = claim_folder(out, command, resumable=True, legacy=(DB_NAME,))
+    except FolderError as exc:
+        raise StudyError(str(exc)) from None
+    with claim:
         yield
-    finally:
-        f.close()
