@@ -593,10 +593,17 @@ def cmd_study(args: argparse.Namespace, interrupt: Interrupt) -> int:
     print(f"heli-mj study {study.name}: {result.total} runs ({result.ran} run now, "
           f"{result.resumed} already stored) in {result.wall_s:.1f} s "
           f"({result.runs_per_s:.1f} runs/s, {result.executor}); ok {s['ok']}, diverged "
-          f"{s['diverged']}, error {s['error']}")
+          f"{s['diverged']}, error {s['error']}"
+          + (f", unknown status {s['unknown']} (rows not written by heli-mj)"
+             if s.get("unknown") else ""))
     for line in paths.get("rates", []):
         print(f"  {line}")
     print(f"  summary: {paths['summary']}")
+    if result.machine_failures:
+        print(f"heli-mj study: {result.machine_failures} runs failed for lack of disk and "
+              f"were not stored (first: {result.machine_error}); free space and rerun the "
+              "same command to make them", file=sys.stderr)
+        return EXIT_FAILURE
     if s.get("ok", 0) == 0:
         print(f"heli-mj study: no run of {study.name} succeeded (diverged {s['diverged']}, "
               f"error {s['error']}); see {paths['summary']}", file=sys.stderr)

@@ -51,12 +51,31 @@ def run_one(config: Mapping[str, Any], gains: Any, log_dir: str | None = None,
 
             rho = evaluate(requirements, experiment_signals(exp))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a failed study
-        return {"status": "error", "error": _one_line(exc)}
+        row: dict[str, Any] = {"status": "error", "error": _one_line(exc)}
+        if machine_failure(exc):
+            row[MACHINE_FAILURE] = True  # not the run's fault: never stored, redone on resume
+        return row
     out = {k: metrics.get(k) for k in STORED_METRICS}
     out.update((f"rho.{name}", float(v)) for name, v in rho.items())
     out["status"] = "diverged" if metrics.get("diverged") else "ok"
     out["error"] = None
     return out
+
+
+#: The key of a row that failed for lack of disk (not stored: a resume redoes it).
+MACHINE_FAILURE = "machine_failure"
+
+
+def machine_failure(exc: BaseException) -> bool:
+    """True for a run that failed for lack of disk (the disk full, or refused as too big
+    for what was left of it), not for anything in the run itself."""
+    import errno
+
+    from heli_mj.jobs.resources import ResourceError
+
+    if isinstance(exc, ResourceError):
+        return True
+    return isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
 def run_batch(task: Mapping[str, Any]) -> list[dict[str, Any]]:

@@ -81,9 +81,11 @@ def write_report(out: str | Path) -> dict[str, Any]:
     with Store.open_existing(out) as store:
         meta = store.meta()
         rows = store.rows()
-    if meta.get("kind", "study") != "study":
-        raise StudyError(f"{out}: holds the runs of a search (falsify, boundary or "
-                         "sensitivity), not a study; its report is the .md file beside them")
+        if meta.get("kind", "study") != "study":
+            raise StudyError(f"{out}: holds the runs of a search (falsify, boundary or "
+                             "sensitivity), not a study; its report is the .md file beside "
+                             "them")
+        store.check_rows(rows, meta["info"])
     info = meta["info"]
     opts = ReportOptions.from_dict(info.get("report", {}))
     paths: dict[str, Any] = {"parquet": export_parquet(rows, out / PARQUET_NAME)}

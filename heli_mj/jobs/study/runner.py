@@ -14,6 +14,7 @@ from typing import Any
 from heli_mj.jobs.resources import check as check_resources
 from heli_mj.jobs.resources import study_needs
 from heli_mj.jobs.study.executors import (
+    MACHINE_FAILURE,
     _Dask,
     _gains_key,
     _InProcess,
@@ -50,6 +51,8 @@ class StudyResult:
     setup_s: float  # s, planning, gains and executor start-up until the first submission
     executor: str
     interrupted: bool
+    machine_failures: int = 0  # runs that failed for lack of disk: not stored, redone on resume
+    machine_error: str = ""  # the first of their errors
 
     @property
     def complete(self) -> bool:
@@ -133,6 +136,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
         pending = [s for s in specs if s.run_id not in done_ids]
         by_id = {s.run_id: s for s in pending}
         ran = 0
+        machine: list[str] = []  # errors of runs that failed for lack of disk
         interrupted = False
         executor_name = "none (all runs stored)"
         setup_s = time.perf_counter() - t0
@@ -151,7 +155,9 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                 try:
                     def store_rows(rows: list[dict[str, Any]]) -> None:
                         nonlocal ran
-                        full = [_full_row(by_id[r["run_id"]], r, study.plant) for r in rows]
+                        machine.extend(r["error"] for r in rows if r.get(MACHINE_FAILURE))
+                        full = [_full_row(by_id[r["run_id"]], r, study.plant) for r in rows
+                                if not r.get(MACHINE_FAILURE)]
                         ran += store.insert(full)
                         if progress is not None:
                             progress(resumed + ran, len(specs))
@@ -170,7 +176,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
         status = store.status_counts()
     interrupted = interrupted or (stop() and stored < len(specs))
     return StudyResult(out, len(specs), stored, resumed, ran, status,
-                       time.perf_counter() - t0, setup_s, executor_name, interrupted)
+                       time.perf_counter() - t0, setup_s, executor_name, interrupted,
+                       len(machine), machine[0] if machine else "")
 
 
 def tasks_of(specs: Sequence[RunSpec], gains: Mapping[str, Any], size: int,

@@ -188,7 +188,16 @@ class Store:
 
     def meta(self) -> dict[str, Any]:
         m: dict[str, Any] = dict(self.conn.execute("SELECT key, value FROM study"))
-        m["info"] = json.loads(m.get("info") or "{}")
+        try:
+            m["info"] = json.loads(m.get("info") or "{}")
+        except (ValueError, TypeError):
+            m["info"] = None
+        if not isinstance(m["info"], dict) or not all(
+                isinstance(m["info"].get(k, []), list) for k in ("variables", "designs",
+                                                                 "gains", "cases")):
+            raise StudyError(f"{self.path}: not as heli-mj wrote it: the study's stored "
+                             "description (key 'info' of table 'study') is not a JSON table "
+                             "of lists; rerun the study into a new --out")
         return m
 
     def done_ids(self) -> set[str]:
@@ -198,9 +207,52 @@ class Store:
         return int(self.conn.execute("SELECT count(*) FROM runs").fetchone()[0])
 
     def status_counts(self) -> dict[str, int]:
+        """Stored rows per status; rows whose status is none of :data:`STATUSES` (NULL,
+        or a value some other program wrote) are counted as ``unknown``, never dropped."""
         counts = dict.fromkeys(STATUSES, 0)
-        counts.update(self.conn.execute("SELECT status, count(*) FROM runs GROUP BY status"))
+        for status, n in self.conn.execute("SELECT status, count(*) FROM runs GROUP BY status"):
+            key = status if status in STATUSES else "unknown"
+            counts[key] = counts.get(key, 0) + int(n)
         return counts
+
+    def check_rows(self, rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any]) -> None:
+        """Refuse a store that something other than heli-mj changed, naming the file and
+        the run: a column missing, a number column holding text, a configuration that is
+        not JSON, a row of a design, gains or case the study does not have.
+
+        Raises:
+            StudyError: One line.
+        """
+        names = [v["name"] for v in info.get("variables", [])]
+        reqs = [r["name"] for r in info.get("requirements") or []]
+        types = dict(row_columns(names, reqs))
+        missing = [c for c in types if c not in self.columns]
+        if missing:
+            raise StudyError(f"{self.path}: not as heli-mj wrote it: the runs table has no "
+                             f"column {missing[0]!r}; rerun the study into a new --out")
+        numeric = [c for c, t in types.items() if t in ("REAL", "INTEGER")]
+        allowed = {k: set(info.get(k) or []) for k in ("designs", "gains", "cases")}
+        for r in rows:
+            rid = r.get("run_id")
+            for c in numeric:
+                v = r.get(c)
+                if v is None or (isinstance(v, bool) and c in _BOOL_METRICS):
+                    continue
+                if isinstance(v, bool) or not isinstance(v, int | float):
+                    raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: {c} "
+                                     f"holds {v!r} where a number belongs")
+            for key, col in (("designs", "design"), ("gains", "gains"), ("cases", "case")):
+                if allowed[key] and r.get(col) not in allowed[key]:
+                    raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: "
+                                     f"{col} {r.get(col)!r} is not one of the study's "
+                                     f"{key} (a row from elsewhere)")
+            try:
+                ok = isinstance(json.loads(r.get("config") or ""), dict)
+            except (ValueError, TypeError):
+                ok = False
+            if not ok:
+                raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: its "
+                                 "config is not a JSON table")
 
     def insert(self, rows: Sequence[Mapping[str, Any]]) -> int:
         """Store ``rows`` in one transaction; returns how many were new."""
