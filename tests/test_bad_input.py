@@ -172,13 +172,14 @@ def test_resource_needs_scale_with_the_run():
         BASE_MEMORY_B,
         MCAP_PER_PERIOD_B,
         MEMORY_PER_PERIOD_B,
+        RUN_FILES_B,
         run_needs,
         study_needs,
     )
 
     one = run_needs(20.0, 1e-3)
     assert one.memory_b == pytest.approx(BASE_MEMORY_B + 20_000 * MEMORY_PER_PERIOD_B)
-    assert one.disk_b == pytest.approx(20_000 * MCAP_PER_PERIOD_B)
+    assert one.disk_b == pytest.approx(20_000 * MCAP_PER_PERIOD_B + RUN_FILES_B)
     two = run_needs(20.0, 1e-3, runs_in_memory=2)
     assert two.memory_b - BASE_MEMORY_B == pytest.approx(2 * (one.memory_b - BASE_MEMORY_B))
     s = study_needs(1000, 20.0, 1e-3, workers=4, log_runs=True)

@@ -401,3 +401,48 @@ def test_scene_model_wraps_the_runs_rig() -> None:
     # MJCF text (what the run job attaches to its MCAP) works the same
     again = video.scene_model(spec.to_xml())
     np.testing.assert_allclose(again.body_pos, scene.body_pos, atol=1e-6)
+
+
+def test_a_full_disk_after_the_last_frame_ends_the_render(gl: None, model: mujoco.MjModel,
+                                                          tmp_path: Path, monkeypatch) -> None:
+    """Issue 22, item 2: the encoder's thread failing after it took the end marker (the
+    mp4 closed on a full disk) waited for a second marker while the caller waited for it:
+    ``run`` hung in its video phase. Now the error reaches the caller and no file stays."""
+    import errno
+    import threading
+
+    class FullOnClose:
+        def __init__(self, container) -> None:
+            self._c, self._failed = container, False
+
+        def __getattr__(self, name):
+            return getattr(self._c, name)
+
+        def close(self) -> None:
+            if not self._failed:
+                self._failed = True
+                raise OSError(errno.ENOSPC, "No space left on device")
+            self._c.close()
+
+    real_init = video._Encoder.__init__
+
+    def init(self, *a, **kw) -> None:
+        real_init(self, *a, **kw)
+        self.container = FullOnClose(self.container)
+
+    monkeypatch.setattr(video._Encoder, "__init__", init)
+    raised: list[BaseException] = []
+
+    def render() -> None:
+        try:
+            render_video(model, swinging(0.3), tmp_path / "full.mp4", workers=1)
+        except BaseException as exc:  # noqa: BLE001 - handed to the test
+            raised.append(exc)
+
+    t = threading.Thread(target=render, daemon=True)
+    t.start()
+    t.join(60.0)
+    assert not t.is_alive(), "render_video hung after the encoder failed"
+    assert len(raised) == 1 and isinstance(raised[0], OSError), raised
+    assert raised[0].errno == errno.ENOSPC
+    assert list(tmp_path.iterdir()) == []

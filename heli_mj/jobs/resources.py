@@ -10,7 +10,9 @@ one is refused with its size instead of being killed half-way.
 The per-sample figures are measured, not derived (``docs/robustness.md`` has the
 commands): ``heli-mj run --duration 20`` and ``--duration 200`` on both plants differ
 by 0.74 kB of peak memory and 480 B of MCAP per control period; the constants below
-carry a margin over those.
+carry a margin over those. A run's disk counts its MCAP (with the controller's signals
+and the camera topic), plots and video; ``tests/test_files.py`` measures the folders of
+several run shapes (a 2000-wide controller signal among them) against the estimate.
 
 ``HELI_MJ_NO_RESOURCE_CHECK=1`` skips the check (the error says so).
 """
@@ -30,8 +32,16 @@ OVERRIDE = "HELI_MJ_NO_RESOURCE_CHECK"
 
 BASE_MEMORY_B = 500e6          # B, the process with MuJoCo, numba and matplotlib loaded
 MEMORY_PER_PERIOD_B = 1200.0   # B per control period (trajectory, noise, plots); measured 740
-MCAP_PER_PERIOD_B = 600.0      # B per control period of MCAP; measured 480
-VIDEO_PER_SECOND_B = 60e3      # B per simulated second of video (file and MCAP camera topic)
+MCAP_PER_PERIOD_B = 700.0      # B per control period of MCAP; measured 520 (analytic, 20 s)
+# and 530 (MuJoCo, 6 s, camera topic aside)
+SIGNAL_VALUE_MCAP_B = 12.0     # B of MCAP per controller signal value per period; measured
+# 9.8 (a 2000-wide signal of random doubles: nothing to compress)
+SIGNAL_VALUE_MEMORY_B = 8.0    # B of trajectory per controller signal value per period
+VIDEO_PER_SECOND_B = 200e3     # B per simulated second of video: the mp4 and the MCAP's
+# camera topic hold the same H.264 stream; measured 68 kB/s each (MuJoCo, 6 s)
+RUN_FILES_B = 100e3            # B of config.json, gains, scenario, layout, MCAP attachments
+PLOT_B = 150e3                 # B per plot (angles, efforts, fault estimates, overlay);
+# measured 52-113 kB
 PLAN_PER_RUN_B = 4e3           # B of parent memory per planned study run (spec, config, row)
 STORE_PER_RUN_B = 2e3          # B of study.sqlite and results.parquet per run; measured ~1 kB
 
@@ -51,13 +61,18 @@ class Needs:
 
 
 def run_needs(duration_s: float, dt_control_s: float, *, mcap: bool = True,
-              video: bool = False, runs_in_memory: int = 1) -> Needs:
+              video: bool = False, runs_in_memory: int = 1, plots: int = 0,
+              signal_values: int = 0) -> Needs:
     """The needs of one run of ``duration_s`` at ``dt_control_s`` (``runs_in_memory``
-    runs of it side by side, as the overlay run or a pool of study workers holds)."""
+    runs of it side by side, as the overlay run or a pool of study workers holds), with
+    ``plots`` pictures and a controller that logs ``signal_values`` numbers per period
+    (the sum of the sizes of its ``signal_shapes``)."""
     periods = math.ceil(duration_s / dt_control_s)
-    memory = BASE_MEMORY_B + runs_in_memory * periods * MEMORY_PER_PERIOD_B
-    disk = (periods * MCAP_PER_PERIOD_B if mcap else 0.0) + (
-        duration_s * VIDEO_PER_SECOND_B if video else 0.0)
+    memory = BASE_MEMORY_B + runs_in_memory * periods * (
+        MEMORY_PER_PERIOD_B + signal_values * SIGNAL_VALUE_MEMORY_B)
+    disk = (periods * (MCAP_PER_PERIOD_B + signal_values * SIGNAL_VALUE_MCAP_B) + RUN_FILES_B
+            if mcap else 0.0) + (duration_s * VIDEO_PER_SECOND_B if video else 0.0) \
+        + plots * PLOT_B
     return Needs(f"a run of {duration_s:g} s at a {dt_control_s * 1e3:g} ms control period "
                  f"({periods:,} periods)", memory, disk, "shorten --duration")
 

@@ -35,6 +35,7 @@ import contextlib
 import errno
 import functools
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -182,9 +183,14 @@ def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bo
     resolve_case(cfg.case, cfg)
     controller, gains = make_run_controller(cfg, gains)
     model, xml = _rig_model(cfg)
+    from heli_mj.loop.controller import signal_shapes
+
     check_resources(run_needs(cfg.duration, cfg.dt_control, mcap=mcap,
                               video=video and cfg.plant == "mujoco",
-                              runs_in_memory=2 if overlay and cfg.plant == "mujoco" else 1), out)
+                              runs_in_memory=2 if overlay and cfg.plant == "mujoco" else 1,
+                              plots=(3 + (overlay and cfg.plant == "mujoco")) if plots else 0,
+                              signal_values=sum(math.prod(s) for s in
+                                                signal_shapes(controller).values())), out)
     claim = prepare_folder(out, replace)
     if held is not None:
         held.append(claim)
