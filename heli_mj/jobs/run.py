@@ -390,7 +390,10 @@ def _write_outputs(exp: Experiment, out: Path, cfg: RunConfig, result: RunResult
         if copy is not None:  # the run replays from its own copy, wherever it is opened
             info["copy"] = copy
             replay["controller"] = f"{copy}:{cfg.controller.rpartition(':')[2]}"
-    return write_outputs(exp, out, extra, replay)
+    files = write_outputs(exp, out, extra, replay)
+    if replay:
+        files["controller"] = out / CONTROLLER_COPY
+    return files
 
 
 CONTROLLER_COPY = "controller.py"
