@@ -199,7 +199,7 @@ def test_search_errors_are_one_line(tmp_path, capsys):
     falsify(load_study(path), tmp_path / "s", "below_stops", budget=2, jobs=1)
     assert main(["study", "--report", str(tmp_path / "s")]) == 2
     assert "holds the runs of a search" in capsys.readouterr().err
-    with pytest.raises(StudyError, match="holds results of a search"):
+    with pytest.raises(StudyError, match="holds the runs of a search"):  # its folder's marker
         from heli_mj.jobs.study import run_study
 
         run_study(load_study(path), tmp_path / "s", jobs=1)

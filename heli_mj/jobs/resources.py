@@ -104,11 +104,11 @@ def available_memory_b() -> float | None:
 def free_disk_b(path: Path) -> float | None:
     """Free bytes on the file system that ``path`` (or its nearest existing parent) is on."""
     p = Path(path).absolute()
-    while not p.exists() and p != p.parent:
-        p = p.parent
     try:
+        while not p.exists() and p != p.parent:
+            p = p.parent
         usage = shutil.disk_usage(p)
-    except OSError:
+    except OSError:  # a name too long: the folder's own check says so
         return None
     # /proc, /sys and the like report no size at all: not a place to judge by its space
     return float(usage.free) if usage.total > 0 else None

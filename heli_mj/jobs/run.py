@@ -23,9 +23,11 @@ phases are skipped, and the run closes what it opened:
 ``tests/test_run_signals.py`` signals the real CLI at each phase, with SIGINT and
 SIGTERM, and reads every file back.
 
-The folder must be new or empty (a run never mixes its files with another's), unless
-``replace=True``, which first removes the files a heli-mj run writes (studies use it
-to redo a run that a kill left half written). Nothing here prints; progress goes to
+The folder must be new or empty, dotfiles included (a run never mixes its files with
+another's), unless ``replace=True``, which first removes the files a heli-mj run
+writes (studies use it to redo a run that a kill left half written); the run holds
+the folder's lock for its life (``records/folders.py``), so a second run started on
+the same folder is refused. Nothing here prints; progress goes to
 the ``progress(phase, done, total)`` callback.
 """
 

@@ -111,11 +111,14 @@ def claim_folder(out: str | Path, command: str, *, resumable: bool = False,
     out = Path(out)
     if str(out) in ("", "."):
         raise FolderError(f"{option}: give a folder (the current folder is not one)")
-    if out.is_symlink() and not out.is_dir():
-        raise FolderError(f"{option} {out}: a broken symbolic link")
-    if out.exists() and not out.is_dir():
-        raise FolderError(f"{option} {out}: exists and is not a folder")
-    made = not out.exists()
+    try:
+        if out.is_symlink() and not out.is_dir():
+            raise FolderError(f"{option} {out}: a broken symbolic link")
+        if out.exists() and not out.is_dir():
+            raise FolderError(f"{option} {out}: exists and is not a folder")
+        made = not out.exists()
+    except OSError as exc:  # a name too long, a loop of links
+        raise FolderError(f"{option} {out}: cannot be a folder ({exc.strerror or exc})") from None
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -164,8 +167,9 @@ def _check_contents(out: Path, command: str, resumable: bool, replace: Iterable[
     if owner is None and MARKER not in names and set(legacy) & set(names):
         owner = command  # made by this command before markers existed
     if owner is not None and owner != command:
-        raise FolderError(f"{option} {out}: holds the output of 'heli-mj {owner}'; choose a "
-                          "new folder")
+        what = ("the runs of a search (falsify, boundary or sensitivity)" if owner == "search"
+                else f"the output of 'heli-mj {owner}'")
+        raise FolderError(f"{option} {out}: holds {what}; choose a new folder")
     if owner == command and resumable:
         return
     if replace is not None and (owner == command or MARKER not in names):

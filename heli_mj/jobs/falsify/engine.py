@@ -81,7 +81,6 @@ class Evaluator:
         self.t0 = time.perf_counter()
 
     def __enter__(self) -> Evaluator:
-        self.out.mkdir(parents=True, exist_ok=True)
         self.gains = resolve_study_gains(self.study)
         try:
             self._stack.enter_context(_folder_lock(self.out, "search"))

@@ -128,7 +128,6 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                                 float(study.base.get("dt_control") or 1e-3),
                                 1 if jobs == 1 or scheduler else jobs, log_runs), out)
     specs = study.runs()
-    out.mkdir(parents=True, exist_ok=True)
     gains = resolve_study_gains(study)  # once, in the parent; workers never synthesise
     with _folder_lock(out), Store.open_for(out, study, run_identity(gains)) as store:
         done_ids = store.done_ids()
