@@ -375,6 +375,9 @@ def test_a_run_with_a_relative_controller_replays_from_its_copy(capsys, tmp_path
     ("INSERT INTO runs (ordinal, run_id, design, gains, \"case\", status, config) "
      "VALUES (99, 'zzz', 'alien', 'paper', 'case3', 'ok', '{}')",
      "run zzz: design 'alien' is not one of the study's designs"),
+    ("CREATE TEMP TABLE t AS SELECT * FROM runs WHERE ordinal = 1; UPDATE t SET run_id = "
+     "'copied'; INSERT INTO runs SELECT * FROM t",  # a valid row under a new run_id
+     "5 runs stored for a study of 4"),
     ("ALTER TABLE runs DROP COLUMN rms_pitch_last10_deg",
      "the runs table has no column 'rms_pitch_last10_deg'"),
     ("UPDATE runs SET config = '{not json' WHERE ordinal = 2", "its config is not a JSON table"),
@@ -388,7 +391,7 @@ def test_a_tampered_store_is_one_line_naming_it(capsys, tmp_path, sql, match):
     assert main(["study", str(_study(tmp_path, 4, 0.1)), "--out", str(out), "--jobs", "1"]) == 0
     capsys.readouterr()
     conn = sqlite3.connect(out / "study.sqlite")
-    conn.execute(sql)
+    conn.executescript(sql)
     conn.commit()
     conn.close()
     text = one_line(capsys, ["study", "--report", out], 2, match)

@@ -253,6 +253,10 @@ class Store:
             if not ok:
                 raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: its "
                                  "config is not a JSON table")
+        planned = info.get("n_runs")
+        if isinstance(planned, int) and len(rows) > planned:
+            raise StudyError(f"{self.path}: not as heli-mj wrote it: {len(rows)} runs stored "
+                             f"for a study of {planned} (rows from elsewhere)")
 
     def insert(self, rows: Sequence[Mapping[str, Any]]) -> int:
         """Store ``rows`` in one transaction; returns how many were new."""
