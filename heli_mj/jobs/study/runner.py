@@ -14,6 +14,7 @@ from typing import Any
 from heli_mj.jobs.resources import check as check_resources
 from heli_mj.jobs.resources import study_needs
 from heli_mj.jobs.study.executors import (
+    MACHINE_FAILURE,
     _Dask,
     _gains_key,
     _InProcess,
@@ -50,6 +51,8 @@ class StudyResult:
     setup_s: float  # s, planning, gains and executor start-up until the first submission
     executor: str
     interrupted: bool
+    machine_failures: int = 0  # runs that failed for lack of disk: not stored, redone on resume
+    machine_error: str = ""  # the first of their errors
 
     @property
     def complete(self) -> bool:
@@ -131,7 +134,6 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                                 float(study.base.get("dt_control") or 1e-3),
                                 1 if jobs == 1 or scheduler else jobs, log_runs), out)
     specs = study.runs()
-    out.mkdir(parents=True, exist_ok=True)
     gains = resolve_study_gains(study)  # once, in the parent; workers never synthesise
     with _folder_lock(out), Store.open_for(out, study, run_identity(gains)) as store:
         done_ids = store.done_ids()
@@ -139,6 +141,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
         pending = [s for s in specs if s.run_id not in done_ids]
         by_id = {s.run_id: s for s in pending}
         ran = 0
+        machine: list[str] = []  # errors of runs that failed for lack of disk
         interrupted = False
         executor_name = "none (all runs stored)"
         setup_s = time.perf_counter() - t0
@@ -157,7 +160,9 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                 try:
                     def store_rows(rows: list[dict[str, Any]]) -> None:
                         nonlocal ran
-                        full = [_full_row(by_id[r["run_id"]], r, study.plant) for r in rows]
+                        machine.extend(r["error"] for r in rows if r.get(MACHINE_FAILURE))
+                        full = [_full_row(by_id[r["run_id"]], r, study.plant) for r in rows
+                                if not r.get(MACHINE_FAILURE)]
                         ran += store.insert(full)
                         if progress is not None:
                             progress(resumed + ran, len(specs))
@@ -176,7 +181,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
         status = store.status_counts()
     interrupted = interrupted or (stop() and stored < len(specs))
     return StudyResult(out, len(specs), stored, resumed, ran, status,
-                       time.perf_counter() - t0, setup_s, executor_name, interrupted)
+                       time.perf_counter() - t0, setup_s, executor_name, interrupted,
+                       len(machine), machine[0] if machine else "")
 
 
 def tasks_of(specs: Sequence[RunSpec], gains: Mapping[str, Any], size: int,
