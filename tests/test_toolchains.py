@@ -163,7 +163,10 @@ def test_an_fmu_run_has_the_records_of_a_python_run_and_its_identity(fmus, tmp_p
     pb = _cli("run", "--controller", f"{EXAMPLES / 'fmu' / 'pid.py'}:make", "--duration", "1",
               "--no-video", "--out", str(b))
     assert pa.returncode == 0 and pb.returncode == 0, pa.stderr + pb.stderr
-    assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
+    copies = {"controller.fmu", "controller.py"}  # each run keeps its own controller file
+    assert sorted(p.name for p in a.iterdir() if p.name not in copies) == \
+        sorted(p.name for p in b.iterdir() if p.name not in copies)
+    assert (a / "controller.fmu").is_file() and (b / "controller.py").is_file()
     sa, sb = read_summary(a / "run.mcap"), read_summary(b / "run.mcap")
     assert sa["topics"] == sb["topics"]
     ma, mb = (json.loads((d / "metrics.json").read_text()) for d in (a, b))
@@ -469,3 +472,30 @@ def test_a_study_publishes_its_progress_on_the_live_view():
         live.close()
     assert all(g["total"] == 100 and g["study"] == "s" for g in got)
     assert [g["done"] for g in got] == sorted(g["done"] for g in got)
+
+
+def test_an_fmu_run_replays_from_its_own_copy(fmus, tmp_path):
+    """The FMU (and its sidecar) is copied into the run folder, the replay runs the copy
+    wherever the folder is, to the same metrics; an edited copy is refused, one line."""
+    src = tmp_path / "src"
+    src.mkdir()
+    shutil.copy(fmus["fmi2"], src / "law.fmu")
+    (src / "law.toml").write_text("[parameters]\nK_i = 7.0\n")
+    run = tmp_path / "run"
+    p = _cli("run", "--plant", "analytic", "--controller", str(src / "law.fmu"),
+             "--duration", "1", "--no-video", "--no-plots", "--out", str(run))
+    assert p.returncode == 0, p.stderr
+    assert (run / "controller.fmu").read_bytes() == (src / "law.fmu").read_bytes()
+    assert (run / "controller.toml").read_text() == "[parameters]\nK_i = 7.0\n"
+    shutil.rmtree(src)  # the original is gone: the replay needs only the run folder
+    again = tmp_path / "again"
+    p = _cli("run", "--config", str(run / "config.json"), "--no-video", "--no-plots",
+             "--out", str(again))
+    assert p.returncode == 0, p.stderr
+    a, b = (json.loads((d / "metrics.json").read_text()) for d in (run, again))
+    assert a["rms_elev_last10_deg"] == b["rms_elev_last10_deg"]
+    with open(run / "controller.fmu", "ab") as f:
+        f.write(b"\0")
+    p = _cli("run", "--config", str(run / "config.json"), "--no-video", "--out",
+             str(tmp_path / "third"))
+    assert p.returncode == 2 and "is not the one that ran" in p.stderr, p.stderr

@@ -428,7 +428,11 @@ def load_config_file(path: Path):
             if isinstance(data.get(key), str) and data[key].endswith((".toml", ".json")):
                 data[key] = str(path.parent / data[key])
         spec = data.get("controller")
-        if isinstance(spec, str) and spec.rpartition(":")[0].endswith(".py"):
+        if isinstance(spec, str) and spec.lower().endswith(".fmu"):
+            if not Path(spec).is_absolute():
+                data["controller"] = str(path.parent / spec)
+            _check_controller_file(path, Path(data["controller"]), recorded)
+        elif isinstance(spec, str) and spec.rpartition(":")[0].endswith(".py"):
             target, _, factory = spec.rpartition(":")
             if not Path(target).is_absolute():
                 data["controller"] = f"{path.parent / target}:{factory}"

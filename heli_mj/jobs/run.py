@@ -62,7 +62,8 @@ PHASES = ("setup", "simulate", "outputs", "plots", "overlay", "video")
 #: The files a run writes (what ``replace`` removes, never anything else).
 RUN_FILES = ("run.mcap", "run.mcap.partial", "video.mp4", "metrics.json", "config.json", "rig.toml",
              "gains.json", "scenario.toml", "angles.png", "efforts.png", "fault_estimates.png",
-             "overlay_mujoco_vs_analytic.png", "foxglove-layout.json", "controller.py")
+             "overlay_mujoco_vs_analytic.png", "foxglove-layout.json", "controller.py",
+             "controller.fmu", "controller.toml")
 
 Progress = Callable[[str, int, int], None]
 
@@ -431,21 +432,37 @@ def _write_outputs(exp: Experiment, out: Path, cfg: RunConfig, result: RunResult
         copy = _copy_controller(cfg.controller, out)
         if copy is not None:  # the run replays from its own copy, wherever it is opened
             info["copy"] = copy
-            replay["controller"] = f"{copy}:{cfg.controller.rpartition(':')[2]}"
+            replay["controller"] = (copy if copy.endswith(".fmu") else
+                                    f"{copy}:{cfg.controller.rpartition(':')[2]}")
     files = write_outputs(exp, out, extra, replay)
     if replay:
-        files["controller"] = out / CONTROLLER_COPY
+        files["controller"] = out / replay["controller"].partition(":")[0]
     return files
 
 
 CONTROLLER_COPY = "controller.py"
+FMU_COPY = "controller.fmu"  # and its sidecar, if any, as controller.toml
 
 
 def _copy_controller(spec: str, out: Path) -> str | None:
-    """Copy the file of a ``path/file.py:factory`` controller into the run folder (once);
-    its name there, or None for a controller imported as a module."""
-    from heli_mj.loop.factory import _is_path, load_module, split_spec
+    """Copy the file of a ``path/file.py:factory`` controller, or an FMU with its sidecar,
+    into the run folder (once); its name there, or None for a controller imported as a
+    module or served by another process."""
+    from heli_mj.loop.factory import _is_path, external_kind, load_module, split_spec
 
+    kind = external_kind(spec)
+    if kind == "lockstep":
+        return None
+    if kind == "fmu":
+        from heli_mj.loop.fmu_controller import sidecar_path
+
+        fmu = Path(spec).resolve()
+        if not (out / FMU_COPY).exists():
+            atomic_write(out / FMU_COPY, fmu.read_bytes())
+            if sidecar_path(fmu).is_file():
+                atomic_write(out / sidecar_path(Path(FMU_COPY)).name,
+                             sidecar_path(fmu).read_bytes())
+        return FMU_COPY
     if not _is_path(split_spec(spec)[0]):
         return None
     _, path = load_module(spec)
