@@ -35,22 +35,119 @@ import numpy as np
 
 from heli_mj.settings import RunConfig
 
-OPTION_KEYS = ("plant", "rig", "case", "x0_deg", "duration", "noise_std", "filter_hz", "params",
-               "mismatch", "randomize", "seed", "reward")
-ACTION_LIMIT_V = 50.0  # the action space's bound: beyond any DAC of the rig
+#: Options of a run (constructor keywords and ``reset(options=...)``).
+RUN_OPTION_KEYS = ("plant", "rig", "case", "x0_deg", "duration", "noise_std", "filter_hz",
+                   "params", "mismatch", "randomize", "sensor", "command", "reference",
+                   "disturbance_scale", "fault_scale", "fault_shift_s", "reward")
+#: Options fixed for an environment's life (constructor keywords only): they shape its spaces.
+SPACE_OPTION_KEYS = ("action_period", "action_space", "observation", "info", "seed")
+OPTION_KEYS = RUN_OPTION_KEYS + SPACE_OPTION_KEYS
+ACTION_SPACES = ("volts", "normalized")
+OBSERVATIONS = ("dict", "flat")
+INFOS = ("full", "basic")
 
 
 @dataclass(frozen=True)
 class Reward:
-    """Weights of the quadratic step cost (see the module docstring)."""
+    """Weights of the quadratic step cost (see the module docstring).
+
+    ``divergence_penalty``: the (finite) reward of a period that ends the episode by a
+    divergence, a non-finite action included, in place of its cost.
+    """
 
     w_travel: float = 0.01
     w_effort: float = 1e-3
+    divergence_penalty: float = 100.0
+
+    def __post_init__(self) -> None:
+        from heli_mj.settings import ConfigError
+
+        for name in ("w_travel", "w_effort", "divergence_penalty"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                    math.isfinite(value) and value >= 0):
+                raise ConfigError(f"environment options: reward: {name} must be a finite "
+                                  f"number >= 0, got {value!r}")
 
     def __call__(self, x: np.ndarray, r: np.ndarray, u: np.ndarray, Ts: float) -> float:
         e = np.degrees(x - r)
         return float(-Ts * (e[0] ** 2 + e[1] ** 2 + self.w_travel * e[4] ** 2
                             + self.w_effort * (u[0] ** 2 + u[1] ** 2)))
+
+    def weights(self) -> np.ndarray:
+        """``[w_travel, w_effort, divergence_penalty]`` for the compiled step."""
+        return np.array([self.w_travel, self.w_effort, self.divergence_penalty])
+
+    @classmethod
+    def of(cls, value: Any) -> Reward:
+        """A :class:`Reward` from itself, ``None`` (the default) or a table of its weights."""
+        from heli_mj.settings import ConfigError
+
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - {"w_travel", "w_effort", "divergence_penalty"})
+            if unknown:
+                raise ConfigError(f"environment options: reward: unknown {', '.join(unknown)}; "
+                                  "known: w_travel, w_effort, divergence_penalty")
+            return cls(**value)
+        raise ConfigError("environment options: reward: expected heli_mj.envs.core.Reward or a "
+                          "table of its weights (w_travel, w_effort, divergence_penalty), got "
+                          f"{type(value).__name__}")
+
+
+def _choice(options: dict[str, Any], key: str, known: tuple[str, ...]) -> str:
+    from heli_mj.settings import ConfigError
+
+    value = options.get(key, known[0])
+    if value not in known:
+        raise ConfigError(f"environment options: {key}: expected one of {', '.join(known)}, "
+                          f"got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Spaces:
+    """The options an environment keeps for its life (they shape its spaces and timing)."""
+
+    action_period: float | None  # s; None: one control period
+    action_space: str  # volts | normalized
+    observation: str  # dict | flat
+    info: str  # full | basic
+    seed: int | None
+
+    @classmethod
+    def of(cls, options: dict[str, Any]) -> Spaces:
+        from heli_mj.settings import ConfigError
+
+        period = options.get("action_period")
+        if period is not None and (isinstance(period, bool) or not isinstance(
+                period, int | float) or not (math.isfinite(period) and period > 0)):
+            raise ConfigError("environment options: action_period: expected a positive number "
+                              f"of seconds, got {period!r}")
+        seed = options.get("seed")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                                 or seed < 0):
+            raise ConfigError(f"environment options: seed: expected an integer >= 0, got "
+                              f"{seed!r}")
+        return cls(None if period is None else float(period),
+                   _choice(options, "action_space", ACTION_SPACES),
+                   _choice(options, "observation", OBSERVATIONS),
+                   _choice(options, "info", INFOS), seed)
+
+    def periods(self, Ts: float) -> int:
+        """Control periods per environment step (the action is held over them)."""
+        from heli_mj.settings import ConfigError
+
+        if self.action_period is None:
+            return 1
+        m = self.action_period / Ts
+        if abs(m - round(m)) > 1e-9 or round(m) < 1:
+            raise ConfigError(f"environment options: action_period: {self.action_period:g} s is "
+                              f"not a whole number of control periods of {Ts:g} s")
+        return int(round(m))
 
 
 def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) -> RunConfig:
@@ -63,7 +160,8 @@ def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) 
                           f"{', '.join(OPTION_KEYS)}")
     d: dict[str, Any] = {"plant": options.get("plant", "mujoco"),
                          "case": options.get("case", "case3")}
-    for key in ("rig", "x0_deg", "duration", "noise_std", "filter_hz"):
+    for key in ("rig", "x0_deg", "duration", "noise_std", "filter_hz", "sensor", "command",
+                "disturbance_scale", "fault_scale", "fault_shift_s"):
         if key in options:
             d[key] = list(options[key]) if key == "x0_deg" else options[key]
     if "params" in options:
@@ -81,6 +179,28 @@ def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) 
     return cfg
 
 
+def reference_table(option: Any, scenario_table: np.ndarray | None) -> np.ndarray | None:
+    """The reference of an episode: the ``reference`` option or else the scenario's.
+
+    The option is a built-in profile's name (``"lab"``) or a scenario file's
+    ``[reference]`` table (``{"elevation_deg": [[t, deg], ...], ...}``).
+    """
+    from heli_mj.scenario import ReferenceEntry
+    from heli_mj.settings import ConfigError
+
+    if option is None:
+        return scenario_table
+    entry = {"profile": option} if isinstance(option, str) else option
+    if not isinstance(entry, dict):
+        raise ConfigError("environment options: reference: expected a profile name or a "
+                          f"[reference] table, got {type(option).__name__}")
+    try:
+        return ReferenceEntry.model_validate(entry).reference().table()
+    except ValueError as exc:  # pydantic's ValidationError and ScenarioError
+        first = str(exc).strip().splitlines()
+        raise ConfigError(f"environment options: reference: {' '.join(first[:3])}") from None
+
+
 def observation(y: np.ndarray, r: np.ndarray, t: float) -> dict[str, np.ndarray]:
     """A fresh observation dict (never views of the loop's buffers)."""
     return {"y": np.array(y, dtype=np.float64), "r": np.array(r, dtype=np.float64),
@@ -93,3 +213,15 @@ def bounds() -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
     hi = np.array([math.pi, math.pi, RATE_LIMIT, RATE_LIMIT, 1e6, RATE_LIMIT])
     return {"y": (-2 * hi, 2 * hi), "r": (-hi, hi), "t": (np.zeros(1), np.full(1, 1e6))}
+
+
+#: The flat observation: ``y`` (6), ``r`` (6), ``t`` (1), in this order.
+FLAT_SIZE = 13
+
+
+def flat_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the flat observation (float32): those of :func:`bounds` end to end."""
+    b = bounds()
+    lo = np.concatenate([b[k][0] for k in ("y", "r", "t")]).astype(np.float32)
+    hi = np.concatenate([b[k][1] for k in ("y", "r", "t")]).astype(np.float32)
+    return lo, hi

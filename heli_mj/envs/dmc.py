@@ -32,8 +32,8 @@ from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
-
 from heli_mj_controllers.faults import apply_fault_table_into
+
 from heli_mj.actuation.command import command
 from heli_mj.envs import core
 from heli_mj.plants.base import divergence_code, divergence_reason

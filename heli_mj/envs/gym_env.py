@@ -1,17 +1,21 @@
 """The rig as a Gymnasium environment: ``gymnasium.make("heli_mj/Heli3DOF-v0")``.
 
-One step is one control period of heli-mj's own loop (:class:`heli_mj.loop.simulate.Episode`),
-the action being the controller's output in volts (see :mod:`heli_mj.envs.core` for
-the observation, the reward, the end of an episode and the options). ``reset(seed=...,
-options={...})`` can choose the case or a scenario file, the plant, its parameters and
-the mismatch options, and draw them from study-file variable forms (domain
-randomisation). ``info`` carries the true state, the actuator fault, the applied
-input, saturation and stop contact. ``render_mode="rgb_array"`` renders the rig
-headless (EGL).
+One step is ``action_period`` of heli-mj's own loop (one control period by default)
+with the action held as the controller's output: the loop's own period functions,
+compiled whole (:mod:`heli_mj.envs.stepping`). See :mod:`heli_mj.envs.core` and
+``docs/envs.md`` for the spaces, the reward, the end of an episode and the options.
+``reset(seed=..., options={...})`` can choose the case or a scenario file, the plant,
+its parameters and the mismatch options, the sensor and command chains, the reference,
+and draw them from study-file variable forms (domain randomisation). ``info`` carries
+the true state, the actuator fault, the applied input, saturation and stop contact
+(``info="full"``, the default) or only the time and the divergence reason (``"basic"``).
+``render_mode="rgb_array"`` renders the rig headless (EGL); ``render_fps`` is one frame
+per step at the simulated rate, so ``RecordVideo`` plays in real time.
 """
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import gymnasium as gym
@@ -19,101 +23,162 @@ import numpy as np
 from gymnasium import spaces
 
 from heli_mj.envs import core
+from heli_mj.envs.stepping import O_CODE, O_REWARD, episode_tuple, held_first, typed_list
+
+_PLANT_KEYS = ("plant", "rig", "plant_params", "mismatch", "dt_control", "dt_plant",
+               "disturbance_scale")
 
 
 class Heli3DOFEnv(gym.Env):
     """The 3-DOF helicopter rig with heli-mj's faults, sensor chain, saturation and stops."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
 
     def __init__(self, render_mode: str | None = None, width: int = 640, height: int = 480,
-                 camera: str = "track", reward: core.Reward | None = None,
-                 **options: Any) -> None:
+                 camera: str = "track", reward: Any = None, **options: Any) -> None:
+        from heli_mj.settings import ConfigError
+
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
+        if "reward" in options:  # only by a dict of options: the keyword takes it otherwise
+            raise ConfigError("environment options: reward given twice")
         self.render_mode = render_mode
-        self.defaults = dict(options)
-        core.run_config(self.defaults)  # bad options fail here, not at the first reset
-        self.reward_fn = reward or core.Reward()
+        self.spec_options = core.Spaces.of(options)
+        self.defaults = {k: v for k, v in options.items() if k not in core.SPACE_OPTION_KEYS}
+        self.reward_fn = core.Reward.of(reward)
+        cfg = core.run_config(self.defaults)  # bad options fail here, not at the first reset
+        self.periods = self.spec_options.periods(cfg.dt_control)
+        self.action_period = self.periods * cfg.dt_control
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.action_period}
         self.width, self.height, self.camera = width, height, camera
-        lo, hi = core.ACTION_LIMIT_V, core.ACTION_LIMIT_V
-        self.action_space = spaces.Box(-lo, hi, shape=(2,), dtype=np.float64)
-        b = core.bounds()
-        self.observation_space = spaces.Dict(
-            {k: spaces.Box(b[k][0], b[k][1], dtype=np.float64) for k in ("y", "r", "t")})
+        self.u_max = cfg.plant_heli_params().u_max
+        if self.spec_options.action_space == "normalized":
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Box(-self.u_max, self.u_max, shape=(2,), dtype=np.float64)
+        if self.spec_options.observation == "flat":
+            lo, hi = core.flat_bounds()
+            self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        else:
+            b = core.bounds()
+            self.observation_space = spaces.Dict(
+                {k: spaces.Box(b[k][0], b[k][1], dtype=np.float64) for k in ("y", "r", "t")})
         self._episode: Any = None
         self._renderer: Any = None
         self._render_model: Any = None
+        self._plant: Any = None
+        self._plant_key: str | None = None
+        self._seeded = False
+        self._out = np.zeros(3)
         self.config: Any = None
 
     # -- episode --------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
+              ) -> tuple[Any, dict[str, Any]]:
         from heli_mj.jobs.experiment import make_plant, resolve_case
         from heli_mj.loop.simulate import Episode, control_periods
+        from heli_mj.settings import ConfigError
 
-        merged = {**self.defaults, **(options or {})}
+        options = dict(options or {})
+        fixed = sorted(set(options) & set(core.SPACE_OPTION_KEYS))
+        if fixed:
+            hint = " (give reset(seed=...))" if "seed" in fixed else ""
+            raise ConfigError(f"environment options: {', '.join(fixed)}: a constructor option, "
+                              f"fixed for the environment's life{hint}")
+        if seed is None and not self._seeded:
+            seed = self.spec_options.seed
+        super().reset(seed=seed)
+        self._seeded = True
+        merged = {**self.defaults, **options}
+        reward = core.Reward.of(options["reward"]) if "reward" in options else self.reward_fn
         cfg = core.run_config(merged, self.np_random)
+        if cfg.dt_control * self.periods != self.action_period:
+            raise ConfigError("environment options: the control period cannot change at reset")
         self.noise_seed = int(self.np_random.integers(2**31 - 1))
         cfg = cfg.replace(seed=self.noise_seed)
         self.config = cfg
         scenario = resolve_case(cfg.case, cfg)
-        plant = make_plant(cfg, cfg.plant_heli_params())
+        ref = core.reference_table(merged.get("reference"), scenario.reference_table())
+        key = json.dumps({k: getattr(cfg, k) for k in _PLANT_KEYS}, sort_keys=True)
+        if key != self._plant_key:  # a new rig only when its settings change
+            self._plant, self._plant_key = make_plant(cfg, cfg.plant_heli_params()), key
+        plant = self._plant
         n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
         self._n = n  # one more row than periods: the observation after the last one
-        self._episode = Episode(plant, scenario.faults, cfg.x0(), n + 1, Ts=cfg.dt_control,
-                                sensor=cfg.sensor_chain(), seed=cfg.seed,
-                                command_path=cfg.command_path(),
-                                sensor_fault_table=scenario.sensor_table(),
-                                reference_table=scenario.reference_table())
+        self._episode = ep = Episode(plant, scenario.faults, cfg.x0(), n + 1, Ts=cfg.dt_control,
+                                     sensor=cfg.sensor_chain(), seed=cfg.seed,
+                                     command_path=cfg.command_path(),
+                                     sensor_fault_table=scenario.sensor_table(),
+                                     reference_table=ref)
         self.scenario = scenario
-        self._k = 0
-        self._episode.observe(0)
-        return self._obs(), self._info(code=0)
+        self._tuple = episode_tuple(ep, n, reward.weights())
+        self._list = typed_list([self._tuple])
+        self._kk = self._tuple[0]
+        self._scale = (cfg.plant_heli_params().u_max
+                       if self.spec_options.action_space == "normalized" else 1.0)
+        self._flat = self.spec_options.observation == "flat"
+        self._full = self.spec_options.info == "full"
+        ep.observe(0)
+        return self._obs(), self._info(0, None)
 
-    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool,
-                                                 dict[str, Any]]:
-        ep = self._episode
-        if ep is None:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self._episode is None:
             raise RuntimeError("call reset() before step()")
-        if self._k >= self._n:
+        kk = self._kk
+        k = int(kk[0])
+        if k >= self._n:
             raise RuntimeError("the episode is over: call reset()")
-        u = np.asarray(action, dtype=np.float64).reshape(2)
-        k = self._k
-        code = ep.actuate(k, u)
-        self._k = k + 1
+        u = action
+        if type(u) is not np.ndarray or u.dtype.kind != "f" or u.shape != (2,):
+            u = np.asarray(action, dtype=np.float64).reshape(2)
+        out = self._out
+        flat = np.empty(core.FLAT_SIZE, dtype=np.float32)
+        held_first(self._list, u, self._scale, self.periods, out, flat)
+        code = int(out[O_CODE])
         terminated = code != 0
-        truncated = (not terminated) and self._k >= self._n
-        if not terminated:
-            ep.observe(self._k)  # what the agent sees next (the reference of t_k+1 too)
-        reward = self.reward_fn(ep.pk.x, ep.r, ep.rec[k, 24:26], ep.Ts)
-        return self._obs(), reward, terminated, truncated, self._info(code, k)
+        truncated = (not terminated) and bool(kk[0] >= self._n)
+        obs = flat if self._flat else self._obs()
+        if self._full:
+            info = self._info(code, k)
+        elif terminated:
+            from heli_mj.plants.base import divergence_reason
 
-    def _obs(self) -> dict[str, np.ndarray]:
+            info = {"t": float(kk[0] * self._episode.Ts), "diverged_reason":
+                    divergence_reason(code)}
+        else:
+            info = {}
+        return obs, float(out[O_REWARD]), terminated, truncated, info
+
+    def _obs(self) -> Any:
         ep = self._episode
-        return core.observation(ep.y, ep.r, self._k * ep.Ts)
+        t = float(self._kk[0]) * ep.Ts
+        if self._flat:
+            return np.concatenate([ep.y, ep.r, [t]]).astype(np.float32)
+        return core.observation(ep.y, ep.r, t)
 
-    def _info(self, code: int, k: int | None = None) -> dict[str, Any]:
+    def _info(self, code: int, k: int | None) -> dict[str, Any]:
         from heli_mj.plants.base import divergence_reason
 
         ep = self._episode
-        info: dict[str, Any] = {"t": self._k * ep.Ts, "x": ep.pk.x.copy(),
-                                "noise_seed": self.noise_seed,
+        info: dict[str, Any] = {"t": float(self._kk[0]) * ep.Ts,
                                 "diverged_reason": divergence_reason(code)}
-        if k is not None:
-            row = ep.rec[k]
+        if not self._full:
+            return info
+        info.update(x=ep.pk.x.copy(), noise_seed=self.noise_seed)
+        last = int(self._kk[0]) - 1
+        if k is not None and last >= k:  # the last period of this step
+            row = ep.rec[last]
             u0, v, u = row[20:22], row[22:24], row[24:26]
-            u_max = self.config.plant_heli_params().u_max
             info.update(fault=(v - u0).copy(), command=u0.copy(), applied=u.copy(),
-                        saturated=np.abs(u) >= u_max - 1e-9, at_stop=ep.contact[k].copy())
+                        saturated=np.abs(u) >= self.config.plant_heli_params().u_max - 1e-9,
+                        at_stop=ep.contact[last].copy())
         return info
 
     def trajectory(self) -> Any:
         """The episode so far as a heli-mj :class:`~heli_mj.records.trajectory.Trajectory`."""
-        return self._episode.trajectory(self._k)
+        return self._episode.trajectory(int(self._kk[0]))
 
     # -- render ---------------------------------------------------------------------
 

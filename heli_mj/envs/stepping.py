@@ -1,0 +1,119 @@
+"""An environment step: the loop's own periods with the agent's action held, compiled whole.
+
+:func:`held_step` runs ``m`` control periods of :func:`heli_mj.loop.kernel.actuate` and
+:func:`heli_mj.loop.kernel.observe` (the very functions of ``heli-mj run``'s loop, in
+the same order) with the agent's action as the controller's output, and sums the
+reward of :class:`heli_mj.envs.core.Reward` over them. A non-finite action ends the
+episode before anything reaches the actuators (so MuJoCo never sees it and prints
+nothing) with the reward's finite divergence penalty.
+
+One episode's arrays travel as one tuple (:func:`episode_tuple`) inside a numba typed
+list, so a call from Python costs one argument's dispatch; :func:`held_steps` steps a
+list of N episodes in one call (the native vector environment).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from heli_mj_controllers._jit import jit
+
+from heli_mj.loop.kernel import W_R, W_UC, W_XN, W_Y, actuate, observe
+from heli_mj.plants.base import CONTROL_NOT_FINITE
+
+# out[] of held_step: the summed reward, the divergence code, periods done this step
+O_REWARD, O_CODE, O_PERIODS = 0, 1, 2
+# wr[] (reward weights): w_travel, w_effort, divergence penalty
+DEG2 = (180.0 / math.pi) ** 2
+REC_APPLIED = 24  # the applied input's columns in the loop's record (24, 25)
+
+
+@jit
+def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> None:
+    """Up to ``m`` periods of episode ``e`` with ``u * scale`` (V) held; results in ``out``."""
+    (kk, n, Ts, sc, ss, noise, sft, burst, ref, mc, ms, table, pf, x, ws, mj, warn, ix, iv,
+     cflags, rec, contact, wr) = e
+    k = kk[0]
+    u0 = u[0] * scale
+    u1 = u[1] * scale
+    total = 0.0
+    code = 0
+    done = 0
+    if not (math.isfinite(u0) and math.isfinite(u1)):
+        code = CONTROL_NOT_FINITE
+        total = -wr[2]
+    else:
+        y = ws[W_Y:W_R]
+        r = ws[W_R:W_XN]
+        for _ in range(m):
+            if k >= n:
+                break
+            ws[W_UC] = u0
+            ws[W_UC + 1] = u1
+            code = actuate(k, k * Ts, ws, mc, ms, table, pf, x, mj, warn, ix, iv, cflags, rec,
+                           contact)
+            k += 1
+            done += 1
+            if code != 0:
+                total -= wr[2]
+                break
+            observe(k, k * Ts, x, sc, ss, noise, sft, burst, ref, y, r)
+            ue = rec[k - 1, REC_APPLIED]
+            uf = rec[k - 1, REC_APPLIED + 1]
+            de = x[0] - r[0]
+            dp = x[1] - r[1]
+            dl = x[4] - r[4]
+            total -= Ts * (DEG2 * (de * de + dp * dp + wr[0] * dl * dl)
+                           + wr[1] * (ue * ue + uf * uf))
+    kk[0] = k
+    out[O_REWARD] = total
+    out[O_CODE] = code
+    out[O_PERIODS] = done
+
+
+@jit
+def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, out: np.ndarray) -> None:
+    """:func:`held_step` for each episode of the list ``es``: ``u`` (N, 2), ``out`` (N, 3)."""
+    for i in range(len(es)):
+        held_step(es[i], u[i], scale[i], m, out[i])
+
+
+def episode_tuple(ep: Any, n: int, weights: np.ndarray) -> tuple:
+    """The arrays of a :class:`heli_mj.loop.simulate.Episode` as :func:`held_step` reads them.
+
+    ``n``: the number of periods of the episode (its record holds ``n + 1`` rows);
+    ``weights``: ``[w_travel, w_effort, divergence_penalty]``.
+    """
+    mj_arrays, warn, ix = ep.pk.mj
+    return (np.zeros(1, dtype=np.int64), int(n), float(ep.Ts), ep.sc, ep.ss, ep.noise, ep.sft,
+            ep.burst, ep.ref, ep.mc, ep.ms, ep.table, ep.pk.pf, ep.pk.x, ep.ws, mj_arrays, warn,
+            ix, ep.iv, ep.cflags, ep.rec, ep.contact,
+            np.ascontiguousarray(weights, dtype=np.float64))
+
+
+def typed_list(items: list[tuple]) -> Any:
+    """A numba typed list of episode tuples (one dispatch per call from Python)."""
+    from heli_mj_controllers._jit import disabled
+
+    if disabled():
+        return list(items)
+    from numba.typed import List
+
+    out = List()
+    for item in items:
+        out.append(item)
+    return out
+
+
+@jit
+def held_first(es: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray,
+               flat: np.ndarray) -> None:
+    """:func:`held_step` of the list's one episode, and its flat observation into ``flat``."""
+    e = es[0]
+    held_step(e, u, scale, m, out)
+    ws = e[14]
+    for i in range(12):
+        flat[i] = ws[W_Y + i]
+    flat[12] = e[0][0] * e[2]
