@@ -48,6 +48,7 @@ class Heli3DOFEnv(gym.Env):
         self.defaults = {k: v for k, v in options.items() if k not in core.SPACE_OPTION_KEYS}
         self.reward_fn = core.Reward.of(reward)
         cfg = core.run_config(self.defaults)  # bad options fail here, not at the first reset
+        core.reference_table(self.defaults.get("reference"), None)
         self.periods = self.spec_options.periods(cfg.dt_control)
         self.action_period = self.periods * cfg.dt_control
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.action_period}
