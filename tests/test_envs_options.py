@@ -186,3 +186,50 @@ def test_record_video_plays_at_the_simulated_rate(tmp_path):
         rate = float(s.average_rate)
     assert rate == pytest.approx(50.0)  # one frame per 20 ms step
     assert frames / rate == pytest.approx(0.5 + 0.02, abs=0.021)  # the reset frame too
+
+
+def test_dm_control_draws_fresh_noise_and_fresh_randomisation_at_every_reset():
+    pytest.importorskip("dm_control")
+    from heli_mj.envs.dmc import make_environment
+
+    vary = {"params": {"K_f": {"dist": "uniform", "low": 0.8, "high": 1.2, "relative": True}}}
+    for seed in (None, 3):
+        env = make_environment(seed=seed, case="case1", duration=0.02, randomize=vary)
+        seeds, k_f, y = [], [], []
+        for _ in range(3):
+            ts = env.reset()
+            seeds.append(env.task.cfg.seed)
+            k_f.append(env.task.cfg.plant_params["K_f"])
+            y.append(ts.observation["y"].copy())
+        assert len(set(seeds)) == 3, seeds  # fresh noise stream per episode
+        assert len(set(k_f)) == 3, k_f  # fresh draw per episode (was: once per environment)
+        assert not np.array_equal(y[0], y[1])
+        # the rig of an episode is the drawn one: the thrust gain scales with K_f
+        assert env.task.plant.params.K_f == pytest.approx(k_f[-1])
+    a = make_environment(seed=3, case="case1", duration=0.02, randomize=vary)
+    b = make_environment(seed=3, case="case1", duration=0.02, randomize=vary)
+    for _ in range(2):  # a seed gives the same sequence of episodes
+        np.testing.assert_array_equal(a.reset().observation["y"], b.reset().observation["y"])
+
+
+def test_dm_control_options_and_a_quiet_nan(capfd):
+    pytest.importorskip("dm_control")
+    from heli_mj.envs.dmc import make_environment
+
+    env = make_environment(seed=0, case="case1", duration=0.05, action_period=0.01,
+                           action_space="normalized", reward={"w_effort": 0.0})
+    spec = env.action_spec()
+    assert spec.dtype == np.float32 and float(spec.maximum) == 1.0
+    env.reset()
+    ts = env.step(np.array([0.5, 0.5], dtype=np.float32))
+    assert env.task.episode.rec[9, 20:22].tolist() == [6.0, 6.0]  # 0.5 of 12 V, 10 periods
+    assert ts.observation["t"][0] == pytest.approx(0.01)
+    capfd.readouterr()
+    ts = env.step(np.array([np.nan, 0.0]))
+    assert ts.last() and ts.discount == 0.0 and ts.reward == -Reward().divergence_penalty
+    assert capfd.readouterr() == ("", "")
+    for bad in ({"observation": "flat"}, {"plant": "analytic"}, {"reward": "x"},
+                {"action_period": 0.0003}):
+        with pytest.raises(ConfigError) as exc:
+            make_environment(**bad)
+        _one_line(exc)

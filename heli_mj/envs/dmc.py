@@ -3,26 +3,29 @@
 - :class:`HeliPhysics` is a ``dm_control.mujoco.Physics`` over the rig's MJCF (the model
   heli-mj builds, with any mismatch option) with named read-outs: :meth:`elevation`,
   :meth:`pitch`, :meth:`travel`, their rates and :meth:`at_stop`.
-- :class:`HeliTask` puts heli-mj between the agent and the actuators: in
-  ``before_step`` the action (the controller's output, V) goes through the command path
-  and the scenario's actuator faults into ``ctrl``, with the paper's disturbance torques;
-  ``after_step`` reads the state, the stops and the divergence rules; the observation
-  is the sensor chain's output (noise and sensor faults included) plus the reference
-  and the time. The stage functions are heli-mj's own (:mod:`heli_mj.plants.mujoco_rig`,
-  :mod:`heli_mj.sensing.chain`, ...), so a step here equals a step of heli-mj's loop.
+- :class:`HeliTask` puts heli-mj's loop between the agent and the actuators: in
+  ``before_step`` the action (the controller's output, V, or [-1, 1] of the motor limit
+  with ``action_space="normalized"``) runs the loop's own control periods
+  (:func:`heli_mj.envs.stepping.held_step`: command path, actuator faults, the plant's
+  period on this Physics' ``MjData``, divergence rules, sensor chain and reference, the
+  very functions of ``heli-mj run``), so a step here equals a step of heli-mj's loop
+  and there is one definition of a period. dm_control then calls ``physics.step``,
+  which finds that period done and adds nothing.
 - :func:`make_environment` returns a ``dm_control.rl.control.Environment`` whose control
-  step is heli-mj's control period: a whole number of physics steps (dm_control raises
-  ``ValueError`` otherwise), stepped with plain ``mj_step`` (``legacy_step=False``) so
-  that sensors and state match heli-mj's plant exactly.
+  step is the action period (one control period by default).
 
-Reward, discount and options: :mod:`heli_mj.envs.core` (an episode that diverges ends
-with discount 0; the time limit ends it with discount 1). The MuJoCo plant only.
+Each episode draws a fresh noise seed, and fresh ``randomize`` values, from the task's
+random state (``seed=None``: fresh entropy; an integer: the same sequence of episodes
+in every process). Reward, discount and options: :mod:`heli_mj.envs.core` (an episode
+that diverges ends with discount 0; the time limit ends it with discount 1). The MuJoCo
+plant only.
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
+import json
 from collections.abc import Iterator
 from typing import Any
 
@@ -32,14 +35,13 @@ from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
-from heli_mj_controllers.faults import apply_fault_table_into
 
-from heli_mj.actuation.command import command
 from heli_mj.envs import core
-from heli_mj.plants.base import divergence_code, divergence_reason
-from heli_mj.plants.mujoco_rig import mujoco_after, mujoco_before
-from heli_mj.sensing.chain import sense
-from heli_mj.tasks.reference import reference_at
+from heli_mj.envs.stepping import O_CODE, O_REWARD, episode_tuple, held_first, typed_list
+from heli_mj.plants.base import divergence_reason
+
+_PLANT_KEYS = ("rig", "plant_params", "mismatch", "dt_control", "dt_plant",
+               "disturbance_scale")
 
 
 class HeliPhysics(dmj.Physics):
@@ -50,9 +52,18 @@ class HeliPhysics(dmj.Physics):
     the run as diverged.
     """
 
+    _period_done = False  # set by HeliTask.before_step: the loop ran this step's physics
+
     @contextlib.contextmanager
     def check_invalid_state(self) -> Iterator[None]:
         yield
+
+    def step(self, nstep: int = 1) -> None:
+        """After :class:`HeliTask`'s period nothing is left to do; otherwise plain ``mj_step``."""
+        if self._period_done:
+            self._period_done = False
+            return
+        super().step(nstep)
 
     def _q(self, joint: str) -> float:
         return float(self.named.data.qpos[joint][0])
@@ -90,79 +101,85 @@ class HeliPhysics(dmj.Physics):
                          sd["pitch_limit_force"][0] != 0.0])
 
 
+def _model(cfg: Any) -> Any:
+    from heli_mj.plants.rig import Mismatch, build_model
+
+    return build_model(cfg.plant_heli_params(), Mismatch.from_dict(cfg.mismatch),
+                       timestep=cfg.dt_plant, preset=cfg.rig)
+
+
+def _plant_key(cfg: Any) -> str:
+    return json.dumps({k: getattr(cfg, k) for k in _PLANT_KEYS}, sort_keys=True)
+
+
 class HeliTask(base.Task):
     """heli-mj's scenario, command path and sensor chain around the agent (module docstring)."""
 
-    def __init__(self, cfg: Any, plant: Any, random: Any = None,
-                 reward: core.Reward | None = None) -> None:
+    def __init__(self, options: dict[str, Any], cfg: Any, random: Any = None,
+                 reward: core.Reward | None = None, spaces: core.Spaces | None = None) -> None:
         super().__init__(random=random)
-        from heli_mj.jobs.experiment import resolve_case
-        from heli_mj.loop.simulate import control_periods
-
+        self.options = options
         self.cfg = cfg
-        self.plant = plant  # heli-mj's MujocoPlant on the same model: indices and parameters
-        self.scenario = resolve_case(cfg.case, cfg)
         self.reward_fn = reward or core.Reward()
+        self.spaces = spaces or core.Spaces.of({})
         self.Ts = cfg.dt_control
-        self.n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
-        self.sensor = cfg.sensor_chain()
-        self.command_path = cfg.command_path()
-        self.table = np.ascontiguousarray(self.scenario.faults.to_array())
-        self.sft = np.ascontiguousarray(self.scenario.sensor_table())
-        ref = self.scenario.reference_table()
-        self.ref = np.zeros((0, 5)) if ref is None else np.ascontiguousarray(ref)
+        self.periods = self.spaces.periods(cfg.dt_control)
+        self.u_max = cfg.plant_heli_params().u_max
+        self.key = _plant_key(cfg)
+        self.plant: Any = None
         self.code = 0
+        self._out = np.zeros(3)
+        self._flat = np.zeros(core.FLAT_SIZE, dtype=np.float32)
 
     # -- episode ------------------------------------------------------------------
 
     def initialize_episode(self, physics: HeliPhysics) -> None:
-        from heli_mj.plants.base import full_state
+        from heli_mj.jobs.experiment import make_plant, resolve_case
+        from heli_mj.loop.simulate import Episode, control_periods
 
-        x0 = full_state(self.cfg.x0())
-        names = ("elevation", "pitch", "elevation", "pitch", "travel", "travel")
-        for i, name in enumerate(names):
-            (physics.named.data.qpos if i in (0, 1, 4) else physics.named.data.qvel)[name] = x0[i]
-        n = self.n + 1
-        self.noise = self.sensor.noise(n, self.cfg.seed)
-        self.burst = (np.random.default_rng([int(self.cfg.seed), 0x62757273]).standard_normal(
-            (n, 6)) if np.any(self.sft[:, 1] == 5) else np.zeros((0, 6)))
-        self.sc = self.sensor.constants(self.Ts)
-        self.ss = np.zeros(self.sensor.state_size(self.sft.shape[0]))
-        self.mc = self.command_path.constants(self.Ts)
-        self.ms = np.zeros(self.command_path.state_size())
-        self.k = 0
-        self.x = x0.copy()
-        self.y = np.zeros(6)
-        self.r = np.zeros(6)
-        self.u0 = np.zeros(2)
-        self.v = np.zeros(2)
-        self.u = np.zeros(2)
-        self.contact = np.zeros(2, dtype=np.bool_)
-        self.extra = np.zeros(4)
+        rng = np.random.default_rng(self.random.randint(2**31 - 1))
+        cfg = core.run_config(self.options, rng) if self.options.get("randomize") else self.cfg
+        cfg = cfg.replace(seed=int(rng.integers(2**31 - 1)))  # fresh noise every episode
+        if _plant_key(cfg) != self.key:  # randomised rig: a new model in the same Physics
+            physics._reload_from_model(wrapper.MjModel(_model(cfg)))
+            self.key, self.plant = _plant_key(cfg), None
+        if self.plant is None or self.plant.data is not physics.data.ptr:
+            self.plant = make_plant(cfg, cfg.plant_heli_params(), model=physics.model.ptr)
+            self.plant.data = physics.data.ptr  # the loop steps this Physics' own MjData
+        self.cfg = cfg
+        scenario = resolve_case(cfg.case, cfg)
+        ref = core.reference_table(self.options.get("reference"), scenario.reference_table())
+        self.n = n = control_periods(cfg.dt_control, self.plant.dt_control, cfg.duration)
+        self.episode = ep = Episode(self.plant, scenario.faults, cfg.x0(), n + 1,
+                                    Ts=cfg.dt_control, sensor=cfg.sensor_chain(),
+                                    seed=cfg.seed, command_path=cfg.command_path(),
+                                    sensor_fault_table=scenario.sensor_table(),
+                                    reference_table=ref)
+        self._tuple = episode_tuple(ep, n, self.reward_fn.weights())
+        self._list = typed_list([self._tuple])
+        self._scale = (cfg.plant_heli_params().u_max
+                       if self.spaces.action_space == "normalized" else 1.0)
+        self._out[:] = 0.0
         self.code = 0
-        self.uc = np.zeros(2)
+        ep.observe(0)
 
     def before_step(self, action: np.ndarray, physics: HeliPhysics) -> None:
-        uc = np.asarray(action, dtype=np.float64).reshape(2)
-        self.uc = uc
-        t = self.k * self.Ts
-        command(self.k, uc, self.mc, self.ms, self.u0)
-        apply_fault_table_into(self.table, t, self.u0, self.v)
-        d = physics.data.ptr
-        mujoco_before(t, self.v, d.ctrl, d.qfrc_applied, self.plant.ix, self.plant.pf, self.u)
+        u = np.asarray(action, dtype=np.float64).reshape(2)
+        held_first(self._list, u, self._scale, self.periods, self._out, self._flat)
+        self.code = int(self._out[O_CODE])
+        physics._period_done = True
 
-    def after_step(self, physics: HeliPhysics) -> None:
-        d = physics.data.ptr
-        code = mujoco_after(d.qpos, d.qvel, d.sensordata, d.actuator_force, d.warning.number,
-                            self.plant.ix, self.plant.pf, self.x, self.contact, self.extra)
-        self.code = divergence_code(self.x, self.uc[0], self.uc[1], True) or code
-        self.k += 1
+    @property
+    def x(self) -> np.ndarray:
+        """The true state ``[eps, p, eps', p', lambda, lambda']`` (rad, rad/s)."""
+        return self.episode.pk.x
 
     # -- specs, observation, reward, end ---------------------------------------------
 
     def action_spec(self, physics: HeliPhysics) -> specs.BoundedArray:
-        lim = core.ACTION_LIMIT_V
-        return specs.BoundedArray((2,), np.float64, -lim, lim, name="u_ctrl")
+        if self.spaces.action_space == "normalized":
+            return specs.BoundedArray((2,), np.float32, -1.0, 1.0, name="u_ctrl_normalized")
+        return specs.BoundedArray((2,), np.float64, -self.u_max, self.u_max, name="u_ctrl")
 
     def observation_spec(self, physics: HeliPhysics) -> collections.OrderedDict:
         return collections.OrderedDict(
@@ -170,15 +187,12 @@ class HeliTask(base.Task):
             t=specs.Array((1,), np.float64, name="t"))
 
     def get_observation(self, physics: HeliPhysics) -> collections.OrderedDict:
-        t = self.k * self.Ts
-        if self.k < self.noise.shape[0]:
-            sense(self.k, t, self.x, self.sc, self.ss, self.noise, self.sft, self.burst, self.y)
-            reference_at(t, self.ref, self.r)
-        obs = core.observation(self.y, self.r, t)
-        return collections.OrderedDict(y=obs["y"], r=obs["r"], t=obs["t"])
+        ep = self.episode
+        return collections.OrderedDict(y=ep.y.copy(), r=ep.r.copy(),
+                                       t=np.array([self._tuple[0][0] * self.Ts]))
 
     def get_reward(self, physics: HeliPhysics) -> float:
-        return self.reward_fn(self.x, self.r, self.u, self.Ts)
+        return float(self._out[O_REWARD])
 
     def get_termination(self, physics: HeliPhysics) -> float | None:
         return 0.0 if self.code != 0 else None
@@ -187,22 +201,27 @@ class HeliTask(base.Task):
         return divergence_reason(self.code)
 
 
-def make_environment(seed: int | None = None, reward: core.Reward | None = None,
+def make_environment(seed: int | None = None, reward: Any = None,
                      **options: Any) -> control.Environment:
     """A dm_control environment of the rig (options: :mod:`heli_mj.envs.core`)."""
-    from heli_mj.jobs.experiment import make_plant
-    from heli_mj.plants.rig import Mismatch, build_model
+    from heli_mj.settings import ConfigError
 
     options.setdefault("plant", "mujoco")
     if options["plant"] != "mujoco":
-        raise ValueError("the dm_control environment is the MuJoCo rig (plant = 'mujoco')")
-    rng = np.random.default_rng(seed)
-    cfg = core.run_config(options, rng)
-    cfg = cfg.replace(seed=int(rng.integers(2**31 - 1)) if seed is not None else cfg.seed)
-    raw = build_model(cfg.plant_heli_params(), Mismatch.from_dict(cfg.mismatch),
-                      timestep=cfg.dt_plant, preset=cfg.rig)
-    plant = make_plant(cfg, cfg.plant_heli_params(), model=raw)
-    physics = HeliPhysics.from_model(wrapper.MjModel(raw))
-    task = HeliTask(cfg, plant, random=np.random.RandomState(seed), reward=reward)
+        raise ConfigError("environment options: plant: the dm_control environment is the "
+                          "MuJoCo rig (plant = 'mujoco')")
+    for key in ("observation", "info", "seed"):
+        if key in options:
+            raise ConfigError(f"environment options: {key}: a Gymnasium option; the dm_control "
+                              "environment takes seed= and observes a dict")
+    spaces = core.Spaces.of(options)
+    run = {k: v for k, v in options.items() if k not in core.SPACE_OPTION_KEYS}
+    reward_fn = core.Reward.of(run.pop("reward", reward))
+    core.reference_table(run.get("reference"), None)  # a bad reference fails here
+    random = np.random.RandomState(seed)
+    cfg = core.run_config(run, np.random.default_rng(random.randint(2**31 - 1)))
+    physics = HeliPhysics.from_model(wrapper.MjModel(_model(cfg)))
+    task = HeliTask(run, cfg, random=random, reward=reward_fn, spaces=spaces)
+    period = task.periods * cfg.dt_control
     return control.Environment(physics, task, time_limit=cfg.duration,
-                               control_timestep=cfg.dt_control, legacy_step=False)
+                               control_timestep=period, legacy_step=False)
