@@ -23,7 +23,14 @@ import numpy as np
 from gymnasium import spaces
 
 from heli_mj.envs import core
-from heli_mj.envs.stepping import O_CODE, O_REWARD, episode_tuple, held_first, typed_list
+from heli_mj.envs.stepping import (
+    O_CODE,
+    O_REWARD,
+    entry_point,
+    episode_tuple,
+    held_first,
+    typed_list,
+)
 
 _PLANT_KEYS = ("plant", "rig", "plant_params", "mismatch", "dt_control", "dt_plant",
                "disturbance_scale")
@@ -117,10 +124,11 @@ class Heli3DOFEnv(gym.Env):
         self._tuple = episode_tuple(ep, n, reward.weights())
         self._list = typed_list([self._tuple])
         self._kk = self._tuple[0]
-        self._scale = (cfg.plant_heli_params().u_max
-                       if self.spec_options.action_space == "normalized" else 1.0)
+        self._scale = float(cfg.plant_heli_params().u_max
+                            if self.spec_options.action_space == "normalized" else 1.0)
         self._flat = self.spec_options.observation == "flat"
         self._full = self.spec_options.info == "full"
+        self._entries: dict[Any, Any] = {}
         ep.observe(0)
         return self._obs(), self._info(0, None)
 
@@ -136,7 +144,11 @@ class Heli3DOFEnv(gym.Env):
             u = np.asarray(action, dtype=np.float64).reshape(2)
         out = self._out
         flat = np.empty(core.FLAT_SIZE, dtype=np.float32)
-        held_first(self._list, u, self._scale, self.periods, out, flat)
+        step = self._entries.get(u.dtype)
+        if step is None:  # the compiled step for this action dtype, without the dispatcher
+            step = self._entries[u.dtype] = entry_point(held_first, self._list, u, self._scale,
+                                                        self.periods, out, flat)
+        step(self._list, u, self._scale, self.periods, out, flat)
         code = int(out[O_CODE])
         terminated = code != 0
         truncated = (not terminated) and bool(kk[0] >= self._n)

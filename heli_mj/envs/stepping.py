@@ -74,10 +74,21 @@ def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> N
 
 
 @jit
-def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, out: np.ndarray) -> None:
-    """:func:`held_step` for each episode of the list ``es``: ``u`` (N, 2), ``out`` (N, 3)."""
+def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, active: np.ndarray,
+               out: np.ndarray, flat: np.ndarray) -> None:
+    """:func:`held_step` of each ``active`` episode of the list ``es`` (the vector env).
+
+    ``u`` (N, 2) the actions, ``scale`` (N,), ``out`` (N, 3), ``flat`` (N, 13): each
+    episode's flat observation after the step (:data:`heli_mj.envs.core.FLAT_SIZE`).
+    """
     for i in range(len(es)):
-        held_step(es[i], u[i], scale[i], m, out[i])
+        e = es[i]
+        if active[i]:
+            held_step(e, u[i], scale[i], m, out[i])
+        ws = e[14]
+        for j in range(12):
+            flat[i, j] = ws[W_Y + j]
+        flat[i, 12] = e[0][0] * e[2]
 
 
 def episode_tuple(ep: Any, n: int, weights: np.ndarray) -> tuple:
@@ -117,3 +128,20 @@ def held_first(es: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray,
     for i in range(12):
         flat[i] = ws[W_Y + i]
     flat[12] = e[0][0] * e[2]
+
+
+def entry_point(fn: Any, *args: Any) -> Any:
+    """The compiled entry of ``fn`` for arguments typed as ``args``, bypassing the dispatcher.
+
+    Calling it skips numba's type dispatch (about 1.5-2.5 us of a step here, more than
+    the rest of the Python step): the caller must pass arguments of those same types.
+    Under ``NUMBA_DISABLE_JIT=1`` it is ``fn`` itself.
+    """
+    from heli_mj_controllers._jit import disabled
+
+    if disabled():
+        return fn
+    sig = tuple(fn.typeof_pyval(a) for a in args)
+    if sig not in fn.overloads:
+        fn.compile(sig)
+    return fn.overloads[sig].entry_point

@@ -174,16 +174,44 @@ def _user_controller(cfg: Any) -> Any:
 
 
 def environments(duration: float, bare: Row) -> list[Row]:
-    """A step of the dm_control and Gymnasium environments, per physics step of the rig."""
-    rows = []
+    """The environments against Gymnasium's InvertedPendulum-v5 and dm_control's cartpole."""
     try:
-        from heli_mj.envs import bench_steps
+        from heli_mj.envs import speed
     except ImportError:
-        return rows
-    for name, wall in bench_steps(duration).items():
-        row = Row(f"{name} environment step (zero action)", wall, duration)
-        row.ratio = bare.wall_s / wall
+        return []
+    quick = duration < 10
+    rows = []
+    g = speed.gymnasium_overhead(500 if quick else 4000, 1 if quick else 3)
+    ovh = {k: (g[f"{k}_step"] - g[f"{k}_bare"]) * 1e6 for k in ("pendulum", "rig")}
+    row = Row("Gymnasium env: step cost beyond physics vs InvertedPendulum-v5",
+              0.0, note=f"{ovh['rig']:.1f} us vs {ovh['pendulum']:.1f} us a step (RL options, "
+              "1 ms); ratio = rig / pendulum")
+    row.ratio, row.target = ovh["rig"] / ovh["pendulum"], ("<=", 2.0)
+    rows.append(row)
+    row = Row("Gymnasium env at a 10 ms action period (share of bare)", 0.0,
+              note=f"{g['rig10_step'] * 1e6:.0f} us a step of {g['rig10_physics_steps']:.0f} "
+              "physics steps")
+    row.ratio, row.target = g["rig10_bare"] / g["rig10_step"], (">=", 0.85)
+    rows.append(row)
+    try:
+        d = speed.dm_control_steps(500 if quick else 2000, 1 if quick else 3)
+    except ImportError:
+        d = None
+    if d is not None:
+        row = Row("dm_control env step vs dm_control's own cartpole", 0.0,
+                  note=f"{d['rig'] * 1e6:.1f} us vs {d['cartpole'] * 1e6:.1f} us a step; "
+                  "ratio = cartpole / rig")
+        row.ratio, row.target = d["cartpole"] / d["rig"], (">=", 1.0)
         rows.append(row)
+    v = speed.vector_rates(16, 100 if quick else 1000, 1 if quick else 3)
+    row = Row("native vector env, 16 rigs: physics steps/s per core vs bare", 0.0,
+              note=f"{v['vector']:.0f} vs bare {v['bare']:.0f} steps/s")
+    row.ratio, row.target = v["vector"] / v["bare"], (">=", 0.8)
+    rows.append(row)
+    row = Row("native vector env, 16 rigs: speed-up over SyncVectorEnv", 0.0,
+              note=f"SyncVectorEnv {v['sync']:.0f} physics steps/s")
+    row.ratio = v["vector"] / v["sync"]
+    rows.append(row)
     return rows
 
 
