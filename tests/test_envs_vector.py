@@ -39,7 +39,7 @@ def test_the_vector_env_steps_each_rig_as_its_single_env_and_autoresets_next_ste
     for i, env in enumerate(singles):
         np.testing.assert_array_equal(obs[i], env.reset(seed=10 + i)[0])
     rng = np.random.default_rng(0)
-    for k in range(3):
+    for _ in range(3):
         a = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
         obs, rew, term, trunc, _ = vec.step(a)
         for i, env in enumerate(singles):
