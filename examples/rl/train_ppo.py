@@ -39,8 +39,12 @@ def make_env(duration: float = 20.0, **extra: Any) -> gymnasium.Env:
 
 
 def train(steps: int, out: Path, *, seed: int = 0, n_envs: int = 4, duration: float = 20.0,
-          progress: bool = False) -> tuple[Any, list[tuple[int, float]]]:
-    """Train PPO for ``steps`` environment steps; returns the model and its learning curve."""
+          normalize: bool = False, progress: bool = False) -> tuple[Any, list[tuple[int, float]]]:
+    """Train PPO for ``steps`` environment steps; returns the model and its learning curve.
+
+    ``normalize``: stable-baselines3's ``VecNormalize`` (running mean and variance of the
+    observation and of the return); the model then carries it as ``model.vec_normalize``.
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -48,6 +52,10 @@ def train(steps: int, out: Path, *, seed: int = 0, n_envs: int = 4, duration: fl
 
     torch.set_num_threads(1)
     vec = make_vec_env(lambda: make_env(duration), n_envs=n_envs, seed=seed)
+    if normalize:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        vec = VecNormalize(vec, norm_obs=True, norm_reward=True, gamma=0.99)
     curve: list[tuple[int, float]] = []
 
     class Curve(BaseCallback):
@@ -67,6 +75,7 @@ def train(steps: int, out: Path, *, seed: int = 0, n_envs: int = 4, duration: fl
                 policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0}, seed=seed,
                 device="cpu", verbose=0)
     model.learn(total_timesteps=steps, callback=Curve(), progress_bar=progress)
+    model.vec_normalize = vec if normalize else None
     vec.close()
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "learning_curve.csv", "w", newline="") as f:
@@ -83,8 +92,10 @@ def evaluate(model: Any, duration: float = 20.0) -> dict[str, Any]:
     env = make_env(duration)
     obs, _ = env.reset(seed=123)
     total, done = 0.0, False
+    norm = getattr(model, "vec_normalize", None)
     while not done:
-        action, _ = model.predict(obs, deterministic=True)
+        seen = norm.normalize_obs(obs) if norm is not None else obs
+        action, _ = model.predict(seen, deterministic=True)
         obs, reward, term, trunc, _ = env.step(action)
         total += reward
         done = term or trunc
@@ -123,15 +134,19 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("runs/rl"))
+    ap.add_argument("--normalize", action="store_true",
+                    help="VecNormalize the observation and the return")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    model, curve = train(args.steps, args.out, seed=args.seed, n_envs=args.envs)
+    model, curve = train(args.steps, args.out, seed=args.seed, n_envs=args.envs,
+                         normalize=args.normalize)
     wall = time.perf_counter() - t0
     model.save(args.out / "ppo_case1.zip")
     plot(curve, args.out / "learning_curve.png")
     metrics = evaluate(model)
     metrics["train_wall_s"] = wall
     metrics["train_steps"] = args.steps
+    metrics["normalize"] = args.normalize
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
     print(json.dumps({k: metrics[k] for k in ("rms_elev_last10_deg", "rms_pitch_last10_deg",
                                               "max_abs_elev_after5_deg", "return",

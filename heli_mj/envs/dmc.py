@@ -37,7 +37,7 @@ from dm_control.suite import base
 from dm_env import specs
 
 from heli_mj.envs import core
-from heli_mj.envs.stepping import O_CODE, O_REWARD, episode_tuple, held_first, typed_list
+from heli_mj.envs.stepping import O_CODE, O_LEN, O_REWARD, episode_tuple, held_first, typed_list
 from heli_mj.plants.base import divergence_reason
 
 _PLANT_KEYS = ("rig", "plant_params", "mismatch", "dt_control", "dt_plant",
@@ -128,7 +128,7 @@ class HeliTask(base.Task):
         self.key = _plant_key(cfg)
         self.plant: Any = None
         self.code = 0
-        self._out = np.zeros(3)
+        self._out = np.zeros(O_LEN)
         self._flat = np.zeros(core.FLAT_SIZE, dtype=np.float32)
 
     # -- episode ------------------------------------------------------------------

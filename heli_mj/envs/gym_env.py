@@ -25,6 +25,7 @@ from gymnasium import spaces
 from heli_mj.envs import core
 from heli_mj.envs.stepping import (
     O_CODE,
+    O_LEN,
     O_REWARD,
     entry_point,
     episode_tuple,
@@ -78,7 +79,7 @@ class Heli3DOFEnv(gym.Env):
         self._plant: Any = None
         self._plant_key: str | None = None
         self._seeded = False
-        self._out = np.zeros(3)
+        self._out = np.zeros(O_LEN)
         self.config: Any = None
 
     # -- episode --------------------------------------------------------------------

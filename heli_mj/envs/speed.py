@@ -29,15 +29,21 @@ RL_OPTIONS = {"plant": "mujoco", "case": "case1", "action_space": "normalized",
               "observation": "flat", "info": "basic"}
 
 
-def _best(fn: Callable[[], None], repeat: int, before: Callable[[], None] | None = None
-          ) -> float:
-    best = float("inf")
+def _best(runs: dict[str, tuple[Callable[[], None], Callable[[], None] | None]], repeat: int
+          ) -> dict[str, float]:
+    """Best wall seconds of each ``(run, before)`` of ``runs``, interleaved ``repeat`` times.
+
+    Interleaving puts each run and its bare reference side by side in time, so a busy
+    machine slows both alike instead of whichever ran during the busy minute.
+    """
+    best = dict.fromkeys(runs, float("inf"))
     for _ in range(repeat):
-        if before is not None:
-            before()
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
+        for name, (fn, before) in runs.items():
+            if before is not None:
+                before()
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
     return best
 
 
@@ -79,9 +85,8 @@ def gymnasium_overhead(steps: int = 4000, repeat: int = 3) -> dict[str, float]:
     def ip_restore() -> None:
         mujoco.mj_copyData(ip.data, ip.model, start)
 
-    out["pendulum_step"] = _best(ip_steps, repeat, ip_restore) / steps
-    out["pendulum_bare"] = _best(_bare(ip.model, start, steps, ip.frame_skip), repeat) / steps
-    ip.close()
+    runs: dict[str, Any] = {"pendulum_step": (ip_steps, ip_restore),
+                            "pendulum_bare": (_bare(ip.model, start, steps, ip.frame_skip), None)}
     for key, period in (("rig", None), ("rig10", 0.01)):
         env = _rig_env(steps, action_period=period)
         zero2 = np.zeros(2, dtype=np.float32)
@@ -95,12 +100,16 @@ def gymnasium_overhead(steps: int = 4000, repeat: int = 3) -> dict[str, float]:
 
         env_reset()
         env.step(zero2)  # compile or load the step
-        out[f"{key}_step"] = _best(env_steps, repeat, env_reset) / steps
         env_reset()
         plant = env._plant
-        out[f"{key}_bare"] = _best(_bare(plant.model, plant.data, steps,
-                                         plant.substeps * env.periods), repeat) / steps
+        start_rig = mujoco.MjData(plant.model)
+        mujoco.mj_copyData(start_rig, plant.model, plant.data)
+        runs[f"{key}_step"] = (env_steps, env_reset)
+        runs[f"{key}_bare"] = (_bare(plant.model, start_rig, steps,
+                                     plant.substeps * env.periods), None)
         out[f"{key}_physics_steps"] = float(plant.substeps * env.periods)
+    out.update({k: v / steps for k, v in _best(runs, repeat).items()})
+    ip.close()
     return out
 
 
@@ -120,7 +129,6 @@ def dm_control_steps(steps: int = 2000, repeat: int = 3) -> dict[str, float]:
         for _ in range(steps):
             rig.step(zero2)
 
-    out["rig"] = _best(rig_steps, repeat, rig.reset) / steps
     cart = suite.load("cartpole", "balance", task_kwargs={"random": 0})
     zero1 = np.zeros(1)
     limit = int(round(1000 * cart.control_timestep()))  # its 1000-step episodes
@@ -129,7 +137,9 @@ def dm_control_steps(steps: int = 2000, repeat: int = 3) -> dict[str, float]:
         for _ in range(min(steps, limit - 1)):
             cart.step(zero1)
 
-    out["cartpole"] = _best(cart_steps, repeat, cart.reset) / min(steps, limit - 1)
+    best = _best({"rig": (rig_steps, rig.reset), "cartpole": (cart_steps, cart.reset)}, repeat)
+    out["rig"] = best["rig"] / steps
+    out["cartpole"] = best["cartpole"] / min(steps, limit - 1)
     return out
 
 
@@ -156,7 +166,6 @@ def vector_rates(n: int = 16, steps: int = 1000, repeat: int = 3) -> dict[str, f
     vec.step(zeros)
     substeps = vec.envs[0]._plant.substeps
     physics = n * steps * substeps
-    out = {"vector": physics / _best(vec_steps, repeat, vec_reset)}
     sync = gymnasium.vector.SyncVectorEnv(
         [lambda: Heli3DOFEnv(duration=duration, **RL_OPTIONS) for _ in range(n)])
 
@@ -169,11 +178,12 @@ def vector_rates(n: int = 16, steps: int = 1000, repeat: int = 3) -> dict[str, f
 
     sync_reset()
     sync.step(zeros)
-    out["sync"] = physics / _best(sync_steps, repeat, sync_reset)
-    sync.close()
     vec_reset()
     plant = vec.envs[0]._plant
-    out["bare"] = steps * substeps / _best(_bare(plant.model, plant.data, steps * substeps, 1),
-                                           repeat)
+    start = mujoco.MjData(plant.model)
+    mujoco.mj_copyData(start, plant.model, plant.data)
+    best = _best({"vector": (vec_steps, vec_reset), "sync": (sync_steps, sync_reset),
+                  "bare": (_bare(plant.model, start, n * steps * substeps, 1), None)}, repeat)
+    sync.close()
     vec.close()
-    return out
+    return {k: physics / v for k, v in best.items()}

@@ -23,8 +23,9 @@ from heli_mj_controllers._jit import jit
 from heli_mj.loop.kernel import W_R, W_UC, W_XN, W_Y, actuate, observe
 from heli_mj.plants.base import CONTROL_NOT_FINITE
 
-# out[] of held_step: the summed reward, the divergence code, periods done this step
-O_REWARD, O_CODE, O_PERIODS = 0, 1, 2
+# out[] of held_step: the summed reward, the divergence code, periods done this step, and
+# whether the episode has reached its last period (1.0) or not (0.0)
+O_REWARD, O_CODE, O_PERIODS, O_AT_END, O_LEN = 0, 1, 2, 3, 4
 # wr[] (reward weights): w_travel, w_effort, divergence penalty
 DEG2 = (180.0 / math.pi) ** 2
 REC_APPLIED = 24  # the applied input's columns in the loop's record (24, 25)
@@ -71,6 +72,7 @@ def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> N
     out[O_REWARD] = total
     out[O_CODE] = code
     out[O_PERIODS] = done
+    out[O_AT_END] = 1.0 if k >= n else 0.0
 
 
 @jit
@@ -78,7 +80,7 @@ def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, active: np.nda
                out: np.ndarray, flat: np.ndarray) -> None:
     """:func:`held_step` of each ``active`` episode of the list ``es`` (the vector env).
 
-    ``u`` (N, 2) the actions, ``scale`` (N,), ``out`` (N, 3), ``flat`` (N, 13): each
+    ``u`` (N, 2) the actions, ``scale`` (N,), ``out`` (N, :data:`O_LEN`), ``flat`` (N, 13): each
     episode's flat observation after the step (:data:`heli_mj.envs.core.FLAT_SIZE`).
     """
     for i in range(len(es)):

@@ -22,7 +22,7 @@ from gymnasium.vector.utils import batch_space
 
 from heli_mj.envs import core
 from heli_mj.envs.gym_env import Heli3DOFEnv
-from heli_mj.envs.stepping import O_CODE, O_REWARD, held_steps, typed_list
+from heli_mj.envs.stepping import O_AT_END, O_CODE, O_LEN, O_REWARD, held_steps, typed_list
 
 
 class Heli3DOFVectorEnv(VectorEnv):
@@ -52,8 +52,9 @@ class Heli3DOFVectorEnv(VectorEnv):
         self._list: Any = None
         self._scale = np.ones(num_envs)
         self._active = np.ones(num_envs, dtype=np.bool_)
-        self._out = np.zeros((num_envs, 3))
+        self._out = np.zeros((num_envs, O_LEN))
         self._ended = np.zeros(num_envs, dtype=np.bool_)
+        self._any_ended = False
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
@@ -70,6 +71,7 @@ class Heli3DOFVectorEnv(VectorEnv):
         self._list = typed_list([env._tuple for env in self.envs])
         self._scale[:] = [env._scale for env in self.envs]
         self._ended[:] = False
+        self._any_ended = False
         return self._observations(self._flat_now()), {}
 
     def _flat_now(self) -> np.ndarray:
@@ -87,30 +89,28 @@ class Heli3DOFVectorEnv(VectorEnv):
         if type(u) is not np.ndarray or u.dtype.kind != "f" or u.shape != (self.num_envs, 2):
             u = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         ended = self._ended
-        if ended.any():  # NEXT_STEP autoreset: these start again and ignore their action
+        if self._any_ended:  # NEXT_STEP autoreset: these start again and ignore their action
             for i in np.flatnonzero(ended):
                 env = self.envs[i]
                 env.reset()
                 self._list[i] = env._tuple
                 self._scale[i] = env._scale
-        np.logical_not(ended, out=self._active)
+        active = np.logical_not(ended, out=self._active)
         out = self._out
-        out[ended] = 0.0
         flat = np.empty((self.num_envs, core.FLAT_SIZE), dtype=np.float32)
-        held_steps(self._list, u, self._scale, self._periods, self._active, out, flat)
-        codes = out[:, O_CODE]
-        terminated = codes != 0
-        truncated = ~terminated & self._active & np.array(
-            [e._kk[0] >= e._n for e in self.envs])
-        rewards = out[:, O_REWARD].copy()
+        held_steps(self._list, u, self._scale, self._periods, active, out, flat)
+        terminated = out[:, O_CODE] != 0
+        truncated = (out[:, O_AT_END] != 0) & ~terminated & active
+        rewards = np.where(active, out[:, O_REWARD], 0.0)
+        self._ended = ended = terminated | truncated
+        self._any_ended = bool(ended.any())
         info: dict[str, Any] = {}
-        if terminated.any():
+        if self._any_ended and terminated.any():
             from heli_mj.plants.base import divergence_reason
 
             info["diverged_reason"] = np.array(
-                [divergence_reason(int(c)) for c in codes], dtype=object)
-            info["_diverged_reason"] = terminated.copy()
-        self._ended = terminated | truncated
+                [divergence_reason(int(c)) for c in out[:, O_CODE]], dtype=object)
+            info["_diverged_reason"] = terminated
         return self._observations(flat), rewards, terminated, truncated, info
 
     def _observations(self, flat: np.ndarray) -> Any:

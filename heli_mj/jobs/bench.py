@@ -181,7 +181,7 @@ def environments(duration: float, bare: Row) -> list[Row]:
         return []
     quick = duration < 10
     rows = []
-    g = speed.gymnasium_overhead(500 if quick else 4000, 1 if quick else 3)
+    g = speed.gymnasium_overhead(500 if quick else 4000, 3 if quick else 5)
     ovh = {k: (g[f"{k}_step"] - g[f"{k}_bare"]) * 1e6 for k in ("pendulum", "rig")}
     row = Row("Gymnasium env: step cost beyond physics vs InvertedPendulum-v5",
               0.0, note=f"{ovh['rig']:.1f} us vs {ovh['pendulum']:.1f} us a step (RL options, "
@@ -194,7 +194,7 @@ def environments(duration: float, bare: Row) -> list[Row]:
     row.ratio, row.target = g["rig10_bare"] / g["rig10_step"], (">=", 0.85)
     rows.append(row)
     try:
-        d = speed.dm_control_steps(500 if quick else 2000, 1 if quick else 3)
+        d = speed.dm_control_steps(500 if quick else 2000, 3 if quick else 5)
     except ImportError:
         d = None
     if d is not None:
@@ -203,7 +203,7 @@ def environments(duration: float, bare: Row) -> list[Row]:
                   "ratio = cartpole / rig")
         row.ratio, row.target = d["cartpole"] / d["rig"], (">=", 1.0)
         rows.append(row)
-    v = speed.vector_rates(16, 100 if quick else 1000, 1 if quick else 3)
+    v = speed.vector_rates(16, 100 if quick else 1000, 3 if quick else 5)
     row = Row("native vector env, 16 rigs: physics steps/s per core vs bare", 0.0,
               note=f"{v['vector']:.0f} vs bare {v['bare']:.0f} steps/s")
     row.ratio, row.target = v["vector"] / v["bare"], (">=", 0.8)
