@@ -76,21 +76,38 @@ def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> N
 
 
 @jit
-def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, active: np.ndarray,
-               out: np.ndarray, flat: np.ndarray) -> None:
-    """:func:`held_step` of each ``active`` episode of the list ``es`` (the vector env).
+def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, ended: np.ndarray,
+               out: np.ndarray, flat: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+               truncated: np.ndarray) -> bool:
+    """:func:`held_step` of each episode of the list ``es`` not ``ended`` (the vector env).
 
-    ``u`` (N, 2) the actions, ``scale`` (N,), ``out`` (N, :data:`O_LEN`), ``flat`` (N, 13): each
-    episode's flat observation after the step (:data:`heli_mj.envs.core.FLAT_SIZE`).
+    ``u`` (N, 2) the actions, ``scale`` (N,), ``out`` (N, :data:`O_LEN`), ``flat``
+    (N, 13): each episode's flat observation after the step
+    (:data:`heli_mj.envs.core.FLAT_SIZE`); ``reward``, ``terminated``, ``truncated``
+    (N,): the step's results (0 and False for an episode that had ``ended``, which the
+    caller resets). ``ended`` is updated to the episodes that end at this step; returns
+    whether any does.
     """
+    any_ended = False
     for i in range(len(es)):
         e = es[i]
-        if active[i]:
+        if ended[i]:
+            reward[i] = 0.0
+            terminated[i] = False
+            truncated[i] = False
+            ended[i] = False
+        else:
             held_step(e, u[i], scale[i], m, out[i])
+            reward[i] = out[i, O_REWARD]
+            terminated[i] = out[i, O_CODE] != 0
+            truncated[i] = (not terminated[i]) and out[i, O_AT_END] != 0
+            ended[i] = terminated[i] or truncated[i]
+            any_ended = any_ended or ended[i]
         ws = e[14]
         for j in range(12):
             flat[i, j] = ws[W_Y + j]
         flat[i, 12] = e[0][0] * e[2]
+    return any_ended
 
 
 def episode_tuple(ep: Any, n: int, weights: np.ndarray) -> tuple:

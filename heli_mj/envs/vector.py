@@ -22,7 +22,7 @@ from gymnasium.vector.utils import batch_space
 
 from heli_mj.envs import core
 from heli_mj.envs.gym_env import Heli3DOFEnv
-from heli_mj.envs.stepping import O_AT_END, O_CODE, O_LEN, O_REWARD, held_steps, typed_list
+from heli_mj.envs.stepping import O_CODE, O_LEN, held_steps, typed_list
 
 
 class Heli3DOFVectorEnv(VectorEnv):
@@ -51,7 +51,6 @@ class Heli3DOFVectorEnv(VectorEnv):
         self._periods = first.periods
         self._list: Any = None
         self._scale = np.ones(num_envs)
-        self._active = np.ones(num_envs, dtype=np.bool_)
         self._out = np.zeros((num_envs, O_LEN))
         self._ended = np.zeros(num_envs, dtype=np.bool_)
         self._any_ended = False
@@ -75,10 +74,11 @@ class Heli3DOFVectorEnv(VectorEnv):
         return self._observations(self._flat_now()), {}
 
     def _flat_now(self) -> np.ndarray:
-        flat = np.empty((self.num_envs, core.FLAT_SIZE), dtype=np.float32)
-        self._active[:] = False
-        held_steps(self._list, np.zeros((self.num_envs, 2)), self._scale, 0, self._active,
-                   self._out, flat)
+        n = self.num_envs
+        flat = np.empty((n, core.FLAT_SIZE), dtype=np.float32)
+        held_steps(self._list, np.zeros((n, 2)), self._scale, 0, np.zeros(n, dtype=np.bool_),
+                   self._out, flat, np.empty(n), np.empty(n, dtype=np.bool_),
+                   np.empty(n, dtype=np.bool_))
         return flat
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray,
@@ -95,21 +95,19 @@ class Heli3DOFVectorEnv(VectorEnv):
                 env.reset()
                 self._list[i] = env._tuple
                 self._scale[i] = env._scale
-        active = np.logical_not(ended, out=self._active)
-        out = self._out
-        flat = np.empty((self.num_envs, core.FLAT_SIZE), dtype=np.float32)
-        held_steps(self._list, u, self._scale, self._periods, active, out, flat)
-        terminated = out[:, O_CODE] != 0
-        truncated = (out[:, O_AT_END] != 0) & ~terminated & active
-        rewards = np.where(active, out[:, O_REWARD], 0.0)
-        self._ended = ended = terminated | truncated
-        self._any_ended = bool(ended.any())
+        n = self.num_envs
+        flat = np.empty((n, core.FLAT_SIZE), dtype=np.float32)
+        rewards = np.empty(n)
+        terminated = np.empty(n, dtype=np.bool_)
+        truncated = np.empty(n, dtype=np.bool_)
+        self._any_ended = held_steps(self._list, u, self._scale, self._periods, ended,
+                                     self._out, flat, rewards, terminated, truncated)
         info: dict[str, Any] = {}
         if self._any_ended and terminated.any():
             from heli_mj.plants.base import divergence_reason
 
             info["diverged_reason"] = np.array(
-                [divergence_reason(int(c)) for c in out[:, O_CODE]], dtype=object)
+                [divergence_reason(int(c)) for c in self._out[:, O_CODE]], dtype=object)
             info["_diverged_reason"] = terminated
         return self._observations(flat), rewards, terminated, truncated, info
 
