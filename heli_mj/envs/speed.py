@@ -145,7 +145,9 @@ def dm_control_steps(steps: int = 2000, repeat: int = 3) -> dict[str, float]:
 
 def vector_rates(n: int = 16, steps: int = 1000, repeat: int = 3) -> dict[str, float]:
     """Physics steps per second: ``vector`` (native, ``n`` rigs), ``sync``
-    (``SyncVectorEnv`` of ``n``) and ``bare`` (one rig, ``mj_step`` alone), one core."""
+    (``SyncVectorEnv`` of ``n``) and ``bare`` (``mj_step`` alone advancing each of the
+    ``n`` rigs from its own start by the same physics steps, one rig after the other),
+    one core."""
     import gymnasium
 
     from heli_mj.envs.gym_env import Heli3DOFEnv
@@ -179,11 +181,18 @@ def vector_rates(n: int = 16, steps: int = 1000, repeat: int = 3) -> dict[str, f
     sync_reset()
     sync.step(zeros)
     vec_reset()
-    plant = vec.envs[0]._plant
-    start = mujoco.MjData(plant.model)
-    mujoco.mj_copyData(start, plant.model, plant.data)
+    bares = []  # each rig's own physics from its own start, one rig after the other
+    for env in vec.envs:
+        start = mujoco.MjData(env._plant.model)
+        mujoco.mj_copyData(start, env._plant.model, env._plant.data)
+        bares.append(_bare(env._plant.model, start, steps * substeps, 1))
+
+    def bare_all() -> None:
+        for run in bares:
+            run()
+
     best = _best({"vector": (vec_steps, vec_reset), "sync": (sync_steps, sync_reset),
-                  "bare": (_bare(plant.model, start, n * steps * substeps, 1), None)}, repeat)
+                  "bare": (bare_all, None)}, repeat)
     sync.close()
     vec.close()
     return {k: physics / v for k, v in best.items()}
