@@ -1,28 +1,32 @@
 """What the dm_control and Gymnasium environments share: options, observation, reward.
 
-An environment step is one control period of heli-mj's own loop with the agent in the
-controller's place: the action is the controller's output ``u_ctrl`` (2,) in volts; the
+An environment step is ``action_period`` (one control period by default) of heli-mj's
+own loop with the agent in the controller's place, the action held: the action is the
+controller's output ``u_ctrl`` (2,) in volts (``action_space="volts"``, bounded by the
+rig's motor limit) or as a fraction of that limit (``"normalized"``, float32); the
 command path, the actuator faults of the scenario and the plant follow exactly as in
-:func:`heli_mj.loop.simulate.simulate`; the observation is what a controller would
-see next, through the same sensor chain (with its noise and sensor faults).
+:func:`heli_mj.loop.simulate.simulate` (:mod:`heli_mj.envs.stepping`); the observation
+is what a controller would see next, through the same sensor chain (with its noise and
+sensor faults).
 
-Observation (a dict): ``y`` (6,) the measurement ``[eps, p, eps', p', lambda, lambda']``
-(rad, rad/s), ``r`` (6,) the reference in the same order, ``t`` (1,) the time (s).
+Observation: a dict, ``y`` (6,) the measurement ``[eps, p, eps', p', lambda, lambda']``
+(rad, rad/s), ``r`` (6,) the reference in the same order, ``t`` (1,) the time (s); or
+(``observation="flat"``) the same 13 values end to end, float32.
 
-Reward per step: ``-Ts (e_eps^2 + e_p^2 + w_travel e_lambda^2 + w_effort (u1^2 + u2^2))``
-with the tracking errors in degrees (true state minus reference) and the applied
-inputs in volts; ``w_travel`` = 0.01 and ``w_effort`` = 0.001 by default. An
+Reward per control period, summed over a step: ``-Ts (e_eps^2 + e_p^2 + w_travel
+e_lambda^2 + w_effort (u1^2 + u2^2))`` with the tracking errors in degrees (true state
+minus reference) and the applied inputs in volts; ``w_travel`` = 0.01 and ``w_effort``
+= 0.001 by default; a period that diverges is worth ``-divergence_penalty`` (100). An
 episode ends (terminated, discount 0) when the run diverges by heli-mj's rules
-(``heli_mj.plants.base``), and is cut (truncated, discount 1) at ``duration``.
+(``heli_mj.plants.base``) or the action is not finite, and is cut (truncated, discount
+1) at ``duration``.
 
-Options (constructor keywords, and ``reset(options=...)`` for Gymnasium): ``plant``
-(``mujoco`` or ``analytic``), ``rig`` (``paper`` or ``quanser``, :mod:`heli_mj.plants.presets`),
-``case`` (case1-case3 or a scenario file), ``x0_deg``,
-``duration``, ``noise_std``, ``filter_hz``, ``params`` and ``mismatch`` (tables as in
-a study's ``[base]``), and ``randomize``: variables in a study file's ``[vary]`` form
-(``{"params": {"K_f": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": true}}}``)
-drawn afresh at every reset from the environment's seeded generator (domain
-randomisation).
+Options: :data:`RUN_OPTION_KEYS` (constructor keywords, and ``reset(options=...)`` for
+Gymnasium, that episode only) and :data:`SPACE_OPTION_KEYS` (constructor only); every
+one is documented in ``docs/envs.md``. ``randomize`` takes variables in a study file's
+``[vary]`` form (``{"params": {"K_f": {"dist": "uniform", "low": 0.9, "high": 1.1,
+"relative": true}}}``) drawn afresh at every reset from the environment's seeded
+generator (domain randomisation).
 """
 
 from __future__ import annotations
