@@ -57,6 +57,14 @@ def test_the_volts_space_is_the_rig_s_motor_limit_and_normalised_actions_scale_t
         env.reset(seed=0)
         _, _, _, _, info = env.step(np.array([0.5, -0.25], dtype=np.float32))
         np.testing.assert_allclose(info["command"], [0.5 * u_max, -0.25 * u_max], rtol=1e-7)
+    # a reset that changes the motor limit under a volts space is refused, not mis-sized
+    volts = Heli3DOFEnv(plant="analytic", rig="paper", duration=0.1)
+    with pytest.raises(ConfigError) as exc:
+        volts.reset(options={"rig": "quanser"})
+    assert "motor limit" in _one_line(exc)
+    normalized = Heli3DOFEnv(plant="analytic", rig="paper", duration=0.1, **RL)
+    normalized.reset(options={"rig": "quanser"})
+    assert normalized._scale == 24.0
 
 
 def test_seed_in_the_constructor_seeds_the_first_reset_and_in_reset_options_is_refused():

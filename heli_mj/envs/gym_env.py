@@ -105,6 +105,12 @@ class Heli3DOFEnv(gym.Env):
         cfg = core.run_config(merged, self.np_random)
         if cfg.dt_control * self.periods != self.action_period:
             raise ConfigError("environment options: the control period cannot change at reset")
+        if (self.spec_options.action_space == "volts"
+                and cfg.plant_heli_params().u_max != self.u_max):
+            raise ConfigError(f"environment options: the motor limit of this episode "
+                              f"({cfg.plant_heli_params().u_max:g} V) is not the action "
+                              f"space's ({self.u_max:g} V): give rig and params to the "
+                              "constructor, or use action_space='normalized'")
         self.noise_seed = int(self.np_random.integers(2**31 - 1))
         cfg = cfg.replace(seed=self.noise_seed)
         self.config = cfg
