@@ -5,11 +5,22 @@ so a signal at any phase, start-up included, becomes a request to stop that the 
 honours at its next safe point; a second signal gives up at once
 (``KeyboardInterrupt``, exit 130, still no traceback). Handlers exist only here: jobs
 take the flag as their ``stop_requested`` callback.
+
+User code (a Python controller) is no safe point and may never reach one (a hung
+``step()``): a signal that arrives while it runs
+(:data:`heli_mj.loop.usercode.USER_CODE`) raises
+:class:`~heli_mj.loop.usercode.SignalInterrupt` at once, which the loop turns into a
+stop at that period. A third signal ends the process at once (``os._exit``), whatever
+swallows the first two: what finished is on disk, a log being written is left as
+``run.mcap.partial`` (what ``kill -9`` leaves), and helper processes die with it.
 """
 
 from __future__ import annotations
 
+import os
 import signal
+
+from heli_mj.loop.usercode import USER_CODE, SignalInterrupt
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -21,6 +32,7 @@ class Interrupt:
         self.requested = False
         self.signal_name = ""
         self.signal_number = 0
+        self.count = 0
         self._old: dict[int, object] = {}
 
     def install(self) -> Interrupt:
@@ -39,11 +51,18 @@ class Interrupt:
         self._old.clear()
 
     def _handle(self, signum: int, frame: object) -> None:
+        self.count += 1
+        if self.count >= 3:  # a third: nothing the two before did ended it
+            os.write(2, f"heli-mj: {signal.Signals(signum).name} a third time: stopped at "
+                        "once\n".encode())
+            os._exit(self.exit_code)
         if self.requested:  # a second signal: give up at once
-            raise KeyboardInterrupt
+            raise SignalInterrupt(signum, first=False)
         self.requested = True
         self.signal_name = signal.Signals(signum).name
         self.signal_number = int(signum)
+        if USER_CODE:  # user code is no safe point and may never reach one
+            raise SignalInterrupt(signum, first=True)
 
     def __call__(self) -> bool:
         return self.requested
@@ -54,8 +73,9 @@ class Interrupt:
 
 
 def ignore_signals_in_worker() -> None:
-    """A study worker leaves SIGINT/SIGTERM to the parent: Ctrl-C reaches the whole process
-    group, and a worker killed mid-batch would break the pool instead of letting the parent
-    store what finished."""
+    """A helper process leaves SIGINT/SIGTERM to the parent: Ctrl-C reaches the whole
+    process group, and a worker killed mid-batch would break the pool instead of letting
+    the parent store what finished. (A study's pool gives its workers SIGTERM back after
+    this, so that the pool can stop them: ``heli_mj.jobs.study.executors``.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -21,15 +21,28 @@ loop: it copies ``y`` and ``r`` (a controller may keep them), checks what ``step
 returns and flattens ``signals()``. A controller that raises, returns the wrong
 shape or a signal that does not match its declaration raises :class:`ControllerError`
 with one line naming the controller; a non-finite command is not an error but ends
-the run as diverged ("controller output is not finite").
+the run as diverged ("controller output is not finite"). A ``SystemExit`` or
+``KeyboardInterrupt`` that the controller raises itself (not a signal) is its failure
+too: a :class:`ControllerError` with ``exited`` set, which ends the run as failed
+with the reason (:mod:`heli_mj.loop.simulate`). Every call into the controller is
+marked (:data:`heli_mj.loop.usercode.USER_CODE`), so that a signal ends even a hung
+``step()``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+from heli_mj.loop.usercode import USER_CODE, SignalInterrupt, is_signal
+
+#: Signal values a controller may declare in all: the log's ``/controller`` message
+#: holds ``t`` and one field per value, and a protobuf message of this encoding at
+#: most 2047 fields (a field number of two varint bytes).
+MAX_SIGNAL_VALUES = 2046
 
 
 class ControllerError(ValueError):
@@ -40,6 +53,22 @@ class ControllerError(ValueError):
     """
 
     t: float | None = None
+    #: True when the controller raised ``SystemExit`` or ``KeyboardInterrupt`` itself:
+    #: the run ends as failed, with its files, rather than as bad input.
+    exited: bool = False
+
+
+def user_code_error(name: str, call: str, exc: BaseException,
+                    t: float | None = None) -> ControllerError:
+    """The one line for user code whose ``call`` (``"step()"``) raised ``exc`` (at the
+    time ``t``, s); a real signal is re-raised: it is the command's, not the controller's."""
+    if is_signal(exc):
+        raise exc
+    when = "" if t is None else f" at t = {t:.4f} s:"
+    err = ControllerError(f"controller {name}: {call} raised{when} {type(exc).__name__}: "
+                          f"{_one_line(exc)}")
+    err.exited = isinstance(exc, SystemExit | KeyboardInterrupt)
+    return err
 
 
 def controller_name(controller: Any) -> str:
@@ -70,6 +99,19 @@ def signal_shapes(controller: Any) -> dict[str, tuple[int, ...]]:
             raise ControllerError(f"controller {name}: signal {key!r}: shape {shape} is not "
                                   "a scalar (), a vector (n,) or a matrix (n, m)")
         out[key] = shape
+    total = sum(math.prod(s) for s in out.values())
+    if total > MAX_SIGNAL_VALUES:
+        raise ControllerError(f"controller {name}: signal_shapes declare {total} values; at "
+                              f"most {MAX_SIGNAL_VALUES} are logged")
+    flat: dict[str, str] = {"t": "t"}
+    for key, shape in out.items():
+        for index in np.ndindex(*shape) if shape else [()]:
+            field = key + "".join(f"_{i}" for i in index)
+            if field in flat:
+                raise ControllerError(f"controller {name}: signal {key!r} flattens to "
+                                      f"{field!r}, which {flat[field]!r} also gives (or is "
+                                      "the time column t)")
+            flat[field] = key
     if out and not callable(getattr(controller, "signals", None)):
         raise ControllerError(f"controller {name}: declares signal_shapes but has no signals()")
     return out
@@ -78,6 +120,10 @@ def signal_shapes(controller: Any) -> dict[str, tuple[int, ...]]:
 def check_controller(controller: Any, Ts: float) -> None:
     """Raise :class:`ControllerError` unless ``controller`` has the interface and period ``Ts``."""
     name = controller_name(controller)
+    if isinstance(controller, type):
+        raise ControllerError(f"controller {name}: is the class {controller.__qualname__}, "
+                              "not an instance of it (the factory must return "
+                              f"{controller.__qualname__}(...))")
     for attr in ("reset", "step"):
         if not callable(getattr(controller, attr, None)):
             raise ControllerError(f"controller {name}: has no {attr}() method")
@@ -85,6 +131,9 @@ def check_controller(controller: Any, Ts: float) -> None:
     if isinstance(period, bool) or not isinstance(period, int | float):
         raise ControllerError(f"controller {name}: Ts must be a number of seconds, got "
                               f"{period!r}")
+    if not (math.isfinite(period) and period > 0):
+        raise ControllerError(f"controller {name}: Ts must be a positive, finite number of "
+                              f"seconds, got {period!r}")
     if abs(float(period) - Ts) > 1e-12:
         raise ControllerError(f"controller {name}: its period Ts = {period} s differs from the "
                               f"plant's control period {Ts} s")
@@ -112,22 +161,21 @@ class PythonTick:
                  u_out: np.ndarray, sig: np.ndarray) -> None:
         try:
             self._sample(t, y, r, u_out, sig)
-        except ControllerError as exc:
-            exc.t = t
+        except (ControllerError, SignalInterrupt) as exc:
+            exc.t = t  # the periods before t are whole
             raise
 
     def _sample(self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray,
                 sig: np.ndarray) -> None:
         try:
-            u = self._step(t, y.copy(), r.copy())
-        except Exception as exc:  # noqa: BLE001 - any failure of user code is one line
-            raise ControllerError(f"controller {self.name}: step() raised at t = {t:.4f} s: "
-                                  f"{type(exc).__name__}: {_one_line(exc)}") from exc
-        try:
-            a = np.asarray(u, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ControllerError(f"controller {self.name}: step() must return 2 numbers "
-                                  f"(volts), got {type(u).__name__}") from None
+            with USER_CODE:
+                u = self._step(t, y.copy(), r.copy())
+        except BaseException as exc:  # noqa: BLE001 - any failure of user code is one line
+            raise user_code_error(self.name, "step()", exc, t) from None
+        a = _real_numbers(u)
+        if a is None:
+            raise ControllerError(f"controller {self.name}: step() must return 2 real numbers "
+                                  f"(volts), got {_kind(u)}")
         if a.shape != (2,):
             raise ControllerError(f"controller {self.name}: step() returned shape {a.shape}, "
                                   "expected (2,) (front, back volts)")
@@ -138,23 +186,55 @@ class PythonTick:
 
     def _copy_signals(self, t: float, sig: np.ndarray) -> None:
         try:
-            values = self._signals()
-        except Exception as exc:  # noqa: BLE001
-            raise ControllerError(f"controller {self.name}: signals() raised at t = {t:.4f} s: "
-                                  f"{type(exc).__name__}: {_one_line(exc)}") from exc
+            with USER_CODE:
+                values = self._signals()
+                missing = [key for key, *_ in self.fields if key not in values]
+        except BaseException as exc:  # noqa: BLE001
+            raise user_code_error(self.name, "signals()", exc, t) from None
+        if missing:
+            raise ControllerError(f"controller {self.name}: signals() has no {missing[0]!r} "
+                                  "(declared in signal_shapes)")
         for key, off, size, shape in self.fields:
-            if key not in values:
-                raise ControllerError(f"controller {self.name}: signals() has no {key!r} "
-                                      "(declared in signal_shapes)")
-            try:
-                v = np.asarray(values[key], dtype=np.float64)
-            except (TypeError, ValueError):
+            v = _real_numbers(values[key])
+            if v is None:
                 raise ControllerError(f"controller {self.name}: signal {key!r} is not "
-                                      "numeric") from None
+                                      f"real numbers (got {_kind(values[key])})")
             if v.shape != shape:
                 raise ControllerError(f"controller {self.name}: signal {key!r} has shape "
                                       f"{v.shape}, declared {shape}")
             sig[off:off + size] = v.ravel()
+
+
+def _real_numbers(value: Any) -> np.ndarray | None:
+    """``value`` as float64 if it holds real numbers only (ints, floats), else None:
+    strings, booleans and complex numbers are refused, never converted (a complex
+    number would lose its imaginary part, ``"1"`` would become 1.0)."""
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):
+        return None
+    if a.dtype.kind in "iuf":
+        return a.astype(np.float64, copy=False)
+    if a.dtype.kind == "O":  # e.g. a list of Fractions or Decimals: each a real number
+        import numbers
+
+        if all(isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+               for v in a.ravel()):
+            try:
+                return a.astype(np.float64)
+            except (TypeError, ValueError):
+                return None
+    return None
+
+
+def _kind(value: Any) -> str:
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):
+        return type(value).__name__
+    kinds = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes",
+             "O": "objects", "M": "datetimes", "m": "timedeltas", "V": "raw data"}
+    return f"{type(value).__name__} of {kinds.get(a.dtype.kind, a.dtype.name)}"
 
 
 def _one_line(exc: BaseException) -> str:

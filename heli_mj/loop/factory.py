@@ -21,7 +21,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from heli_mj.loop.controller import ControllerError, check_controller
+from heli_mj.loop.controller import ControllerError, check_controller, user_code_error
+from heli_mj.loop.usercode import USER_CODE
 
 
 def split_spec(spec: str) -> tuple[str, str]:
@@ -61,17 +62,19 @@ def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
             module = importlib.util.module_from_spec(loader_spec)
             sys.modules[name] = module
             try:
-                loader_spec.loader.exec_module(module)
-            except BaseException as exc:
+                with USER_CODE:
+                    loader_spec.loader.exec_module(module)
+            except BaseException as exc:  # noqa: BLE001 - sys.exit() at import too: one line
                 sys.modules.pop(name, None)
-                if isinstance(exc, KeyboardInterrupt | SystemExit):
-                    raise
+                user_code_error(spec, "", exc)  # re-raises a real signal
                 raise ControllerError(f"controller {spec}: importing {target} failed: "
                                       f"{type(exc).__name__}: {_short(exc)}") from None
         return module, path
     try:
-        module = importlib.import_module(target)
-    except Exception as exc:  # noqa: BLE001 - user code: one line
+        with USER_CODE:
+            module = importlib.import_module(target)
+    except BaseException as exc:  # noqa: BLE001 - user code: one line
+        user_code_error(spec, "", exc)  # re-raises a real signal
         raise ControllerError(f"controller {spec}: cannot import {target}: "
                               f"{type(exc).__name__}: {_short(exc)}") from None
     file = getattr(module, "__file__", None)
@@ -88,8 +91,10 @@ def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None)
     if not callable(factory):
         raise ControllerError(f"controller {spec}: {factory_name} is not callable")
     try:
-        controller = factory(params, Ts)
-    except Exception as exc:  # noqa: BLE001 - user code: one line
+        with USER_CODE:
+            controller = factory(params, Ts)
+    except BaseException as exc:  # noqa: BLE001 - user code, sys.exit() too: one line
+        user_code_error(spec, "", exc)  # re-raises a real signal
         raise ControllerError(f"controller {spec}: {factory_name}(params, Ts) raised "
                               f"{type(exc).__name__}: {_short(exc)}") from None
     try:

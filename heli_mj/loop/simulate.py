@@ -23,7 +23,14 @@ import numpy as np
 
 from heli_mj.actuation.command import PAPER as NO_COMMAND_PATH
 from heli_mj.actuation.command import CommandPath
-from heli_mj.loop.controller import ControllerError, PythonTick, check_controller, signal_shapes
+from heli_mj.loop.controller import (
+    ControllerError,
+    PythonTick,
+    check_controller,
+    controller_name,
+    signal_shapes,
+    user_code_error,
+)
 from heli_mj.loop.kernel import (
     V_DATA,
     V_EXTRA,
@@ -45,6 +52,7 @@ from heli_mj.loop.kernel import (
     observe,
     run_block,
 )
+from heli_mj.loop.usercode import USER_CODE, SignalInterrupt
 from heli_mj.plants.base import divergence_reason
 from heli_mj.records.trajectory import RecordLayout, Trajectory
 from heli_mj.sensing import faults as sensor_faults_module
@@ -71,9 +79,17 @@ def _controller_stage(controller: Any, loop: str) -> tuple[Any, np.ndarray, np.n
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
     if loop != "plain" and callable(kernel):
-        tick, cc, cs = kernel()
-        return (compiled_tick(tick), np.ascontiguousarray(cc, dtype=np.float64),
-                np.ascontiguousarray(cs, dtype=np.float64), True)
+        try:
+            with USER_CODE:
+                made = kernel()
+            tick, cc, cs = made
+            return (compiled_tick(tick), np.ascontiguousarray(cc, dtype=np.float64),
+                    np.ascontiguousarray(cs, dtype=np.float64), True)
+        except BaseException as exc:  # noqa: BLE001 - user code: one line
+            err = user_code_error(controller_name(controller), "kernel()", exc)
+            raise ControllerError(f"{err}; kernel() must return (tick, constants, state): a "
+                                  "numba function of the tick signature and two float "
+                                  "arrays (heli_mj.loop.kernel.tick_signature)") from None
     if loop == "compiled":
         raise ValueError("loop = 'compiled' needs a controller with kernel() (a compiled "
                          "tick); Python controllers run in the plain loop")
@@ -230,7 +246,11 @@ def simulate(
     n = control_periods(Ts, plant.dt_control, duration)
     if block_size < 1:
         raise ValueError(f"block_size must be >= 1, got {block_size}")
-    controller.reset()
+    try:
+        with USER_CODE:
+            controller.reset()
+    except BaseException as exc:  # noqa: BLE001 - user code: one line
+        raise user_code_error(controller_name(controller), "reset()", exc) from None
     tick, cc, cs, compiled = _controller_stage(controller, loop)
     ep = Episode(plant, faults, x0, n, Ts=Ts, sensor=sensor, seed=seed,
                  command_path=command_path, sensor_fault_table=sensor_fault_table,
@@ -243,6 +263,7 @@ def simulate(
     code = 0
     interrupted = False
     flushed = 0
+    failed: str | None = None  # the controller ended the run itself (sys.exit() in step())
     # The compiled block releases the GIL: while it computes block k + 1 in a second
     # thread, this one hands block k to on_block (the MCAP log's encoding and
     # compression). The two touch disjoint rows of the record, so the numbers are those
@@ -272,22 +293,32 @@ def simulate(
                 done += rows  # a block already computed ahead is kept: its rows are whole
                 interrupted = done < n  # unless it finished the run
                 break
+    except SignalInterrupt as exc:
+        # A signal while a Python controller ran (a hung step() never returns to be
+        # polled): a stop at that period, whose predecessors are whole.
+        t_hit = getattr(exc, "t", None)
+        if not exc.first or t_hit is None or stop_requested is None or not stop_requested():
+            raise
+        done, interrupted = int(round(t_hit / Ts)), True
     except ControllerError as exc:
         # A Python controller failed in a period (the plain loop is sequential): the
         # periods before it are whole; hand them to on_block so the log keeps them.
         kept = done if exc.t is None else int(round(exc.t / Ts))
-        if on_block is not None and kept > flushed:
-            on_block(layout.trajectory(rec, contact, kept, Ts), flushed, kept)
-        raise
+        if exc.exited:  # SystemExit / KeyboardInterrupt of its own: a failed run, whole
+            done, failed = kept, str(exc)
+        else:
+            if on_block is not None and kept > flushed:
+                on_block(layout.trajectory(rec, contact, kept, Ts), flushed, kept)
+            raise
     finally:
         if ahead is not None:
             ahead.close()
     traj = layout.trajectory(rec, contact, done, Ts)
     traj.x_final = pk.x.copy()
     traj.interrupted = interrupted
-    traj.diverged = code != 0
+    traj.diverged = code != 0 or failed is not None
     traj.meta.update({
-        "diverged_reason": divergence_reason(code),
+        "diverged_reason": failed or divergence_reason(code),
         "wall_s": time.perf_counter() - wall0,
         "dt_control": Ts,
         "duration_requested": float(duration),
