@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import errno
 import json
 import sys
 import time
@@ -12,6 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from heli_mj.cli.errors import classify
 from heli_mj.cli.parser import UsageError, build_parser
 from heli_mj.cli.signals import Interrupt, ignore_signals_in_worker
 
@@ -31,38 +31,6 @@ def dispatch(argv: Sequence[str] | None, interrupt: Interrupt) -> int:
         code, text = classify(exc)
         print(text, file=sys.stderr)
         return code
-
-
-def classify(exc: BaseException) -> tuple[int, str]:
-    """The exit code and the one line of an error."""
-    from heli_mj_controllers.faults import ScenarioError
-    from heli_mj_controllers.gains import GainsError
-    from heli_mj.loop.controller import ControllerError
-    from heli_mj.settings import ConfigError
-
-    if isinstance(exc, UsageError):
-        return EXIT_USAGE, _one(str(exc))
-    if isinstance(exc, ConfigError | ScenarioError | GainsError | ControllerError):
-        return EXIT_USAGE, _one(f"heli-mj: error: {exc}")
-    if isinstance(exc, OSError):
-        if exc.errno == errno.ENOSPC:
-            return EXIT_FAILURE, _one(f"heli-mj: error: the disk is full (writing "
-                                      f"{exc.filename or 'an output'}); free space and rerun")
-        if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EISDIR):
-            return EXIT_USAGE, _one(f"heli-mj: error: cannot write {exc.filename or 'output'}: "
-                                    f"{exc.strerror}")
-        return EXIT_FAILURE, _one(f"heli-mj: error: {exc.strerror or exc}: {exc.filename or ''}")
-    from heli_mj_controllers.synthesis import SynthesisError
-
-    if isinstance(exc, SynthesisError):
-        return EXIT_FAILURE, _one(f"heli-mj: synthesis failed: {exc}")
-    from heli_mj.records.video import RenderError
-
-    if isinstance(exc, RenderError):
-        return EXIT_FAILURE, _one(f"heli-mj: error: {exc}")
-    if isinstance(exc, MemoryError):
-        return EXIT_FAILURE, "heli-mj: error: out of memory (a shorter run or fewer workers)"
-    return EXIT_FAILURE, _one(f"heli-mj: unexpected error: {type(exc).__name__}: {exc}")
 
 
 def _one(text: str) -> str:
@@ -550,7 +518,8 @@ def cmd_study(args: argparse.Namespace, interrupt: Interrupt) -> int:
     try:
         result = run_study(study, out, jobs=args.jobs, scheduler=args.scheduler,
                            progress=bar, log_runs=args.log_runs, stop_requested=interrupt,
-                           worker_init=ignore_signals_in_worker)
+                           worker_init=ignore_signals_in_worker,
+                           run_time_limit_s=args.run_time_limit)
     finally:
         bar.close()
     if result.interrupted:
@@ -570,8 +539,18 @@ def cmd_study(args: argparse.Namespace, interrupt: Interrupt) -> int:
     if s.get("ok", 0) == 0:
         print(f"heli-mj study: no run of {study.name} succeeded (diverged {s['diverged']}, "
               f"error {s['error']}); see {paths['summary']}", file=sys.stderr)
-        return EXIT_FAILURE
-    return 0
+        return _late_signal("study", interrupt) or EXIT_FAILURE
+    return _late_signal("study", interrupt) or 0
+
+
+def _late_signal(what: str, interrupt: Interrupt) -> int | None:
+    """128 + the signal, with a note, if one arrived after the runs were complete (while
+    the report was written, which then finished: its files are whole); else None."""
+    if not interrupt():
+        return None
+    print(f"heli-mj {what}: {interrupt.signal_name} arrived after the runs were complete; "
+          "the report was finished and its files are whole", file=sys.stderr)
+    return interrupt.exit_code
 
 
 # -- falsify, boundary, sensitivity ---------------------------------------------------------
@@ -636,7 +615,7 @@ def cmd_falsify(args: argparse.Namespace, interrupt: Interrupt) -> int:
                 print(f"    replay: {replay_command(p.run_id, path)}")
     print(_runs_line(result))
     print(f"  report: {result.report}")
-    return EXIT_FAILURE if result.falsified else 0
+    return _late_signal("falsify", interrupt) or (EXIT_FAILURE if result.falsified else 0)
 
 
 def cmd_boundary(args: argparse.Namespace, interrupt: Interrupt) -> int:
@@ -678,7 +657,7 @@ def cmd_boundary(args: argparse.Namespace, interrupt: Interrupt) -> int:
           f"already stored) in {result.wall_s:.1f} s; the study's grid: {result.grid_runs} "
           f"runs ({result.grid_per_arm} per design)")
     print(f"  report: {result.report}; picture: {result.figure}")
-    return 0
+    return _late_signal("boundary", interrupt) or 0
 
 
 def cmd_sensitivity(args: argparse.Namespace, interrupt: Interrupt) -> int:
@@ -706,7 +685,7 @@ def cmd_sensitivity(args: argparse.Namespace, interrupt: Interrupt) -> int:
                                               for r in mine))
     print(_runs_line(result))
     print(f"  report: {result.report}")
-    return 0
+    return _late_signal("sensitivity", interrupt) or 0
 
 
 def cmd_bench(args: argparse.Namespace, interrupt: Interrupt) -> int:

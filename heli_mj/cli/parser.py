@@ -203,6 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None,
                    help="Dask scheduler address tcp://HOST:PORT, or 'local' for a LocalCluster")
     p.add_argument("--log-runs", action="store_true", help="write an MCAP log for every run")
+    p.add_argument("--run-time-limit", type=positive_float, default=None, metavar="S",
+                   help="wall-clock limit of each run of a user controller, s (default 60 + "
+                        "10 x the run's duration); a run past it is stored as an error")
     p.add_argument("--report", type=Path, default=None, metavar="DIR",
                    help="rebuild summary.md and the maps of DIR from its stored results")
 

@@ -319,6 +319,7 @@ def simulate(
     traj.diverged = code != 0 or failed is not None
     traj.meta.update({
         "diverged_reason": failed or divergence_reason(code),
+        "controller_failed": failed,
         "wall_s": time.perf_counter() - wall0,
         "dt_control": Ts,
         "duration_requested": float(duration),

@@ -25,16 +25,17 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from heli_mj.jobs.study.executors import _make_executor, _one_line, default_jobs
+from heli_mj.jobs.study.executors import _make_executor, default_jobs
 from heli_mj.jobs.study.runner import (
     _drive,
     _full_row,
     batch_size,
+    executor_failed,
     resolve_study_gains,
     run_identity,
     tasks_of,
 )
-from heli_mj.jobs.study.spec import RunSpec, Study, StudyError
+from heli_mj.jobs.study.spec import RunSpec, Study, StudyError, StudyFailure
 from heli_mj.jobs.study.store import Store, _folder_lock, rho_column
 
 ORIGIN = ("origin", "TEXT")
@@ -135,7 +136,8 @@ class Evaluator:
 
     def _run(self, pending: Sequence[tuple[RunSpec, str]]) -> None:
         if self._executor is None:
-            self._executor = _make_executor(self.jobs, self.scheduler, self.worker_init)
+            self._executor = _make_executor(self.jobs, self.scheduler, self.worker_init,
+                                            self.stop)
             self.executor_name = self._executor.name
         ex = self._executor
         by_id = {s.run_id: (s, o) for s, o in pending}
@@ -155,11 +157,11 @@ class Evaluator:
 
         try:
             _drive(ex, tasks, 2 * ex.workers + 1, self.stop, store_rows)
-        except (StudyError, KeyboardInterrupt):
+        except (StudyError, StudyFailure, KeyboardInterrupt):
             raise
         except Exception as exc:  # a worker process died (segfault, out of memory)
-            raise StudyError(f"the executor failed ({_one_line(exc)}); {self.store.count()} "
-                             f"runs stored in {self.out}; rerun to resume") from None
+            raise StudyFailure(f"{executor_failed(exc)}; {self.store.count()} runs stored in "
+                               f"{self.out}; rerun to resume") from None
 
     @property
     def wall_s(self) -> float:

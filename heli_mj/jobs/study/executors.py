@@ -1,7 +1,10 @@
 """Where study runs execute: in this process, a local process pool, or Dask.
 
 Workers run batches of runs (:func:`run_batch`) with the gains the parent resolved once
-and return rows; only the parent writes the store.
+and return rows; only the parent writes the store. A user controller's runs go to a
+supervised child of the worker (:mod:`heli_mj.jobs.study.supervisor`), so that its
+crash, exit, hang or fork costs that run only. Pool workers obey SIGTERM, so the pool
+can always stop them (and does, after a grace period, on a stop or a failure).
 """
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from heli_mj.jobs.study.spec import STORED_METRICS, StudyError
+from heli_mj.jobs.study.spec import STORED_METRICS, StudyError, StudyFailure
 from heli_mj.settings import RunConfig
 
 # ---------------------------------------------------------------------------
@@ -52,6 +55,9 @@ def run_one(config: Mapping[str, Any], gains: Any, log_dir: str | None = None,
             rho = evaluate(requirements, experiment_signals(exp))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a failed study
         return {"status": "error", "error": _one_line(exc)}
+    failed = exp.trajectory.meta.get("controller_failed")
+    if failed:  # the controller ended the run itself (sys.exit() in step()): its failure
+        return {"status": "error", "error": failed}
     out = {k: metrics.get(k) for k in STORED_METRICS}
     out.update((f"rho.{name}", float(v)) for name, v in rho.items())
     out["status"] = "diverged" if metrics.get("diverged") else "ok"
@@ -59,24 +65,46 @@ def run_one(config: Mapping[str, Any], gains: Any, log_dir: str | None = None,
     return out
 
 
-def run_batch(task: Mapping[str, Any]) -> list[dict[str, Any]]:
+def run_batch(task: Mapping[str, Any], stop: Callable[[], bool] | None = None
+              ) -> list[dict[str, Any]]:
     """Worker entry point: run ``task["runs"]`` (``[(run_id, config)]``) with the shipped gains.
 
     ``task["gains"]`` maps ``"<source>|<design>"`` to the resolved
-    :class:`~heli_mj_controllers.gains.Gains`, so a worker never synthesises.
+    :class:`~heli_mj_controllers.gains.Gains`, so a worker never synthesises. A user
+    controller's runs are supervised (:func:`~heli_mj.jobs.study.supervisor.supervised_rows`)
+    with ``task["run_time_limit_s"]`` (None: from each run's duration); ``stop`` (the
+    study process's flag, in-process only) ends them early, their rows not returned.
     """
+    from heli_mj.jobs.study.supervisor import default_limit_s, supervised_rows
+
     gains = task["gains"]
     log_root = task.get("log_dir")
     requirements = task.get("requirements", ())
-    out = []
+    limit = task.get("run_time_limit_s")
+    rows: dict[str, dict[str, Any]] = {}
+    user = []
     for rid, config in task["runs"]:
         key = gains_key_of(config)
         g = None if key is None else gains[key]  # a user controller takes no design gains
         log_dir = str(Path(log_root) / rid) if log_root else None
-        row = run_one(config, g, log_dir, requirements)
-        row["run_id"] = rid
-        row["finished_at"] = time.time()
-        out.append(row)
+        if config.get("controller"):
+            user.append((rid, config, g, log_dir))
+            continue
+        rows[rid] = run_one(config, g, log_dir, requirements)
+        rows[rid]["finished_at"] = time.time()
+    if user:
+        def limit_s(config: Mapping[str, Any]) -> float:
+            return float(limit) if limit else default_limit_s(config.get("duration") or 20.0)
+
+        for rid, row in supervised_rows(user, requirements, limit_s, stop or (lambda: False)):
+            row["finished_at"] = time.time()
+            rows[rid] = row
+    out = []
+    for rid, _ in task["runs"]:
+        if rid in rows:
+            row = rows[rid]
+            row["run_id"] = rid
+            out.append(row)
     return out
 
 
@@ -92,9 +120,15 @@ def gains_key_of(config: Mapping[str, Any]) -> str | None:
 
 
 def _pool_init(worker_init: Callable[[], None] | None) -> None:
+    import signal
+
     die_with_parent()
     if worker_init is not None:
         worker_init()
+    # SIGTERM ends a worker, whatever worker_init said: it is how the pool stops its
+    # workers (terminate()), and a pool whose workers ignore it waits for them forever
+    # once one died. SIGINT (Ctrl-C reaches the whole group) stays the parent's.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def die_with_parent() -> None:
@@ -131,8 +165,11 @@ class _InProcess:
     name = "in-process"
     workers = 1
 
+    def __init__(self, stop: Callable[[], bool] | None = None) -> None:
+        self.stop = stop
+
     def submit(self, task: Mapping[str, Any]) -> Any:
-        return run_batch(task)  # done at once: the "future" is the result
+        return run_batch(task, self.stop)  # done at once: the "future" is the result
 
     def done(self, pending: set[Any], timeout: float) -> set[Any]:
         return set(pending)
@@ -191,16 +228,30 @@ class _Pool:
         return fut.cancel()
 
     def close(self, abort: bool = False) -> None:
-        if abort:
-            for p in list(getattr(self.ex, "_processes", {}).values()):
+        if abort:  # SIGTERM (which workers obey), then SIGKILL for any still there
+            procs = list((getattr(self.ex, "_processes", None) or {}).values())
+            for p in procs:
                 with contextlib.suppress(Exception):
                     p.terminate()
+            end = time.monotonic() + 2.0
+            for p in procs:
+                with contextlib.suppress(Exception):
+                    p.join(max(0.0, end - time.monotonic()))
+                    if p.is_alive():
+                        p.kill()
+                        p.join(2.0)
         self.ex.shutdown(wait=not abort, cancel_futures=True)
         for k, v in self._saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+#: s a study waits for a Dask scheduler without workers to get one
+DASK_WORKER_WAIT_S = 30.0
+#: s a study goes on without a connection to its Dask scheduler before it fails
+DASK_LOST_S = 30.0
 
 
 class _Dask:
@@ -226,6 +277,15 @@ class _Dask:
                 raise StudyError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})"
                                  ) from None
             n = len(self.client.scheduler_info().get("workers", {}))
+            if n == 0:
+                try:
+                    self.client.wait_for_workers(1, timeout=DASK_WORKER_WAIT_S)
+                except (TimeoutError, OSError) as exc:
+                    self.close()
+                    raise StudyFailure(f"--scheduler {scheduler}: no worker joined the "
+                                       f"scheduler within {DASK_WORKER_WAIT_S:g} s; start "
+                                       "workers (dask worker ADDRESS) and rerun") from exc
+                n = len(self.client.scheduler_info().get("workers", {}))
             self.workers = max(n, 1)
             self.name = f"Dask at {scheduler} ({n} workers)"
         self._n = 0
@@ -240,8 +300,21 @@ class _Dask:
         while True:
             done = {f for f in pending if f.done()}
             if done or time.monotonic() >= end:
+                self._check_connected()
                 return done
             time.sleep(0.01)
+
+    def _check_connected(self) -> None:
+        """Raise :class:`StudyFailure` once the scheduler has been out of reach for
+        :data:`DASK_LOST_S` (a lost scheduler's futures never finish)."""
+        if getattr(self.client, "status", "running") == "running":
+            self._lost_since = None
+            return
+        if getattr(self, "_lost_since", None) is None:
+            self._lost_since = time.monotonic()
+        elif time.monotonic() - self._lost_since > DASK_LOST_S:
+            raise StudyFailure(f"lost the Dask scheduler (client {self.client.status} for "
+                               f"{DASK_LOST_S:g} s)")
 
     def result(self, fut: Any) -> list[dict[str, Any]]:
         return fut.result()
@@ -267,9 +340,10 @@ def default_jobs() -> int:
 
 
 def _make_executor(jobs: int, scheduler: str | None,
-                   worker_init: Callable[[], None] | None = None) -> Any:
+                   worker_init: Callable[[], None] | None = None,
+                   stop: Callable[[], bool] | None = None) -> Any:
     if scheduler:
         return _Dask(scheduler, jobs)
     if jobs == 1:
-        return _InProcess()
+        return _InProcess(stop)
     return _Pool(jobs, worker_init)

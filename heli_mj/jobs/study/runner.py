@@ -22,12 +22,15 @@ from heli_mj.jobs.study.executors import (
     default_jobs,
     gains_key_of,
 )
-from heli_mj.jobs.study.spec import RunSpec, Study, StudyError, _canonical
+from heli_mj.jobs.study.spec import RunSpec, Study, StudyError, StudyFailure, _canonical
 from heli_mj.jobs.study.store import Store, _folder_lock
 
 # Rough cost of one 20 s run on one core (s), used only to size batches.
 _RUN_COST_S = {"analytic": 0.015, "mujoco": 1.0, "logged": 2.0}
 _BATCH_TARGET_S = 0.5
+#: s a stopped study waits for the batches in flight before it abandons them (a rerun
+#: makes their runs) and stops its workers
+STOP_GRACE_S = 5.0
 
 
 
@@ -92,8 +95,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
               scheduler: str | None = None,
               progress: Callable[[int, int], None] | None = None, log_runs: bool = False,
               stop_requested: Callable[[], bool] | None = None,
-              batch: int | None = None, worker_init: Callable[[], None] | None = None
-              ) -> StudyResult:
+              batch: int | None = None, worker_init: Callable[[], None] | None = None,
+              run_time_limit_s: float | None = None) -> StudyResult:
     """Run every run of ``study`` not yet stored in ``out``; resumable and kill-safe.
 
     Args:
@@ -108,16 +111,24 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
             finished and returns with ``interrupted = True``.
         batch: Runs per task (default: :func:`batch_size`).
         worker_init: Called once in each worker process of the pool (the CLI passes
-            one that leaves SIGINT and SIGTERM to the parent).
+            one that leaves SIGINT to the parent).
+        run_time_limit_s: Wall-clock limit (s) of each run of a user controller (None:
+            :func:`~heli_mj.jobs.study.supervisor.default_limit_s` of its duration); a
+            run past it is stored as an ``error`` row.
 
     Raises:
         StudyError: ``out`` holds a different study, or is in use.
+        StudyFailure: a worker process died, the scheduler was lost, or the store could
+            not be written; what was stored is kept (rerun to resume).
     """
     t0 = time.perf_counter()
     out = Path(out)
     jobs = jobs or default_jobs()
     if jobs < 1:
         raise StudyError(f"--jobs must be >= 1, got {jobs}")
+    if run_time_limit_s is not None and not (0 < run_time_limit_s < math.inf):
+        raise StudyError(f"--run-time-limit must be a positive number of seconds, got "
+                         f"{run_time_limit_s}")
     stop = stop_requested or (lambda: False)
     # before the plan is built (it is held in memory); a remote scheduler's workers are
     # not this machine's memory
@@ -137,14 +148,15 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
         executor_name = "none (all runs stored)"
         setup_s = time.perf_counter() - t0
         if pending and not stop():
-            executor = _make_executor(jobs, scheduler, worker_init)
+            executor = _make_executor(jobs, scheduler, worker_init, stop)
             workers = executor.workers
             executor_name = executor.name
             abort = True
             try:
                 size = batch or batch_size(study, len(pending), workers, log_runs)
                 log_dir = str(out / "runs") if log_runs else None
-                tasks = tasks_of(pending, gains, size, log_dir, study.requirements)
+                tasks = tasks_of(pending, gains, size, log_dir, study.requirements,
+                                 run_time_limit_s)
                 setup_s = time.perf_counter() - t0
                 if progress is not None:
                     progress(resumed, len(specs))
@@ -157,13 +169,13 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                             progress(resumed + ran, len(specs))
 
                     interrupted = _drive(executor, tasks, 2 * workers + 1, stop, store_rows)
-                except (StudyError, KeyboardInterrupt):
+                except (StudyError, StudyFailure, KeyboardInterrupt):
                     raise
                 except Exception as exc:  # a worker process died (segfault, out of memory)
-                    raise StudyError(f"the executor failed ({_one_line(exc)}); {store.count()} of "
-                                     f"{len(specs)} runs stored in {out}; rerun to resume"
-                                     ) from None
-                abort = False
+                    raise StudyFailure(f"{executor_failed(exc)}; {store.count()} of "
+                                       f"{len(specs)} runs stored in {out}; rerun to resume"
+                                       ) from None
+                abort = interrupted  # what is still in flight was abandoned: stop it
             finally:
                 executor.close(abort=abort)
         stored = store.count()
@@ -173,15 +185,27 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                        time.perf_counter() - t0, setup_s, executor_name, interrupted)
 
 
+def executor_failed(exc: BaseException) -> str:
+    """What a failure of the executor means, in words (the start of its one line)."""
+    name = type(exc).__name__
+    if name == "BrokenProcessPool":
+        return ("a worker process died (killed, out of memory or crashed) and took the "
+                "pool with it")
+    return f"the executor failed ({_one_line(exc)})"
+
+
 def tasks_of(specs: Sequence[RunSpec], gains: Mapping[str, Any], size: int,
-             log_dir: str | None, requirements: Sequence[Any]) -> Iterator[dict[str, Any]]:
+             log_dir: str | None, requirements: Sequence[Any],
+             run_time_limit_s: float | None = None) -> Iterator[dict[str, Any]]:
     """The worker tasks of ``specs`` in batches of ``size``, each with the gains its runs
-    use (user controllers' runs need none) and what a worker evaluates on every run."""
+    use (user controllers' runs need none), what a worker evaluates on every run and the
+    wall-clock limit of a user controller's run (None: from its duration)."""
     for chunk in _chunks(specs, size):
         keys = {gains_key_of(s.config) for s in chunk} - {None}
         yield {"runs": [(s.run_id, s.config) for s in chunk],
                "gains": {k: gains[k] for k in keys},
-               "log_dir": log_dir, "requirements": requirements}
+               "log_dir": log_dir, "requirements": requirements,
+               "run_time_limit_s": run_time_limit_s}
 
 
 def _chunks(items: Sequence[RunSpec], size: int) -> Iterator[Sequence[RunSpec]]:
@@ -191,9 +215,15 @@ def _chunks(items: Sequence[RunSpec], size: int) -> Iterator[Sequence[RunSpec]]:
 
 def _drive(ex: Any, tasks: Iterator[dict[str, Any]], window: int, stop: Callable[[], bool],
            on_result: Callable[[list[dict[str, Any]]], None]) -> bool:
-    """Keep ``window`` tasks in flight, hand each result to ``on_result``; True if stopped."""
+    """Keep ``window`` tasks in flight, hand each result to ``on_result``; True if stopped.
+
+    Once stopped, the tasks in flight get :data:`STOP_GRACE_S` to finish (their rows are
+    stored); then they are abandoned (the caller stops the executor), and a task that
+    failed meanwhile (a worker that the signal reached too) is one more abandoned one.
+    """
     pending: set[Any] = set()
     stopped = False
+    give_up_at = math.inf
 
     def fill() -> None:
         while len(pending) < window and not stop():
@@ -210,9 +240,20 @@ def _drive(ex: Any, tasks: Iterator[dict[str, Any]], window: int, stop: Callable
     while pending:
         for fut in ex.done(pending, 0.2):
             pending.discard(fut)
-            if not fut.cancelled():
-                on_result(ex.result(fut))
+            if fut.cancelled():
+                continue
+            try:
+                rows = ex.result(fut)
+            except Exception:
+                if not stop():
+                    raise
+                continue  # stopped: a worker that the signal ended is an abandoned task
+            on_result(rows)
         if stop():
+            if not stopped:
+                give_up_at = time.monotonic() + STOP_GRACE_S
+            if time.monotonic() > give_up_at:
+                return True
             stopped = True
             for fut in list(pending):  # what has not started is dropped; the rest is stored
                 if ex.cancel(fut) and (fut.cancelled() or isinstance(ex, _Dask)):

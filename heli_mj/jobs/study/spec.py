@@ -69,6 +69,12 @@ class StudyError(ConfigError):
     """A study file, folder or option that cannot run (one-line message)."""
 
 
+class StudyFailure(RuntimeError):
+    """The work or the machine failed under a study (one line; the CLI's exit 1): a
+    worker process died, the scheduler was lost, the store could not be written. What
+    was stored is kept and a rerun resumes."""
+
+
 def heli_param_names() -> tuple[str, ...]:
     """The Table 2 fields a study may vary as ``params.<name>``."""
     return tuple(f.name for f in dataclasses.fields(HeliParams))

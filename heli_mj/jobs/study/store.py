@@ -21,12 +21,26 @@ from heli_mj.jobs.study.spec import (
     STORED_METRICS,
     Study,
     StudyError,
+    StudyFailure,
     _canonical,
 )
 from heli_mj.records.files import atomic_write
 
 DB_NAME = "study.sqlite"
 PARQUET_NAME = "results.parquet"
+#: s a study waits for a lock that another process holds on its store: at the start
+#: (then it is refused: the store is in use), and while it stores rows (then it fails)
+OPEN_TIMEOUT_S = 2.0
+WRITE_TIMEOUT_S = 30.0
+
+
+def _locked(exc: BaseException) -> bool:
+    return isinstance(exc, sqlite3.OperationalError) and "locked" in str(exc)
+
+
+def _in_use(path: Path, exc: BaseException) -> StudyError:
+    return StudyError(f"{path}: locked by another process ({exc}; waited "
+                      f"{OPEN_TIMEOUT_S:g} s); close what holds it and rerun")
 
 
 
@@ -69,12 +83,14 @@ def _check_is_a_store(path: Path) -> None:
         raise StudyError(f"{path}: not a heli-mj study store (not a regular file)")
     try:
         with contextlib.closing(sqlite3.connect(f"{path.absolute().as_uri()}?mode=ro",
-                                                uri=True, timeout=30.0)) as ro:
+                                                uri=True, timeout=OPEN_TIMEOUT_S)) as ro:
             tables = {r[0] for r in ro.execute(
                 "SELECT name FROM sqlite_master WHERE type = 'table'")}
             keys = ({r[0] for r in ro.execute("SELECT key FROM study")}
                     if "study" in tables else set())
     except sqlite3.DatabaseError as exc:
+        if _locked(exc):
+            raise _in_use(path, exc) from None
         raise StudyError(f"{path}: not a heli-mj study store ({exc})") from None
     if tables and not ({"study", "runs"} <= tables and "semantic_hash" in keys):
         raise StudyError(f"{path}: not a heli-mj study store (its tables: "
@@ -101,10 +117,12 @@ class Store:
         if path.exists():
             _check_is_a_store(path)
         try:
-            conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+            conn = sqlite3.connect(path, timeout=OPEN_TIMEOUT_S, isolation_level=None)
             conn.execute("PRAGMA journal_mode=WAL")
             conn.execute("PRAGMA synchronous=NORMAL")
         except sqlite3.DatabaseError as exc:
+            if _locked(exc):
+                raise _in_use(path, exc) from None
             raise StudyError(f"{path}: not a heli-mj study store ({exc})") from None
         return conn
 
@@ -131,7 +149,13 @@ class Store:
             h = hashlib.sha256(f"{h}/{_canonical(dict(identity))}".encode()).hexdigest()
         if kind != "study":
             h = hashlib.sha256(f"{h}/{kind}".encode()).hexdigest()
-        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            conn.close()
+            if _locked(exc):
+                raise _in_use(path, exc) from None
+            raise StudyFailure(f"{path}: cannot open the store ({exc})") from None
         try:
             conn.execute("CREATE TABLE IF NOT EXISTS study (key TEXT PRIMARY KEY, value TEXT)")
             stored = dict(conn.execute("SELECT key, value FROM study"))
@@ -158,10 +182,16 @@ class Store:
                              [("text", study.text), ("info", json.dumps(study.info())),
                               ("source", study.source)])
             conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
+        except BaseException as exc:
+            with contextlib.suppress(sqlite3.Error):
+                conn.execute("ROLLBACK")
             conn.close()
+            if isinstance(exc, sqlite3.OperationalError):
+                if _locked(exc):
+                    raise _in_use(path, exc) from None
+                raise StudyFailure(f"{path}: cannot write the store ({exc})") from None
             raise
+        conn.execute(f"PRAGMA busy_timeout = {int(WRITE_TIMEOUT_S * 1000)}")
         if study.text:
             atomic_write(Path(out) / "study.toml", study.text)
         return cls(path, conn)
@@ -206,13 +236,22 @@ class Store:
         """Store ``rows`` in one transaction; returns how many were new."""
         before = self.conn.total_changes
         values = [tuple(_sql_value(r.get(c)) for c in self.columns) for r in rows]
-        self.conn.execute("BEGIN IMMEDIATE")
         try:
-            self.conn.executemany(self._insert, values)
-        except BaseException:
-            self.conn.execute("ROLLBACK")
-            raise
-        self.conn.execute("COMMIT")
+            self.conn.execute("BEGIN IMMEDIATE")
+            try:
+                self.conn.executemany(self._insert, values)
+                self.conn.execute("COMMIT")
+            except BaseException:
+                with contextlib.suppress(sqlite3.Error):
+                    self.conn.execute("ROLLBACK")
+                raise
+        except sqlite3.OperationalError as exc:  # the machine's failure, not the input's
+            what = ("the disk is full" if "full" in str(exc) else
+                    f"locked by another process for {WRITE_TIMEOUT_S:g} s" if _locked(exc)
+                    else str(exc))
+            raise StudyFailure(f"{self.path}: cannot store {len(values)} finished runs: "
+                               f"{what}; the rows stored before are kept, rerun to "
+                               "resume") from None
         return self.conn.total_changes - before
 
     def rows(self) -> list[dict[str, Any]]:
