@@ -50,6 +50,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_FAILURE
         print("heli-mj: interrupted", file=sys.stderr)
         return INTERRUPT.exit_code if INTERRUPT.requested else EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 - the imports themselves failed (ulimit -v)
+        from heli_mj.cli.errors import classify
+
+        code, text = classify(exc)
+        print(text, file=sys.stderr)
+        return code
     finally:
         INTERRUPT.restore()
 

@@ -73,6 +73,9 @@ def _classify(exc: BaseException) -> tuple[int, str]:
                                       f"{exc.filename or ''}")
     if isinstance(exc, MemoryError):
         return EXIT_FAILURE, "heli-mj: error: out of memory (a shorter run or fewer workers)"
+    if isinstance(exc, RuntimeError) and "can't start new thread" in str(exc):
+        return EXIT_FAILURE, ("heli-mj: error: out of memory or threads (cannot start a "
+                              "thread; a limit such as ulimit -v or -u?)")
     return EXIT_FAILURE, one_line(f"heli-mj: unexpected error: {type(exc).__name__}: {exc}")
 
 
