@@ -229,6 +229,13 @@ class _Pool:
 
     def close(self, abort: bool = False) -> None:
         if abort:  # SIGTERM (which workers obey), then SIGKILL for any still there
+            # Python 3.11's pool sets an exception on every pending work item once a
+            # worker is gone, a cancelled one too, and its thread dies of that
+            # (InvalidStateError, a traceback): drop those that are done first.
+            items = getattr(self.ex, "_pending_work_items", None) or {}
+            for key, item in list(items.items()):
+                if item.future.done():
+                    items.pop(key, None)
             procs = list((getattr(self.ex, "_processes", None) or {}).values())
             for p in procs:
                 with contextlib.suppress(Exception):
@@ -240,7 +247,8 @@ class _Pool:
                     if p.is_alive():
                         p.kill()
                         p.join(2.0)
-        self.ex.shutdown(wait=not abort, cancel_futures=True)
+        # an abort cancels nothing more (that would race the broken pool's own clean-up)
+        self.ex.shutdown(wait=not abort, cancel_futures=not abort)
         for k, v in self._saved.items():
             if v is None:
                 os.environ.pop(k, None)
