@@ -13,7 +13,7 @@ from typing import Any
 
 from heli_mj.cli.errors import classify
 from heli_mj.cli.parser import UsageError, build_parser
-from heli_mj.cli.signals import Interrupt, ignore_signals_in_worker
+from heli_mj.cli.signals import Interrupt, ignore_signals_in_worker, study_worker_signals
 
 EXIT_FAILURE, EXIT_USAGE = 1, 2
 
@@ -518,7 +518,7 @@ def cmd_study(args: argparse.Namespace, interrupt: Interrupt) -> int:
     try:
         result = run_study(study, out, jobs=args.jobs, scheduler=args.scheduler,
                            progress=bar, log_runs=args.log_runs, stop_requested=interrupt,
-                           worker_init=ignore_signals_in_worker,
+                           worker_init=study_worker_signals,
                            run_time_limit_s=args.run_time_limit)
     finally:
         bar.close()
@@ -565,7 +565,7 @@ def _search_setup(args: argparse.Namespace, interrupt: Interrupt, what: str):
     out = args.out or Path("runs") / f"{what}-{study.name}"
     prepare_loop(interrupt)
     return study, out, {"jobs": args.jobs, "scheduler": args.scheduler, "designs": args.design,
-                        "stop_requested": interrupt, "worker_init": ignore_signals_in_worker}
+                        "stop_requested": interrupt, "worker_init": study_worker_signals}
 
 
 def _interrupted(what: str, result: Any, interrupt: Interrupt) -> int:

@@ -75,7 +75,16 @@ class Interrupt:
 def ignore_signals_in_worker() -> None:
     """A helper process leaves SIGINT/SIGTERM to the parent: Ctrl-C reaches the whole
     process group, and a worker killed mid-batch would break the pool instead of letting
-    the parent store what finished. (A study's pool gives its workers SIGTERM back after
-    this, so that the pool can stop them: ``heli_mj.jobs.study.executors``.)"""
+    the parent store what finished. (For the video's render workers; a study's workers
+    take :func:`study_worker_signals`.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def study_worker_signals() -> None:
+    """A study's pool worker leaves SIGINT to the parent (Ctrl-C reaches the whole
+    process group; the parent stores what finished) but obeys SIGTERM: it is how the
+    pool stops its workers (``terminate()``), and a pool whose workers ignore it waits
+    for them forever once one of them died."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)

@@ -49,6 +49,14 @@ class _Marker:
 
 #: ``with USER_CODE: controller.step(...)``; true while user code runs.
 USER_CODE = _Marker()
+_no_terminal = False  # a supervised child (a process group of its own): no Ctrl-C comes
+
+
+def no_terminal() -> None:
+    """Say that no terminal's Ctrl-C reaches this process (a study's supervised child,
+    a process group of its own): any ``KeyboardInterrupt`` is then user code's."""
+    global _no_terminal
+    _no_terminal = True
 
 
 def is_signal(exc: BaseException) -> bool:
@@ -57,7 +65,7 @@ def is_signal(exc: BaseException) -> bool:
     handler (no CLI handler installed: a library caller's Ctrl-C)."""
     if isinstance(exc, SignalInterrupt):
         return True
-    if isinstance(exc, KeyboardInterrupt):
+    if isinstance(exc, KeyboardInterrupt) and not _no_terminal:
         import signal
 
         return signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -3,8 +3,9 @@
 Workers run batches of runs (:func:`run_batch`) with the gains the parent resolved once
 and return rows; only the parent writes the store. A user controller's runs go to a
 supervised child of the worker (:mod:`heli_mj.jobs.study.supervisor`), so that its
-crash, exit, hang or fork costs that run only. Pool workers obey SIGTERM, so the pool
-can always stop them (and does, after a grace period, on a stop or a failure).
+crash, exit, hang or fork costs that run only. Pool workers must obey SIGTERM (the
+CLI's ``worker_init`` leaves them SIGTERM and takes SIGINT only), so that the pool can
+always stop them (and does, after a grace period, on a stop or a failure).
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from heli_mj.jobs.study.spec import STORED_METRICS, StudyError, StudyFailure
+from heli_mj.jobs.study.supervisor import default_limit_s, die_with_parent, supervised_rows
 from heli_mj.settings import RunConfig
 
 # ---------------------------------------------------------------------------
@@ -75,8 +77,6 @@ def run_batch(task: Mapping[str, Any], stop: Callable[[], bool] | None = None
     with ``task["run_time_limit_s"]`` (None: from each run's duration); ``stop`` (the
     study process's flag, in-process only) ends them early, their rows not returned.
     """
-    from heli_mj.jobs.study.supervisor import default_limit_s, supervised_rows
-
     gains = task["gains"]
     log_root = task.get("log_dir")
     requirements = task.get("requirements", ())
@@ -96,7 +96,9 @@ def run_batch(task: Mapping[str, Any], stop: Callable[[], bool] | None = None
         def limit_s(config: Mapping[str, Any]) -> float:
             return float(limit) if limit else default_limit_s(config.get("duration") or 20.0)
 
-        for rid, row in supervised_rows(user, requirements, limit_s, stop or (lambda: False)):
+        for rid, row in supervised_rows(user, requirements, limit_s, stop or (lambda: False),
+                                        run=run_one, start_method=START_METHOD,
+                                        preload=_PRELOAD):
             row["finished_at"] = time.time()
             rows[rid] = row
     out = []
@@ -120,40 +122,9 @@ def gains_key_of(config: Mapping[str, Any]) -> str | None:
 
 
 def _pool_init(worker_init: Callable[[], None] | None) -> None:
-    import signal
-
     die_with_parent()
     if worker_init is not None:
         worker_init()
-    # SIGTERM ends a worker, whatever worker_init said: it is how the pool stops its
-    # workers (terminate()), and a pool whose workers ignore it waits for them forever
-    # once one died. SIGINT (Ctrl-C reaches the whole group) stays the parent's.
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def die_with_parent() -> None:
-    """End this process when its parent dies, whatever kills it (``kill -9`` too).
-
-    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, then a check that the parent had not
-    already gone before the call (an orphan is re-parented to init, pid 1). A pool
-    worker's parent is the forkserver, which does the same with the study process
-    (:mod:`heli_mj.jobs.study.forkserver_guard`), so a killed study takes both down.
-    Elsewhere this does nothing (the pool's own broken-pipe detection remains).
-    """
-    import ctypes
-    import signal
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - no prctl: best effort only
-        return
-    if os.getppid() == 1:
-        os._exit(1)
-
 
 
 # ---------------------------------------------------------------------------

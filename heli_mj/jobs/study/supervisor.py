@@ -44,43 +44,74 @@ def default_limit_s(duration: float) -> float:
     return 60.0 + 10.0 * float(duration)
 
 
-def _context() -> Any:
+def _context(start_method: str, preload: Sequence[str]) -> Any:
     """A worker of the pool (no threads, the run stack imported) forks its child; the
-    study process (threads: progress bars, BLAS) starts it from a forkserver."""
+    study process (threads: progress bars, BLAS) starts it with ``start_method`` (the
+    pool's forkserver, which imports ``preload``)."""
     import multiprocessing as mp
 
     if mp.parent_process() is not None and "fork" in mp.get_all_start_methods():
         return mp.get_context("fork")
-    from heli_mj.jobs.study.executors import _PRELOAD, START_METHOD
-
-    if START_METHOD in mp.get_all_start_methods():
-        ctx = mp.get_context(START_METHOD)
-        ctx.set_forkserver_preload(list(_PRELOAD))
+    if start_method in mp.get_all_start_methods():
+        ctx = mp.get_context(start_method)
+        if start_method == "forkserver":
+            ctx.set_forkserver_preload(list(preload))
         return ctx
     return mp.get_context("spawn")  # pragma: no cover - no forkserver
 
 
-def _child(conn: Any, runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
-           requirements: Sequence[Any]) -> None:
-    """The child: each run with :func:`run_one`, its row sent as it finishes."""
-    from heli_mj.jobs.study.executors import _one_line, die_with_parent, run_one
+def _short(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or "(no message)"
+    text = f"{type(exc).__name__}: {text}"
+    return text if len(text) <= 300 else text[:297] + "..."
 
+
+def _child(conn: Any, runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
+           requirements: Sequence[Any], run: Callable[..., dict[str, Any]]) -> None:
+    """The child: each run with ``run`` (the study's ``run_one``), its row sent as it
+    finishes."""
     with contextlib.suppress(OSError):
-        os.setpgid(0, 0)  # a group of its own: the supervisor ends it with all it forked
+        # a group of its own: the supervisor ends it with all it forked, and Ctrl-C at
+        # a terminal (the foreground group) never reaches it: stops come from the supervisor
+        os.setpgid(0, 0)
+    from heli_mj.loop.usercode import no_terminal
+
+    no_terminal()
     die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # stops come from the supervisor
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         for rid, config, gains, log_dir in runs:
             conn.send(("start", rid))
             try:
-                row = run_one(config, gains, log_dir, requirements)
+                row = run(config, gains, log_dir, requirements)
             except BaseException as exc:  # noqa: BLE001 - sys.exit() of user code too
-                row = {"status": "error", "error": _one_line(exc)}
+                row = {"status": "error", "error": _short(exc)}
             conn.send(("row", rid, row))
         conn.close()
     finally:
         os._exit(0)  # not wait for threads the controller started, nor run its atexit
+
+
+def die_with_parent() -> None:
+    """End this process when its parent dies, whatever kills it (``kill -9`` too).
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, then a check that the parent had not
+    already gone before the call (an orphan is re-parented to init, pid 1). A pool
+    worker's parent is the forkserver, which does the same with the study process
+    (:mod:`heli_mj.jobs.study.forkserver_guard`), so a killed study takes both down.
+    Elsewhere this does nothing (the pool's own broken-pipe detection remains).
+    """
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - no prctl: best effort only
+        return
+    if os.getppid() == 1:
+        os._exit(1)
 
 
 def _how_it_ended(code: int | None) -> str:
@@ -95,9 +126,10 @@ def _how_it_ended(code: int | None) -> str:
 
 
 class _Child:
-    def __init__(self, ctx: Any, runs: Sequence[Any], requirements: Sequence[Any]) -> None:
+    def __init__(self, ctx: Any, runs: Sequence[Any], requirements: Sequence[Any],
+                 run: Callable[..., dict[str, Any]]) -> None:
         self.recv, send = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_child, args=(send, list(runs), requirements),
+        self.proc = ctx.Process(target=_child, args=(send, list(runs), requirements, run),
                                 daemon=False)
         self.proc.start()
         send.close()
@@ -117,12 +149,15 @@ class _Child:
 
 def supervised_rows(runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
                     requirements: Sequence[Any], limit_s: Callable[[Mapping[str, Any]], float],
-                    stop: Callable[[], bool] = lambda: False
+                    stop: Callable[[], bool], *, run: Callable[..., dict[str, Any]],
+                    start_method: str = "forkserver", preload: Sequence[str] = ()
                     ) -> list[tuple[str, dict[str, Any]]]:
     """``(run_id, row)`` of each of ``runs`` (``(run_id, config, gains, log_dir)``), in
-    order, each run in a supervised child (module docstring); ``limit_s(config)`` is a
-    run's wall-clock limit (s). A stop request returns the rows finished so far."""
-    ctx = _context()
+    order, each made by ``run(config, gains, log_dir, requirements)`` (a module-level
+    function) in a supervised child (module docstring); ``limit_s(config)`` is a run's
+    wall-clock limit (s); ``start_method`` and ``preload`` those of the study's pool. A
+    stop request returns the rows finished so far."""
+    ctx = _context(start_method, preload)
     global _warm
     if ctx.get_start_method() == "fork" and not _warm:  # children inherit the loaded stages
         from heli_mj.loop import prepare
@@ -132,7 +167,7 @@ def supervised_rows(runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None
     out: list[tuple[str, dict[str, Any]]] = []
     left = list(runs)
     while left:
-        child = _Child(ctx, left, requirements)
+        child = _Child(ctx, left, requirements, run)
         started = time.monotonic()
         try:
             while left:
