@@ -234,7 +234,8 @@ DASK_LOST_S = 30.0
 
 
 class _Dask:
-    def __init__(self, scheduler: str, jobs: int) -> None:
+    def __init__(self, scheduler: str, jobs: int,
+                 worker_init: Callable[[], None] | None = None) -> None:
         try:
             import distributed
         except ImportError:
@@ -247,6 +248,11 @@ class _Dask:
                 n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
                 silence_logs=logging.ERROR)
             self.client = distributed.Client(self.cluster)
+            if worker_init is not None:
+                # the local workers are in this terminal's process group: Ctrl-C reached
+                # them too, and each printed its KeyboardInterrupt traceback
+                with contextlib.suppress(Exception):
+                    self.client.run(worker_init)
             self.workers = jobs
             self.name = f"Dask LocalCluster ({jobs} workers)"
         else:
@@ -322,7 +328,7 @@ def _make_executor(jobs: int, scheduler: str | None,
                    worker_init: Callable[[], None] | None = None,
                    stop: Callable[[], bool] | None = None) -> Any:
     if scheduler:
-        return _Dask(scheduler, jobs)
+        return _Dask(scheduler, jobs, worker_init)
     if jobs == 1:
         return _InProcess(stop)
     return _Pool(jobs, worker_init)
