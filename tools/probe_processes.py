@@ -1,7 +1,7 @@
 """The reliability probe of issue 22, second pass, for processes: killed and stopped
 workers, hostile user controllers, signals at every phase of study and boundary, Dask.
 
-    python tools/probe_processes.py [--quick]
+    python tools/probe_processes.py [--quick | --dask-local]
 
 Each case runs the real CLI as a subprocess in a session of its own, does something
 hostile to it, and checks what the issue asks: the exit code, no traceback, an end
@@ -246,8 +246,10 @@ def dask_local_ctrl_c(d: Path) -> None:
     wait_rows(proc, out, 1, 180)
     os.killpg(proc.pid, signal.SIGINT)
     rc, err, took, left = finish(proc, 120)
+    said = [ln for ln in err.splitlines()  # progress bars aside ("\r" splits lines too)
+            if ln.strip() and not any(u in ln for u in ("run/s", "part/s", "it/s"))]
     record("study --scheduler local, Ctrl-C (SIGINT to the group)", rc, err, took, left, 130,
-           f"{len(err.splitlines())} lines on stderr", len(err.splitlines()) < 10)
+           f"{len(said)} line(s) on stderr besides progress bars", len(said) <= 2)
 
 
 def dask_no_workers(d: Path) -> None:
@@ -270,6 +272,10 @@ def dask_no_workers(d: Path) -> None:
 
 def main() -> None:
     quick = "--quick" in sys.argv
+    if "--dask-local" in sys.argv:  # that case alone
+        with tempfile.TemporaryDirectory() as tmp:
+            dask_local_ctrl_c(Path(tmp))
+        return
     print("| case | outcome | verdict |\n|---|---|---|", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)

@@ -121,7 +121,7 @@ def check_controller(controller: Any, Ts: float) -> None:
     """Raise :class:`ControllerError` unless ``controller`` has the interface and period ``Ts``."""
     name = controller_name(controller)
     if isinstance(controller, type):
-        raise ControllerError(f"controller {name}: is the class {controller.__qualname__}, "
+        raise ControllerError(f"controller {controller.__qualname__}: is the class {controller.__qualname__}, "
                               "not an instance of it (the factory must return "
                               f"{controller.__qualname__}(...))")
     for attr in ("reset", "step"):
