@@ -486,3 +486,23 @@ def test_a_dask_scheduler_without_workers_fails_in_time_with_a_message(monkeypat
         with pytest.raises(StudyFailure, match="no worker joined the scheduler within 1 s"):
             executors._Dask(c.scheduler_address, 1)
         assert time.monotonic() - t0 < 15
+
+
+def test_a_lost_dask_scheduler_fails_the_study_instead_of_waiting_forever(monkeypatch):
+    """Plumbing: a client that is no longer ``running`` (its scheduler died) for
+    DASK_LOST_S is a StudyFailure (exit 1); a lost scheduler's futures never finish."""
+    from heli_mj.cli.errors import classify
+    from heli_mj.jobs.study import executors
+    from heli_mj.jobs.study.spec import StudyFailure
+
+    class LostClient:
+        status = "connecting"
+
+    monkeypatch.setattr(executors, "DASK_LOST_S", 0.2)
+    dask = executors._Dask.__new__(executors._Dask)
+    dask.client = LostClient()
+    assert dask.done(set(), 0.0) == set()  # lost since now: not yet a failure
+    time.sleep(0.3)
+    with pytest.raises(StudyFailure, match="lost the Dask scheduler") as info:
+        dask.done(set(), 0.0)
+    assert classify(info.value)[0] == 1
