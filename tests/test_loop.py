@@ -165,7 +165,7 @@ def test_a_python_controller_runs_in_the_plain_loop_with_its_signals():
 
 @pytest.mark.parametrize(("value", "match"), [
     (np.zeros(3), r"returned shape \(3,\), expected \(2,\)"),
-    ("volts", "must return 2 numbers"),
+    ("volts", "must return 2 real numbers"),
 ])
 def test_a_controller_with_a_wrong_output_is_one_line_naming_it(value, match):
     with pytest.raises(ControllerError, match="controller _Const: .*" + match) as err:
