@@ -40,9 +40,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         from heli_mj.cli.commands import dispatch  # the heavy imports come after the handler
 
         return dispatch(argv, INTERRUPT)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from heli_mj.loop.usercode import SignalInterrupt
+
+        if not INTERRUPT.requested and not isinstance(exc, SignalInterrupt):
+            # no signal came: code of the user's raised it (a controller's own)
+            print("heli-mj: error: KeyboardInterrupt raised by code, not by a signal",
+                  file=sys.stderr)
+            return EXIT_FAILURE
         print("heli-mj: interrupted", file=sys.stderr)
         return INTERRUPT.exit_code if INTERRUPT.requested else EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 - the imports themselves failed (ulimit -v)
+        from heli_mj.cli.errors import classify
+
+        code, text = classify(exc)
+        print(text, file=sys.stderr)
+        return code
     finally:
         INTERRUPT.restore()
 

@@ -231,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
                    help="publish the study's progress live to the Foxglove app on "
                         "ws://127.0.0.1:PORT (default 8765), topic /study/progress")
+    p.add_argument("--run-time-limit", type=positive_float, default=None, metavar="S",
+                   help="wall-clock limit of each run of a user controller, s (default 60 + "
+                        "10 x the run's duration); a run past it is stored as an error")
     p.add_argument("--report", type=Path, default=None, metavar="DIR",
                    help="rebuild summary.md and the maps of DIR from its stored results")
 
