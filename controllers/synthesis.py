@@ -49,6 +49,7 @@ from typing import Any, Literal
 
 import cvxpy as cp
 import numpy as np
+
 from heli_mj_controllers.gains import Gains
 from heli_mj_controllers.model import (
     DesignModel,

@@ -40,6 +40,10 @@ import numpy as np
 import tomli_w
 from pydantic import AfterValidator, Field, ValidationError, ValidationInfo, field_validator
 
+from heli_mj.sensing.chain import CHANNELS
+from heli_mj.sensing.faults import KINDS as SENSOR_KINDS
+from heli_mj.sensing.faults import TABLE_COLUMNS
+from heli_mj.tasks.reference import AXES, Reference, builtin_profile, builtin_profiles
 from heli_mj_controllers.faults import (
     BUILTIN,
     FaultEntry,
@@ -52,10 +56,6 @@ from heli_mj_controllers.params import NOMINAL
 from heli_mj_controllers.tomlfile import read_toml
 from heli_mj_controllers.validation import Finite, Model, Name, NonNegative, one_line
 from heli_mj_controllers.validation import _finite as finite
-from heli_mj.sensing.chain import CHANNELS
-from heli_mj.sensing.faults import KINDS as SENSOR_KINDS
-from heli_mj.sensing.faults import TABLE_COLUMNS
-from heli_mj.tasks.reference import AXES, Reference, builtin_profile, builtin_profiles
 
 __all__ = ["RunScenario", "ScenarioError", "SensorFault", "load_scenario", "resolve_scenario"]
 

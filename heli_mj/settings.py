@@ -23,12 +23,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from heli_mj_controllers.designs import DESIGNS
-from heli_mj_controllers.params import INITIAL_STATE_DEG, HeliParams
-from heli_mj_controllers.validation import Model, NonNegative, bounded, one_line
 from heli_mj.actuation.command import CommandPath
 from heli_mj.plants.presets import RIGS, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
+from heli_mj_controllers.designs import DESIGNS
+from heli_mj_controllers.params import INITIAL_STATE_DEG, HeliParams
+from heli_mj_controllers.validation import Model, NonNegative, bounded, one_line
 
 PLANTS = ("analytic", "mujoco")
 GAIN_SOURCES = ("paper", "corrected", "corrected-quanser", "corrected-trento")

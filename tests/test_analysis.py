@@ -16,13 +16,13 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 from scipy.signal import dlsim
 
+from heli_mj.sensing.chain import filter_coefficient, lowpass
 from heli_mj_controllers import analysis as An
 from heli_mj_controllers import synthesis as S
 from heli_mj_controllers.designs import make_controller
 from heli_mj_controllers.gains import Gains, paper_gains
 from heli_mj_controllers.model import design_model, sliding_matrix, y1_from_lambda
 from heli_mj_controllers.params import NOMINAL
-from heli_mj.sensing.chain import filter_coefficient, lowpass
 
 MODEL = design_model()
 TS = 1e-3

@@ -256,9 +256,9 @@ def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys
     the units were once all blank."""
     import dataclasses
 
-    from heli_mj_controllers.params import HeliParams
     from heli_mj.plants.presets import get_preset
     from heli_mj.plants.rig import Mismatch
+    from heli_mj_controllers.params import HeliParams
 
     assert main(["run", "--list-settings", "--rig", rig]) == 0
     rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()

@@ -8,6 +8,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from heli_mj.loop.simulate import simulate
+from heli_mj.plants.analytic import AnalyticPlant, apply_stops
+from heli_mj.records.metrics import compute_metrics
+from heli_mj.records.trajectory import Trajectory
+from heli_mj.sensing.chain import SensorChain, filter_coefficient
 from heli_mj_controllers.designs import SIGNAL_SHAPES, make_controller
 from heli_mj_controllers.faults import FaultComponent, Scenario, builtin_scenario
 from heli_mj_controllers.gains import paper_gains
@@ -15,11 +20,6 @@ from heli_mj_controllers.model import design_model, disturbance, params_vector, 
 from heli_mj_controllers.nuio import NUIO, discretize
 from heli_mj_controllers.params import NOMINAL, initial_state
 from heli_mj_controllers.smc import smooth_sign
-from heli_mj.loop.simulate import simulate
-from heli_mj.plants.analytic import AnalyticPlant, apply_stops
-from heli_mj.records.metrics import compute_metrics
-from heli_mj.records.trajectory import Trajectory
-from heli_mj.sensing.chain import SensorChain, filter_coefficient
 
 PV = params_vector(NOMINAL)
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from heli_mj_controllers.designs import SIGNAL_SHAPES
 
 from heli_mj.cli import main
 from heli_mj.jobs.compare import residuals
 from heli_mj.records.trajectory import Trajectory
+from heli_mj_controllers.designs import SIGNAL_SHAPES
 
 
 def test_residuals_of_identical_runs_are_zero_and_of_a_known_offset_exact():

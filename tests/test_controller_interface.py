@@ -15,8 +15,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from heli_mj_controllers.faults import builtin_scenario
-from heli_mj_controllers.params import HeliParams
 
 from heli_mj.jobs.experiment import RunConfig, make_plant, rig_info
 from heli_mj.loop.controller import ControllerError
@@ -36,6 +34,8 @@ from heli_mj.plants.presets import get_preset
 from heli_mj.plants.rig import RigIndex, build_model
 from heli_mj.tasks.derivatives import SmoothProfile, index, width
 from heli_mj.tasks.reference import builtin_profile, reference_at
+from heli_mj_controllers.faults import builtin_scenario
+from heli_mj_controllers.params import HeliParams
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "controllers.md").read_text()

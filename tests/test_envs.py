@@ -19,13 +19,13 @@ from absl.testing import absltest  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import heli_mj.envs  # noqa: E402,F401 - registers heli_mj/Heli3DOF-v0
-from heli_mj_controllers.designs import make_controller  # noqa: E402
-from heli_mj_controllers.gains import corrected_gains  # noqa: E402
 from heli_mj.envs.dmc import make_environment  # noqa: E402
 from heli_mj.envs.gym_env import Heli3DOFEnv  # noqa: E402
 from heli_mj.jobs.experiment import make_plant, resolve_case  # noqa: E402
 from heli_mj.loop.simulate import simulate  # noqa: E402
 from heli_mj.settings import ConfigError  # noqa: E402
+from heli_mj_controllers.designs import make_controller  # noqa: E402
+from heli_mj_controllers.gains import corrected_gains  # noqa: E402
 
 
 class DmControlEnvironmentTest(dm_env_test.EnvironmentTestMixin, absltest.TestCase):

@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from heli_mj_controllers.designs import SIGNAL_SHAPES
-from heli_mj_controllers.faults import builtin_scenario
 
 from heli_mj.jobs import paper
 from heli_mj.records import plots, video
 from heli_mj.records.fault_state import faulty_at
 from heli_mj.records.trajectory import Trajectory
+from heli_mj_controllers.designs import SIGNAL_SHAPES
+from heli_mj_controllers.faults import builtin_scenario
 
 
 def test_the_rule_on_the_papers_cases():

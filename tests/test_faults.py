@@ -12,6 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from heli_mj.scenario import RunScenario
+from heli_mj.scenario import load_scenario as load_run_scenario
+from heli_mj.scenario import resolve_scenario as resolve_run_scenario
 from heli_mj_controllers import faults
 from heli_mj_controllers.faults import (
     BUILTIN,
@@ -26,9 +29,6 @@ from heli_mj_controllers.faults import (
     satbar_derivative,
     satbar_scalar,
 )
-from heli_mj.scenario import RunScenario
-from heli_mj.scenario import load_scenario as load_run_scenario
-from heli_mj.scenario import resolve_scenario as resolve_run_scenario
 
 
 def load_scenario(path):

@@ -19,17 +19,17 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from heli_mj_controllers.designs import DESIGNS, make_controller
-from heli_mj_controllers.faults import builtin_scenario
-from heli_mj_controllers.gains import paper_gains
-from heli_mj_controllers.params import NOMINAL, initial_state
-from heli_mj_controllers.synthesis import corrected_gains, corrected_separated_gains
 from heli_mj.loop.controller import ControllerError
 from heli_mj.loop.simulate import simulate
 from heli_mj.plants.analytic import AnalyticPlant
 from heli_mj.plants.mujoco_rig import MujocoPlant
 from heli_mj.plants.rig import Mismatch
 from heli_mj.records.trajectory import SIGNALS
+from heli_mj_controllers.designs import DESIGNS, make_controller
+from heli_mj_controllers.faults import builtin_scenario
+from heli_mj_controllers.gains import paper_gains
+from heli_mj_controllers.params import NOMINAL, initial_state
+from heli_mj_controllers.synthesis import corrected_gains, corrected_separated_gains
 
 X0 = np.array(initial_state())
 

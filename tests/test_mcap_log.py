@@ -24,9 +24,6 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import CompressionType, Writer  # noqa: E402
 from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 
-from heli_mj_controllers.designs import SIGNAL_SHAPES  # noqa: E402
-from heli_mj_controllers.faults import FaultComponent, Scenario  # noqa: E402
-from heli_mj_controllers.params import NOMINAL  # noqa: E402
 from heli_mj.records import mcap_blocks  # noqa: E402
 from heli_mj.records.events import episodes, run_events  # noqa: E402
 from heli_mj.records.foxglove_layout import (  # noqa: E402
@@ -54,6 +51,9 @@ from heli_mj.records.protobuf_rows import (  # noqa: E402
     frame_transforms_rows,
 )
 from heli_mj.records.trajectory import Trajectory  # noqa: E402
+from heli_mj_controllers.designs import SIGNAL_SHAPES  # noqa: E402
+from heli_mj_controllers.faults import FaultComponent, Scenario  # noqa: E402
+from heli_mj_controllers.params import NOMINAL  # noqa: E402
 
 DT = 0.001
 N = 2000

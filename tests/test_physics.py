@@ -28,8 +28,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from heli_mj_controllers import model as design
-from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj.plants import rig
 from heli_mj.plants.analytic import (
     NOMINAL_TRAVEL,
@@ -40,6 +38,8 @@ from heli_mj.plants.analytic import (
     apply_stops,
     pack_params,
 )
+from heli_mj_controllers import model as design
+from heli_mj_controllers.params import NOMINAL, HeliParams
 
 P = NOMINAL
 PV = design.params_vector(P)

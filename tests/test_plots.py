@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from heli_mj_controllers.faults import FaultComponent, Scenario, builtin_scenario
 from PIL import Image
 
 from heli_mj.records import plots
 from heli_mj.records.plots import FaultMarker
 from heli_mj.records.trajectory import Trajectory
+from heli_mj_controllers.faults import FaultComponent, Scenario, builtin_scenario
 
 # --------------------------------------------------------------------------- envelope
 

@@ -19,10 +19,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from heli_mj_controllers.params import NOMINAL
 from heli_mj.plants import rig
 from heli_mj.plants.presets import PAPER, QUANSER, PresetError, get_preset
 from heli_mj.settings import ConfigError, RunConfig
+from heli_mj_controllers.params import NOMINAL
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -469,8 +469,8 @@ def test_gains_check_eq11_against_their_own_model():
 
 
 def test_synth_on_the_quanser_model_writes_what_corrected_quanser_runs(capsys, tmp_path):
-    from heli_mj_controllers.gains import Gains, corrected_gains
     from heli_mj.cli import main
+    from heli_mj_controllers.gains import Gains, corrected_gains
 
     out = tmp_path / "q.json"
     assert main(["synth", "--rig", "quanser", "--corrected", "--out", str(out)]) == 0

@@ -14,9 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from heli_mj.plants import rig
 from heli_mj_controllers import model as analytic
 from heli_mj_controllers.params import NOMINAL, HeliParams, initial_state
-from heli_mj.plants import rig
 
 RTOL = 0.02  # the brief's 2 %
 

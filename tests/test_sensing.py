@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from heli_mj_controllers.faults import Scenario
 from heli_mj.actuation.command import CommandPath, command
 from heli_mj.loop.simulate import simulate
 from heli_mj.plants.analytic import AnalyticPlant
 from heli_mj.sensing.chain import SensorChain, differentiator_coefficients, quantise
 from heli_mj.sensing.faults import BIAS, DRIFT, DROPOUT, NOISE_BURST, SCALE, STUCK
+from heli_mj_controllers.faults import Scenario
 
 TS = 1e-3
 QUIET = dict(noise_std=0.0, filter_hz=0.0)  # the stage under test alone

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from heli_mj_controllers import synthesis as S
 
 from heli_mj.jobs import paper
+from heli_mj_controllers import synthesis as S
 
 
 @pytest.fixture

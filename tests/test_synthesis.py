@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+
 from heli_mj_controllers import synthesis as S
 from heli_mj_controllers.gains import Gains, observer_matrices, paper_gains
 from heli_mj_controllers.model import (

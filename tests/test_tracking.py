@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from heli_mj_controllers.faults import builtin_scenario
-from heli_mj_controllers.params import NOMINAL
 from heli_mj.jobs.experiment import RunConfig, run_experiment
 from heli_mj.plants.analytic import NOMINAL_TRAVEL, AnalyticPlant, accelerations, pack_params
 from heli_mj.plants.rig import build_model
 from heli_mj.scenario import RunScenario
 from heli_mj.tasks.reference import Reference, builtin_profile, reference_at
+from heli_mj_controllers.faults import builtin_scenario
+from heli_mj_controllers.params import NOMINAL
 
 PF = pack_params(NOMINAL, NOMINAL_TRAVEL, 1e-3, 1, 0.0)
 

@@ -201,9 +201,9 @@ def _synth_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_synth(args: argparse.Namespace, interrupt: Interrupt) -> int:
+    from heli_mj.plants.presets import get_preset
     from heli_mj_controllers import synthesis
     from heli_mj_controllers.model import design_model
-    from heli_mj.plants.presets import get_preset
 
     params = get_preset(args.rig).params
     if args.corrected:
@@ -258,8 +258,8 @@ def _fmt(value: Any) -> str:
 
 def setting_names() -> tuple[list[tuple[str, str, Any, str]], list[tuple[str, str, Any, str]]]:
     """``(name, unit, default, what)`` of every plant parameter and mismatch option."""
-    from heli_mj_controllers.params import NOMINAL, HeliParams
     from heli_mj.plants.rig import Mismatch
+    from heli_mj_controllers.params import NOMINAL, HeliParams
 
     def rows(cls: Any, instance: Any) -> list[tuple[str, str, Any, str]]:
         out = []
@@ -375,8 +375,8 @@ def load_config_file(path: Path):
     """A RunConfig from JSON: a study's ``replay/<run_id>.json`` (a bare RunConfig) or a
     run's ``config.json``, whose ``replay`` block points at the ``scenario.toml`` and
     ``gains.json`` written beside it (paths are taken relative to the file)."""
-    from heli_mj_controllers.tomlfile import read_json
     from heli_mj.settings import ConfigError, RunConfig
+    from heli_mj_controllers.tomlfile import read_json
 
     path = Path(path)
 
@@ -433,9 +433,8 @@ def _check_controller_file(config: Path, file: Path, recorded: Any) -> None:
 
 
 def _default_out(cfg, suffix: str = "") -> Path:
-    from heli_mj.settings import label
-
     from heli_mj.loop.factory import external_kind
+    from heli_mj.settings import label
 
     kind = external_kind(cfg.controller) if cfg.controller else None
     who = (cfg.design if not cfg.controller

@@ -8,9 +8,8 @@ import math
 from pathlib import Path
 from typing import NoReturn
 
-from heli_mj_controllers.designs import DESIGNS
-
 from heli_mj.plants.presets import RIGS
+from heli_mj_controllers.designs import DESIGNS
 
 
 class UsageError(Exception):

@@ -18,10 +18,10 @@ import math
 from typing import Any
 
 import numpy as np
-from heli_mj_controllers._jit import jit
 
 from heli_mj.loop.kernel import W_R, W_UC, W_XN, W_Y, actuate, observe
 from heli_mj.plants.base import CONTROL_NOT_FINITE
+from heli_mj_controllers._jit import jit
 
 # out[] of held_step: the summed reward, the divergence code, periods done this step, and
 # whether the episode has reached its last period (1.0) or not (0.0)

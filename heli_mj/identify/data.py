@@ -29,9 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from heli_mj_controllers.tomlfile import read_text
 
 from heli_mj.identify.errors import IdentifyError
+from heli_mj_controllers.tomlfile import read_text
 
 #: Fewer samples than this, or a shorter span, cannot fix a dynamic parameter.
 MIN_SAMPLES = 50

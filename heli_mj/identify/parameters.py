@@ -30,9 +30,8 @@ DEFAULT_FACTOR = 3.0
 
 
 def _classes() -> dict[str, Any]:
-    from heli_mj_controllers.params import HeliParams
-
     from heli_mj.plants.rig import Mismatch
+    from heli_mj_controllers.params import HeliParams
 
     return {PLANT: HeliParams, MISMATCH: Mismatch}
 

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from heli_mj_controllers._jit import stage
 
 from heli_mj.identify.data import ExperimentData
 from heli_mj.plants.analytic import analytic_period
 from heli_mj.plants.mujoco_rig import mujoco_period
+from heli_mj_controllers._jit import stage
 
 #: The longest start of an experiment averaged for the initial angles, s.
 START_WINDOW_S = 0.1

@@ -169,8 +169,8 @@ def _user_controller(cfg: Any) -> Any:
     path = Path(__file__).resolve().parents[2] / "examples" / "controllers" / "lqr.py"
     if not path.is_file():
         return None
-    from heli_mj_controllers.params import NOMINAL
     from heli_mj.loop.factory import load_controller
+    from heli_mj_controllers.params import NOMINAL
 
     return load_controller(f"{path}:make", NOMINAL, cfg.dt_control)
 

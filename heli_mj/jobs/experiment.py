@@ -16,10 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from heli_mj_controllers.designs import TravelLoop, make_controller
-from heli_mj_controllers.faults import ScenarioError
-from heli_mj_controllers.gains import Gains, GainsError, paper_gains
-from heli_mj_controllers.params import HeliParams
 from heli_mj.loop.controller import controller_name
 from heli_mj.loop.simulate import simulate
 from heli_mj.records.files import atomic_write
@@ -34,6 +30,10 @@ from heli_mj.settings import (
     analytic_step,
     label,
 )
+from heli_mj_controllers.designs import TravelLoop, make_controller
+from heli_mj_controllers.faults import ScenarioError
+from heli_mj_controllers.gains import Gains, GainsError, paper_gains
+from heli_mj_controllers.params import HeliParams
 
 __all__ = ["ConfigError", "Experiment", "GAIN_SOURCES", "PLANTS", "RunConfig", "analytic_step",
            "make_plant", "resolve_case", "resolve_gains", "run_experiment", "write_outputs"]
@@ -88,8 +88,7 @@ def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
 
     preset = get_preset(cfg.rig)
     if cfg.plant == "analytic":
-        from heli_mj.plants.analytic import (NOMINAL_TRAVEL, AnalyticPlant, ControlModel,
-                                             TravelModel)
+        from heli_mj.plants.analytic import NOMINAL_TRAVEL, AnalyticPlant, ControlModel, TravelModel
 
         terms = preset.control_model_terms()
         coefficients = preset.travel_inertia(params)

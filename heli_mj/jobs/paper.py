@@ -25,6 +25,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from heli_mj.jobs import claims
+from heli_mj.jobs.claims import Claim
+from heli_mj.jobs.experiment import RunConfig, run_experiment
+from heli_mj.records.metrics import success
+from heli_mj.records.plots import plot_angles, plot_efforts, plot_fault_estimates
+from heli_mj.records.trajectory import Trajectory
 from heli_mj_controllers import analysis, synthesis
 from heli_mj_controllers.faults import BUILTIN, builtin_scenario
 from heli_mj_controllers.gains import (
@@ -36,13 +43,6 @@ from heli_mj_controllers.gains import (
 )
 from heli_mj_controllers.model import design_model
 from heli_mj_controllers.params import NOMINAL, initial_state
-
-from heli_mj.jobs import claims
-from heli_mj.jobs.claims import Claim
-from heli_mj.jobs.experiment import RunConfig, run_experiment
-from heli_mj.records.metrics import success
-from heli_mj.records.plots import plot_angles, plot_efforts, plot_fault_estimates
-from heli_mj.records.trajectory import Trajectory
 
 RUNS = (
     ("paper", "nominal"),

@@ -31,8 +31,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from heli_mj_controllers._jit import jit
-from heli_mj_controllers.faults import apply_fault_table_into
 
 from heli_mj.actuation.command import command
 from heli_mj.plants.analytic import analytic_period
@@ -40,6 +38,8 @@ from heli_mj.plants.base import divergence_code
 from heli_mj.plants.mujoco_rig import mujoco_period
 from heli_mj.sensing.chain import sense
 from heli_mj.tasks.reference import reference_at
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.faults import apply_fault_table_into
 
 
 @jit

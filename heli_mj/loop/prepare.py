@@ -46,10 +46,10 @@ def _warm_plain_stages() -> None:
     """Compile (or load) the stages the plain loop calls from Python, on both plants."""
     import numpy as np
 
-    from heli_mj_controllers.faults import Scenario
     from heli_mj.loop.simulate import simulate
     from heli_mj.plants.analytic import AnalyticPlant
     from heli_mj.plants.mujoco_rig import MujocoPlant
+    from heli_mj_controllers.faults import Scenario
 
     class Hold:
         Ts = 1e-3

@@ -51,10 +51,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_mj_controllers._jit import jit
-from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj.actuation.thrust_map import equivalent_voltage
 from heli_mj.plants.base import PlantKernel, divergence_code, full_state
+from heli_mj_controllers._jit import jit
+from heli_mj_controllers.params import NOMINAL, HeliParams
 
 # Offsets of the packed float parameters of analytic_period.
 # P_CM and after: the reduced control model of a rig that has one (0: eq. (1) with travel;

@@ -34,11 +34,11 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from heli_mj.actuation.thrust_map import equivalent_voltage
+from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
-from heli_mj.actuation.thrust_map import equivalent_voltage
-from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
 
 # Offsets of the float parameters of mujoco_period.
 # Q_MAP: 1 when the thrust map is not linear (heli_mj.actuation.thrust_map), its knees

@@ -40,7 +40,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -49,6 +48,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from heli_mj.records.fault_state import fault_episodes  # noqa: E402
 from heli_mj.records.files import atomic_file  # noqa: E402
 from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
+from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
 
 __all__ = ["FaultMarker", "envelope", "fault_episodes", "fault_markers", "markers_from_faults",
            "plot_angles", "plot_efforts", "plot_fault_estimates", "plot_run"]

@@ -66,8 +66,9 @@ import av  # noqa: E402
 import av.bitstream  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from heli_mj_controllers.params import NOMINAL  # noqa: E402
 from PIL import Image, ImageDraw, ImageFont  # noqa: E402
+
+from heli_mj_controllers.params import NOMINAL  # noqa: E402
 
 from .fault_state import faulty_at  # noqa: E402
 from .files import temporary_name  # noqa: E402

@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_mj_controllers._jit import jit
 from heli_mj.sensing.faults import apply_sensor_faults
+from heli_mj_controllers._jit import jit
 
 CHANNELS = ("elevation", "pitch", "elevation_rate", "pitch_rate", "travel", "travel_rate")
 """The six measured channels, in the order of the state."""

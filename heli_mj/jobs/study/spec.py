@@ -24,13 +24,13 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from heli_mj.plants.presets import RIGS
+from heli_mj.records.metrics import METRIC_KEYS
+from heli_mj.settings import GAIN_SOURCES, MAX_DURATION_S, PLANTS, ConfigError, RunConfig
 from heli_mj_controllers.designs import DESIGNS
 from heli_mj_controllers.params import HeliParams
 from heli_mj_controllers.tomlfile import read_toml
 from heli_mj_controllers.validation import Finite, Model, Name, bounded, one_line
-from heli_mj.plants.presets import RIGS
-from heli_mj.records.metrics import METRIC_KEYS
-from heli_mj.settings import GAIN_SOURCES, MAX_DURATION_S, PLANTS, ConfigError, RunConfig
 
 SCHEMA = 3  # bumps when stored rows or run ids change meaning (2: 6-state runs, controllers;
 #            3: a robustness column per requirement)
@@ -661,8 +661,8 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             _check_gains(g, design)
     cases = []
     for c in f.cases:
-        from heli_mj_controllers.faults import BUILTIN, ScenarioError
         from heli_mj.scenario import load_scenario
+        from heli_mj_controllers.faults import BUILTIN, ScenarioError
 
         if c in BUILTIN:
             cases.append(c)
