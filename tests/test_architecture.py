@@ -138,3 +138,12 @@ def test_a_run_without_plots_imports_neither_cvxpy_nor_matplotlib(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300)
     assert out.stdout.strip().splitlines()[-1] == "0 []", out.stdout + out.stderr
+
+
+def test_ruff_finds_nothing():
+    """The linter's contract (pyproject's [tool.ruff]) holds on every Python file of the
+    project: it runs here, so the README's test command and .ci/run keep it."""
+    proc = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "heli_mj",
+                           "controllers", "tests", "tools", "examples", "setup.py"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
