@@ -87,7 +87,9 @@ def closure() -> tuple[dict[str, str], list[str]]:
         except md.PackageNotFoundError:
             missing.append(str(req))
             continue
-        pinned[key] = dist.version
+        # without a local label (torch's "+cpu"): "==2.13.0" matches the local build on
+        # this machine's wheel store and the public release elsewhere (PEP 440)
+        pinned[key] = dist.version.split("+", 1)[0]
         for line in dist.requires or []:
             sub = Requirement(line)
             if _applies(sub, extras):
