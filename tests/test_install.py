@@ -157,3 +157,10 @@ def test_a_built_wheel_installs_and_runs_outside_the_source_tree(tmp_path):
                          text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     assert (work / "run" / "metrics.json").is_file()
+
+
+def test_the_package_says_the_version_of_its_distribution():
+    """heli_mj.__version__ (in study identities and MCAP metadata) is pyproject.toml's."""
+    import heli_mj
+
+    assert heli_mj.__version__ == PYPROJECT["version"]
