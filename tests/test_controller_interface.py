@@ -390,7 +390,7 @@ def test_the_ported_lab_lqr_tracks_travel_on_the_quanser_rig():
 
 @pytest.mark.parametrize(("signal", "match"), [
     ([1.0, 2.0, 3.0], r"signal 'e' has shape \(3,\), declared \(2,\)"),
-    ("ab", "signal 'e' is not numeric"),
+    ("ab", "signal 'e' is not real numbers"),
     (np.zeros((2, 1)), r"signal 'e' has shape \(2, 1\), declared \(2,\)"),
 ])
 def test_plumbing_the_fast_signal_copy_still_refuses_wrong_shapes(signal, match):

@@ -183,7 +183,13 @@ def test_none_found_says_so_in_n_runs(tmp_path, capsys):
                                        for p in arm.counterexamples)
 
 
-def test_search_errors_are_one_line(tmp_path, capsys):
+def test_search_errors_are_one_line(tmp_path, capsys, monkeypatch):
+    """Bad names are the only line even on a machine whose loop cache is cold (the compile
+    announces itself on stderr: the names are checked before it; CI's first search once
+    printed both)."""
+    from heli_mj.loop import prepare
+
+    monkeypatch.setattr(prepare, "cache_is_warm", lambda: False)
     path = _write(tmp_path, BOX.format(duration=1.0))
     for argv, match in (
             (["falsify", str(path), "--requirement", "nope"], "no requirement 'nope'"),

@@ -724,6 +724,12 @@ def _search_setup(args: argparse.Namespace, interrupt: Interrupt, what: str):
     study = load_study(args.file)
     if getattr(args, "requirement", None) is not None:
         study.requirement(args.requirement)  # a bad name fails before anything starts
+    from heli_mj.jobs.falsify.space import SearchSpace
+
+    # the box and the designs are checked before the loop loads (its compile announces
+    # itself: a bad name must be the only line)
+    names = [n for n in (getattr(args, "x", None), getattr(args, "y", None)) if n] or None
+    SearchSpace.from_study(study, names).arms(args.design)
     out = args.out or Path("runs") / f"{what}-{study.name}"
     prepare_loop(interrupt)
     return study, out, {"jobs": args.jobs, "scheduler": args.scheduler, "designs": args.design,
