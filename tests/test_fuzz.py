@@ -130,7 +130,10 @@ def check_cli(capsys: Any, argv: list[str]) -> int:
     lines = [ln for ln in err.split("\n") if ln.strip()]
     assert rc in (0, 1, 2), (argv, rc, err)
     assert "Traceback" not in captured.err and "Traceback" not in captured.out, (argv, err)
-    if rc != 0:
+    # a run that ran and diverged (e.g. travel running away with the printed gains, a
+    # divergence since the runaway rule) is exit 1 with its summary on stdout, no error
+    failed_run = rc == 1 and not lines and "  DIVERGED: " in captured.out
+    if rc != 0 and not failed_run:
         assert len(lines) == 1, (argv, err)
         assert "unexpected error" not in err, (argv, err)
     return rc
