@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -339,17 +340,40 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     fit so far written, marked interrupted, with nothing left under a temporary name."""
     ident, _ = analytic_data
     out = tmp_path / "fit"
+    # stderr on a terminal, so the progress bar (what the test watches for) is drawn: a
+    # stderr that is not a terminal gets no bar (cli.commands.LazyBar)
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    # 24 x 80: a terminal of no size makes tqdm draw a bar of no width
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
     proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "identify", str(ident),
                              "--fit", "K_f,J_eps,J_p", "--global-budget", "100000",
                              "--plant", "mujoco",  # slower rollouts: CMA-ES is still going
                              "--encoder-counts", "4096,4096,8192", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+                            stdout=subprocess.PIPE, stderr=slave, env=ENV)
+    os.close(slave)
+
+    def read() -> bytes:
+        got = b""
+        while select.select([master], [], [], 0)[0]:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:  # the child closed its end
+                break
+            if not chunk:
+                break
+            got += chunk
+        return got
+
     try:
-        os.set_blocking(proc.stderr.fileno(), False)
         end = time.monotonic() + 120
         seen = b""
         while b"identify: cma" not in seen and time.monotonic() < end:
-            seen += proc.stderr.read() or b""
+            seen += read()
             if proc.poll() is not None:
                 break
             time.sleep(0.02)
@@ -357,12 +381,12 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
         time.sleep(0.1)
         assert not out.exists() or not list(out.iterdir())
         proc.send_signal(signal.SIGINT)
-        os.set_blocking(proc.stderr.fileno(), True)
-        _, err_bytes = proc.communicate(timeout=60)
-        err = (seen + err_bytes).decode()
+        proc.wait(timeout=60)
+        err = (seen + read()).decode(errors="replace")
     finally:
         if proc.poll() is None:
             proc.kill()
+        os.close(master)
     assert proc.returncode == 130, err
     names = sorted(p.name for p in out.iterdir())
     assert names == ["fit.json", "overlay.png", "report.md", "rig.toml"], names
