@@ -215,6 +215,9 @@ class FTCController:
         self.eta0 = float(eta0)
         self.name = name
         self.travel_loop = travel_loop
+        #: without a travel loop the design leaves travel free (the paper's task): a
+        #: spinning travel is then the task's, not a divergence (heli_mj.plants.base)
+        self.travel_free = travel_loop is None
         self.observer = NUIO(gains, design_params.gravity_gain, self.Ts)
         self._c = self.constants()
         self._st = np.zeros(S_LEN)

@@ -425,3 +425,22 @@ def test_a_run_takes_a_callable_reference_from_the_python_api():
     assert tr.meta["loop"] == "plain"
     np.testing.assert_array_equal(tr.r[-1], prof(1.999)[:6])
     assert abs(math.degrees(tr.x[-1, 0]) - 5.0) < 0.5
+
+
+def test_a_controller_that_leaves_travel_free_is_not_a_runaway_in_a_task_without_travel():
+    """The paper's printed gains on case 3 sit on the pitch stop and spin travel past 3
+    turns (the paper judges elevation and pitch); the design declares travel_free, so the
+    run goes its 20 s. The same spin under a controller that does not declare it is a
+    runaway (the rule of the test above), and a travel reference holds every controller
+    to it."""
+    from heli_mj.jobs.experiment import run_experiment
+
+    cfg = RunConfig(plant="analytic", case="case3", gains="paper", duration=20.0)
+    exp = run_experiment(cfg)
+    assert exp.controller.travel_free is True
+    assert not exp.trajectory.diverged and exp.trajectory.n == 20000
+    assert abs(exp.trajectory.x[-1, 4]) > TRAVEL_TURNS_LIMIT * 2 * math.pi  # it does spin
+    exp.controller.travel_free = False  # the same controller, held to the rule
+    again = run_experiment(cfg, controller=exp.controller)
+    assert again.trajectory.diverged
+    assert again.trajectory.meta["diverged_reason"] == divergence_reason(TRAVEL_TURNS)

@@ -159,7 +159,7 @@ def test_examples_parse():
         counts[path.stem] = load_study(path).n_runs
     assert counts == {"controllers-case3": 40, "fault-magnitude-command-limit": 297,
                       "fault-magnitude-onset": 297, "mismatch-monte-carlo": 80,
-                      "realism": 160, "thrust-inertia-grid": 351, "uncertainty-box": 120}
+                      "realism": 160, "trento-uncertainty": 36, "thrust-inertia-grid": 351, "uncertainty-box": 120}
 
 
 # -- bad study files -----------------------------------------------------------------

@@ -55,7 +55,7 @@ def observe(k: int, t: float, x: np.ndarray, sc: np.ndarray, ss: np.ndarray,
 # then the controller's signals. Integer settings (iv): mj_step address, model and data
 # addresses, record offsets of the signals and of the plant's extras, is_mujoco, stops.
 W_Y, W_R, W_XN, W_UC, W_U0, W_U, W_EX, W_V, W_SIG = 0, 6, 12, 18, 20, 22, 24, 28, 30
-V_STEP, V_MODEL, V_DATA, V_SIG, V_EXTRA, V_MUJOCO, V_STOPS, V_LEN = range(8)
+V_STEP, V_MODEL, V_DATA, V_SIG, V_EXTRA, V_MUJOCO, V_STOPS, V_TRAVEL, V_LEN = range(9)
 
 
 @jit
@@ -79,6 +79,7 @@ def actuate(k: int, t: float, ws: np.ndarray, mc: np.ndarray, ms: np.ndarray,
     apply_fault_table_into(faults, t, u0, v)
     is_mujoco = iv[V_MUJOCO] != 0
     stops = iv[V_STOPS] != 0
+    travel = iv[V_TRAVEL] != 0  # the travel runaway rules apply
     if not (math.isfinite(uc[0]) and math.isfinite(uc[1])):
         # the run ends here ("controller output is not finite", below) before a plant sees
         # the command: MuJoCo would print its own warning and write MUJOCO_LOG.TXT
@@ -95,7 +96,7 @@ def actuate(k: int, t: float, ws: np.ndarray, mc: np.ndarray, ms: np.ndarray,
         plant_code = analytic_period(t, v, x, pf, stops, x_next, u, cnow)
     # heli-mj's rules first (the controller's output, then the state), then the plant's own
     # (a MuJoCo warning): the same reason on both plants for the same cause
-    code = divergence_code(x_next, uc[0], uc[1], stops)
+    code = divergence_code(x_next, uc[0], uc[1], stops, travel)
     if code == 0:
         code = plant_code
     row = rec[k]

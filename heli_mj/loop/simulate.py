@@ -40,6 +40,7 @@ from heli_mj.loop.kernel import (
     V_SIG,
     V_STEP,
     V_STOPS,
+    V_TRAVEL,
     W_R,
     W_SIG,
     W_U0,
@@ -163,6 +164,7 @@ class Episode:
         iv[[V_STEP, V_MODEL, V_DATA]] = pk.addresses
         iv[V_SIG], iv[V_EXTRA] = self.layout.signal_offset, self.layout.extra_offset
         iv[V_MUJOCO], iv[V_STOPS] = int(pk.is_mujoco), int(pk.stops)
+        iv[V_TRAVEL] = 1  # simulate() clears it for a controller that leaves travel free
 
     def stage_args(self) -> tuple:
         """The arguments of :func:`run_block` after the controller's."""
@@ -298,6 +300,11 @@ def simulate(
     ep = Episode(plant, faults, x0, n, Ts=Ts, sensor=sensor, seed=seed,
                  command_path=command_path, sensor_fault_table=sensor_fault_table,
                  reference_table=reference_table, signal_shapes=signal_shapes(controller))
+    # a travel runaway is a divergence unless the controller leaves travel free (the
+    # paper's designs in the paper's task) and no reference asks for travel
+    steered = reference_fn is not None or bool(np.any(ep.ref[:, 0] == 2))
+    if getattr(controller, "travel_free", False) is True and not steered:
+        ep.iv[V_TRAVEL] = 0
     args = (Ts, tick, cc, cs, *ep.stage_args())
     block = compiled_run_block() if compiled else ep.plain_block()
     layout, rec, contact, pk = ep.layout, ep.rec, ep.contact, ep.pk

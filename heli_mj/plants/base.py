@@ -63,12 +63,15 @@ def divergence_reason(code: int) -> str | None:
 
 
 @jit
-def divergence_code(x: np.ndarray, u0a: float, u0b: float, stops: bool) -> int:
+def divergence_code(x: np.ndarray, u0a: float, u0b: float, stops: bool,
+                    travel: bool = True) -> int:
     """0 while the run is sane, else a divergence code (see :func:`divergence_reason`).
 
     ``x`` is the state (4 or 6 entries); without stops, an angle beyond pi is a runaway
     too. ``u0a``, ``u0b``: the controller's output this period; a non-finite output is
-    the cause (and is reported) before the non-finite state it leads to.
+    the cause (and is reported) before the non-finite state it leads to. ``travel``: the
+    travel runaway rules apply (False for a controller that leaves travel free in a task
+    without a travel reference, as the paper's designs do: there travel may spin).
     """
     if not (math.isfinite(u0a) and math.isfinite(u0b)):
         return CONTROL_NOT_FINITE
@@ -79,7 +82,7 @@ def divergence_code(x: np.ndarray, u0a: float, u0b: float, stops: bool) -> int:
         return RATE_RUNAWAY
     if (not stops) and (abs(x[0]) > math.pi or abs(x[1]) > math.pi):
         return ANGLE_RUNAWAY
-    if x.shape[0] > 5:
+    if x.shape[0] > 5 and travel:
         if not (math.isfinite(x[4]) and abs(x[5]) <= TRAVEL_RATE_LIMIT):
             return TRAVEL_RUNAWAY
         if abs(x[4]) > TRAVEL_TURNS_LIMIT * 2.0 * math.pi:
