@@ -8,8 +8,12 @@ prints the score per module and the surviving mutants::
     python tools/mutation.py report    # the table and the survivors of the last run
     python tools/mutation.py named     # the hand-written mutants of NAMED (about 1 min)
 
-``mutmut show <name>`` prints the diff of one mutant. Results are cached in ``mutants/``:
-a second ``run`` redoes only the mutants whose code or tests changed.
+mutmut runs in a copy of the sources, :data:`TREE`, where ``controllers/`` sits under the
+name it installs as (``heli_mj_controllers``): mutmut names a mutant after its file's path
+and activates it only in the module of that name, so the mutants of the folder
+``controllers/`` would never run in tests that import ``heli_mj_controllers``.
+``mutmut show <name>`` (in :data:`TREE`) prints the diff of one mutant. Results are cached
+in ``TREE/mutants/``: a second ``run`` redoes only the mutants whose code or tests changed.
 """
 
 from __future__ import annotations
@@ -25,22 +29,24 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+#: Where mutmut runs (ignored by git): the sources under the names they import as.
+TREE = ROOT / "mutants-tree"
 
 #: Module -> the functions whose mutants are scored ("*": every function of the module).
 SCOPE: dict[str, tuple[str, ...]] = {
-    "controllers.model": ("*",),
-    "controllers.nuio": ("*",),
-    "controllers.smc": ("*",),
-    "controllers.faults": ("*",),
+    "heli_mj_controllers.model": ("*",),
+    "heli_mj_controllers.nuio": ("*",),
+    "heli_mj_controllers.smc": ("*",),
+    "heli_mj_controllers.faults": ("*",),
     # the LMI assembly and the structural facts; the solve wrappers around them are not
     # scored (each mutant there costs several LMI solves)
-    "controllers.synthesis": (
+    "heli_mj_controllers.synthesis": (
         "_sym", "_he", "_assemble", "printed_structural_bound", "printed_x_block",
         "structural_infeasibility", "observer_dc_gain", "gamma_lower_bound", "_paper_ce",
         "theorem2_lmi", "theorem3_lmi", "observer_lyapunov_product", "theorem4_lmi",
         "theorem4_lmi_size", "theorem4_proof_matrix",
     ),
-    "controllers.designs": ("ftc_tick",),
+    "heli_mj_controllers.designs": ("ftc_tick",),
     "heli_mj.plants.analytic": ("*",),
     "heli_mj.plants.rig": ("*",),
     "heli_mj.plants.mujoco_rig": ("mujoco_before", "mujoco_after", "mujoco_period"),
@@ -99,7 +105,7 @@ def in_scope(name: str) -> bool:
 def results() -> list[tuple[str, str]]:
     """``(mutant, status)`` of every mutant in scope, from ``mutmut results --all true``."""
     out = subprocess.run(["mutmut", "results", "--all", "true"], capture_output=True,
-                         text=True, check=True).stdout
+                         text=True, check=True, cwd=TREE).stdout
     rows = re.findall(r"^\s+(\S+__mutmut_\d+): (.+)$", out, re.M)
     return [(name, status.strip()) for name, status in rows if in_scope(name)]
 
@@ -126,12 +132,27 @@ def report() -> int:
     return 0
 
 
+def mutation_tree() -> Path:
+    """:data:`TREE` with today's sources under their installed names and ``pyproject.toml``
+    with ``[tool.mutmut]``'s paths renamed to match (mutmut's cache, ``TREE/mutants``, is
+    kept: it redoes what changed)."""
+    TREE.mkdir(exist_ok=True)
+    for item in ("controllers", "heli_mj", "tests", "assets", "examples"):
+        dest = TREE / ("heli_mj_controllers" if item == "controllers" else item)
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(ROOT / item, dest, ignore=shutil.ignore_patterns("__pycache__"))
+    text = (ROOT / "pyproject.toml").read_text()
+    (TREE / "pyproject.toml").write_text(text.replace('"controllers/', '"heli_mj_controllers/'))
+    return TREE
+
+
 def run(max_children: int | None) -> int:
     env = dict(os.environ, NUMBA_DISABLE_JIT="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     cmd = ["mutmut", "run", *patterns()]
     if max_children:
         cmd[2:2] = ["--max-children", str(max_children)]
-    code = subprocess.run(cmd, env=env).returncode
+    code = subprocess.run(cmd, env=env, cwd=mutation_tree()).returncode
     report()
     return code
 

@@ -221,11 +221,15 @@ class _Pool:
         if abort:  # SIGTERM (which workers obey), then SIGKILL for any still there
             # Python 3.11's pool sets an exception on every pending work item once a
             # worker is gone, a cancelled one too, and its thread dies of that
-            # (InvalidStateError, a traceback): drop those that are done first.
+            # (InvalidStateError, a traceback). A done item cannot simply be dropped: the
+            # pool's thread may still look its id up (KeyError, a traceback, seen in CI).
+            # So each done item gets a fresh future that nobody waits on.
+            from concurrent.futures import Future
+
             items = getattr(self.ex, "_pending_work_items", None) or {}
-            for key, item in list(items.items()):
+            for item in list(items.values()):
                 if item.future.done():
-                    items.pop(key, None)
+                    item.future = Future()
             procs = list((getattr(self.ex, "_processes", None) or {}).values())
             for p in procs:
                 with contextlib.suppress(Exception):
