@@ -116,7 +116,7 @@ import platform
 import re
 import struct
 import subprocess
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -1404,6 +1404,22 @@ def _one_line_error(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[:120]}" if text else type(exc).__name__
 
 
+def _whole_records(f: IO[bytes]) -> Iterator[tuple[Any, list[Any]]]:
+    """``(record, the records it holds)`` of an MCAP stream up to its first damage: a chunk
+    counts only whole, decoded and CRC-checked before any of it is taken (a chunk's
+    records; any other record stands for itself)."""
+    records = StreamReader(f, emit_chunks=True).records
+    while True:
+        try:
+            rec = next(records)
+            inner = breakup_chunk(rec, validate_crc=True) if isinstance(rec, Chunk) else [rec]
+        except StopIteration:
+            return
+        except _READ_ERRORS:
+            return
+        yield rec, inner
+
+
 def _recover(path: Path) -> dict[str, Any]:
     """:func:`read_summary` of a file without summary: its complete records, in order."""
     schemas: dict[int, str] = {}
@@ -1426,16 +1442,7 @@ def _recover(path: Path) -> dict[str, Any]:
             end = rec.log_time if end is None else max(end, rec.log_time)
 
     with open(path, "rb") as f:
-        records = StreamReader(f, emit_chunks=True).records
-        while True:
-            try:
-                rec = next(records)
-                # a chunk counts only whole: decode (and CRC-check) it before taking any
-                inner = breakup_chunk(rec, validate_crc=True) if isinstance(rec, Chunk) else [rec]
-            except StopIteration:
-                break
-            except _READ_ERRORS:
-                break
+        for rec, inner in _whole_records(f):
             for r in inner:
                 take(r)
             if isinstance(rec, Attachment):
@@ -1491,15 +1498,7 @@ def read_messages(path: str | Path, topics: Iterable[str]) -> tuple[list[tuple[s
         if not _MCAP_MAGIC.startswith(head) or not head:
             raise ValueError(f"{path.name} is not an MCAP file (it starts {head!r})")
         f.seek(0)
-        records = StreamReader(f, emit_chunks=True).records
-        while True:
-            try:
-                rec = next(records)
-                inner = breakup_chunk(rec, validate_crc=True) if isinstance(rec, Chunk) else [rec]
-            except StopIteration:
-                break
-            except _READ_ERRORS:
-                break
+        for rec, inner in _whole_records(f):
             for r in inner:
                 if isinstance(r, Schema):
                     schemas[r.id] = r
