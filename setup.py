@@ -16,7 +16,7 @@ RENAMED = {"controllers": "heli_mj_controllers"}
 def _packages() -> list[str]:
     found = find_packages(include=["heli_mj", "heli_mj.*"])
     for folder, name in RENAMED.items():
-        found += [name + p[len(folder):] for p in find_packages(include=[folder, folder + ".*"])]
+        found += [name + p[len(folder) :] for p in find_packages(include=[folder, folder + ".*"])]
     return [*found, "heli_mj.assets"]
 
 

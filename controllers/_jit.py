@@ -34,8 +34,14 @@ except ImportError:  # pragma: no cover - exercised only without numba
 # the function itself: a changed callee in another file would load stale machine code.
 # So the cache lives in a folder named after the source of every module that holds
 # compiled code; a change anywhere gives a fresh folder.
-_COMPILED_SOURCES = ("controllers", "heli_mj/plants", "heli_mj/sensing", "heli_mj/actuation",
-                     "heli_mj/tasks", "heli_mj/loop")
+_COMPILED_SOURCES = (
+    "controllers",
+    "heli_mj/plants",
+    "heli_mj/sensing",
+    "heli_mj/actuation",
+    "heli_mj/tasks",
+    "heli_mj/loop",
+)
 
 
 def source_digest() -> str:
@@ -52,7 +58,8 @@ def source_digest() -> str:
 def cache_dir() -> Path:
     """Where numba keeps heli-mj's compiled code (under ``NUMBA_CACHE_DIR`` if set)."""
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "heli-mj", "numba")
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "heli-mj", "numba"
+    )
     return Path(base) / source_digest()
 
 

@@ -125,7 +125,11 @@ def _loop(
 
 
 def closed_loop_matrix(
-    gains: Gains, params: HeliParams = NOMINAL, Ts: float = TS, f0: float = F0, with_filter: bool = True
+    gains: Gains,
+    params: HeliParams = NOMINAL,
+    Ts: float = TS,
+    f0: float = F0,
+    with_filter: bool = True,
 ) -> np.ndarray:
     """Discrete closed-loop matrix of plant + (filter) + NUIO + linearised SMC (module docstring).
 
@@ -162,10 +166,12 @@ def continuous_closed_loop_eigs(gains: Gains, params: HeliParams = NOMINAL) -> n
     Gl = np.zeros((6, 6))
     Gl[2, 0] = -params.gravity_gain
     k = smc_linear_gain(gains)
-    lam = np.concatenate([
-        np.linalg.eigvals(Alin - B @ (gains.Kx + k * gains.N1)),
-        np.linalg.eigvals(gains.M + gains.N @ Gl),
-    ])
+    lam = np.concatenate(
+        [
+            np.linalg.eigvals(Alin - B @ (gains.Kx + k * gains.N1)),
+            np.linalg.eigvals(gains.M + gains.N @ Gl),
+        ]
+    )
     return lam[np.argsort(lam.real)]
 
 
@@ -242,7 +248,9 @@ def design_report(
 
     return {
         "sliding_motion_eigs": cplx(sliding_motion_eigs(model.B, y1_of(gains, params))),
-        "controller_eigs": cplx(np.sort_complex(np.linalg.eigvals(Theta @ model.A - model.B @ gains.Kx))),
+        "controller_eigs": cplx(
+            np.sort_complex(np.linalg.eigvals(Theta @ model.A - model.B @ gains.Kx))
+        ),
         "observer_eigs": cplx(np.sort_complex(np.linalg.eigvals(gains.M))),
         "continuous_closed_loop_eigs": cplx(continuous_closed_loop_eigs(gains, params)),
         "spectral_radius_with_filter": spectral_radius(Acl_f),

@@ -51,22 +51,50 @@ DESIGNS = ("nominal", "separated", "integrated")
 # Offsets in the packed constants of ftc_tick.
 C_PHI, C_GAM, C_G, C_N, C_L, C_H, C_KX, C_N1 = 0, 36, 72, 84, 120, 144, 168, 176
 C_VARPHI, C_EPS, C_THETA0, C_SIGMA, C_GG, C_TS, C_COMP, C_SWITCH = (
-    184, 185, 186, 187, 188, 189, 190, 191)
+    184,
+    185,
+    186,
+    187,
+    188,
+    189,
+    190,
+    191,
+)
 # Tracking (docs/tracking.md): b1, the travel loop's switch, inertia, gains, pitch limit,
 # the smallest thrust it divides by.
 C_B1, C_TRAVEL, C_JLAM, C_KLAM, C_DLAM, C_SINPLIM, C_UMIN, C_KFLA = (
-    192, 193, 194, 195, 196, 197, 198, 199)
+    192,
+    193,
+    194,
+    195,
+    196,
+    197,
+    198,
+    199,
+)
 C_LEN = 200
 # Controller state: z(6) eta(1), then scratch: xbar_hat(6) drive(6) z_next(6) s(2) e(4).
 S_Z, S_ETA, S_XB, S_DRIVE, S_ZNEXT, S_S, S_E, S_LEN = 0, 6, 7, 13, 19, 25, 27, 31
 #: Named signals of the FE/FTC designs, in the order of the ``sig`` array of ftc_tick.
-SIGNAL_SHAPES: dict[str, tuple[int, ...]] = {"xhat": (4,), "fhat": (2,), "s": (2,),
-                                             "eta_hat": (), "pitch_ref": ()}
+SIGNAL_SHAPES: dict[str, tuple[int, ...]] = {
+    "xhat": (4,),
+    "fhat": (2,),
+    "s": (2,),
+    "eta_hat": (),
+    "pitch_ref": (),
+}
 N_SIGNALS = 10
 
 
-def ftc_tick(t: float, y: np.ndarray, r: np.ndarray, c: np.ndarray, st: np.ndarray,
-             u_out: np.ndarray, sig: np.ndarray) -> None:
+def ftc_tick(
+    t: float,
+    y: np.ndarray,
+    r: np.ndarray,
+    c: np.ndarray,
+    st: np.ndarray,
+    u_out: np.ndarray,
+    sig: np.ndarray,
+) -> None:
     """One sample of NUIO (eq. 9) + adaptive SMC (eqs. 13-17) at time ``t``.
 
     Args:
@@ -100,16 +128,40 @@ def ftc_tick(t: float, y: np.ndarray, r: np.ndarray, c: np.ndarray, st: np.ndarr
     # gravity at the reference elevation is fed forward on both motors.
     p_ref, dp_ref = r[1], r[3]
     if c[C_TRAVEL] != 0.0:
-        p_ref = travel_pitch_reference(y[0], y[4], y[5], r[4], r[5], c[C_GG], c[C_B1],
-                                       c[C_KFLA], c[C_JLAM], c[C_KLAM], c[C_DLAM],
-                                       c[C_SINPLIM], c[C_UMIN])
+        p_ref = travel_pitch_reference(
+            y[0],
+            y[4],
+            y[5],
+            r[4],
+            r[5],
+            c[C_GG],
+            c[C_B1],
+            c[C_KFLA],
+            c[C_JLAM],
+            c[C_KLAM],
+            c[C_DLAM],
+            c[C_SINPLIM],
+            c[C_UMIN],
+        )
         dp_ref = 0.0
     e[0] = xb[0] - r[0]
     e[1] = xb[1] - p_ref
     e[2] = xb[2] - r[2]
     e[3] = xb[3] - dp_ref
-    smc_law(e, xb[4:], eta, Kx, N1, c[C_VARPHI], c[C_EPS], c[C_THETA0],
-            c[C_COMP] != 0.0, switching, u_out, s)
+    smc_law(
+        e,
+        xb[4:],
+        eta,
+        Kx,
+        N1,
+        c[C_VARPHI],
+        c[C_EPS],
+        c[C_THETA0],
+        c[C_COMP] != 0.0,
+        switching,
+        u_out,
+        s,
+    )
     if r[0] != 0.0:
         ff = gravity_feedforward(r[0], p_ref, c[C_GG], c[C_B1])
         u_out[0] += ff
@@ -136,9 +188,21 @@ def gravity_feedforward(eps_r: float, p_r: float, gravity_gain: float, b1: float
 
 
 @jit
-def travel_pitch_reference(eps: float, lam: float, dlam: float, lam_r: float, dlam_r: float,
-                           gravity_gain: float, b1: float, kf_la: float, J_lam: float,
-                           k_lam: float, d_lam: float, sin_plim: float, u_min: float) -> float:
+def travel_pitch_reference(
+    eps: float,
+    lam: float,
+    dlam: float,
+    lam_r: float,
+    dlam_r: float,
+    gravity_gain: float,
+    b1: float,
+    kf_la: float,
+    J_lam: float,
+    k_lam: float,
+    d_lam: float,
+    sin_plim: float,
+    u_min: float,
+) -> float:
     """The pitch that turns the travel error into the travel acceleration a PD asks for.
 
     Travel obeys ``J_lam lambda'' = -K_f L_a cos(eps) sin(p) U`` with ``U = u1 + u2`` the
@@ -245,7 +309,7 @@ class FTCController:
         tl = self.travel_loop
         if tl is not None:
             c[C_TRAVEL], c[C_JLAM] = 1.0, tl.J_lam
-            c[C_KLAM], c[C_DLAM] = tl.omega ** 2, 2.0 * tl.zeta * tl.omega
+            c[C_KLAM], c[C_DLAM] = tl.omega**2, 2.0 * tl.zeta * tl.omega
             c[C_SINPLIM], c[C_UMIN] = math.sin(math.radians(tl.pitch_limit_deg)), tl.u_min
         return c
 
@@ -278,8 +342,13 @@ class FTCController:
     def signals(self) -> dict[str, np.ndarray]:
         """The named signals after the last step (views: copy to keep)."""
         s = self._sig
-        return {"xhat": s[0:4], "fhat": s[4:6], "s": s[6:8], "eta_hat": s[8:9].reshape(()),
-                "pitch_ref": s[9:10].reshape(())}
+        return {
+            "xhat": s[0:4],
+            "fhat": s[4:6],
+            "s": s[6:8],
+            "eta_hat": s[8:9].reshape(()),
+            "pitch_ref": s[9:10].reshape(()),
+        }
 
     # Read-outs of the last step, by name (the paper's symbols).
     @property
@@ -299,12 +368,24 @@ class FTCController:
         return float(self._sig[8])
 
 
-def make_controller(design: str, gains: Gains, design_params: HeliParams = NOMINAL,
-                    Ts: float = 1e-3, travel_loop: TravelLoop | None = None) -> FTCController:
+def make_controller(
+    design: str,
+    gains: Gains,
+    design_params: HeliParams = NOMINAL,
+    Ts: float = 1e-3,
+    travel_loop: TravelLoop | None = None,
+) -> FTCController:
     """The controller of ``design`` (one of :data:`DESIGNS`) with ``gains``."""
     if design not in DESIGNS:
         raise ValueError(f"unknown design {design!r}; expected one of {', '.join(DESIGNS)}")
     if design == "nominal":
-        return FTCController(gains, design_params, Ts, fault_compensation=False, switching=False,
-                             name=design, travel_loop=travel_loop)
+        return FTCController(
+            gains,
+            design_params,
+            Ts,
+            fault_compensation=False,
+            switching=False,
+            name=design,
+            travel_loop=travel_loop,
+        )
     return FTCController(gains, design_params, Ts, name=design, travel_loop=travel_loop)

@@ -108,7 +108,6 @@ BUILTIN: tuple[str, ...] = ("case1", "case2", "case3")
 """Names of the built-in scenarios (the fault cases of Section 6)."""
 
 
-
 class ScenarioError(ValueError):
     """An invalid fault scenario; the message is one line naming source, fault and field."""
 
@@ -373,8 +372,9 @@ class LoeEntry(_Entry):
     effectiveness: Annotated[float, AfterValidator(_finite), AfterValidator(_unit_interval)]
 
 
-FaultEntry = Annotated[DriftEntry | OscillationEntry | StuckEntry | LoeEntry,
-                       Field(discriminator="kind")]
+FaultEntry = Annotated[
+    DriftEntry | OscillationEntry | StuckEntry | LoeEntry, Field(discriminator="kind")
+]
 """One ``[[fault]]`` table of a scenario file."""
 
 
@@ -436,8 +436,9 @@ class FaultComponent:
         # One set of rules: a component built in Python is checked as the [[fault]] table
         # it would be in a file (heli_mj_controllers.validation), and reports the field it breaks.
         if isinstance(self.motor, bool) or self.motor not in (0, 1):
-            raise ScenarioError(f"FaultComponent.motor: must be 0 (front) or 1 (back), "
-                                f"got {self.motor!r}")
+            raise ScenarioError(
+                f"FaultComponent.motor: must be 0 (front) or 1 (back), got {self.motor!r}"
+            )
         try:
             entry = _ENTRY.validate_python(self.to_dict(keep_end=True))
         except ValidationError as exc:
@@ -509,15 +510,22 @@ class FaultComponent:
 
     def to_dict(self, keep_end: bool = False) -> dict[str, Any]:
         """TOML-ready ``[[fault]]`` table (``end`` omitted when the fault never ends)."""
-        d: dict[str, Any] = {"motor": MOTORS[self.motor], "kind": self.kind,
-                             "onset": _plain(self.onset)}
+        d: dict[str, Any] = {
+            "motor": MOTORS[self.motor],
+            "kind": self.kind,
+            "onset": _plain(self.onset),
+        }
         if keep_end or math.isfinite(self.end):
             d["end"] = _plain(self.end)
         if self.kind == "drift":
             d["coeffs"] = [_plain(c) for c in self.coeffs]
         elif self.kind == "oscillation":
-            d.update(amplitude=_plain(self.amplitude), omega=_plain(self.omega),
-                     phase=_plain(self.phase), offset=_plain(self.offset))
+            d.update(
+                amplitude=_plain(self.amplitude),
+                omega=_plain(self.omega),
+                phase=_plain(self.phase),
+                offset=_plain(self.offset),
+            )
         elif self.kind == "stuck":
             d["value"] = _plain(self.value)
         else:
@@ -652,8 +660,11 @@ class Scenario:
             f = ScenarioFile.model_validate(d)
         except ValidationError as exc:
             raise ScenarioError(one_line(exc, source, ScenarioFile)) from None
-        return cls(name=f.name, components=tuple(component_from_entry(e) for e in f.fault),
-                   description=f.description)
+        return cls(
+            name=f.name,
+            components=tuple(component_from_entry(e) for e in f.fault),
+            description=f.description,
+        )
 
 
 def _plain(x: Any) -> Any:
@@ -665,14 +676,21 @@ def _plain(x: Any) -> Any:
 
 def component_fields(e: Any) -> dict[str, Any]:
     """The FaultComponent field values of a validated entry (motor as its index)."""
-    out: dict[str, Any] = {"motor": MOTORS.index(e.motor), "kind": e.kind,
-                           "onset": float(e.onset), "end": float(e.end)}
+    out: dict[str, Any] = {
+        "motor": MOTORS.index(e.motor),
+        "kind": e.kind,
+        "onset": float(e.onset),
+        "end": float(e.end),
+    }
     if e.kind == "drift":
         out["coeffs"] = tuple(float(x) for x in e.coeffs)
     elif e.kind == "oscillation":
-        out.update(amplitude=float(e.amplitude),
-                   omega=float(e.omega if e.omega is not None else 2.0 * math.pi * e.freq_hz),
-                   phase=float(e.phase), offset=float(e.offset))
+        out.update(
+            amplitude=float(e.amplitude),
+            omega=float(e.omega if e.omega is not None else 2.0 * math.pi * e.freq_hz),
+            phase=float(e.phase),
+            offset=float(e.offset),
+        )
     elif e.kind == "stuck":
         out["value"] = float(e.value)
     else:

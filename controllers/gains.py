@@ -115,8 +115,12 @@ class Gains:
     provenance: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        data = {key: np.asarray(getattr(self, key), dtype=np.float64).tolist()
-                if _is_numeric(getattr(self, key)) else getattr(self, key) for key in MATRIX_KEYS}
+        data = {
+            key: np.asarray(getattr(self, key), dtype=np.float64).tolist()
+            if _is_numeric(getattr(self, key))
+            else getattr(self, key)
+            for key in MATRIX_KEYS
+        }
         data.update({key: getattr(self, key) for key in SCALAR_KEYS})
         data["provenance"] = self.provenance
         f = _validate(data, "gains")
@@ -135,8 +139,10 @@ class Gains:
         if table is None:
             return NOMINAL
         if not isinstance(table, dict):
-            raise GainsError("gains: provenance.design_params: expected a table of HeliParams "
-                             f"fields, found {type(table).__name__}")
+            raise GainsError(
+                "gains: provenance.design_params: expected a table of HeliParams "
+                f"fields, found {type(table).__name__}"
+            )
         try:
             return HeliParams(**table)
         except (TypeError, ValueError) as exc:
@@ -154,8 +160,10 @@ class Gains:
             dev = float(np.abs(value - mine).max())
             tol = 1e-3 * max(1.0, float(np.abs(mine).max()))
             if dev > tol:
-                raise GainsError(f"gains: {key} does not follow from H and L1 by eq. (11) "
-                                 f"(largest deviation {dev:.3g} > {tol:.3g})")
+                raise GainsError(
+                    f"gains: {key} does not follow from H and L1 by eq. (11) "
+                    f"(largest deviation {dev:.3g} > {tol:.3g})"
+                )
         dev = float(np.abs(self.N1 @ model.B - np.eye(2)).max())
         if dev > 1e-3:
             raise GainsError(f"gains: N1 B differs from I2 by {dev:.3g} (eq. 13 needs N1 B = I2)")
@@ -187,7 +195,9 @@ class Gains:
         """A copy with some SMC constants changed (provenance records the change)."""
         unknown = set(changes) - set(SCALAR_KEYS)
         if unknown:
-            raise GainsError(f"gains: unknown SMC constant(s) {sorted(unknown)}; known: {list(SCALAR_KEYS)}")
+            raise GainsError(
+                f"gains: unknown SMC constant(s) {sorted(unknown)}; known: {list(SCALAR_KEYS)}"
+            )
         data = self.to_dict()
         data.update(changes)
         data["provenance"] = {**self.provenance, "smc_overrides": dict(changes)}
@@ -205,9 +215,11 @@ class Gains:
     def from_dict(cls, data: Any, source: str = "gains") -> Gains:
         """Validate a gains file's content (:class:`GainsFile`) and eq. (11) consistency."""
         f = _validate(data, source)
-        gains = cls(**{key: np.array(getattr(f, key)) for key in MATRIX_KEYS},
-                    **{key: getattr(f, key) for key in SCALAR_KEYS},
-                    provenance=dict(f.provenance))
+        gains = cls(
+            **{key: np.array(getattr(f, key)) for key in MATRIX_KEYS},
+            **{key: getattr(f, key) for key in SCALAR_KEYS},
+            provenance=dict(f.provenance),
+        )
         gains.check_consistency()
         return gains
 
@@ -274,8 +286,9 @@ def corrected_gains(design: str = "integrated", rig: str = "paper") -> Gains:
     if design not in ("integrated", "separated", "nominal"):
         raise GainsError(f"no corrected gains for design {design!r}")
     if rig not in CORRECTED_RIGS:
-        raise GainsError(f"no corrected gains for rig {rig!r}; expected one of "
-                         f"{', '.join(CORRECTED_RIGS)}")
+        raise GainsError(
+            f"no corrected gains for rig {rig!r}; expected one of {', '.join(CORRECTED_RIGS)}"
+        )
     name = "integrated" if design == "integrated" else "separated"
     stem = f"corrected_{name}" + ("" if rig == "paper" else f"_{rig}")
     text = resources.files("heli_mj_controllers").joinpath(f"data/{stem}.json").read_text()

@@ -94,7 +94,9 @@ def y1_from_lambda(B: np.ndarray, Lambda: np.ndarray) -> np.ndarray:
     if Lambda.shape == (1, 2):
         Lambda = np.diag(Lambda[0])
     if Lambda.shape != (2, 2):
-        raise ValueError(f"Lambda: expected a scalar, 2 values or a 2x2 matrix, found shape {Lambda.shape}")
+        raise ValueError(
+            f"Lambda: expected a scalar, 2 values or a 2x2 matrix, found shape {Lambda.shape}"
+        )
     Bl = B[2:, :]
     return np.hstack([-np.linalg.solve(Bl, Lambda), np.zeros((2, 2))])
 
@@ -128,7 +130,9 @@ def xdot(x: np.ndarray, u: np.ndarray, w: np.ndarray, pv: np.ndarray) -> np.ndar
     out = np.empty(4)
     out[0] = x[2]
     out[1] = x[3]
-    out[2] = (K_f * L_a * math.cos(x[1]) * (u[0] + u[1]) - m_h * g * L_a * math.sin(x[0]) + w[0]) / J_eps
+    out[2] = (
+        K_f * L_a * math.cos(x[1]) * (u[0] + u[1]) - m_h * g * L_a * math.sin(x[0]) + w[0]
+    ) / J_eps
     out[3] = (K_f * L_h * (u[0] - u[1]) + w[1]) / J_p
     return out
 

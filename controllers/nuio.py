@@ -39,8 +39,9 @@ def discretize(M: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=64)
-def _discretize_cached(data: bytes, shape: tuple[int, ...], Ts: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def _discretize_cached(
+    data: bytes, shape: tuple[int, ...], Ts: float
+) -> tuple[np.ndarray, np.ndarray]:
     M = np.frombuffer(data, dtype=np.float64).reshape(shape)
     n = M.shape[0]
     aug = np.zeros((2 * n, 2 * n))
@@ -126,16 +127,27 @@ class NUIO:
     def estimate(self, y: np.ndarray) -> np.ndarray:
         """The estimate at the current sample, from the current measurement."""
         self.xbar_hat = np.empty(6)
-        nuio_estimate(self.z, np.ascontiguousarray(y, dtype=np.float64), self.gains.H.ravel(),
-                      self.xbar_hat)
+        nuio_estimate(
+            self.z, np.ascontiguousarray(y, dtype=np.float64), self.gains.H.ravel(), self.xbar_hat
+        )
         return self.xbar_hat
 
     def update(self, y: np.ndarray, u0: np.ndarray) -> None:
         """Advance to the next sample with ``y`` and ``u0`` held over the period."""
         g = self.gains
         z_next = np.empty(6)
-        nuio_update(self.z, np.ascontiguousarray(y, dtype=np.float64),
-                    np.ascontiguousarray(u0, dtype=np.float64), self.xbar_hat, self.Phi.ravel(),
-                    self.Gam.ravel(), g.G.ravel(), g.N.ravel(), g.L.ravel(), self.gravity_gain,
-                    self._drive, z_next)
+        nuio_update(
+            self.z,
+            np.ascontiguousarray(y, dtype=np.float64),
+            np.ascontiguousarray(u0, dtype=np.float64),
+            self.xbar_hat,
+            self.Phi.ravel(),
+            self.Gam.ravel(),
+            g.G.ravel(),
+            g.N.ravel(),
+            g.L.ravel(),
+            self.gravity_gain,
+            self._drive,
+            z_next,
+        )
         self.z = z_next

@@ -214,7 +214,9 @@ def _fmt_params(params: Mapping[str, Any]) -> str:
 def _fail(
     theorem: str, variant: str, params: Mapping[str, Any], reason: str, verdict: str = INFEASIBLE
 ) -> SynthesisError:
-    return SynthesisError(f"Theorem {theorem} ({variant}): {_fmt_params(params)}: {reason}", verdict)
+    return SynthesisError(
+        f"Theorem {theorem} ({variant}): {_fmt_params(params)}: {reason}", verdict
+    )
 
 
 def _jsonable_params(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -284,7 +286,11 @@ _CERTIFIED_INFEASIBLE = (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
 
 
 def _solve(
-    problem: cp.Problem, theorem: str, variant: str, params: Mapping[str, Any], structural: str | None
+    problem: cp.Problem,
+    theorem: str,
+    variant: str,
+    params: Mapping[str, Any],
+    structural: str | None,
 ) -> tuple[str, float]:
     """Solve with :data:`SOLVER_OPTIONS`, then :data:`SOLVER_RETRY_OPTIONS` while the
     solver ends with neither a solution nor a certificate of infeasibility.
@@ -310,8 +316,12 @@ def _solve(
         failures.append(f"{status} with {extra or 'the fixed settings'}")
     if structural:
         # the structural reason proves infeasibility whatever the solver did
-        raise _fail(theorem, variant, params,
-                    f"solver failed ({'; '.join(failures)}); structural: {structural}")
+        raise _fail(
+            theorem,
+            variant,
+            params,
+            f"solver failed ({'; '.join(failures)}); structural: {structural}",
+        )
     raise _fail(theorem, variant, params, f"solver failed ({'; '.join(failures)})", SOLVER_FAILED)
 
 
@@ -326,18 +336,31 @@ def _verify(
     """Raise unless the rebuilt LMI is negative definite and the Lyapunov matrices positive."""
     lmi_max = _max_eig(lmi)
     if not lmi_max < 0.0:
-        raise _fail(theorem, variant, params, f"re-verified largest eigenvalue {lmi_max:+.1e} >= 0",
-                    NOT_VERIFIED)
+        raise _fail(
+            theorem,
+            variant,
+            params,
+            f"re-verified largest eigenvalue {lmi_max:+.1e} >= 0",
+            NOT_VERIFIED,
+        )
     for name, X in positive.items():
         lo = _min_eig(X)
         if not lo > 0.0:
-            raise _fail(theorem, variant, params,
-                        f"re-verified {name} smallest eigenvalue {lo:+.1e} <= 0", NOT_VERIFIED)
+            raise _fail(
+                theorem,
+                variant,
+                params,
+                f"re-verified {name} smallest eigenvalue {lo:+.1e} <= 0",
+                NOT_VERIFIED,
+            )
     for name, worst in region_eigs.items():
         if not worst < 0.0:
             raise _fail(
-                theorem, variant, params,
-                f"re-verified {name} pole-region LMI largest eigenvalue {worst:+.1e} >= 0", NOT_VERIFIED
+                theorem,
+                variant,
+                params,
+                f"re-verified {name} pole-region LMI largest eigenvalue {worst:+.1e} >= 0",
+                NOT_VERIFIED,
             )
     return lmi_max
 
@@ -365,13 +388,17 @@ def printed_structural_bound(eps: float, lipschitz: float) -> float:
     return (1.0 - 1.0 / lipschitz**2) / eps
 
 
-def printed_x_block(Z: np.ndarray, M1: np.ndarray, model: DesignModel, Theta: np.ndarray, eps: float) -> np.ndarray:
+def printed_x_block(
+    Z: np.ndarray, M1: np.ndarray, model: DesignModel, Theta: np.ndarray, eps: float
+) -> np.ndarray:
     """The x-block of the printed Theorem 3/4 after the Schur complement (numpy)."""
     Lf = model.lipschitz
     return _he(Theta @ model.A @ Z - model.B @ M1) + Theta @ Theta.T / eps + eps * Lf**2 * Z @ Z
 
 
-def structural_infeasibility(theorem: int, variant: str, eps: float, lipschitz: float) -> str | None:
+def structural_infeasibility(
+    theorem: int, variant: str, eps: float, lipschitz: float
+) -> str | None:
     """The structural reason why the printed Theorem 3 or 4 cannot be feasible, if any.
 
     Args:
@@ -482,8 +509,10 @@ def theorem4_gamma_floor(
 
 def gamma_bound_reason(name: str, gamma: float, bound: float) -> str:
     """One-line reason for an H-infinity level at or below :func:`gamma_lower_bound`."""
-    return (f"{name} = {gamma:g} <= {bound:.4g}, the DC-gain lower bound (B = D Bl: the observer "
-            f"cannot tell a constant matched disturbance from a fault)")
+    return (
+        f"{name} = {gamma:g} <= {bound:.4g}, the DC-gain lower bound (B = D Bl: the observer "
+        f"cannot tell a constant matched disturbance from a fault)"
+    )
 
 
 def _paper_ce() -> np.ndarray:
@@ -540,8 +569,11 @@ def theorem2(
     _check_variant(variant)
     model = design_model(params)
     Cs1 = np.eye(6) if Cs1 is None else np.asarray(Cs1, dtype=float)
-    info = {"gamma_s1": None if min_gamma else float(gamma_s1), "min_gamma": min_gamma,
-            "observer_region": observer_region}
+    info = {
+        "gamma_s1": None if min_gamma else float(gamma_s1),
+        "min_gamma": min_gamma,
+        "observer_region": observer_region,
+    }
     structural = None
     bound = gamma_lower_bound(2, params, Cs1=Cs1)
     if not min_gamma and gamma_s1 <= bound:
@@ -560,16 +592,29 @@ def theorem2(
     gamma2 = float(g2.value) if min_gamma else float(gamma_s1) ** 2
     lmi_num = theorem2_lmi(v["Qs"], v["Ms1"], v["Ms2"], gamma2, model, Cs1, numeric=True)
     PMn = v["Qs"] @ model.Abar - v["Ms1"] @ model.Cbar @ model.Abar - v["Ms2"] @ model.Cbar
-    lmi_max = _verify("2", variant, info, lmi_num, {"Qs": v["Qs"]},
-                      {"observer": _region_max_eig(PMn, v["Qs"], observer_region)})
+    lmi_max = _verify(
+        "2",
+        variant,
+        info,
+        lmi_num,
+        {"Qs": v["Qs"]},
+        {"observer": _region_max_eig(PMn, v["Qs"], observer_region)},
+    )
     H = np.linalg.solve(v["Qs"], v["Ms1"])
     L1 = np.linalg.solve(v["Qs"], v["Ms2"])
     gamma = math.sqrt(gamma2)
     prov = {
         "theorem": 2,
         "variant": variant,
-        "parameters": _jsonable_params({"gamma_s1": gamma_s1, "Cs1": Cs1, "min_gamma": min_gamma,
-                                        "observer_region": observer_region, "delta": delta}),
+        "parameters": _jsonable_params(
+            {
+                "gamma_s1": gamma_s1,
+                "Cs1": Cs1,
+                "min_gamma": min_gamma,
+                "observer_region": observer_region,
+                "delta": delta,
+            }
+        ),
         "solver": "CLARABEL",
         "solver_options": dict(SOLVER_OPTIONS),
         "status": status,
@@ -670,15 +715,21 @@ def theorem3(
     """
     _check_variant(variant)
     if min_gamma and controller_region is None:
-        raise SynthesisError(f"Theorem 3 ({variant}): min_gamma without a controller region: "
-                             + THEOREM3_NO_GAMMA_BOUND)
+        raise SynthesisError(
+            f"Theorem 3 ({variant}): min_gamma without a controller region: "
+            + THEOREM3_NO_GAMMA_BOUND
+        )
     model = design_model(params)
     Y1 = _resolve_y1(model, Y1, Lambda)
     N1 = sliding_matrix(model.B, Y1)
     Theta = theta_matrix(model.B, N1)
     Cs2 = np.eye(4) if Cs2 is None else np.asarray(Cs2, dtype=float)
-    info = {"gamma_s2": None if min_gamma else float(gamma_s2), "eps_s": float(eps_s),
-            "min_gamma": min_gamma, "controller_region": controller_region}
+    info = {
+        "gamma_s2": None if min_gamma else float(gamma_s2),
+        "eps_s": float(eps_s),
+        "min_gamma": min_gamma,
+        "controller_region": controller_region,
+    }
     structural = structural_infeasibility(3, variant, eps_s, model.lipschitz)
     n = 14 if variant == "printed" else 10
     Ps = cp.Variable((4, 4), symmetric=True)
@@ -692,19 +743,35 @@ def theorem3(
     status, elapsed = _solve(prob, "3", variant, info, structural)
     v = {"Ps": Ps.value, "Ms3": Ms3.value}
     gamma2 = float(g2.value) if min_gamma else float(gamma_s2) ** 2
-    lmi_num = theorem3_lmi(v["Ps"], v["Ms3"], gamma2, model, Theta, Cs2, variant, eps_s, numeric=True)
+    lmi_num = theorem3_lmi(
+        v["Ps"], v["Ms3"], gamma2, model, Theta, Cs2, variant, eps_s, numeric=True
+    )
     AXn = Theta @ model.A @ v["Ps"] - model.B @ v["Ms3"]
-    lmi_max = _verify("3", variant, info, lmi_num, {"Ps": v["Ps"]},
-                      {"controller": _region_max_eig(AXn, v["Ps"], controller_region)})
+    lmi_max = _verify(
+        "3",
+        variant,
+        info,
+        lmi_num,
+        {"Ps": v["Ps"]},
+        {"controller": _region_max_eig(AXn, v["Ps"], controller_region)},
+    )
     Kx = np.linalg.solve(v["Ps"].T, v["Ms3"].T).T  # Kx = Ms3 Ps^-1
     gamma = math.sqrt(gamma2)
     prov = {
         "theorem": 3,
         "variant": variant,
-        "parameters": _jsonable_params({"gamma_s2": gamma_s2, "eps_s": eps_s, "Cs2": Cs2, "Y1": Y1,
-                                        "Lambda": None if Lambda is None else np.asarray(Lambda, dtype=float),
-                                        "min_gamma": min_gamma, "controller_region": controller_region,
-                                        "delta": delta}),
+        "parameters": _jsonable_params(
+            {
+                "gamma_s2": gamma_s2,
+                "eps_s": eps_s,
+                "Cs2": Cs2,
+                "Y1": Y1,
+                "Lambda": None if Lambda is None else np.asarray(Lambda, dtype=float),
+                "min_gamma": min_gamma,
+                "controller_region": controller_region,
+                "delta": delta,
+            }
+        ),
         "solver": "CLARABEL",
         "solver_options": dict(SOLVER_OPTIONS),
         "status": status,
@@ -721,17 +788,17 @@ def theorem3(
 # ---------------------------------------------------------------------------
 
 
-def observer_lyapunov_product(
-    v: Mapping[str, Any], model: DesignModel, numeric: bool
-) -> Any:
+def observer_lyapunov_product(v: Mapping[str, Any], model: DesignModel, numeric: bool) -> Any:
     r""":math:`P_1(\Xi\bar A - L_1\bar C)` with :math:`P_1 = \mathrm{diag}(Q, R)`, linear in the variables.
 
     With ``M2 = Q H1``, ``M3 = Q L11``, ``M4 = R H2``, ``M5 = R L12`` (Theorem 4).
     """
     A, B, C = model.A, model.B, model.C
     Q, M2, M3, M4, M5 = (v[k] for k in ("Q", "M2", "M3", "M4", "M5"))
-    return _assemble([[Q @ A - M2 @ C @ A - M3 @ C, Q @ B - M2 @ C @ B],
-                      [-M4 @ C @ A - M5 @ C, -M4 @ C @ B]], numeric)
+    return _assemble(
+        [[Q @ A - M2 @ C @ A - M3 @ C, Q @ B - M2 @ C @ B], [-M4 @ C @ A - M5 @ C, -M4 @ C @ B]],
+        numeric,
+    )
 
 
 def theorem4_lmi(
@@ -839,17 +906,22 @@ def theorem4_proof_matrix(
     J11 = _he((Theta @ A - B @ Kx) @ Z)
     if variant == "printed":
         J11 = J11 + Theta @ Theta.T / eps2 + eps2 * Lf**2 * Z @ Z
-    J22 = (_he(P1 @ (Xi @ model.Abar - L1 @ model.Cbar)) + P1 @ Xi @ Xi.T @ P1 / eps1
-           + eps1 * Lf**2 * model.A0.T @ model.A0)
+    J22 = (
+        _he(P1 @ (Xi @ model.Abar - L1 @ model.Cbar))
+        + P1 @ Xi @ Xi.T @ P1 / eps1
+        + eps1 * Lf**2 * model.A0.T @ model.A0
+    )
     BK = B @ np.hstack([Kx, np.eye(2)])
     D1 = np.hstack([Theta @ D, np.zeros((4, 2))])
     z = np.zeros
-    return np.block([
-        [J11, BK, D1, Z @ Cx.T],
-        [BK.T, J22, P1 @ Xi @ model.Dbar, Ce.T],
-        [D1.T, (P1 @ Xi @ model.Dbar).T, -gamma2 * np.eye(4), z((4, 4))],
-        [Cx @ Z, Ce, z((4, 4)), -np.eye(4)],
-    ])
+    return np.block(
+        [
+            [J11, BK, D1, Z @ Cx.T],
+            [BK.T, J22, P1 @ Xi @ model.Dbar, Ce.T],
+            [D1.T, (P1 @ Xi @ model.Dbar).T, -gamma2 * np.eye(4), z((4, 4))],
+            [Cx @ Z, Ce, z((4, 4)), -np.eye(4)],
+        ]
+    )
 
 
 def theorem4(
@@ -898,9 +970,15 @@ def theorem4(
     Theta = theta_matrix(model.B, N1)
     Cx = np.eye(4) if Cx is None else np.asarray(Cx, dtype=float)
     Ce = _paper_ce() if Ce is None else np.asarray(Ce, dtype=float)
-    info: dict[str, Any] = {"gamma": None if min_gamma else float(gamma), "eps1": float(eps1),
-                            "eps2": float(eps2), "eps3": float(eps3), "min_gamma": min_gamma,
-                            "controller_region": controller_region, "observer_region": observer_region}
+    info: dict[str, Any] = {
+        "gamma": None if min_gamma else float(gamma),
+        "eps1": float(eps1),
+        "eps2": float(eps2),
+        "eps3": float(eps3),
+        "min_gamma": min_gamma,
+        "controller_region": controller_region,
+        "observer_region": observer_region,
+    }
     if variant == "matched":
         info.pop("eps2")
     structural = structural_infeasibility(4, variant, eps2, model.lipschitz)
@@ -931,15 +1009,23 @@ def theorem4(
     status, elapsed = _solve(prob, "4", variant, info, structural)
     vn = {k: np.asarray(x.value, dtype=float) for k, x in v.items()}
     gamma2 = float(g2.value) if min_gamma else float(gamma) ** 2
-    lmi_num = theorem4_lmi(vn, gamma2, model, Theta, Cx, Ce, variant, eps1, eps2, eps3, numeric=True)
+    lmi_num = theorem4_lmi(
+        vn, gamma2, model, Theta, Cx, Ce, variant, eps1, eps2, eps3, numeric=True
+    )
     P1n = np.zeros((6, 6))
     P1n[:4, :4], P1n[4:, 4:] = vn["Q"], vn["R"]
     AZn = Theta @ model.A @ vn["Z"] - model.B @ vn["M1"]
     P1Mn = observer_lyapunov_product(vn, model, numeric=True)
     lmi_max = _verify(
-        "4", variant, info, lmi_num, {"Z": vn["Z"], "Q": vn["Q"], "R": vn["R"]},
-        {"controller": _region_max_eig(AZn, vn["Z"], controller_region),
-         "observer": _region_max_eig(P1Mn, P1n, observer_region)},
+        "4",
+        variant,
+        info,
+        lmi_num,
+        {"Z": vn["Z"], "Q": vn["Q"], "R": vn["R"]},
+        {
+            "controller": _region_max_eig(AZn, vn["Z"], controller_region),
+            "observer": _region_max_eig(P1Mn, P1n, observer_region),
+        },
     )
     Kx = np.linalg.solve(vn["Z"].T, vn["M1"].T).T  # Kx = M1 Z^-1 (Z symmetric)
     H = np.vstack([np.linalg.solve(vn["Q"], vn["M2"]), np.linalg.solve(vn["R"], vn["M4"])])
@@ -948,12 +1034,22 @@ def theorem4(
     prov = {
         "theorem": 4,
         "variant": variant,
-        "parameters": _jsonable_params({
-            "gamma": gamma, "eps1": eps1, "eps2": eps2, "eps3": eps3, "Cx": Cx, "Ce": Ce, "Y1": Y1,
-            "Lambda": None if Lambda is None else np.asarray(Lambda, dtype=float),
-            "min_gamma": min_gamma, "controller_region": controller_region,
-            "observer_region": observer_region, "delta": delta,
-        }),
+        "parameters": _jsonable_params(
+            {
+                "gamma": gamma,
+                "eps1": eps1,
+                "eps2": eps2,
+                "eps3": eps3,
+                "Cx": Cx,
+                "Ce": Ce,
+                "Y1": Y1,
+                "Lambda": None if Lambda is None else np.asarray(Lambda, dtype=float),
+                "min_gamma": min_gamma,
+                "controller_region": controller_region,
+                "observer_region": observer_region,
+                "delta": delta,
+            }
+        ),
         "solver": "CLARABEL",
         "solver_options": dict(SOLVER_OPTIONS),
         "status": status,
@@ -993,13 +1089,29 @@ def separated_design(
     Returns:
         ``(gains, observer_result, controller_result)``.
     """
-    obs = theorem2(params, variant=variant, gamma_s1=gamma_s1, Cs1=Cs1, min_gamma=min_gamma,
-                   observer_region=observer_region, delta=delta)
+    obs = theorem2(
+        params,
+        variant=variant,
+        gamma_s1=gamma_s1,
+        Cs1=Cs1,
+        min_gamma=min_gamma,
+        observer_region=observer_region,
+        delta=delta,
+    )
     # gamma_s2 is minimised only where a pole region bounds the gains (THEOREM3_NO_GAMMA_BOUND);
     # otherwise min_gamma minimises gamma_s1 and keeps gamma_s2 as given.
-    ctl = theorem3(params, variant=variant, gamma_s2=gamma_s2, eps_s=eps_s, Cs2=Cs2, Y1=Y1,
-                   Lambda=Lambda, min_gamma=min_gamma and controller_region is not None,
-                   controller_region=controller_region, delta=delta)
+    ctl = theorem3(
+        params,
+        variant=variant,
+        gamma_s2=gamma_s2,
+        eps_s=eps_s,
+        Cs2=Cs2,
+        Y1=Y1,
+        Lambda=Lambda,
+        min_gamma=min_gamma and controller_region is not None,
+        controller_region=controller_region,
+        delta=delta,
+    )
     model = design_model(params)
     prov = {
         "theorem": "2+3",
@@ -1013,8 +1125,15 @@ def separated_design(
         "observer": obs.provenance,
         "controller": ctl.provenance,
     }
-    gains = Gains.from_design(ctl.gains.Kx, obs.gains.H, obs.gains.L1, ctl.gains.N1, model,
-                              **dict(smc or {}), provenance=prov)
+    gains = Gains.from_design(
+        ctl.gains.Kx,
+        obs.gains.H,
+        obs.gains.L1,
+        ctl.gains.N1,
+        model,
+        **dict(smc or {}),
+        provenance=prov,
+    )
     return gains, obs, ctl
 
 
@@ -1073,7 +1192,13 @@ CORRECTED_DESIGN: dict[str, Any] = {
     "controller_region": PoleRegion(alpha=0.5, radius=10.0),
     "observer_region": PoleRegion(alpha=20.0, radius=40.0),
     "gamma_factor": 1.1,
-    "smc": {"phi_margin": 1.1, "varphi_margin": 1.2, "epsilon": 0.1, "sigma": 0.01, "smc_gain": 20.0},
+    "smc": {
+        "phi_margin": 1.1,
+        "varphi_margin": 1.2,
+        "epsilon": 0.1,
+        "sigma": 0.01,
+        "smc_gain": 20.0,
+    },
 }
 
 #: Parameters of the corrected separated design (:func:`corrected_separated_gains`):
@@ -1085,7 +1210,13 @@ CORRECTED_SEPARATED_DESIGN: dict[str, Any] = {
     "controller_region": PoleRegion(alpha=0.5, radius=10.0),
     "observer_region": PoleRegion(alpha=20.0, radius=40.0),
     "gamma_factor": 1.1,
-    "smc": {"phi_margin": 1.1, "varphi_margin": 1.2, "epsilon": 0.1, "sigma": 0.01, "smc_gain": 20.0},
+    "smc": {
+        "phi_margin": 1.1,
+        "varphi_margin": 1.2,
+        "epsilon": 0.1,
+        "sigma": 0.01,
+        "smc_gain": 20.0,
+    },
 }
 
 
@@ -1113,13 +1244,19 @@ def smc_constants(
     omega = float(np.linalg.norm(N1 @ model.A - Kx, 2))
     phi = phi_margin * float(np.linalg.norm(x0))
     varphi = varphi_margin * omega * phi
-    return {"phi": phi, "varphi": varphi, "epsilon": epsilon, "sigma": sigma,
-            "theta0": (varphi + epsilon) / smc_gain}
+    return {
+        "phi": phi,
+        "varphi": varphi,
+        "epsilon": epsilon,
+        "sigma": sigma,
+        "theta0": (varphi + epsilon) / smc_gain,
+    }
 
 
 def _design_record(design: Mapping[str, Any]) -> dict[str, Any]:
-    return _jsonable_params({k: (np.asarray(v, dtype=float) if k == "Lambda" else v)
-                             for k, v in design.items()})
+    return _jsonable_params(
+        {k: (np.asarray(v, dtype=float) if k == "Lambda" else v) for k, v in design.items()}
+    )
 
 
 def corrected_design(params: HeliParams = NOMINAL) -> dict[str, Any]:
@@ -1149,12 +1286,17 @@ def _corrected_integrated(design: Mapping[str, Any], params: HeliParams = NOMINA
     r0 = theorem4(params, min_gamma=True, **kw)
     r = theorem4(params, gamma=design["gamma_factor"] * r0.gamma, **kw)
     smc = smc_constants(r.gains.Kx, r.gains.N1, model, **design["smc"])
-    prov = {**r.provenance, "design": "corrected integrated (heli-mj)", "gamma_min": r0.gamma,
-            "corrected_design": _design_record(design),
-            "solve_time_s": r0.provenance["solve_time_s"] + r.provenance["solve_time_s"],
-            **design_params_record(params)}
-    return Gains.from_design(r.gains.Kx, r.gains.H, r.gains.L1, r.gains.N1, model, **smc,
-                             provenance=prov)
+    prov = {
+        **r.provenance,
+        "design": "corrected integrated (heli-mj)",
+        "gamma_min": r0.gamma,
+        "corrected_design": _design_record(design),
+        "solve_time_s": r0.provenance["solve_time_s"] + r.provenance["solve_time_s"],
+        **design_params_record(params),
+    }
+    return Gains.from_design(
+        r.gains.Kx, r.gains.H, r.gains.L1, r.gains.N1, model, **smc, provenance=prov
+    )
 
 
 def _corrected_separated(design: Mapping[str, Any], params: HeliParams = NOMINAL) -> Gains:
@@ -1164,9 +1306,13 @@ def _corrected_separated(design: Mapping[str, Any], params: HeliParams = NOMINAL
     fac = design["gamma_factor"]
     g, _, _ = separated_design(params, gamma_s1=fac * o0.gamma, gamma_s2=fac * c0.gamma, **kw)
     smc = smc_constants(g.Kx, g.N1, model, **design["smc"])
-    prov = {**g.provenance, "design": "corrected separated (heli-mj)",
-            "gamma_min": {"gamma_s1": o0.gamma, "gamma_s2": c0.gamma},
-            "corrected_design": _design_record(design), **design_params_record(params)}
+    prov = {
+        **g.provenance,
+        "design": "corrected separated (heli-mj)",
+        "gamma_min": {"gamma_s1": o0.gamma, "gamma_s2": c0.gamma},
+        "corrected_design": _design_record(design),
+        **design_params_record(params),
+    }
     return Gains.from_design(g.Kx, g.H, g.L1, g.N1, model, **smc, provenance=prov)
 
 

@@ -18,8 +18,9 @@ MAX_BYTES = 4 * 1024 * 1024  # no heli-mj input file comes near this
 MAX_DEPTH = 32  # tables in tables, lists in lists
 
 
-def read_text(path: str | Path, kind: str, error: type[Exception],
-              max_bytes: int = MAX_BYTES) -> str:
+def read_text(
+    path: str | Path, kind: str, error: type[Exception], max_bytes: int = MAX_BYTES
+) -> str:
     """The UTF-8 text of a regular file of at most ``max_bytes``, else ``error`` (one line)."""
     path = Path(path)
     try:
@@ -33,8 +34,9 @@ def read_text(path: str | Path, kind: str, error: type[Exception],
     if not stat.S_ISREG(st.st_mode):
         raise error(f"{path}: is not a regular file (a pipe or device?); give a {kind} file")
     if st.st_size > max_bytes:
-        raise error(f"{path}: {st.st_size} bytes is too large for a {kind} file "
-                    f"(limit {max_bytes} bytes)")
+        raise error(
+            f"{path}: {st.st_size} bytes is too large for a {kind} file (limit {max_bytes} bytes)"
+        )
     try:
         with open(path, "rb") as f:
             data = f.read(max_bytes + 1)

@@ -29,17 +29,33 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
-__all__ = ["STRICT", "Model", "one_line", "where", "Finite", "Positive", "NonNegative",
-           "Count", "Name", "bounded"]
+__all__ = [
+    "STRICT",
+    "Model",
+    "one_line",
+    "where",
+    "Finite",
+    "Positive",
+    "NonNegative",
+    "Count",
+    "Name",
+    "bounded",
+]
 
 #: Model configuration of every input model.
-STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True,
-                    validate_default=True)
+STRICT = ConfigDict(
+    extra="forbid", strict=True, allow_inf_nan=False, frozen=True, validate_default=True
+)
 
 #: Configuration of validated frozen dataclasses (parameters, options); a field's
 #: attribute docstring is its description (``heli-mj run --list-settings`` prints it).
-STRICT_DATACLASS = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
-                              validate_default=False, use_attribute_docstrings=True)
+STRICT_DATACLASS = ConfigDict(
+    extra="forbid",
+    strict=True,
+    allow_inf_nan=False,
+    validate_default=False,
+    use_attribute_docstrings=True,
+)
 
 # A number larger than this in magnitude is refused where no tighter bound is declared:
 # such values pass float arithmetic only to overflow later (draws, hashes, plots).
@@ -76,16 +92,25 @@ def _name(text: str) -> str:
 Name = Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_name)]
 
 
-def bounded(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-            hi_open: bool = False, unit: str = "") -> Any:
+def bounded(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    unit: str = "",
+) -> Any:
     """A finite float with declared bounds, e.g. ``bounded(0, 1)`` or ``bounded(0, lo_open=True)``."""
     kw: dict[str, float] = {}
     if lo is not None:
         kw["gt" if lo_open else "ge"] = lo
     if hi is not None:
         kw["lt" if hi_open else "le"] = hi
-    return Annotated[float, Field(**kw, json_schema_extra={"unit": unit} if unit else None),
-                     AfterValidator(_finite)]
+    return Annotated[
+        float,
+        Field(**kw, json_schema_extra={"unit": unit} if unit else None),
+        AfterValidator(_finite),
+    ]
 
 
 def where(loc: Sequence[Any]) -> str:
@@ -210,8 +235,12 @@ def describe(err: Mapping[str, Any]) -> str:
     if kind in ("value_error", "assertion_error"):
         return str(ctx.get("error", err["msg"]))
     if kind in ("greater_than_equal", "greater_than", "less_than_equal", "less_than"):
-        op = {"greater_than_equal": ">=", "greater_than": ">", "less_than_equal": "<=",
-              "less_than": "<"}[kind]
+        op = {
+            "greater_than_equal": ">=",
+            "greater_than": ">",
+            "less_than_equal": "<=",
+            "less_than": "<",
+        }[kind]
         bound = next(iter(ctx.values())) if ctx else "?"
         return f"must be {op} {bound}, {_got(value)}"
     if kind == "literal_error":
@@ -230,9 +259,12 @@ def describe(err: Mapping[str, Any]) -> str:
     return f"{err['msg']}, {_got(value)}"
 
 
-
-def one_line(exc: ValidationError, source: str = "", model: type[BaseModel] | None = None,
-             prefix: Iterable[Any] = ()) -> str:
+def one_line(
+    exc: ValidationError,
+    source: str = "",
+    model: type[BaseModel] | None = None,
+    prefix: Iterable[Any] = (),
+) -> str:
     """``source: where: what`` for the first error of ``exc`` (one line).
 
     ``prefix`` is prepended to every location (a model validated inside a larger file).
@@ -242,8 +274,9 @@ def one_line(exc: ValidationError, source: str = "", model: type[BaseModel] | No
     if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
         loc.append(str((err.get("ctx") or {}).get("discriminator", "kind")).strip("'\""))
     if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
-        fields = (getattr(holder, "model_fields", None)
-                  or getattr(holder, "__pydantic_fields__", None))
+        fields = getattr(holder, "model_fields", None) or getattr(
+            holder, "__pydantic_fields__", None
+        )
         allowed = [f.alias or name for name, f in fields.items()] if fields else []
         what = "unknown key" + (f" (allowed: {', '.join(allowed)})" if allowed else "")
     else:

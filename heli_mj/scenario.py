@@ -125,8 +125,10 @@ class NoiseBurstEntry(_SensorEntry):
     std: NonNegative
 
 
-SensorFaultEntry = Annotated[BiasEntry | SensorDriftEntry | ScaleEntry | SensorStuckEntry
-                             | DropoutEntry | NoiseBurstEntry, Field(discriminator="kind")]
+SensorFaultEntry = Annotated[
+    BiasEntry | SensorDriftEntry | ScaleEntry | SensorStuckEntry | DropoutEntry | NoiseBurstEntry,
+    Field(discriminator="kind"),
+]
 
 
 @dataclass(frozen=True)
@@ -141,20 +143,25 @@ class SensorFault:
 
     @classmethod
     def from_entry(cls, e: Any) -> SensorFault:
-        keep = {k: v for k, v in e.model_dump().items()
-                if k not in ("channel", "kind", "onset", "end")}
+        keep = {
+            k: v for k, v in e.model_dump().items() if k not in ("channel", "kind", "onset", "end")
+        }
         params = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in keep.items())
         return cls(e.channel, e.kind, float(e.onset), float(e.end), params)
 
     def to_row(self) -> np.ndarray:
         row = np.zeros(TABLE_COLUMNS)
         p = dict(self.params)
-        row[0], row[1], row[2], row[3] = (CHANNELS.index(self.channel),
-                                          SENSOR_KINDS.index(self.kind), self.onset, self.end)
+        row[0], row[1], row[2], row[3] = (
+            CHANNELS.index(self.channel),
+            SENSOR_KINDS.index(self.kind),
+            self.onset,
+            self.end,
+        )
         if self.kind == "bias":
             row[4] = p["bias"]
         elif self.kind == "drift":
-            row[4:4 + len(p["coeffs"])] = p["coeffs"]
+            row[4 : 4 + len(p["coeffs"])] = p["coeffs"]
         elif self.kind == "scale":
             row[4] = p["factor"]
         elif self.kind == "stuck":
@@ -178,8 +185,11 @@ class SensorFault:
 
 def _knots(knots: list[list[float]], info: ValidationInfo) -> list[list[float]]:
     axis = info.field_name.removesuffix("_deg")
-    limit = {"elevation": NOMINAL.elev_limit_deg, "pitch": NOMINAL.pitch_limit_deg,
-             "travel": 36000.0}[axis]
+    limit = {
+        "elevation": NOMINAL.elev_limit_deg,
+        "pitch": NOMINAL.pitch_limit_deg,
+        "travel": 36000.0,
+    }[axis]
     last = -math.inf
     for i, knot in enumerate(knots, start=1):
         if len(knot) != 2:
@@ -190,8 +200,9 @@ def _knots(knots: list[list[float]], info: ValidationInfo) -> list[list[float]]:
         if t < last:
             raise ValueError(f"knot {i}: times must not decrease ({t!r} s after {last!r} s)")
         if abs(value) >= limit:
-            raise ValueError(f"knot {i}: {axis} {value!r} deg is at or past the "
-                             f"{limit:g} deg limit")
+            raise ValueError(
+                f"knot {i}: {axis} {value!r} deg is at or past the {limit:g} deg limit"
+            )
         last = t
     for i in range(2, len(knots)):
         if knots[i][0] == knots[i - 1][0] == knots[i - 2][0]:
@@ -214,16 +225,18 @@ class ReferenceEntry(Model):
 
     @field_validator("elevation_deg", "pitch_deg", "travel_deg")
     @classmethod
-    def _axis(cls, knots: list[list[float]] | None, info: ValidationInfo
-              ) -> list[list[float]] | None:
+    def _axis(
+        cls, knots: list[list[float]] | None, info: ValidationInfo
+    ) -> list[list[float]] | None:
         return None if knots is None else _knots(knots, info)
 
     @field_validator("profile")
     @classmethod
     def _known(cls, profile: str | None) -> str | None:
         if profile is not None and profile not in builtin_profiles():
-            raise ValueError(f"unknown profile {profile!r}; built-in: "
-                             f"{', '.join(builtin_profiles())}")
+            raise ValueError(
+                f"unknown profile {profile!r}; built-in: {', '.join(builtin_profiles())}"
+            )
         return profile
 
     def reference(self) -> Reference:
@@ -231,8 +244,9 @@ class ReferenceEntry(Model):
             if any(getattr(self, f"{a}_deg") is not None for a in AXES):
                 raise ScenarioError("reference: give a profile or knots, not both")
             return builtin_profile(self.profile)
-        return Reference.from_degrees({a: getattr(self, f"{a}_deg") for a in AXES
-                                       if getattr(self, f"{a}_deg") is not None})
+        return Reference.from_degrees(
+            {a: getattr(self, f"{a}_deg") for a in AXES if getattr(self, f"{a}_deg") is not None}
+        )
 
 
 class ScenarioFileModel(Model):
@@ -297,8 +311,11 @@ class RunScenario:
             f = ScenarioFileModel.model_validate(d)
         except ValidationError as exc:
             raise ScenarioError(one_line(exc, source, ScenarioFileModel)) from None
-        faults = Scenario(name=f.name, description=f.description,
-                          components=tuple(component_from_entry(e) for e in f.fault))
+        faults = Scenario(
+            name=f.name,
+            description=f.description,
+            components=tuple(component_from_entry(e) for e in f.fault),
+        )
         try:
             reference = f.reference.reference() if f.reference is not None else None
         except ScenarioError as exc:
@@ -328,5 +345,7 @@ def resolve_scenario(name_or_path: str) -> RunScenario:
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         return load_scenario(path)
-    raise ScenarioError(f"unknown scenario {name_or_path!r}: not a built-in "
-                        f"({', '.join(BUILTIN)}) and not a .toml file")
+    raise ScenarioError(
+        f"unknown scenario {name_or_path!r}: not a built-in "
+        f"({', '.join(BUILTIN)}) and not a .toml file"
+    )

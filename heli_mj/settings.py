@@ -78,9 +78,11 @@ class CommandSettings(Model):
     delay_periods: Annotated[int, Field(ge=0, le=MAX_DELAY_PERIODS)] = 0
 
     def command_path(self) -> CommandPath:
-        return CommandPath(math.inf if self.limit_V is None else self.limit_V,
-                           math.inf if self.slew_V_per_s is None else self.slew_V_per_s,
-                           self.delay_periods)
+        return CommandPath(
+            math.inf if self.limit_V is None else self.limit_V,
+            math.inf if self.slew_V_per_s is None else self.slew_V_per_s,
+            self.delay_periods,
+        )
 
 
 class RunConfig(Model):
@@ -128,15 +130,18 @@ class RunConfig(Model):
     @classmethod
     def _pose(cls, x0: Any) -> list[float]:
         if not isinstance(x0, list | tuple) or len(x0) != 4:
-            raise ValueError("expected 4 numbers [elevation, pitch, elevation rate, pitch rate] "
-                             f"(deg, deg/s), got {x0!r}")
+            raise ValueError(
+                "expected 4 numbers [elevation, pitch, elevation rate, pitch rate] "
+                f"(deg, deg/s), got {x0!r}"
+            )
         for i, v in enumerate(x0):
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ValueError(f"entry {i + 1}: must be a finite number, got {v!r}")
         for i in (2, 3):
             if abs(x0[i]) > MAX_RATE_DEG_S:
-                raise ValueError(f"entry {i + 1}: a rate beyond {MAX_RATE_DEG_S:g} deg/s, "
-                                 f"got {x0[i]!r}")
+                raise ValueError(
+                    f"entry {i + 1}: a rate beyond {MAX_RATE_DEG_S:g} deg/s, got {x0[i]!r}"
+                )
         return [float(v) for v in x0]
 
     @field_validator("plant_params", "mismatch", "controller_params")
@@ -166,15 +171,19 @@ class RunConfig(Model):
             return spec
         module, sep, factory = spec.rpartition(":")
         if not sep or not module or not factory.isidentifier():
-            raise ValueError("expected MODULE:FACTORY, path/to/file.py:FACTORY, "
-                             f"path/to/controller.fmu or tcp://HOST:PORT, got {spec!r}")
+            raise ValueError(
+                "expected MODULE:FACTORY, path/to/file.py:FACTORY, "
+                f"path/to/controller.fmu or tcp://HOST:PORT, got {spec!r}"
+            )
         return spec
 
     @model_validator(mode="after")
     def _consistent(self) -> RunConfig:
         if self.controller_params and not (self.controller or "").lower().endswith(".fmu"):
-            raise ValueError("controller_params: parameters are for an FMU controller "
-                             "(controller = path/to/controller.fmu)")
+            raise ValueError(
+                "controller_params: parameters are for an FMU controller "
+                "(controller = path/to/controller.fmu)"
+            )
         if self.mismatch and self.plant != "mujoco":
             raise ValueError("mismatch: options need plant = mujoco (the analytic model has none)")
         params = self.plant_heli_params()
@@ -185,19 +194,26 @@ class RunConfig(Model):
                 Mismatch.from_dict(self.mismatch)
             except ValueError as exc:
                 raise ValueError(f"mismatch: {exc}") from None
-        if abs(self.x0_deg[0]) > params.elev_limit_deg or abs(self.x0_deg[1]) > \
-                params.pitch_limit_deg:
+        if (
+            abs(self.x0_deg[0]) > params.elev_limit_deg
+            or abs(self.x0_deg[1]) > params.pitch_limit_deg
+        ):
             raise ValueError(
                 f"x0_deg: the pose ({self.x0_deg[0]:g}, {self.x0_deg[1]:g}) deg is past the "
-                f"stops (+-{params.elev_limit_deg:g}, +-{params.pitch_limit_deg:g}) deg")
+                f"stops (+-{params.elev_limit_deg:g}, +-{params.pitch_limit_deg:g}) deg"
+            )
         if self.duration < self.dt_control:
-            raise ValueError(f"duration: {self.duration} s is shorter than one control period "
-                             f"({self.dt_control} s)")
+            raise ValueError(
+                f"duration: {self.duration} s is shorter than one control period "
+                f"({self.dt_control} s)"
+            )
         step = self.dt_plant or (1e-3 if self.plant == "analytic" else 5e-4)
         ratio = self.dt_control / step
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(f"dt_control: control period {self.dt_control} s must be a whole "
-                             f"number of plant steps of {step} s")
+            raise ValueError(
+                f"dt_control: control period {self.dt_control} s must be a whole "
+                f"number of plant steps of {step} s"
+            )
         return self
 
     # -- derived ---------------------------------------------------------------
@@ -216,9 +232,14 @@ class RunConfig(Model):
 
     def sensor_chain(self) -> SensorChain:
         s = self.sensor
-        return SensorChain(noise_std=self.noise_std, filter_hz=self.filter_hz,
-                           encoder_counts=tuple(s.encoder_counts), rate_source=s.rate_source,
-                           rate_filter_hz=s.rate_filter_hz, delay_periods=s.delay_periods)
+        return SensorChain(
+            noise_std=self.noise_std,
+            filter_hz=self.filter_hz,
+            encoder_counts=tuple(s.encoder_counts),
+            rate_source=s.rate_source,
+            rate_filter_hz=s.rate_filter_hz,
+            delay_periods=s.delay_periods,
+        )
 
     def command_path(self) -> CommandPath:
         return self.command.command_path()
@@ -229,8 +250,7 @@ class RunConfig(Model):
 
     def reference(self) -> RunConfig:
         """The same run on the analytic model (for overlays and ``heli-mj compare``)."""
-        return self.replace(plant="analytic", mismatch={},
-                            dt_plant=analytic_step(self.dt_control))
+        return self.replace(plant="analytic", mismatch={}, dt_plant=analytic_step(self.dt_control))
 
     # -- files -------------------------------------------------------------------
 
@@ -263,5 +283,15 @@ def label(source: str) -> str:
     return source
 
 
-__all__ = ["CommandSettings", "ConfigError", "GAIN_SOURCES", "LOOPS", "NonNegative", "PLANTS",
-           "RunConfig", "SensorSettings", "analytic_step", "label"]
+__all__ = [
+    "CommandSettings",
+    "ConfigError",
+    "GAIN_SOURCES",
+    "LOOPS",
+    "NonNegative",
+    "PLANTS",
+    "RunConfig",
+    "SensorSettings",
+    "analytic_step",
+    "label",
+]

@@ -11,4 +11,6 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     if counts:
         terminalreporter.write_line(
             f"fuzz cases: {sum(counts.values())} ("
-            + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")")
+            + ", ".join(f"{k} {v}" for k, v in counts.items())
+            + ")"
+        )

@@ -76,8 +76,15 @@ def test_open_loop_case_has_the_known_eigenvalues():
     those of expm(A_lin Ts): exp(+-j sqrt(L_f) Ts) and 1 (twice); the filter adds a (x4).
     """
     zero = np.zeros((6, 4))
-    g = Gains.from_design(np.zeros((2, 4)), zero, zero, sliding_matrix(MODEL.B, np.zeros((2, 4))),
-                          MODEL, varphi=0.0, epsilon=0.0)
+    g = Gains.from_design(
+        np.zeros((2, 4)),
+        zero,
+        zero,
+        sliding_matrix(MODEL.B, np.zeros((2, 4))),
+        MODEL,
+        varphi=0.0,
+        epsilon=0.0,
+    )
     eig = np.linalg.eigvals(An.closed_loop_matrix(g))
     w = math.sqrt(NOMINAL.lipschitz)
     a = math.exp(-TS * 2 * math.pi * 7.0)
@@ -122,8 +129,9 @@ def test_noise_gain_matches_a_long_simulation(corrected):
     rms = np.sqrt(np.mean(u0[20_000:] ** 2, axis=0))  # skip the start-up transient
     # ~380k samples, correlation time ~0.4 s (~1000 samples): about 5 % sampling error
     np.testing.assert_allclose(rms, An.noise_gain(corrected), rtol=0.1)
-    np.testing.assert_allclose(An.noise_gain(corrected, noise_std=2e-3),
-                               2.0 * An.noise_gain(corrected), rtol=1e-9)
+    np.testing.assert_allclose(
+        An.noise_gain(corrected, noise_std=2e-3), 2.0 * An.noise_gain(corrected), rtol=1e-9
+    )
 
 
 def test_paper_gains_cannot_converge():
@@ -198,8 +206,9 @@ def test_design_report_is_json_ready(corrected):
     text = json.dumps(rep)
     assert "spectral_radius_with_filter" in text
     assert rep["spectral_radius_with_filter"] < 1.0
-    np.testing.assert_allclose(sorted(v[0] for v in rep["sliding_motion_eigs"]), [-4.0, -2.0],
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        sorted(v[0] for v in rep["sliding_motion_eigs"]), [-4.0, -2.0], atol=1e-9
+    )
     assert rep["filter_bandwidth_rad_s"] == pytest.approx(2 * math.pi * 7.0)
 
 

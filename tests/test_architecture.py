@@ -47,15 +47,22 @@ def test_only_the_cli_prints_parses_arguments_or_installs_signal_handlers():
             f = getattr(node, "func", None)
             if isinstance(node, ast.Call) and isinstance(f, ast.Name) and f.id == "print":
                 found.append(f"{name}:{node.lineno} print()")
-            if (isinstance(node, ast.Call) and isinstance(f, ast.Attribute)
-                    and f.attr in ("signal", "sigaction") and getattr(f.value, "id", "") == "signal"):
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(f, ast.Attribute)
+                and f.attr in ("signal", "sigaction")
+                and getattr(f.value, "id", "") == "signal"
+            ):
                 found.append(f"{name}:{node.lineno} signal.signal()")
             if isinstance(node, ast.Import) and any(a.name == "argparse" for a in node.names):
                 found.append(f"{name}:{node.lineno} import argparse")
             if isinstance(node, ast.ImportFrom) and node.module == "argparse":
                 found.append(f"{name}:{node.lineno} from argparse")
-            if (isinstance(node, ast.Attribute) and node.attr in ("stdout", "stderr")
-                    and getattr(node.value, "id", "") == "sys"):
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr in ("stdout", "stderr")
+                and getattr(node.value, "id", "") == "sys"
+            ):
                 found.append(f"{name}:{node.lineno} sys.{node.attr}")
     assert not found, found
 
@@ -70,7 +77,7 @@ def _imports(name: str, path: Path) -> set[str]:
             if node.level:
                 base = name.split(".")[: -node.level + (1 if path.name == "__init__.py" else 0)]
                 if path.name != "__init__.py":
-                    base = name.split(".")[:-node.level]
+                    base = name.split(".")[: -node.level]
                 mod = ".".join([*base, node.module] if node.module else base)
             else:
                 mod = node.module or ""
@@ -91,8 +98,13 @@ def test_controllers_import_neither_mujoco_nor_heli_mj():
         if not name.startswith("heli_mj_controllers"):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
-            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                    [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            mods = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
             bad += [f"{name}: {m}" for m in mods if m.split(".")[0] in ("mujoco", "heli_mj")]
     assert not bad, bad
 
@@ -101,8 +113,11 @@ def test_no_import_circles():
     graph = {name: _imports(name, path) for name, path in MODULES.items()}
     # A package's __init__ re-exporting its own submodules is not a circle of concepts.
     for name in graph:
-        graph[name] = {t for t in graph[name] if not (name.startswith(t + ".") and
-                                                      MODULES[t].name == "__init__.py")}
+        graph[name] = {
+            t
+            for t in graph[name]
+            if not (name.startswith(t + ".") and MODULES[t].name == "__init__.py")
+        }
     cycles = []
     state: dict[str, int] = {}
     stack: list[str] = []
@@ -112,7 +127,7 @@ def test_no_import_circles():
         stack.append(n)
         for m in sorted(graph[n]):
             if state.get(m) == 1:
-                cycles.append(stack[stack.index(m):] + [m])
+                cycles.append(stack[stack.index(m) :] + [m])
             elif m not in state:
                 visit(m)
         stack.pop()
@@ -135,15 +150,29 @@ def test_a_run_without_plots_imports_neither_cvxpy_nor_matplotlib(tmp_path):
         "loaded = [m for m in ('cvxpy', 'matplotlib') if m in sys.modules]\n"
         "print(rc, loaded)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.stdout.strip().splitlines()[-1] == "0 []", out.stdout + out.stderr
 
 
 def test_ruff_finds_nothing():
     """The linter's contract (pyproject's [tool.ruff]) holds on every Python file of the
     project: it runs here, so the README's test command and .ci/run keep it."""
-    proc = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "heli_mj",
-                           "controllers", "tests", "tools", "examples", "setup.py"],
-                          cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ruff",
+            "check",
+            "--no-cache",
+            "heli_mj",
+            "controllers",
+            "tests",
+            "tools",
+            "examples",
+            "setup.py",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -34,10 +34,14 @@ def _one_line_error(capsys, argv, code=2, match=""):
         (["run", "--plant", "analytic", "--case", "case9"], "case9"),
         (["run", "--plant", "analytic", "--case", "missing.toml"], "missing.toml"),
         (["run", "--plant", "analytic", "--gains", "nope"], "--gains"),
-        (["run", "--plant", "analytic", "--gains", "missing.json"],
-         "missing.json: gains file not found"),
-        (["run", "--plant", "analytic", "--design", "separated", "--gains", "paper"],
-         "prints no gains for the separated design"),
+        (
+            ["run", "--plant", "analytic", "--gains", "missing.json"],
+            "missing.json: gains file not found",
+        ),
+        (
+            ["run", "--plant", "analytic", "--design", "separated", "--gains", "paper"],
+            "prints no gains for the separated design",
+        ),
         (["run", "--plant", "analytic", "--set", "J_eps"], "NAME=VALUE"),
         (["run", "--plant", "analytic", "--set", "J_eps=x"], "expected a number"),
         (["run", "--plant", "analytic", "--set", "J_eps=-1"], "J_eps"),
@@ -61,17 +65,33 @@ def test_bad_arguments_give_one_line_and_exit_2(capsys, argv, match, tmp_path, m
 def test_bad_toml_gives_one_line_and_exit_2(capsys, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\n[[fault]]\nmotor = "middle"\nkind = "stuck"\nvalue = 1.0\n')
-    _one_line_error(capsys, ["run", "--plant", "analytic", "--case", str(bad), "--out",
-                             str(tmp_path / "o")], 2, "motor")
+    _one_line_error(
+        capsys,
+        ["run", "--plant", "analytic", "--case", str(bad), "--out", str(tmp_path / "o")],
+        2,
+        "motor",
+    )
     broken = tmp_path / "broken.toml"
     broken.write_text("name = \n")
-    _one_line_error(capsys, ["run", "--plant", "analytic", "--case", str(broken), "--out",
-                             str(tmp_path / "o")], 2, "broken.toml")
+    _one_line_error(
+        capsys,
+        ["run", "--plant", "analytic", "--case", str(broken), "--out", str(tmp_path / "o")],
+        2,
+        "broken.toml",
+    )
 
 
-@pytest.mark.parametrize(("field", "value"), [("seed", -1), ("noise_std", -1.0),
-                                              ("filter_hz", "a"), ("fault_scale", -2.0),
-                                              ("x0_deg", [0, 0, 0]), ("duration", True)])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("seed", -1),
+        ("noise_std", -1.0),
+        ("filter_hz", "a"),
+        ("fault_scale", -2.0),
+        ("x0_deg", [0, 0, 0]),
+        ("duration", True),
+    ],
+)
 def test_bad_config_file_fields_give_one_line_and_exit_2(capsys, tmp_path, field, value):
     from heli_mj.jobs.experiment import RunConfig
 
@@ -82,8 +102,12 @@ def test_bad_config_file_fields_give_one_line_and_exit_2(capsys, tmp_path, field
 
 def test_mujoco_run_with_a_finer_control_period_keeps_its_overlay(capsys, tmp_path):
     out = tmp_path / "fine"
-    assert main(["run", "--dt-control", "0.0005", "--duration", "0.5", "--no-video",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            ["run", "--dt-control", "0.0005", "--duration", "0.5", "--no-video", "--out", str(out)]
+        )
+        == 0
+    )
     assert (out / "overlay_mujoco_vs_analytic.png").is_file()
     assert json.loads((out / "config.json").read_text())["config"]["dt_control"] == 0.0005
 
@@ -92,16 +116,42 @@ def test_config_json_replays_from_its_own_folder(capsys, tmp_path, monkeypatch):
     case = tmp_path / "mycase.toml"
     case.write_text('name = "mycase"\n[[fault]]\nmotor = "back"\nkind = "stuck"\nvalue = 1.5\n')
     monkeypatch.chdir(tmp_path)
-    assert main(["run", "--plant", "analytic", "--case", "mycase.toml", "--duration", "2",
-                 "--out", "first", "--no-mcap"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--plant",
+                "analytic",
+                "--case",
+                "mycase.toml",
+                "--duration",
+                "2",
+                "--out",
+                "first",
+                "--no-mcap",
+            ]
+        )
+        == 0
+    )
     first = json.loads((tmp_path / "first" / "metrics.json").read_text())
     assert first["case"] == "mycase"
     case.unlink()  # the replay must use the scenario.toml written beside config.json
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    assert main(["run", "--config", str(tmp_path / "first" / "config.json"), "--out", "again",
-                 "--no-mcap"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(tmp_path / "first" / "config.json"),
+                "--out",
+                "again",
+                "--no-mcap",
+            ]
+        )
+        == 0
+    )
     again = json.loads((elsewhere / "again" / "metrics.json").read_text())
     for key in ("rms_elev_last10_deg", "rms_pitch_last10_deg", "fe_rms_V", "case"):
         assert again[key] == first[key]
@@ -110,24 +160,44 @@ def test_config_json_replays_from_its_own_folder(capsys, tmp_path, monkeypatch):
 def test_bad_gains_file_gives_one_line_and_exit_2(capsys, tmp_path):
     bad = tmp_path / "g.json"
     bad.write_text(json.dumps({"Kx": [[1, 2]]}))
-    _one_line_error(capsys, ["run", "--plant", "analytic", "--gains", str(bad)], 2,
-                    "Kx: expected shape (2, 4), found (1, 2)")
+    _one_line_error(
+        capsys,
+        ["run", "--plant", "analytic", "--gains", str(bad)],
+        2,
+        "Kx: expected shape (2, 4), found (1, 2)",
+    )
     bad.write_text(json.dumps({"Kx": [[1, 2, 3, 4], [5, 6, 7, 8]]}))
     _one_line_error(capsys, ["run", "--plant", "analytic", "--gains", str(bad)], 2, "H: required")
     bad.write_text("{not json")
-    _one_line_error(capsys, ["run", "--plant", "analytic", "--gains", str(bad)], 2, "not valid JSON")
+    _one_line_error(
+        capsys, ["run", "--plant", "analytic", "--gains", str(bad)], 2, "not valid JSON"
+    )
 
 
 def test_synth_printed_integrated_exits_1_with_a_reason(capsys):
-    err = _one_line_error(capsys, ["synth", "--design", "integrated", "--variant", "printed"], 1,
-                          "Theorem 4")
+    err = _one_line_error(
+        capsys, ["synth", "--design", "integrated", "--variant", "printed"], 1, "Theorem 4"
+    )
     assert "L_f" in err or "infeasible" in err.lower()
 
 
 def test_synth_matched_min_gamma_writes_verified_gains(capsys, tmp_path):
     out = tmp_path / "g.json"
-    assert main(["synth", "--design", "integrated", "--variant", "matched", "--min-gamma",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--design",
+                "integrated",
+                "--variant",
+                "matched",
+                "--min-gamma",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "minimal gamma" in text
     data = json.loads(out.read_text())
@@ -137,8 +207,23 @@ def test_synth_matched_min_gamma_writes_verified_gains(capsys, tmp_path):
 
 def test_synth_takes_the_theorem_scalars_and_a_sliding_surface(capsys, tmp_path):
     out = tmp_path / "g.json"
-    assert main(["synth", "--variant", "matched", "--min-gamma", "--param", "eps1=500",
-                 "--lambda", "2,4", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--variant",
+                "matched",
+                "--min-gamma",
+                "--param",
+                "eps1=500",
+                "--lambda",
+                "2,4",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     prov = json.loads(out.read_text())["provenance"]
     assert prov["parameters"]["eps1"] == 500.0
     # a larger eps1 lowers the minimal gamma (8.876 at the paper's eps1 = 50)
@@ -167,31 +252,95 @@ def test_theorem3_refuses_a_meaningless_minimal_gamma():
 
 def test_run_analytic_writes_metrics_plots_and_replayable_files(capsys, tmp_path):
     out = tmp_path / "run"
-    rc = main(["run", "--plant", "analytic", "--case", "case2", "--design", "integrated",
-               "--gains", "paper", "--duration", "3", "--out", str(out), "--no-mcap"])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--case",
+            "case2",
+            "--design",
+            "integrated",
+            "--gains",
+            "paper",
+            "--duration",
+            "3",
+            "--out",
+            str(out),
+            "--no-mcap",
+        ]
+    )
     assert rc == 0
     m = json.loads((out / "metrics.json").read_text())
-    for key in ("plant", "case", "design", "gains", "max_abs_elev_after5_deg",
-                "max_abs_pitch_after5_deg", "rms_elev_last10_deg", "rms_pitch_last10_deg",
-                "settling_time_s", "sat_fraction", "stop_hit", "stop_time_s", "fe_rms_V",
-                "final_eta_hat", "diverged", "wall_s"):
+    for key in (
+        "plant",
+        "case",
+        "design",
+        "gains",
+        "max_abs_elev_after5_deg",
+        "max_abs_pitch_after5_deg",
+        "rms_elev_last10_deg",
+        "rms_pitch_last10_deg",
+        "settling_time_s",
+        "sat_fraction",
+        "stop_hit",
+        "stop_time_s",
+        "fe_rms_V",
+        "final_eta_hat",
+        "diverged",
+        "wall_s",
+    ):
         assert key in m
-    assert (m["plant"], m["case"], m["design"], m["gains"]) == ("analytic", "case2", "integrated",
-                                                                "paper")
-    for name in ("gains.json", "scenario.toml", "config.json", "angles.png", "efforts.png",
-                 "fault_estimates.png"):
+    assert (m["plant"], m["case"], m["design"], m["gains"]) == (
+        "analytic",
+        "case2",
+        "integrated",
+        "paper",
+    )
+    for name in (
+        "gains.json",
+        "scenario.toml",
+        "config.json",
+        "angles.png",
+        "efforts.png",
+        "fault_estimates.png",
+    ):
         assert (out / name).stat().st_size > 0
     # the resolved scenario and gains replay the same run
-    rc = main(["run", "--plant", "analytic", "--case", str(out / "scenario.toml"), "--gains",
-               str(out / "gains.json"), "--duration", "3", "--out", str(tmp_path / "replay"),
-               "--no-mcap"])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--case",
+            str(out / "scenario.toml"),
+            "--gains",
+            str(out / "gains.json"),
+            "--duration",
+            "3",
+            "--out",
+            str(tmp_path / "replay"),
+            "--no-mcap",
+        ]
+    )
     assert rc == 0
     m2 = json.loads((tmp_path / "replay" / "metrics.json").read_text())
     for key in ("rms_elev_last10_deg", "rms_pitch_last10_deg", "fe_rms_V", "final_eta_hat"):
         assert m2[key] == m[key]
     # and so does the run's own config.json
-    assert main(["run", "--config", str(out / "config.json"), "--out", str(tmp_path / "again"),
-                 "--no-mcap"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(out / "config.json"),
+                "--out",
+                str(tmp_path / "again"),
+                "--no-mcap",
+            ]
+        )
+        == 0
+    )
     m3 = json.loads((tmp_path / "again" / "metrics.json").read_text())
     for key in ("rms_elev_last10_deg", "rms_pitch_last10_deg", "fe_rms_V", "final_eta_hat"):
         assert m3[key] == m[key]
@@ -199,21 +348,36 @@ def test_run_analytic_writes_metrics_plots_and_replayable_files(capsys, tmp_path
 
 def test_console_script_entry_point(tmp_path):
     """The installed ``heli-mj`` script and ``python -m heli_mj.cli`` agree on errors."""
-    proc = subprocess.run([sys.executable, "-m", "heli_mj.cli", "run", "--design", "x"],
-                          capture_output=True, text=True, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "heli_mj.cli", "run", "--design", "x"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     exe = Path(sys.executable).with_name("heli-mj")
     if exe.exists():
-        proc = subprocess.run([str(exe), "synth", "--variant", "nope"], capture_output=True,
-                              text=True, cwd=tmp_path)
+        proc = subprocess.run(
+            [str(exe), "synth", "--variant", "nope"], capture_output=True, text=True, cwd=tmp_path
+        )
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
 
 
 def test_rig_chain_is_the_preset_encoders_and_amplifier_limit(capsys, tmp_path):
     """Plumbing: --rig-chain runs what the config file with the preset's chain runs."""
-    base = ["run", "--plant", "analytic", "--rig", "quanser", "--gains", "corrected-quanser",
-            "--duration", "2", "--no-plots"]
+    base = [
+        "run",
+        "--plant",
+        "analytic",
+        "--rig",
+        "quanser",
+        "--gains",
+        "corrected-quanser",
+        "--duration",
+        "2",
+        "--no-plots",
+    ]
     assert main([*base, "--rig-chain", "--out", str(tmp_path / "a")]) == 0
     cfg = json.loads((tmp_path / "a" / "config.json").read_text())["config"]
     assert cfg["sensor"]["encoder_counts"] == [4096, 4096, 8192]
@@ -221,8 +385,9 @@ def test_rig_chain_is_the_preset_encoders_and_amplifier_limit(capsys, tmp_path):
     explicit = [*base, "--encoder-counts", "4096,4096,8192", "--command-limit", "24"]
     assert main([*explicit, "--out", str(tmp_path / "b")]) == 0
     a, b = (json.loads((tmp_path / x / "metrics.json").read_text()) for x in "ab")
-    assert {k: v for k, v in a.items() if k != "wall_s"} == \
-           {k: v for k, v in b.items() if k != "wall_s"}
+    assert {k: v for k, v in a.items() if k != "wall_s"} == {
+        k: v for k, v in b.items() if k != "wall_s"
+    }
     # an explicit option overrides the preset's
     assert main([*base, "--rig-chain", "--command-limit", "20", "--out", str(tmp_path / "c")]) == 0
     cfg = json.loads((tmp_path / "c" / "config.json").read_text())["config"]
@@ -261,8 +426,11 @@ def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys
     from heli_mj_controllers.params import HeliParams
 
     assert main(["run", "--list-settings", "--rig", rig]) == 0
-    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()
-            if line.startswith("    ")}
+    rows = {
+        line.split()[0]: line
+        for line in capsys.readouterr().out.splitlines()
+        if line.startswith("    ")
+    }
     preset = get_preset(rig)
     for cls in (HeliParams, Mismatch):
         for f in dataclasses.fields(cls):
@@ -272,15 +440,17 @@ def test_list_settings_prints_each_name_with_its_default_unit_and_meaning(capsys
             info = cls.__pydantic_fields__[f.name]
             unit = (info.json_schema_extra or {}).get("unit", "")
             words = rows[f.name].split()
-            default = getattr(preset.params if cls is HeliParams else
-                              Mismatch(**preset.mismatch_defaults()), f.name)
+            default = getattr(
+                preset.params if cls is HeliParams else Mismatch(**preset.mismatch_defaults()),
+                f.name,
+            )
             assert float(words[1]) == pytest.approx(default, rel=1e-5), f.name
             assert " ".join(words[2:]).startswith(unit), (f.name, unit, rows[f.name])
             assert info.description and rows[f.name].rstrip().endswith(info.description)
     assert "J_p" in preset.fixed or rows["J_p"].split()[2:4] == ["kg", "m^2"]
 
 
-BAD_CONTROLLERS = '''
+BAD_CONTROLLERS = """
 import numpy as np
 class C:
     Ts = 1e-3
@@ -304,19 +474,23 @@ def shape(params, Ts):
     return C("shape")
 def nan(params, Ts):
     return C("nan")
-'''
+"""
 
 
-@pytest.mark.parametrize("factory, message", [
-    ("missing.py:make", "no such file"),
-    ("bad.py:nope", "the module has no 'nope'"),
-    ("no_such_module_here:make", "cannot import no_such_module_here"),
-    ("bad.py:raising", "raising(params, Ts) raised ValueError: cannot build"),
-    ("bad.py:step_raises", "step() raised at t = 0.5010 s: RuntimeError: boom"),
-    ("bad.py:shape", "step() returned shape (3,), expected (2,)"),
-])
+@pytest.mark.parametrize(
+    "factory, message",
+    [
+        ("missing.py:make", "no such file"),
+        ("bad.py:nope", "the module has no 'nope'"),
+        ("no_such_module_here:make", "cannot import no_such_module_here"),
+        ("bad.py:raising", "raising(params, Ts) raised ValueError: cannot build"),
+        ("bad.py:step_raises", "step() raised at t = 0.5010 s: RuntimeError: boom"),
+        ("bad.py:shape", "step() returned shape (3,), expected (2,)"),
+    ],
+)
 def test_a_bad_user_controller_is_one_line_naming_it_and_the_log_is_whole(
-        tmp_path, capsys, factory, message):
+    tmp_path, capsys, factory, message
+):
     """Plumbing: each way a user controller fails (missing file, module or factory; the
     factory raising; step() raising or returning the wrong shape) is exit 2 with one line
     that names the controller; the MCAP is closed and keeps the periods before a failure
@@ -326,10 +500,24 @@ def test_a_bad_user_controller_is_one_line_naming_it_and_the_log_is_whole(
     (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
     spec = str(tmp_path / factory) if ".py:" in factory else factory
     out = tmp_path / "run"
-    rc = main(["run", "--plant", "analytic", "--duration", "2", "--no-video", "--no-plots",
-               "--controller", spec, "--out", str(out)])
-    err = [line for line in capsys.readouterr().err.splitlines()
-           if line.startswith("heli-mj: error")]
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "2",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            spec,
+            "--out",
+            str(out),
+        ]
+    )
+    err = [
+        line for line in capsys.readouterr().err.splitlines() if line.startswith("heli-mj: error")
+    ]
     assert rc == 2 and len(err) == 1, err
     assert f"controller {spec}:" in err[0] and message in err[0], err[0]
     if factory in ("bad.py:step_raises", "bad.py:shape"):  # failed in the loop
@@ -342,8 +530,21 @@ def test_a_user_controller_returning_nan_ends_the_run_diverged_with_the_reason(t
     (exit 1), with the reason in metrics.json."""
     (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
     out = tmp_path / "run"
-    rc = main(["run", "--plant", "analytic", "--duration", "2", "--no-video", "--no-plots",
-               "--controller", f"{tmp_path / 'bad.py'}:nan", "--out", str(out)])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "2",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            f"{tmp_path / 'bad.py'}:nan",
+            "--out",
+            str(out),
+        ]
+    )
     m = json.loads((out / "metrics.json").read_text())
     assert rc == 1 and m["diverged"] is True
     assert m["diverged_reason"] == "controller output is not finite"
@@ -362,10 +563,26 @@ def test_a_nan_command_on_the_rig_prints_no_mujoco_warning(tmp_path):
     (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
     out = tmp_path / "run"
     proc = subprocess.run(
-        [sys.executable, "-m", "heli_mj.cli", "run", "--duration", "1", "--no-video",
-         "--no-plots", "--controller", "bad.py:nan", "--out", str(out)],
-        cwd=tmp_path, capture_output=True, text=True, timeout=600,
-        env=dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl")))
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "run",
+            "--duration",
+            "1",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            "bad.py:nan",
+            "--out",
+            str(out),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl")),
+    )
     text = proc.stdout + proc.stderr
     assert proc.returncode == 1, text[-2000:]
     assert "Nan, Inf" not in text and "WARNING" not in text, text[-2000:]

@@ -28,8 +28,15 @@ def run(design="integrated", case="case1", seed=0, duration=2.0, gains=None, **s
     gains = gains or paper_gains()
     plant = AnalyticPlant()
     ctrl = make_controller(design, gains)
-    return simulate(plant, ctrl, builtin_scenario(case), np.array(initial_state()), duration,
-                    sensor=SensorChain(**sensor_kw), seed=seed)
+    return simulate(
+        plant,
+        ctrl,
+        builtin_scenario(case),
+        np.array(initial_state()),
+        duration,
+        sensor=SensorChain(**sensor_kw),
+        seed=seed,
+    )
 
 
 def test_rk4_plant_matches_solve_ivp_on_a_fault_free_closed_loop_run():
@@ -38,8 +45,13 @@ def test_rk4_plant_matches_solve_ivp_on_a_fault_free_closed_loop_run():
     x = np.array(initial_state())
     for k in range(tr.n - 1):
         u = tr.u[k]
-        sol = solve_ivp(lambda t, x, u=u: xdot(x, u, disturbance(t), PV), (tr.t[k], tr.t[k + 1]), x,
-                        rtol=1e-11, atol=1e-12)
+        sol = solve_ivp(
+            lambda t, x, u=u: xdot(x, u, disturbance(t), PV),
+            (tr.t[k], tr.t[k + 1]),
+            x,
+            rtol=1e-11,
+            atol=1e-12,
+        )
         x = sol.y[:, -1]
         # RK4 at h = 1 ms: local error ~ h^5 |x^(5)|; the accumulated error stays far below 1e-8.
         np.testing.assert_allclose(tr.x[k + 1, :4], x, rtol=0, atol=1e-8)
@@ -56,8 +68,9 @@ def test_rk4_converges_at_fourth_order():
             plant.step(k * 0.01, u)
         return plant.state()[:4]
 
-    ref = solve_ivp(lambda t, x: xdot(x, u, disturbance(t), PV), (0, 0.5), x0, rtol=1e-12,
-                    atol=1e-13).y[:, -1]
+    ref = solve_ivp(
+        lambda t, x: xdot(x, u, disturbance(t), PV), (0, 0.5), x0, rtol=1e-12, atol=1e-13
+    ).y[:, -1]
     e1 = np.abs(final(0.01) - ref).max()
     e2 = np.abs(final(0.005) - ref).max()
     assert 12.0 < e1 / e2 < 20.0  # 2^4 = 16
@@ -82,8 +95,9 @@ def test_sensor_filter_step_response_is_exact():
 
 
 def test_sensor_noise_statistics():
-    ys = SensorChain(noise_std=0.001, filter_hz=0.0).measure(np.zeros((20000, 4)), 1e-3,
-                                                              seed=1)[:, :4]
+    ys = SensorChain(noise_std=0.001, filter_hz=0.0).measure(np.zeros((20000, 4)), 1e-3, seed=1)[
+        :, :4
+    ]
     # std of a sample std over 80000 draws is 0.001/sqrt(2*80000) = 2.5e-6
     assert abs(ys.std() - 0.001) < 2e-5
     assert abs(ys.mean()) < 2e-5
@@ -175,8 +189,13 @@ def test_inelastic_stop_projection():
 
 def test_stop_contact_is_recorded_and_angles_never_pass_the_stops():
     stuck = Scenario("stuck", (FaultComponent.stuck(motor=0, value=12.0, onset=0.0),))
-    tr = simulate(AnalyticPlant(), make_controller("nominal", paper_gains()), stuck,
-                  np.array(initial_state()), 3.0)
+    tr = simulate(
+        AnalyticPlant(),
+        make_controller("nominal", paper_gains()),
+        stuck,
+        np.array(initial_state()),
+        3.0,
+    )
     assert tr.contact[:, 0].any() or tr.contact[:, 1].any()
     assert np.all(np.abs(tr.x[:, 0]) <= NOMINAL.elev_limit + 1e-15)
     assert np.all(np.abs(tr.x[:, 1]) <= NOMINAL.pitch_limit + 1e-15)
@@ -208,12 +227,18 @@ def test_divergence_ends_the_run_without_an_exception():
     g = g.with_smc()  # copy
     g.Kx[:] = -g.Kx * 50  # positive feedback
     plant = AnalyticPlant(stops=False)
-    tr = simulate(plant, make_controller("nominal", g), builtin_scenario("case1"),
-                  np.array(initial_state()), 20.0)
+    tr = simulate(
+        plant,
+        make_controller("nominal", g),
+        builtin_scenario("case1"),
+        np.array(initial_state()),
+        20.0,
+    )
     assert tr.diverged and tr.n < 20000
     assert "runaway" in tr.meta["diverged_reason"] or "finite" in tr.meta["diverged_reason"]
-    m = compute_metrics(tr, u_max=12, plant="analytic", case="case1", design="nominal",
-                        gains="x", duration=20.0)
+    m = compute_metrics(
+        tr, u_max=12, plant="analytic", case="case1", design="nominal", gains="x", duration=20.0
+    )
     assert m["diverged"] and m["rms_elev_last10_deg"] is None and m["settling_time_s"] is None
 
 
@@ -243,8 +268,9 @@ def test_metrics_on_a_synthetic_trajectory():
 def test_mujoco_metrics_add_travel_force_and_stop_torque():
     from heli_mj.jobs.experiment import RunConfig, run_experiment
 
-    e = run_experiment(RunConfig(plant="mujoco", case="case3", design="nominal", gains="paper",
-                                 duration=8.0))
+    e = run_experiment(
+        RunConfig(plant="mujoco", case="case3", design="nominal", gains="paper", duration=8.0)
+    )
     m = e.metrics
     tr = e.trajectory
     assert m["travel_final_deg"] == pytest.approx(np.degrees(tr.x_final[4]))
@@ -296,14 +322,30 @@ def _random_gains(seed: int):
     rng = np.random.default_rng(seed)
     m = design_model()
     N1 = sliding_matrix(m.B, rng.normal(size=(2, 4)))
-    return Gains.from_design(0.5 * rng.normal(size=(2, 4)), 0.5 * rng.normal(size=(6, 4)),
-                             0.5 * rng.normal(size=(6, 4)), N1, m, phi=0.6, varphi=0.7,
-                             epsilon=0.15, sigma=0.4, theta0=0.05)
+    return Gains.from_design(
+        0.5 * rng.normal(size=(2, 4)),
+        0.5 * rng.normal(size=(6, 4)),
+        0.5 * rng.normal(size=(6, 4)),
+        N1,
+        m,
+        phi=0.6,
+        varphi=0.7,
+        epsilon=0.15,
+        sigma=0.4,
+        theta0=0.05,
+    )
 
 
-@pytest.mark.parametrize("compensation, switching, Ts",
-                         [(True, True, 1e-3), (True, True, 2e-3), (False, False, 1e-3),
-                          (True, False, 1e-3), (False, True, 1e-3)])
+@pytest.mark.parametrize(
+    "compensation, switching, Ts",
+    [
+        (True, True, 1e-3),
+        (True, True, 2e-3),
+        (False, False, 1e-3),
+        (True, False, 1e-3),
+        (False, True, 1e-3),
+    ],
+)
 def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, switching, Ts):
     """One controller sample (``ftc_tick``, through ``step`` and through ``kernel()``) against
     eqs. (9), (13)-(17) written again here with numpy, at random gains, SMC constants and
@@ -316,8 +358,7 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
 
     g = _random_gains(int(Ts * 1e4) + 2 * compensation + switching)
     gg = NOMINAL.gravity_gain
-    ctrl = FTCController(g, Ts=Ts, fault_compensation=compensation, switching=switching,
-                         eta0=0.3)
+    ctrl = FTCController(g, Ts=Ts, fault_compensation=compensation, switching=switching, eta0=0.3)
     tick, c, st = ctrl.kernel()
     u_k, sig_k = np.zeros(2), np.zeros(N_SIGNALS)
     Phi, Gam = _zoh(g.M, Ts)
@@ -346,16 +387,24 @@ def test_controller_sample_is_eqs_9_and_13_to_17_at_random_gains(compensation, s
             scale = 1e-12 * max(1.0, np.abs(ref).max())
             np.testing.assert_allclose(sig[name], ref, rtol=0, atol=scale, err_msg=name)
         # the tenth signal is the pitch reference: r[1] = 0 here, no travel loop
-        np.testing.assert_allclose(sig_k, np.concatenate([xb, s, [eta, 0.0]]), rtol=0,
-                                   atol=1e-12 * max(1.0, np.abs(xb).max()))
+        np.testing.assert_allclose(
+            sig_k,
+            np.concatenate([xb, s, [eta, 0.0]]),
+            rtol=0,
+            atol=1e-12 * max(1.0, np.abs(xb).max()),
+        )
     assert ctrl.eta_hat == pytest.approx(eta, abs=1e-13)
     np.testing.assert_allclose(ctrl.xhat, xb[:4], atol=1e-12)
     np.testing.assert_allclose(ctrl.fhat, xb[4:], atol=1e-12)
     np.testing.assert_allclose(ctrl.s, s, atol=1e-12)
     ctrl.reset()  # z(0) = 0 and eta(0) = eta0 again: the first sample repeats
     y0 = np.random.default_rng(7).normal(scale=0.3, size=6)
-    np.testing.assert_array_equal(ctrl.step(0.0, y0), FTCController(
-        g, Ts=Ts, fault_compensation=compensation, switching=switching, eta0=0.3).step(0.0, y0))
+    np.testing.assert_array_equal(
+        ctrl.step(0.0, y0),
+        FTCController(
+            g, Ts=Ts, fault_compensation=compensation, switching=switching, eta0=0.3
+        ).step(0.0, y0),
+    )
 
 
 @pytest.mark.parametrize("travel", [False, True])
@@ -386,8 +435,13 @@ def test_controller_sample_tracks_a_reference_through_the_error_system(travel):
     clipped = below = free = 0
     for k in range(60):
         t = k * Ts
-        y = np.concatenate([rng.uniform(-0.5, 0.5, 1), rng.normal(scale=0.3, size=3),
-                            rng.normal(scale=1.0 + 3.0 * (k % 3 == 0), size=2)])
+        y = np.concatenate(
+            [
+                rng.uniform(-0.5, 0.5, 1),
+                rng.normal(scale=0.3, size=3),
+                rng.normal(scale=1.0 + 3.0 * (k % 3 == 0), size=2),
+            ]
+        )
         r = rng.normal(scale=0.3, size=6)
         if k % 7 == 1:
             r[0] = 0.0  # no feed-forward
@@ -411,8 +465,7 @@ def test_controller_sample_tracks_a_reference_through_the_error_system(travel):
                 p_ref = math.asin(min(max(sp, -lim), lim))
         e = xb[:4] - np.array([r[0], p_ref, r[2], dp_ref])
         s = g.N1 @ e
-        u0 = -g.Kx @ e - xb[4:] - (eta + g.varphi + g.epsilon) * s / (np.linalg.norm(s)
-                                                                        + g.theta0)
+        u0 = -g.Kx @ e - xb[4:] - (eta + g.varphi + g.epsilon) * s / (np.linalg.norm(s) + g.theta0)
         if r[0] != 0.0:
             u0 = u0 + gg * math.sin(r[0]) / (2 * b1 * math.cos(p_ref))
         gbar = np.array([0.0, 0.0, -gg * math.sin(xb[0]), 0.0, 0.0, 0.0])

@@ -31,7 +31,10 @@ def test_compare_cli_prints_the_table_and_mismatch_shows(capsys, tmp_path):
     assert main(["compare", "--duration", "4", "--out", str(tmp_path / "nom")]) == 0
     text = capsys.readouterr().out
     assert "RMS resid" in text and "elevation" in text and "travel" in text
-    nominal = {r["signal"]: r for r in json.loads((tmp_path / "nom" / "compare.json").read_text())["residuals"]}
+    nominal = {
+        r["signal"]: r
+        for r in json.loads((tmp_path / "nom" / "compare.json").read_text())["residuals"]
+    }
     assert (tmp_path / "nom" / "compare.png").stat().st_size > 20_000
     # At nominal the rig matches eq. (1) at eps = p = 0; the residual comes from travel
     # coupling and soft stops and stays small next to the signal.
@@ -39,9 +42,24 @@ def test_compare_cli_prints_the_table_and_mismatch_shows(capsys, tmp_path):
     # and travel agrees to 10 % of its swing (0.36 deg RMS of 5.7 measured over these 4 s;
     # before the travel equation kept d/dt(J_lambda lambda'), issue 18, 7.7 deg RMS of 13.6)
     assert nominal["travel"]["rms"] < 0.1 * nominal["travel"]["analytic_rms"]
-    assert main(["compare", "--duration", "4", "--set", "counterweight_offset=0.03",
-                 "--out", str(tmp_path / "cw")]) == 0
-    shifted = {r["signal"]: r for r in json.loads((tmp_path / "cw" / "compare.json").read_text())["residuals"]}
+    assert (
+        main(
+            [
+                "compare",
+                "--duration",
+                "4",
+                "--set",
+                "counterweight_offset=0.03",
+                "--out",
+                str(tmp_path / "cw"),
+            ]
+        )
+        == 0
+    )
+    shifted = {
+        r["signal"]: r
+        for r in json.loads((tmp_path / "cw" / "compare.json").read_text())["residuals"]
+    }
     # a counterweight offset needs trim thrust: the inputs move away from the analytic ones
     assert shifted["u front"]["rms"] > 5 * nominal["u front"]["rms"]
 

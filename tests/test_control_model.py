@@ -14,9 +14,17 @@ from scipy.integrate import solve_ivp
 from heli_mj.jobs.experiment import RunConfig, make_plant, run_experiment
 
 # Table I, typed again.
-CL, BL, AE1, AE2, CE, BE, AT, CT, BT = (0.27372405, 0.25748517, 2.35558829, 0.79899417,
-                                        0.05373498, 0.56496232, 0.85866291, 0.04816904,
-                                        7.33999296)
+CL, BL, AE1, AE2, CE, BE, AT, CT, BT = (
+    0.27372405,
+    0.25748517,
+    2.35558829,
+    0.79899417,
+    0.05373498,
+    0.56496232,
+    0.85866291,
+    0.04816904,
+    7.33999296,
+)
 
 
 def _F(vs):
@@ -33,11 +41,17 @@ def _F(vs):
 def _eq5(t, s, f1, f2):
     lam, eps, th, dlam, deps, dth = s
     fs, fd = f1 + f2, f1 - f2
-    return [dlam, deps, dth,
-            -CL * dlam - BL * math.cos(eps) * math.sin(th) * fs,
-            -AE1 * math.sin(eps) - AE2 * math.sin(eps) * math.cos(th) - CE * deps
-            + BE * math.cos(th) * fs,
-            -AT * math.cos(eps) * math.sin(th) - CT * dth + BT * fd]
+    return [
+        dlam,
+        deps,
+        dth,
+        -CL * dlam - BL * math.cos(eps) * math.sin(th) * fs,
+        -AE1 * math.sin(eps)
+        - AE2 * math.sin(eps) * math.cos(th)
+        - CE * deps
+        + BE * math.cos(th) * fs,
+        -AT * math.cos(eps) * math.sin(th) - CT * dth + BT * fd,
+    ]
 
 
 @pytest.mark.parametrize("v", [(5.02, 4.98), (0.7, 0.9), (-0.6, -0.7)])
@@ -53,8 +67,9 @@ def test_analytic_plant_of_trento_is_eq5(v):
         plant.step(k * 1e-3, np.array(v))
         assert not plant.contact().any()  # inside the stops, which eq. 5 does not have
     f1, f2 = _F(2 * v[0]) / 2, _F(2 * v[1]) / 2
-    sol = solve_ivp(_eq5, (0, n * 1e-3), [0.2, 0.15, -0.1, 0.0, 0.0, 0.0], args=(f1, f2),
-                    rtol=1e-11, atol=1e-12)
+    sol = solve_ivp(
+        _eq5, (0, n * 1e-3), [0.2, 0.15, -0.1, 0.0, 0.0, 0.0], args=(f1, f2), rtol=1e-11, atol=1e-12
+    )
     lam, eps, th = sol.y[0, -1], sol.y[1, -1], sol.y[2, -1]
     x = plant.state()
     # the printed p1 (6 digits) against p2 / (2 v_th): 4e-6 relative on the force
@@ -62,11 +77,16 @@ def test_analytic_plant_of_trento_is_eq5(v):
 
 
 def _run(plant):
-    cfg = RunConfig.make(plant=plant, rig="trento",
-                         controller="examples/controllers/trento_fl.py:make",
-                         case="examples/scenarios/trento-travel-10deg.toml", duration=20.0,
-                         x0_deg=[10, -6, 0, 0], sensor={"encoder_counts": [4189, 4189, 4189]},
-                         command={"limit_V": 12.0})
+    cfg = RunConfig.make(
+        plant=plant,
+        rig="trento",
+        controller="examples/controllers/trento_fl.py:make",
+        case="examples/scenarios/trento-travel-10deg.toml",
+        duration=20.0,
+        x0_deg=[10, -6, 0, 0],
+        sensor={"encoder_counts": [4189, 4189, 4189]},
+        command={"limit_V": 12.0},
+    )
     return run_experiment(cfg).trajectory
 
 

@@ -47,24 +47,29 @@ RIGS = ("paper", "quanser")
 
 def _write(tmp_path: Path, body: str) -> str:
     path = tmp_path / "ctrl.py"
-    path.write_text("import numpy as np\n\n"
-                    "class C:\n"
-                    "    def __init__(self, Ts, rig=None):\n"
-                    "        self.Ts, self.rig = Ts, rig\n"
-                    "    def reset(self):\n"
-                    "        pass\n"
-                    "    def step(self, t, y, r):\n"
-                    "        return np.zeros(2)\n\n" + body)
+    path.write_text(
+        "import numpy as np\n\n"
+        "class C:\n"
+        "    def __init__(self, Ts, rig=None):\n"
+        "        self.Ts, self.rig = Ts, rig\n"
+        "    def reset(self):\n"
+        "        pass\n"
+        "    def step(self, t, y, r):\n"
+        "        return np.zeros(2)\n\n" + body
+    )
     return str(path)
 
 
-@pytest.mark.parametrize(("factory", "gets_rig"), [
-    ("def make(params, Ts):\n    return C(Ts)\n", False),
-    ("def make(params, Ts, rig):\n    return C(Ts, rig)\n", True),
-    ("def make(params, Ts, *, rig=None):\n    return C(Ts, rig)\n", True),
-    ("def make(params, Ts, info):\n    return C(Ts, info)\n", True),
-    ("def make(params, Ts, **kw):\n    return C(Ts, kw.get('rig'))\n", False),
-])
+@pytest.mark.parametrize(
+    ("factory", "gets_rig"),
+    [
+        ("def make(params, Ts):\n    return C(Ts)\n", False),
+        ("def make(params, Ts, rig):\n    return C(Ts, rig)\n", True),
+        ("def make(params, Ts, *, rig=None):\n    return C(Ts, rig)\n", True),
+        ("def make(params, Ts, info):\n    return C(Ts, info)\n", True),
+        ("def make(params, Ts, **kw):\n    return C(Ts, kw.get('rig'))\n", False),
+    ],
+)
 def test_plumbing_a_factory_gets_the_rig_when_it_declares_it(tmp_path, factory, gets_rig):
     """Plumbing: today's (params, Ts) factories keep working; a third parameter or
     ``rig=`` gets the run's description."""
@@ -76,8 +81,11 @@ def test_plumbing_a_factory_gets_the_rig_when_it_declares_it(tmp_path, factory, 
 
 def test_a_factory_asking_for_the_rig_that_raises_is_one_line(tmp_path):
     path = _write(tmp_path, "def make(params, Ts, rig):\n    raise ValueError('no trim')\n")
-    with pytest.raises(ControllerError, match=r"make\(params, Ts, rig\) raised ValueError: "
-                                              "no trim"):
+    with pytest.raises(
+        ControllerError,
+        match=r"make\(params, Ts, rig\) raised ValueError: "
+        "no trim",
+    ):
         load_controller(f"{path}:make", get_preset("paper").params, 1e-3)
 
 
@@ -89,12 +97,19 @@ def test_plumbing_wants_rig_reads_signatures():
 
 
 def test_the_run_hands_the_resolved_rig_to_the_factory(tmp_path):
-    path = _write(tmp_path, "SEEN = []\n"
-                  "def make(params, Ts, rig):\n    SEEN.append(rig)\n    return C(Ts, rig)\n")
+    path = _write(
+        tmp_path,
+        "SEEN = []\ndef make(params, Ts, rig):\n    SEEN.append(rig)\n    return C(Ts, rig)\n",
+    )
     from heli_mj.jobs.experiment import make_run_controller
 
-    cfg = RunConfig(plant="mujoco", rig="quanser", controller=f"{path}:make", sensor={
-        "encoder_counts": [4096, 4096, 8192]}, command={"limit_V": 10.0})
+    cfg = RunConfig(
+        plant="mujoco",
+        rig="quanser",
+        controller=f"{path}:make",
+        sensor={"encoder_counts": [4096, 4096, 8192]},
+        command={"limit_V": 10.0},
+    )
     ctrl, _ = make_run_controller(cfg)
     rig = ctrl.rig
     assert isinstance(rig, RigInfo) and rig.preset == "quanser" and rig.plant == "mujoco"
@@ -206,9 +221,11 @@ def test_conventions_positive_angles_on_the_mjcf():
     h0, f0 = data.xpos[heli].copy(), data.site_xpos[front].copy()
     assert h0[0] > 0.5  # the helicopter sits on +x at rest; the front motor on +y of it
     assert f0[1] - h0[1] > 0.1
-    for joint, check in (("elevation", lambda h, f: h[2] - h0[2] > 0.05),
-                         ("pitch", lambda h, f: (f[2] - h[2]) - (f0[2] - h0[2]) > 0.02),
-                         ("travel", lambda h, f: h[1] - h0[1] > 0.05)):
+    for joint, check in (
+        ("elevation", lambda h, f: h[2] - h0[2] > 0.05),
+        ("pitch", lambda h, f: (f[2] - h[2]) - (f0[2] - h0[2]) > 0.02),
+        ("travel", lambda h, f: h[1] - h0[1] > 0.05),
+    ):
         data.qpos[:] = 0.0
         data.qpos[idx.qpos[joint]] = math.radians(10.0)
         mujoco.mj_kinematics(model, data)
@@ -232,8 +249,9 @@ def test_the_rig_fields_listed_in_the_docs_are_the_dataclass():
 
 
 def test_smooth_profile_derivatives_are_finite_differences_and_rest_at_knots():
-    prof = SmoothProfile.from_degrees({"elevation": [[1, 0], [3, 10]],
-                                       "travel": [[0, 0], [2, 60], [4, 30]]})
+    prof = SmoothProfile.from_degrees(
+        {"elevation": [[1, 0], [3, 10]], "travel": [[0, 0], [2, 60], [4, 30]]}
+    )
     h = 1e-4
     for t in (1.3, 2.1, 2.7, 3.5):
         r = prof(t)
@@ -284,8 +302,9 @@ def test_a_controller_asking_for_order_4_gets_15_entries_first_6_unchanged():
     lab = builtin_profile("lab")
     plain, ext = _Recorder(1), _Recorder(4)
     for ctrl in (plain, ext):
-        simulate(plant, ctrl, builtin_scenario("case1"), np.zeros(4), 20.0,
-                 reference_table=lab.table())
+        simulate(
+            plant, ctrl, builtin_scenario("case1"), np.zeros(4), 20.0, reference_table=lab.table()
+        )
     a, b = np.array(plain.seen), np.array(ext.seen)
     assert a.shape == (20000, 6) and b.shape == (20000, width(4)) == (20000, 15)
     np.testing.assert_array_equal(b[:, :6], a)
@@ -295,19 +314,33 @@ def test_a_controller_asking_for_order_4_gets_15_entries_first_6_unchanged():
 def test_a_callable_reference_reaches_the_controller_and_the_record():
     prof = SmoothProfile.from_degrees({"elevation": [[0, 0], [1, 8]]})
     ctrl = _Recorder(4)
-    tr = simulate(AnalyticPlant(), ctrl, builtin_scenario("case1"), np.zeros(4), 1.5,
-                  reference=prof)
+    tr = simulate(
+        AnalyticPlant(), ctrl, builtin_scenario("case1"), np.zeros(4), 1.5, reference=prof
+    )
     seen = np.array(ctrl.seen)
     t = np.arange(1500) * 1e-3
     expected = np.array([prof(ti) for ti in t])
     np.testing.assert_array_equal(seen, expected)
     np.testing.assert_array_equal(tr.r, expected[:, :6])
     with pytest.raises(ValueError, match="compiled"):
-        simulate(AnalyticPlant(), ctrl, builtin_scenario("case1"), np.zeros(4), 0.1,
-                 reference=prof, loop="compiled")
+        simulate(
+            AnalyticPlant(),
+            ctrl,
+            builtin_scenario("case1"),
+            np.zeros(4),
+            0.1,
+            reference=prof,
+            loop="compiled",
+        )
     with pytest.raises(ValueError, match=r"shape \(3,\)"):
-        simulate(AnalyticPlant(), ctrl, builtin_scenario("case1"), np.zeros(4), 0.1,
-                 reference=lambda t: np.zeros(3))
+        simulate(
+            AnalyticPlant(),
+            ctrl,
+            builtin_scenario("case1"),
+            np.zeros(4),
+            0.1,
+            reference=lambda t: np.zeros(3),
+        )
 
 
 def test_a_bad_reference_order_is_one_line():
@@ -354,11 +387,14 @@ def test_a_travel_loop_of_the_wrong_sign_is_a_divergence():
 
     cfg = RunConfig(plant="analytic", rig="quanser")
     plant = make_plant(cfg, cfg.plant_heli_params())
-    tr = simulate(plant, WrongTravelSign(rig_info(cfg)), builtin_scenario("case1"),
-                  np.zeros(4), 20.0)
+    tr = simulate(
+        plant, WrongTravelSign(rig_info(cfg)), builtin_scenario("case1"), np.zeros(4), 20.0
+    )
     assert tr.diverged
-    assert tr.meta["diverged_reason"] in (divergence_reason(TRAVEL_TURNS),
-                                          divergence_reason(TRAVEL_RUNAWAY))
+    assert tr.meta["diverged_reason"] in (
+        divergence_reason(TRAVEL_TURNS),
+        divergence_reason(TRAVEL_RUNAWAY),
+    )
     assert tr.n < 20000
 
 
@@ -372,15 +408,24 @@ def test_the_ported_lab_lqr_tracks_travel_on_the_quanser_rig():
     pytest.importorskip("control")
     from heli_mj.tasks.reference import Reference
 
-    cfg = RunConfig(plant="analytic", rig="quanser",
-                    controller=str(ROOT / "examples/controllers/lqr_lab.py") + ":make")
+    cfg = RunConfig(
+        plant="analytic",
+        rig="quanser",
+        controller=str(ROOT / "examples/controllers/lqr_lab.py") + ":make",
+    )
     from heli_mj.jobs.experiment import make_run_controller
 
     ctrl, _ = make_run_controller(cfg)
     assert ctrl.with_travel
     step = Reference.from_degrees({"travel": [[0, 0], [1, 0], [1, 20]]})
-    tr = simulate(make_plant(cfg, cfg.plant_heli_params()), ctrl, builtin_scenario("case1"),
-                  np.zeros(4), 20.0, reference=step)
+    tr = simulate(
+        make_plant(cfg, cfg.plant_heli_params()),
+        ctrl,
+        builtin_scenario("case1"),
+        np.zeros(4),
+        20.0,
+        reference=step,
+    )
     assert not tr.diverged
     late = tr.t >= 15.0
     assert np.abs(np.degrees(tr.x[late, 4]) - 20.0).max() < 2.0
@@ -388,11 +433,14 @@ def test_the_ported_lab_lqr_tracks_travel_on_the_quanser_rig():
     assert np.mean(tr.u[late]) == pytest.approx(ctrl.rig.trim_voltage_V, rel=0.05)
 
 
-@pytest.mark.parametrize(("signal", "match"), [
-    ([1.0, 2.0, 3.0], r"signal 'e' has shape \(3,\), declared \(2,\)"),
-    ("ab", "signal 'e' is not real numbers"),
-    (np.zeros((2, 1)), r"signal 'e' has shape \(2, 1\), declared \(2,\)"),
-])
+@pytest.mark.parametrize(
+    ("signal", "match"),
+    [
+        ([1.0, 2.0, 3.0], r"signal 'e' has shape \(3,\), declared \(2,\)"),
+        ("ab", "signal 'e' is not real numbers"),
+        (np.zeros((2, 1)), r"signal 'e' has shape \(2, 1\), declared \(2,\)"),
+    ],
+)
 def test_plumbing_the_fast_signal_copy_still_refuses_wrong_shapes(signal, match):
     """Plumbing: the plain loop's unchecked copy of lists and arrays falls back to the
     checked path, which names the signal."""
@@ -419,8 +467,7 @@ def test_a_run_takes_a_callable_reference_from_the_python_api():
     from heli_mj.jobs.experiment import run_experiment
 
     prof = SmoothProfile.from_degrees({"elevation": [[0, 0], [1, 5]]})
-    exp = run_experiment(RunConfig(plant="analytic", case="case1", duration=2.0),
-                         reference=prof)
+    exp = run_experiment(RunConfig(plant="analytic", case="case1", duration=2.0), reference=prof)
     tr = exp.trajectory
     assert tr.meta["loop"] == "plain"
     np.testing.assert_array_equal(tr.r[-1], prof(1.999)[:6])

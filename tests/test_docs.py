@@ -40,10 +40,11 @@ def _snippets(doc: Path) -> list[tuple[int, str, str | None]]:
     for m in FENCE.finditer(text):
         if m.group(1) != "python":
             continue
-        before = text[:m.start()].rstrip("\n").rsplit("\n", 1)[-1]
+        before = text[: m.start()].rstrip("\n").rsplit("\n", 1)[-1]
         reason = NOT_RUN.search(before)
-        out.append((text[:m.start()].count("\n") + 1, m.group(2),
-                    reason.group(1) if reason else None))
+        out.append(
+            (text[: m.start()].count("\n") + 1, m.group(2), reason.group(1) if reason else None)
+        )
     return out
 
 
@@ -74,8 +75,16 @@ def test_python_snippets_run(doc, tmp_path, monkeypatch):
 
 # -- paths and modules ---------------------------------------------------------------
 
-ROOTS = ("heli_mj/", "controllers/", "examples/", "tests/", "assets/", "docs/", "tools/",
-         "runs/README.md")
+ROOTS = (
+    "heli_mj/",
+    "controllers/",
+    "examples/",
+    "tests/",
+    "assets/",
+    "docs/",
+    "tools/",
+    "runs/README.md",
+)
 TICKED = re.compile(r"`([^`\n]+)`")
 MODULE = re.compile(r"^(heli_mj(?:_controllers)?(?:\.\w+)*)$")
 
@@ -86,9 +95,8 @@ def _ticked(doc: Path) -> list[tuple[int, str]]:
     text = FENCE.sub(lambda m: "\n" * m.group(0).count("\n"), doc.read_text(encoding="utf-8"))
     history = re.search(r"^## What changed.*?(?=^## )", text, re.S | re.M)
     if history:
-        text = text[:history.start()] + "\n" * history.group(0).count("\n") + text[history.end():]
-    return [(text[:m.start()].count("\n") + 1, m.group(1).strip())
-            for m in TICKED.finditer(text)]
+        text = text[: history.start()] + "\n" * history.group(0).count("\n") + text[history.end() :]
+    return [(text[: m.start()].count("\n") + 1, m.group(1).strip()) for m in TICKED.finditer(text)]
 
 
 def _path_of(token: str) -> str | None:
@@ -142,8 +150,8 @@ def test_every_module_named_in_the_docs_imports():
 
 def _section(text: str, heading: str) -> str:
     start = text.index(heading)
-    nxt = re.search(r"^#{1,3} ", text[start + len(heading):], re.M)
-    return text[start:start + len(heading) + (nxt.start() if nxt else len(text))]
+    nxt = re.search(r"^#{1,3} ", text[start + len(heading) :], re.M)
+    return text[start : start + len(heading) + (nxt.start() if nxt else len(text))]
 
 
 def _first_column(section: str) -> set[str]:

@@ -50,7 +50,9 @@ def test_make_by_module_and_id_and_bad_options_are_one_line():
     assert obs["y"].shape == (6,) and info["noise_seed"] >= 0
     with pytest.raises(ConfigError, match="unknown colour"):
         Heli3DOFEnv(colour="red")
-    with pytest.raises(ConfigError, match=r"environment options: plant_params: HeliParams.J_eps: must be > 0"):
+    with pytest.raises(
+        ConfigError, match=r"environment options: plant_params: HeliParams.J_eps: must be > 0"
+    ):
         Heli3DOFEnv(params={"J_eps": -1.0})
 
 
@@ -79,9 +81,14 @@ def test_a_gymnasium_step_is_a_period_of_heli_mj_s_loop(plant):
 
     xs = _policy_run(step, lambda: obs0, ctrl, 1000)
     cfg = env.config
-    ref = simulate(make_plant(cfg, cfg.plant_heli_params()),
-                   make_controller("integrated", corrected_gains()),
-                   resolve_case(cfg.case, cfg).faults, cfg.x0(), 1.0, seed=info0["noise_seed"])
+    ref = simulate(
+        make_plant(cfg, cfg.plant_heli_params()),
+        make_controller("integrated", corrected_gains()),
+        resolve_case(cfg.case, cfg).faults,
+        cfg.x0(),
+        1.0,
+        seed=info0["noise_seed"],
+    )
     np.testing.assert_allclose(xs[:-1], ref.x[1:], rtol=0, atol=1e-9)
     np.testing.assert_allclose(xs[-1], ref.x_final, rtol=0, atol=1e-9)
 
@@ -97,9 +104,14 @@ def test_a_dm_control_step_is_a_period_of_heli_mj_s_loop():
 
     xs = _policy_run(step, lambda: first.observation, ctrl, 1000)
     cfg = env.task.cfg
-    ref = simulate(make_plant(cfg, cfg.plant_heli_params()),
-                   make_controller("integrated", corrected_gains()),
-                   resolve_case(cfg.case, cfg).faults, cfg.x0(), 1.0, seed=cfg.seed)
+    ref = simulate(
+        make_plant(cfg, cfg.plant_heli_params()),
+        make_controller("integrated", corrected_gains()),
+        resolve_case(cfg.case, cfg).faults,
+        cfg.x0(),
+        1.0,
+        seed=cfg.seed,
+    )
     np.testing.assert_allclose(xs[:-1], ref.x[1:], rtol=0, atol=1e-9)
     np.testing.assert_allclose(xs[-1], ref.x_final, rtol=0, atol=1e-9)
     # named read-outs of the Physics are the same state
@@ -119,8 +131,7 @@ def test_a_vector_of_two_environments(mode):
     def make():
         # "module:id" imports the module that registers the id first: a spawned worker
         # has not imported heli_mj.envs
-        return gymnasium.make("heli_mj.envs:heli_mj/Heli3DOF-v0", plant="analytic",
-                              duration=0.05)
+        return gymnasium.make("heli_mj.envs:heli_mj/Heli3DOF-v0", plant="analytic", duration=0.05)
 
     cls = gymnasium.vector.SyncVectorEnv if mode == "sync" else gymnasium.vector.AsyncVectorEnv
     kw = {} if mode == "sync" else {"context": "spawn"}
@@ -140,8 +151,9 @@ def test_record_video_writes_a_non_blank_mp4(tmp_path: Path):
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
 
-    env = gymnasium.make("heli_mj/Heli3DOF-v0", duration=0.3, render_mode="rgb_array",
-                         width=320, height=240)
+    env = gymnasium.make(
+        "heli_mj/Heli3DOF-v0", duration=0.3, render_mode="rgb_array", width=320, height=240
+    )
     env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     done = False

@@ -33,8 +33,13 @@ def _one_line(exc: pytest.ExceptionInfo) -> str:
 def test_gymnasium_and_sb3_checkers_pass_without_a_warning(obs):
     from gymnasium.utils.env_checker import check_env
 
-    env = gymnasium.make("heli_mj/Heli3DOF-v0", duration=0.2, action_space="normalized",
-                         observation=obs, action_period=0.01).unwrapped
+    env = gymnasium.make(
+        "heli_mj/Heli3DOF-v0",
+        duration=0.2,
+        action_space="normalized",
+        observation=obs,
+        action_period=0.01,
+    ).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env)
@@ -75,8 +80,10 @@ def test_seed_in_the_constructor_seeds_the_first_reset_and_in_reset_options_is_r
     assert ia["noise_seed"] == ib["noise_seed"]
     np.testing.assert_array_equal(oa["y"], ob["y"])
     c = Heli3DOFEnv(plant="analytic", duration=0.1)
-    assert c.reset()[1]["noise_seed"] != ia["noise_seed"] or c.reset()[1]["noise_seed"] != \
-        ia["noise_seed"]  # unseeded: fresh entropy
+    assert (
+        c.reset()[1]["noise_seed"] != ia["noise_seed"]
+        or c.reset()[1]["noise_seed"] != ia["noise_seed"]
+    )  # unseeded: fresh entropy
     with pytest.raises(ConfigError) as exc:
         b.reset(options={"seed": 3})
     assert "reset(seed=...)" in _one_line(exc)
@@ -89,8 +96,12 @@ def _step_cost(info, obs, weights: Reward, Ts):
     """The step cost written out from its definition (docs/envs.md), in degrees and volts."""
     e = np.degrees(info["x"] - obs["r"])
     u = info["applied"]
-    return -Ts * (e[0] ** 2 + e[1] ** 2 + weights.w_travel * e[4] ** 2
-                  + weights.w_effort * (u[0] ** 2 + u[1] ** 2))
+    return -Ts * (
+        e[0] ** 2
+        + e[1] ** 2
+        + weights.w_travel * e[4] ** 2
+        + weights.w_effort * (u[0] ** 2 + u[1] ** 2)
+    )
 
 
 def test_reward_weights_work_in_the_constructor_and_in_reset_options():
@@ -156,18 +167,28 @@ def test_a_non_finite_action_terminates_with_a_finite_penalty_and_prints_nothing
 
 
 def test_sensor_command_and_reference_options_reach_the_loop():
-    env = Heli3DOFEnv(plant="analytic", case="case1", duration=0.1, noise_std=0.0,
-                      command={"limit_V": 2.0}, sensor={"encoder_counts": [64, 64, 64]},
-                      reference={"elevation_deg": [[0.0, 5.0]]})
+    env = Heli3DOFEnv(
+        plant="analytic",
+        case="case1",
+        duration=0.1,
+        noise_std=0.0,
+        command={"limit_V": 2.0},
+        sensor={"encoder_counts": [64, 64, 64]},
+        reference={"elevation_deg": [[0.0, 5.0]]},
+    )
     obs, _ = env.reset(seed=0)
     step = 2 * np.pi / 64
-    np.testing.assert_allclose(obs["y"][[0, 1, 4]] / step, np.round(obs["y"][[0, 1, 4]] / step),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        obs["y"][[0, 1, 4]] / step, np.round(obs["y"][[0, 1, 4]] / step), atol=1e-9
+    )
     assert obs["r"][0] == pytest.approx(np.radians(5.0))
     _, _, _, _, info = env.step(np.array([9.0, -9.0]))
     np.testing.assert_allclose(info["command"], [2.0, -2.0])
-    for bad in ({"command": {"limit": 2.0}}, {"reference": "no-such-profile"},
-                {"sensor": {"encoder_counts": [1]}}):
+    for bad in (
+        {"command": {"limit": 2.0}},
+        {"reference": "no-such-profile"},
+        {"sensor": {"encoder_counts": [1]}},
+    ):
         with pytest.raises(ConfigError) as exc:
             Heli3DOFEnv(**bad)
         _one_line(exc)
@@ -178,8 +199,14 @@ def test_record_video_plays_at_the_simulated_rate(tmp_path):
     av = pytest.importorskip("av")
     from gymnasium.wrappers import RecordVideo
 
-    env = gymnasium.make("heli_mj/Heli3DOF-v0", duration=0.5, render_mode="rgb_array",
-                         width=160, height=120, action_period=0.02)
+    env = gymnasium.make(
+        "heli_mj/Heli3DOF-v0",
+        duration=0.5,
+        render_mode="rgb_array",
+        width=160,
+        height=120,
+        action_period=0.02,
+    )
     env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     done = False
@@ -224,8 +251,14 @@ def test_dm_control_options_and_a_quiet_nan(capfd):
     pytest.importorskip("dm_control")
     from heli_mj.envs.dmc import make_environment
 
-    env = make_environment(seed=0, case="case1", duration=0.05, action_period=0.01,
-                           action_space="normalized", reward={"w_effort": 0.0})
+    env = make_environment(
+        seed=0,
+        case="case1",
+        duration=0.05,
+        action_period=0.01,
+        action_space="normalized",
+        reward={"w_effort": 0.0},
+    )
     spec = env.action_spec()
     assert spec.dtype == np.float32 and float(spec.maximum) == 1.0
     env.reset()
@@ -236,8 +269,12 @@ def test_dm_control_options_and_a_quiet_nan(capfd):
     ts = env.step(np.array([np.nan, 0.0]))
     assert ts.last() and ts.discount == 0.0 and ts.reward == -Reward().divergence_penalty
     assert capfd.readouterr() == ("", "")
-    for bad in ({"observation": "flat"}, {"plant": "analytic"}, {"reward": "x"},
-                {"action_period": 0.0003}):
+    for bad in (
+        {"observation": "flat"},
+        {"plant": "analytic"},
+        {"reward": "x"},
+        {"action_period": 0.0003},
+    ):
         with pytest.raises(ConfigError) as exc:
             make_environment(**bad)
         _one_line(exc)

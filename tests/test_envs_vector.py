@@ -24,14 +24,22 @@ import heli_mj.envs  # noqa: E402,F401
 from heli_mj.envs.gym_env import Heli3DOFEnv  # noqa: E402
 from heli_mj.envs.vector import Heli3DOFVectorEnv  # noqa: E402
 
-OPTS = {"plant": "mujoco", "case": "case3", "action_space": "normalized",
-        "observation": "flat", "info": "basic", "duration": 0.03, "action_period": 0.01}
+OPTS = {
+    "plant": "mujoco",
+    "case": "case3",
+    "action_space": "normalized",
+    "observation": "flat",
+    "info": "basic",
+    "duration": 0.03,
+    "action_period": 0.01,
+}
 
 
 def test_the_vector_env_steps_each_rig_as_its_single_env_and_autoresets_next_step():
     n = 3
-    vec = gymnasium.make_vec("heli_mj/Heli3DOF-v0", num_envs=n,
-                             vectorization_mode="vector_entry_point", **OPTS)
+    vec = gymnasium.make_vec(
+        "heli_mj/Heli3DOF-v0", num_envs=n, vectorization_mode="vector_entry_point", **OPTS
+    )
     assert isinstance(vec.unwrapped, Heli3DOFVectorEnv)
     singles = [Heli3DOFEnv(**OPTS) for _ in range(n)]
     obs, _ = vec.reset(seed=10)
@@ -50,8 +58,7 @@ def test_the_vector_env_steps_each_rig_as_its_single_env_and_autoresets_next_ste
     obs, rew, term, trunc, _ = vec.step(np.full((n, 2), np.nan, dtype=np.float32))
     assert not term.any() and not trunc.any() and np.all(rew == 0.0)  # the reset step
     assert np.all(obs[:, 12] == 0.0)
-    obs, rew, term, _, info = vec.step(np.array([[np.nan, 0.0], [0, 0], [0, 0]],
-                                                dtype=np.float32))
+    obs, rew, term, _, info = vec.step(np.array([[np.nan, 0.0], [0, 0], [0, 0]], dtype=np.float32))
     assert term.tolist() == [True, False, False]
     assert info["diverged_reason"][0] == "controller output is not finite"
     assert np.all(np.isfinite(rew))

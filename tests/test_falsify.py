@@ -91,8 +91,7 @@ def test_ray_bisection_traces_a_planted_boundary():
     assert len(wrong) <= 0.03 * len(grid)
     assert all(abs(x + y - 1.3) < 0.1 for x, y in wrong)  # only near the line
     fails = [r for r in s.ray_list if r.fails]
-    assert fails and all(abs((s.point(r, r.hi)).sum() - 1.3) <= 0.02 + r.hi - r.lo
-                         for r in fails)
+    assert fails and all(abs((s.point(r, r.hi)).sum() - 1.3) <= 0.02 + r.hi - r.lo for r in fails)
     # Nominal on an edge of the box (a fault onset shift of 0): the rays that would leave
     # the box are not traced, and the edge itself lies inside the traced region.
     edge = trace(lambda b: [bool(u[0] < 0.7) for u in b], [0.5, 0.0], 30)
@@ -144,9 +143,22 @@ def _write(tmp_path: Path, text: str, name: str = "study.toml") -> Path:
 def test_falsify_finds_what_the_grid_says_fails(tmp_path, capsys):
     """The thrust x inertia grid fails the separated design in a corner; so does falsify."""
     out = tmp_path / "f"
-    code = main(["falsify", str(EXAMPLES / "thrust-inertia-grid.toml"), "--requirement",
-                 "settle", "--budget", "30", "--design", "separated", "--out", str(out),
-                 "--jobs", "2"])
+    code = main(
+        [
+            "falsify",
+            str(EXAMPLES / "thrust-inertia-grid.toml"),
+            "--requirement",
+            "settle",
+            "--budget",
+            "30",
+            "--design",
+            "separated",
+            "--out",
+            str(out),
+            "--jobs",
+            "2",
+        ]
+    )
     text = capsys.readouterr().out
     assert code == 1, text  # a counterexample: the requirement is violated
     assert "separated: FALSIFIED:" in text and "heli-mj run --config" in text, text
@@ -165,8 +177,23 @@ def test_falsify_finds_what_the_grid_says_fails(tmp_path, capsys):
 def test_none_found_says_so_in_n_runs(tmp_path, capsys):
     path = _write(tmp_path, BOX.format(duration=1.0))
     out = tmp_path / "f"
-    assert main(["falsify", str(path), "--requirement", "below_stops", "--budget", "8",
-                 "--out", str(out), "--jobs", "1"]) == 0
+    assert (
+        main(
+            [
+                "falsify",
+                str(path),
+                "--requirement",
+                "below_stops",
+                "--budget",
+                "8",
+                "--out",
+                str(out),
+                "--jobs",
+                "1",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "integrated: none found in 8 runs; least robust: rho = " in text, text
     assert "safe" not in text.lower()
@@ -179,8 +206,9 @@ def test_none_found_says_so_in_n_runs(tmp_path, capsys):
     study = load_study(path)
     r = falsify(study, out, "tight", budget=40, jobs=1)
     (arm,) = r.arms
-    assert arm.counterexamples and all(abs(p.values["x0.elevation_deg"]) > 14.9
-                                       for p in arm.counterexamples)
+    assert arm.counterexamples and all(
+        abs(p.values["x0.elevation_deg"]) > 14.9 for p in arm.counterexamples
+    )
 
 
 def test_search_errors_are_one_line(tmp_path, capsys, monkeypatch):
@@ -192,12 +220,14 @@ def test_search_errors_are_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(prepare, "cache_is_warm", lambda: False)
     path = _write(tmp_path, BOX.format(duration=1.0))
     for argv, match in (
-            (["falsify", str(path), "--requirement", "nope"], "no requirement 'nope'"),
-            (["boundary", str(path), "--x", "params.K_f"], "'params.K_f' is not a varied"),
-            (["sensitivity", str(path), "--requirement", "tight", "--samples", "6"],
-             "power of 2"),
-            (["falsify", str(path), "--requirement", "tight", "--design", "separated"],
-             "--design separated: not a design of the study")):
+        (["falsify", str(path), "--requirement", "nope"], "no requirement 'nope'"),
+        (["boundary", str(path), "--x", "params.K_f"], "'params.K_f' is not a varied"),
+        (["sensitivity", str(path), "--requirement", "tight", "--samples", "6"], "power of 2"),
+        (
+            ["falsify", str(path), "--requirement", "tight", "--design", "separated"],
+            "--design separated: not a design of the study",
+        ),
+    ):
         assert main([*argv, "--out", str(tmp_path / "x")]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and match in err, err
@@ -219,10 +249,29 @@ def _rows(out: Path) -> list[dict]:
 def test_falsify_resumes_after_kill_9_losing_and_duplicating_nothing(tmp_path):
     path = _write(tmp_path, BOX.format(duration=4.0))
     out = tmp_path / "killed"
-    argv = [sys.executable, "-m", "heli_mj.cli", "falsify", str(path), "--requirement",
-            "below_stops", "--budget", "60", "--out", str(out), "--jobs", "2"]
-    proc = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    argv = [
+        sys.executable,
+        "-m",
+        "heli_mj.cli",
+        "falsify",
+        str(path),
+        "--requirement",
+        "below_stops",
+        "--budget",
+        "60",
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+    ]
+    proc = subprocess.Popen(
+        argv,
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         end = time.monotonic() + 120
         while _count(out / "study.sqlite") < 1:
@@ -242,14 +291,14 @@ def test_falsify_resumes_after_kill_9_losing_and_duplicating_nothing(tmp_path):
         before = {r["run_id"]: r["finished_at"] for r in s.rows()}
     again = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert f"runs: 60 ({60 - stored} run now, {stored} already stored)" in again.stdout, \
+    assert f"runs: 60 ({60 - stored} run now, {stored} already stored)" in again.stdout, (
         again.stdout
+    )
     after = _rows(out)
     ids = [r["run_id"] for r in after]
     assert len(ids) == len(set(ids)) == 60
     with Store.open_existing(out) as s:  # the runs stored before the kill were not redone
-        assert {r["run_id"]: r["finished_at"] for r in s.rows() if r["run_id"] in before} \
-            == before
+        assert {r["run_id"]: r["finished_at"] for r in s.rows() if r["run_id"] in before} == before
     ref = falsify(load_study(path), tmp_path / "reference", "below_stops", budget=60, jobs=1)
     assert ref.runs == 60
     assert _rows(tmp_path / "reference") == after
@@ -260,17 +309,36 @@ def test_falsify_resumes_after_kill_9_losing_and_duplicating_nothing(tmp_path):
     assert resumed == reference
 
 
-def test_boundary_agrees_with_the_thrust_inertia_grid_at_a_quarter_of_its_runs(tmp_path,
-                                                                              capsys):
+def test_boundary_agrees_with_the_thrust_inertia_grid_at_a_quarter_of_its_runs(tmp_path, capsys):
     text = (EXAMPLES / "thrust-inertia-grid.toml").read_text()
-    path = _write(tmp_path, text.replace('designs = ["integrated", "separated", "nominal"]',
-                                         'designs = ["separated"]'), "grid.toml")
+    path = _write(
+        tmp_path,
+        text.replace('designs = ["integrated", "separated", "nominal"]', 'designs = ["separated"]'),
+        "grid.toml",
+    )
     grid = tmp_path / "grid"
     assert main(["study", str(path), "--out", str(grid), "--jobs", "2"]) == 0
     capsys.readouterr()
     out = tmp_path / "boundary"
-    assert main(["boundary", str(path), "--x", "params.K_f", "--y", "params.J_eps",
-                 "--grid", str(grid), "--out", str(out), "--jobs", "2"]) == 0
+    assert (
+        main(
+            [
+                "boundary",
+                str(path),
+                "--x",
+                "params.K_f",
+                "--y",
+                "params.J_eps",
+                "--grid",
+                str(grid),
+                "--out",
+                str(out),
+                "--jobs",
+                "2",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "the study's grid: 117 runs (117 per design)" in printed, printed
     data = json.loads((out / "boundary_params.K_f__params.J_eps.json").read_text())
@@ -293,13 +361,20 @@ def test_one_variable_margin_in_units_and_fraction(tmp_path):
     # Nominal pose: level (the BOX file's base pose is the paper's 30 deg, outside the box).
     text = BOX.format(duration=0.3)
     with pytest.raises(StudyError, match="nominal value 30 lies outside the box"):
-        trace_boundary(load_study(_write(tmp_path, text)), tmp_path / "x", "x0.elevation_deg",
-                       requirement="tight")
-    level = text.replace("[vary.x0.elevation_deg]",
-                         "[base]\nx0_deg = [0.0, 0.0, 0.0, 0.0]\n\n[vary.x0.elevation_deg]")
+        trace_boundary(
+            load_study(_write(tmp_path, text)),
+            tmp_path / "x",
+            "x0.elevation_deg",
+            requirement="tight",
+        )
+    level = text.replace(
+        "[vary.x0.elevation_deg]",
+        "[base]\nx0_deg = [0.0, 0.0, 0.0, 0.0]\n\n[vary.x0.elevation_deg]",
+    )
     study = load_study(_write(tmp_path, level, "level.toml"))
-    r = trace_boundary(study, tmp_path / "b", "x0.elevation_deg", budget=15, jobs=1,
-                       requirement="tight")
+    r = trace_boundary(
+        study, tmp_path / "b", "x0.elevation_deg", budget=15, jobs=1, requirement="tight"
+    )
     (arm,) = r.arms
     assert arm.spent <= 15 and arm.search.nominal_passes
     down, up = arm.margins  # decreasing, then increasing the initial elevation
@@ -314,8 +389,23 @@ def test_one_variable_margin_in_units_and_fraction(tmp_path):
 def test_sensitivity_ranks_the_variable_that_moves_the_robustness(tmp_path, capsys):
     path = _write(tmp_path, BOX.format(duration=0.3))
     out = tmp_path / "s"
-    assert main(["sensitivity", str(path), "--requirement", "tight", "--samples", "8",
-                 "--out", str(out), "--jobs", "1"]) == 0
+    assert (
+        main(
+            [
+                "sensitivity",
+                str(path),
+                "--requirement",
+                "tight",
+                "--samples",
+                "8",
+                "--out",
+                str(out),
+                "--jobs",
+                "1",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "integrated: 1. x0.elevation_deg" in text, text
     data = json.loads((out / "sensitivity-tight.json").read_text())

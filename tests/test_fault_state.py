@@ -35,8 +35,9 @@ def test_the_rule_on_the_papers_cases():
 def test_the_video_says_fault_active_at_the_onset_of_a_fault_that_starts_at_zero():
     text = video._Overlay(640, 480, 12.0)
     zeros = np.zeros(2)
-    first = text.lines(0.0, zeros, zeros, zeros, zeros,
-                       faulty=faulty_at(builtin_scenario("case3"), 0.0))
+    first = text.lines(
+        0.0, zeros, zeros, zeros, zeros, faulty=faulty_at(builtin_scenario("case3"), 0.0)
+    )
     assert "fault active" in "".join(s for s, _ in first[0])
     # without a scenario the recorded value is all there is
     first = text.lines(0.0, zeros, zeros, zeros, zeros)
@@ -61,8 +62,7 @@ def test_render_video_passes_the_scenario_to_the_overlay(monkeypatch):
     traj = Trajectory.empty(200, signals=SIGNAL_SHAPES)  # all zero: no recorded fault
     model = video.mujoco.MjModel.from_xml_string("<mujoco/>")
     with pytest.raises(Stop):
-        video.render_video(model, traj, "unused.mp4", camera=-1,
-                           scenario=builtin_scenario("case3"))
+        video.render_video(model, traj, "unused.mp4", camera=-1, scenario=builtin_scenario("case3"))
     assert "fault active" in "".join(s for s, _ in seen["lines"][0][0])
 
 
@@ -75,12 +75,15 @@ def test_the_papers_figures_take_the_markers_from_the_case(monkeypatch, tmp_path
         def plot(trajs, path, title="", *a, scenario=None, **kw):
             got[(Path(path).name, kind)] = scenario
             return Path(path)
+
         return plot
 
     for name in ("plot_angles", "plot_efforts", "plot_fault_estimates"):
         monkeypatch.setattr(paper, name, capture(name))
-    runs = [paper._Run(case, "corrected", "integrated", {}, Trajectory.empty(10))
-            for case in ("case1", "case2", "case3")]
+    runs = [
+        paper._Run(case, "corrected", "integrated", {}, Trajectory.empty(10))
+        for case in ("case1", "case2", "case3")
+    ]
     paper._case_figures(runs, tmp_path, tmp_path / "figures")
     assert len(got) == 9
     for (name, _), scenario in got.items():
@@ -88,4 +91,5 @@ def test_the_papers_figures_take_the_markers_from_the_case(monkeypatch, tmp_path
     case3 = got[("case3-corrected-angles.png", "plot_angles")]
     assert plots.fault_markers(case3, t_end=20.0) == [
         plots.FaultMarker(0.0, "onset", ("front", "back")),
-        plots.FaultMarker(10.0, "switch", ("front",))]
+        plots.FaultMarker(10.0, "switch", ("front",)),
+    ]

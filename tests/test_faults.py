@@ -39,6 +39,7 @@ def load_scenario(path):
 def resolve_scenario(name):
     return resolve_run_scenario(name).faults
 
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
 U_MAX = 12.0  # V, Section 6
 TOL = 1e-12  # V, formula agreement (a few ulps of 10 V signals)
@@ -226,13 +227,18 @@ def test_saturations_and_the_fault_table_compute_in_float64() -> None:
     scen = Scenario("mixed", (FaultComponent.loe(0, 0.3), FaultComponent.drift(1, (0.1, 0.7))))
     u32 = np.array([1.1, -2.3], dtype=np.float32)
     u64 = u32.astype(np.float64)
-    for method, extra in ((scen.apply, ()), (scen.fa, ()), (scen.f0, (U_MAX,)),
-                          (scen.applied, (U_MAX,))):
+    for method, extra in (
+        (scen.apply, ()),
+        (scen.fa, ()),
+        (scen.f0, (U_MAX,)),
+        (scen.applied, (U_MAX,)),
+    ):
         got = method(1.3, u32, *extra)
         assert got.dtype == np.float64
         np.testing.assert_array_equal(got, method(1.3, u64, *extra))
-    np.testing.assert_allclose(scen.apply(1.3, u64), [0.3 * u64[0], u64[1] + 0.1 + 0.7 * 1.3],
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        scen.apply(1.3, u64), [0.3 * u64[0], u64[1] + 0.1 + 0.7 * 1.3], rtol=0, atol=1e-15
+    )
 
 
 def _one_sided_slopes(f, b: float, h: float) -> tuple[float, float]:
@@ -440,7 +446,10 @@ def test_no_fault_is_valid(tmp_path: Path) -> None:
 GOOD = '[[fault]]\nmotor = "front"\nkind = "stuck"\nvalue = 1.0\n'
 
 BAD_TOML = {
-    "unknown_top_key": ('name = "x"\ncolour = 1\n', r"colour: unknown key \(allowed: name, description, fault, sensor_fault, reference\)"),
+    "unknown_top_key": (
+        'name = "x"\ncolour = 1\n',
+        r"colour: unknown key \(allowed: name, description, fault, sensor_fault, reference\)",
+    ),
     "unknown_fault_key": (
         'name = "x"\n' + GOOD + "amplitude = 2.0\n",
         r"fault\[1\]\.amplitude:\ unknown\ key\ \(allowed:\ motor,\ onset,\ end,\ kind,\ value\)",
@@ -485,8 +494,14 @@ BAD_TOML = {
         "effectiveness = 0.5\nonset = 3.0\nend = 3.0\n",
         r"fault\[2\]\.end:\ must\ be\ >\ onset\ \(3\.0\ s\),\ got\ 3\.0",
     ),
-    "nan": ('name = "x"\n' + GOOD.replace("1.0", "nan"), r"fault\[1\]\.value:\ must\ be\ a\ finite\ number,\ got\ nan"),
-    "inf_value": ('name = "x"\n' + GOOD.replace("1.0", "inf"), r"fault\[1\]\.value:\ must\ be\ a\ finite\ number,\ got\ inf"),
+    "nan": (
+        'name = "x"\n' + GOOD.replace("1.0", "nan"),
+        r"fault\[1\]\.value:\ must\ be\ a\ finite\ number,\ got\ nan",
+    ),
+    "inf_value": (
+        'name = "x"\n' + GOOD.replace("1.0", "inf"),
+        r"fault\[1\]\.value:\ must\ be\ a\ finite\ number,\ got\ inf",
+    ),
     "effectiveness_range": (
         'name = "x"\n[[fault]]\nmotor = "back"\nkind = "loe"\neffectiveness = 1.5\n',
         r"fault\[1\]\.effectiveness:\ must\ be\ in\ \[0,\ 1\],\ got\ 1\.5",
@@ -560,22 +575,34 @@ def test_satbar_with_a_limit_below_one_volt() -> None:
     u_max, eps0 = 0.5, 0.2
     v = np.linspace(-1.0, 1.0, 2001)
     a = np.abs(v)
-    ref = np.sign(v) * np.where(a <= u_max, a, np.where(
-        a <= u_max + eps0, a - (a - u_max) ** 2 / (2 * eps0), u_max + eps0 / 2))
+    ref = np.sign(v) * np.where(
+        a <= u_max,
+        a,
+        np.where(a <= u_max + eps0, a - (a - u_max) ** 2 / (2 * eps0), u_max + eps0 / 2),
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         np.testing.assert_allclose(satbar(v, u_max, eps0), ref, rtol=0, atol=1e-15)
-        np.testing.assert_allclose([satbar_scalar(x, u_max, eps0) for x in v], ref, rtol=0,
-                                   atol=1e-15)
-        np.testing.assert_allclose(satbar_derivative(v, u_max, eps0),
-                                   np.clip(1 - (a - u_max) / eps0, 0, 1), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            [satbar_scalar(x, u_max, eps0) for x in v], ref, rtol=0, atol=1e-15
+        )
+        np.testing.assert_allclose(
+            satbar_derivative(v, u_max, eps0),
+            np.clip(1 - (a - u_max) / eps0, 0, 1),
+            rtol=0,
+            atol=1e-15,
+        )
 
 
 def test_component_defaults_and_scaled_oscillation() -> None:
     """A component without onset/end is active from t = 0 for ever; scaling an oscillation
     scales amplitude and offset (factor 3, offset 2 V -> 6 V)."""
-    for c in (FaultComponent.stuck(0, 3.0), FaultComponent.loe(1, 0.5),
-              FaultComponent.drift(0, (1.0,)), FaultComponent.oscillation(1, 1.0, 2.0)):
+    for c in (
+        FaultComponent.stuck(0, 3.0),
+        FaultComponent.loe(1, 0.5),
+        FaultComponent.drift(0, (1.0,)),
+        FaultComponent.oscillation(1, 1.0, 2.0),
+    ):
         assert (c.onset, c.end) == (0.0, math.inf)
     assert Scenario("s", (FaultComponent.stuck(0, 3.0),)).apply(0.0, np.array([1.0, 1.0]))[0] == 3.0
     c = FaultComponent.oscillation(0, 1.5, 2.0, phase=0.1, offset=2.0).scaled(3.0)
@@ -585,11 +612,13 @@ def test_component_defaults_and_scaled_oscillation() -> None:
 def test_scaled_and_shifted_refuse_what_is_not_a_number() -> None:
     scen = builtin_scenario("case2")
     for bad in (True, math.nan, math.inf):
-        with pytest.raises(ValueError, match=re.escape(
-                f"scale factor must be a finite number >= 0, got {bad!r}")):
+        with pytest.raises(
+            ValueError, match=re.escape(f"scale factor must be a finite number >= 0, got {bad!r}")
+        ):
             scen.scaled(bad)
-        with pytest.raises(ValueError, match=re.escape(
-                f"time shift must be a finite number, got {bad!r}")):
+        with pytest.raises(
+            ValueError, match=re.escape(f"time shift must be a finite number, got {bad!r}")
+        ):
             scen.shifted(bad)
     # an onset may be moved to exactly 0 s, not below
     late = Scenario("late", (FaultComponent.stuck(0, 1.0, onset=2.0),))
@@ -611,8 +640,9 @@ def test_components_hold_the_validated_values() -> None:
     """A component re-reads its fields as the [[fault]] table they make: numbers become
     Python floats (motor an int), and what a file could not hold is refused (a boolean or a
     string for a number, an end of -inf or NaN), with the field named."""
-    c = FaultComponent(np.int64(1), "oscillation", 1, 5, amplitude=2, omega=np.float32(3.0),
-                       phase=0, offset=1)
+    c = FaultComponent(
+        np.int64(1), "oscillation", 1, 5, amplitude=2, omega=np.float32(3.0), phase=0, offset=1
+    )
     for name in ("onset", "end", "amplitude", "omega", "phase", "offset"):
         assert type(getattr(c, name)) is float, name
     assert type(c.motor) is int and (c.onset, c.end, c.amplitude, c.omega) == (1.0, 5.0, 2.0, 3.0)
@@ -623,11 +653,17 @@ def test_components_hold_the_validated_values() -> None:
         with pytest.raises(ScenarioError, match=r"^FaultComponent\.onset: "):
             FaultComponent.stuck(0, 1.0, onset=bad)
     for end in (-math.inf, math.nan):
-        with pytest.raises(ScenarioError, match="^" + re.escape(
-                f"FaultComponent.end: must be a number of seconds or inf, got {end!r}") + "$"):
+        with pytest.raises(
+            ScenarioError,
+            match="^"
+            + re.escape(f"FaultComponent.end: must be a number of seconds or inf, got {end!r}")
+            + "$",
+        ):
             FaultComponent.stuck(0, 1.0, end=end)
-    with pytest.raises(ScenarioError, match="^" + re.escape(
-            "FaultComponent.end: must be > onset (2.0 s), got 1.0") + "$"):
+    with pytest.raises(
+        ScenarioError,
+        match="^" + re.escape("FaultComponent.end: must be > onset (2.0 s), got 1.0") + "$",
+    ):
         FaultComponent.stuck(0, 1.0, onset=2.0, end=1.0)
     assert "end" not in FaultComponent.stuck(0, 1.0).to_dict()
     assert FaultComponent.stuck(0, 1.0, end=3.0).to_dict()["end"] == 3.0
@@ -639,17 +675,24 @@ def test_scenario_checks_its_parts() -> None:
     assert s.components == (c,) and isinstance(s.components, tuple)
     with pytest.raises(ScenarioError, match=r"^Scenario\.description: must be a string, got 3$"):
         Scenario("s", (), 3)  # type: ignore[arg-type]
-    with pytest.raises(ScenarioError, match=r"^Scenario\.components\[1\]: must be a FaultComponent$"):
+    with pytest.raises(
+        ScenarioError, match=r"^Scenario\.components\[1\]: must be a FaultComponent$"
+    ):
         Scenario("s", (c, 1))  # type: ignore[arg-type]
 
 
 def test_fault_table_rows_it_cannot_read_are_skipped_not_the_rest() -> None:
     """A row with a motor other than 0/1 or an unknown kind code is ignored, and the rows
     after it still apply (closed form: v = 0.5 u0 + 2 on the front motor, 5 V at u0 = 6 V)."""
-    table = np.array([[2, faults.STUCK, 0, np.inf, 9.0, 0, 0, 0],
-                      [0, 7, 0, np.inf, 9.0, 0, 0, 0],
-                      [0, faults.LOE, 0, np.inf, 0.5, 0, 0, 0],
-                      [0, faults.DRIFT, 0, np.inf, 2.0, 0, 0, 0]], dtype=float)
+    table = np.array(
+        [
+            [2, faults.STUCK, 0, np.inf, 9.0, 0, 0, 0],
+            [0, 7, 0, np.inf, 9.0, 0, 0, 0],
+            [0, faults.LOE, 0, np.inf, 0.5, 0, 0, 0],
+            [0, faults.DRIFT, 0, np.inf, 2.0, 0, 0, 0],
+        ],
+        dtype=float,
+    )
     u0 = np.array([6.0, 3.0])
     np.testing.assert_array_equal(apply_fault_table(table, 1.0, u0), [5.0, 3.0])
     np.testing.assert_array_equal(apply_fault_table(table[[1, 0, 2, 3]], 1.0, u0), [5.0, 3.0])
@@ -660,6 +703,10 @@ def test_builtin_names_descriptions_and_the_unknown_one() -> None:
         scen = builtin_scenario(name)
         assert scen.name == name and scen.description.startswith(f"Section {section}: ")
     assert builtin_scenario("case1").description == "Section 6.1: fault-free"
-    with pytest.raises(ScenarioError, match="^" + re.escape(
-            "unknown built-in scenario 'case9' (known: case1, case2, case3)") + "$"):
+    with pytest.raises(
+        ScenarioError,
+        match="^"
+        + re.escape("unknown built-in scenario 'case9' (known: case1, case2, case3)")
+        + "$",
+    ):
         builtin_scenario("case9")

@@ -26,8 +26,10 @@ from heli_mj.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
-STUDY = ('name = "files"\nplant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
-         'cases = ["case3"]\nseed = 0\n')
+STUDY = (
+    'name = "files"\nplant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
+    'cases = ["case3"]\nseed = 0\n'
+)
 VARY = '\n[vary.params.K_f]\ndist = "uniform"\nlow = 0.9\nhigh = 1.1\nrelative = true\n'
 
 
@@ -48,19 +50,28 @@ def one_line(capsys, argv, code, match=""):
     return text
 
 
-def _cli(*argv, cwd: Path, env: dict | None = None, timeout: float = 300
-         ) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "heli_mj.cli", *map(str, argv)],
-                          capture_output=True, text=True, env=env or ENV, cwd=cwd,
-                          timeout=timeout)
+def _cli(
+    *argv, cwd: Path, env: dict | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "heli_mj.cli", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        env=env or ENV,
+        cwd=cwd,
+        timeout=timeout,
+    )
 
 
 @contextlib.contextmanager
 def tmpfs(path: Path, size: str):
     """A real tmpfs of ``size`` at ``path`` (skips the test where mounting is refused)."""
     path.mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+        capture_output=True,
+        text=True,
+    )
     if proc.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.strip()})")
     try:
@@ -77,14 +88,19 @@ def _study(tmp_path: Path, samples: int, duration: float) -> Path:
 
 # -- folders: never shared, never overwritten ---------------------------------------------
 
+
 def test_a_folder_of_dotfiles_is_not_empty(capsys, tmp_path):
     # "`run` treats a folder holding only dotfiles (a fresh git repository, a home folder)
     # as empty and writes there"
     out = tmp_path / "repo"
     (out / ".git").mkdir(parents=True)
     (out / ".bashrc").write_text("alias x=y\n")
-    one_line(capsys, ["run", "--plant", "analytic", "--duration", "0.1", "--out", out], 2,
-             "exists and is not empty")
+    one_line(
+        capsys,
+        ["run", "--plant", "analytic", "--duration", "0.1", "--out", out],
+        2,
+        "exists and is not empty",
+    )
     assert sorted(p.name for p in out.iterdir()) == [".bashrc", ".git"]
 
 
@@ -95,10 +111,12 @@ def test_no_command_writes_into_a_folder_of_other_files(capsys, tmp_path, comman
     out = tmp_path / "p"
     out.mkdir()
     (out / "summary.md").write_text("notes\n")
-    argv = {"study": ["study", _study(tmp_path, 2, 0.1)],
-            "compare": ["compare", "--duration", "0.1"],
-            "lab": ["lab", "--duration", "1"],
-            "paper": ["paper", "--duration", "0.1", "--seeds", "1"]}[command]
+    argv = {
+        "study": ["study", _study(tmp_path, 2, 0.1)],
+        "compare": ["compare", "--duration", "0.1"],
+        "lab": ["lab", "--duration", "1"],
+        "paper": ["paper", "--duration", "0.1", "--seeds", "1"],
+    }[command]
     one_line(capsys, [*argv, "--out", out], 2, "exists and is not empty")
     assert sorted(p.name for p in out.iterdir()) == ["summary.md"]  # not even a lock file
     assert (out / "summary.md").read_text() == "notes\n"
@@ -106,11 +124,17 @@ def test_no_command_writes_into_a_folder_of_other_files(capsys, tmp_path, comman
 
 def test_a_folder_of_one_command_is_refused_by_another(capsys, tmp_path):
     out = tmp_path / "r"
-    assert main(["run", "--plant", "analytic", "--duration", "0.1", "--no-plots",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["run", "--plant", "analytic", "--duration", "0.1", "--no-plots", "--out", str(out)])
+        == 0
+    )
     capsys.readouterr()
-    one_line(capsys, ["study", _study(tmp_path, 2, 0.1), "--out", out], 2,
-             "holds the output of 'heli-mj run'")
+    one_line(
+        capsys,
+        ["study", _study(tmp_path, 2, 0.1), "--out", out],
+        2,
+        "holds the output of 'heli-mj run'",
+    )
 
 
 def test_a_study_resumes_its_own_folder(capsys, tmp_path):
@@ -135,14 +159,23 @@ def test_a_claimed_folder_is_refused_to_a_second_process(capsys, tmp_path):
     # "Two `heli-mj run --out X` started together both pass the folder check" -- the
     # claim is a lock that another process sees, whatever the command
     out = tmp_path / "x"
-    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(out), "run"],
-                              stdout=subprocess.PIPE, text=True, env=ENV)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLD, str(out), "run"], stdout=subprocess.PIPE, text=True, env=ENV
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
-        one_line(capsys, ["run", "--plant", "analytic", "--duration", "0.1", "--out", out], 2,
-                 "another heli-mj run is writing in this folder")
-        one_line(capsys, ["study", _study(tmp_path, 2, 0.1), "--out", out], 2,
-                 "is writing in this folder")
+        one_line(
+            capsys,
+            ["run", "--plant", "analytic", "--duration", "0.1", "--out", out],
+            2,
+            "another heli-mj run is writing in this folder",
+        )
+        one_line(
+            capsys,
+            ["study", _study(tmp_path, 2, 0.1), "--out", out],
+            2,
+            "is writing in this folder",
+        )
     finally:
         holder.kill()
         holder.wait()
@@ -153,11 +186,30 @@ def test_two_runs_started_together_on_one_folder(tmp_path):
     # "both exit 0 with only one run's files, or one fails while the other reports
     # success over its files"
     out = tmp_path / "x"
-    procs = [subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "run", "--plant",
-                               "analytic", "--duration", "0.5", "--seed", str(seed),
-                               "--out", str(out)], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path)
-             for seed in (1, 2)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "heli_mj.cli",
+                "run",
+                "--plant",
+                "analytic",
+                "--duration",
+                "0.5",
+                "--seed",
+                str(seed),
+                "--out",
+                str(out),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+            cwd=tmp_path,
+        )
+        for seed in (1, 2)
+    ]
     results = [(p.wait(timeout=300), *p.communicate()) for p in procs]
     codes = sorted(r[0] for r in results)
     assert codes == [0, 2], results
@@ -171,12 +223,23 @@ def test_two_runs_started_together_on_one_folder(tmp_path):
 
 # -- full disks ------------------------------------------------------------------------
 
+
 def test_a_disk_that_fills_in_the_simulation_leaves_no_partial_log(tmp_path):
     # "after ENOSPC in the simulate phase a 3 MB `run.mcap.partial` is left holding the
     # disk"; "the full-disk message does not name the file"
     with tmpfs(tmp_path / "disk", "1m") as disk:
-        proc = _cli("run", "--plant", "analytic", "--duration", "5", "--no-plots", "--out",
-                    disk / "r", cwd=tmp_path, env=dict(ENV, HELI_MJ_NO_RESOURCE_CHECK="1"))
+        proc = _cli(
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "5",
+            "--no-plots",
+            "--out",
+            disk / "r",
+            cwd=tmp_path,
+            env=dict(ENV, HELI_MJ_NO_RESOURCE_CHECK="1"),
+        )
         assert proc.returncode == 1, proc.stderr
         last = proc.stderr.strip().splitlines()[-1]
         assert "the disk is full" in last and "run.mcap.partial" in last, last
@@ -187,8 +250,17 @@ def test_a_disk_that_fills_in_the_simulation_leaves_no_partial_log(tmp_path):
         assert metrics["failed_in"] == "simulate" and "No space left" in metrics["error"]
         assert metrics["interrupted"] is False
         # and the size check now refuses the same run up front, with its size
-        proc = _cli("run", "--plant", "analytic", "--duration", "5", "--no-plots", "--out",
-                    disk / "r2", cwd=tmp_path)
+        proc = _cli(
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "5",
+            "--no-plots",
+            "--out",
+            disk / "r2",
+            cwd=tmp_path,
+        )
         assert proc.returncode == 2 and "writes about" in proc.stderr, proc.stderr
 
 
@@ -202,8 +274,12 @@ def test_a_failure_in_a_later_phase_finalises_the_run(capsys, tmp_path, monkeypa
 
     monkeypatch.setattr(run, "_plots", full)
     out = tmp_path / "r"
-    one_line(capsys, ["run", "--plant", "analytic", "--duration", "0.2", "--out", out], 1,
-             f"the disk is full (writing {out / 'angles.png'})")
+    one_line(
+        capsys,
+        ["run", "--plant", "analytic", "--duration", "0.2", "--out", out],
+        1,
+        f"the disk is full (writing {out / 'angles.png'})",
+    )
     from heli_mj.records.mcap_log import read_summary
 
     info = read_summary(out / "run.mcap")
@@ -222,8 +298,9 @@ def test_log_runs_on_a_full_disk_are_redone_on_resume(tmp_path):
     out.mkdir()
     (out / ".heli-mj.json").write_text('{"command": "study"}\n')  # the study's own folder
     with tmpfs(out / "runs", "1200k"):
-        proc = _cli("study", study, "--out", out, "--jobs", "1", "--log-runs", cwd=tmp_path,
-                    env=env)
+        proc = _cli(
+            "study", study, "--out", out, "--jobs", "1", "--log-runs", cwd=tmp_path, env=env
+        )
         assert proc.returncode == 1, proc.stdout + proc.stderr
         assert "failed for lack of disk" in proc.stderr, proc.stderr
         conn = sqlite3.connect(out / "study.sqlite")
@@ -264,12 +341,25 @@ def make(params, Ts):
 """
 
 
-@pytest.mark.parametrize(("name", "argv"), [
-    ("analytic with plots", ["--plant", "analytic", "--duration", "2"]),
-    ("short, plots only", ["--plant", "analytic", "--duration", "0.05"]),
-    ("2000-wide controller signal", ["--plant", "analytic", "--duration", "0.3", "--no-plots",
-                                     "--controller", "wide.py:make"]),
-])
+@pytest.mark.parametrize(
+    ("name", "argv"),
+    [
+        ("analytic with plots", ["--plant", "analytic", "--duration", "2"]),
+        ("short, plots only", ["--plant", "analytic", "--duration", "0.05"]),
+        (
+            "2000-wide controller signal",
+            [
+                "--plant",
+                "analytic",
+                "--duration",
+                "0.3",
+                "--no-plots",
+                "--controller",
+                "wide.py:make",
+            ],
+        ),
+    ],
+)
 def test_the_size_estimate_covers_what_a_run_writes(tmp_path, monkeypatch, name, argv):
     # "it estimates 1.32 MB for a 2 s MuJoCo run that needs 1.73 MB (plots, video and
     # controller signals are not counted; a 2 s run with a 2000-wide controller signal
@@ -299,6 +389,7 @@ def test_the_size_estimate_covers_what_a_run_writes(tmp_path, monkeypatch, name,
 
 
 # -- interrupted reports -----------------------------------------------------------------
+
 
 def _stop_after(polls: int):
     count = [0]
@@ -341,6 +432,7 @@ def test_an_interrupted_lab_rerun_keeps_the_complete_report(tmp_path):
 
 # -- replays -----------------------------------------------------------------------------
 
+
 def test_a_run_with_a_relative_controller_replays_from_its_copy(capsys, tmp_path, monkeypatch):
     # "Replay of a run made with a relative `--controller` fails ... 'no such file:
     # r/pid.py'"; "an edited controller file replays silently although its sha256 was
@@ -362,27 +454,43 @@ def test_a_run_with_a_relative_controller_replays_from_its_copy(capsys, tmp_path
     capsys.readouterr()
     with open(tmp_path / "r" / "controller.py", "a") as f:
         f.write("\n# edited\n")
-    one_line(capsys, ["run", "--config", "r/config.json", "--out", "r3"], 2,
-             "is not the one that ran")
+    one_line(
+        capsys, ["run", "--config", "r/config.json", "--out", "r3"], 2, "is not the one that ran"
+    )
     assert not (tmp_path / "r3").exists()
 
 
 # -- tampered stores ---------------------------------------------------------------------
 
-@pytest.mark.parametrize(("sql", "match"), [
-    ("UPDATE runs SET rms_elev_last10_deg = 'abc' WHERE ordinal = 1",
-     "rms_elev_last10_deg holds 'abc' where a number belongs"),
-    ("INSERT INTO runs (ordinal, run_id, design, gains, \"case\", status, config) "
-     "VALUES (99, 'zzz', 'alien', 'paper', 'case3', 'ok', '{}')",
-     "run zzz: design 'alien' is not one of the study's designs"),
-    ("CREATE TEMP TABLE t AS SELECT * FROM runs WHERE ordinal = 1; UPDATE t SET run_id = "
-     "'copied'; INSERT INTO runs SELECT * FROM t",  # a valid row under a new run_id
-     "5 runs stored for a study of 4"),
-    ("ALTER TABLE runs DROP COLUMN rms_pitch_last10_deg",
-     "the runs table has no column 'rms_pitch_last10_deg'"),
-    ("UPDATE runs SET config = '{not json' WHERE ordinal = 2", "its config is not a JSON table"),
-    ("UPDATE study SET value = '{garbage' WHERE key = 'info'", "'info' of table 'study'"),
-])
+
+@pytest.mark.parametrize(
+    ("sql", "match"),
+    [
+        (
+            "UPDATE runs SET rms_elev_last10_deg = 'abc' WHERE ordinal = 1",
+            "rms_elev_last10_deg holds 'abc' where a number belongs",
+        ),
+        (
+            'INSERT INTO runs (ordinal, run_id, design, gains, "case", status, config) '
+            "VALUES (99, 'zzz', 'alien', 'paper', 'case3', 'ok', '{}')",
+            "run zzz: design 'alien' is not one of the study's designs",
+        ),
+        (
+            "CREATE TEMP TABLE t AS SELECT * FROM runs WHERE ordinal = 1; UPDATE t SET run_id = "
+            "'copied'; INSERT INTO runs SELECT * FROM t",  # a valid row under a new run_id
+            "5 runs stored for a study of 4",
+        ),
+        (
+            "ALTER TABLE runs DROP COLUMN rms_pitch_last10_deg",
+            "the runs table has no column 'rms_pitch_last10_deg'",
+        ),
+        (
+            "UPDATE runs SET config = '{not json' WHERE ordinal = 2",
+            "its config is not a JSON table",
+        ),
+        ("UPDATE study SET value = '{garbage' WHERE key = 'info'", "'info' of table 'study'"),
+    ],
+)
 def test_a_tampered_store_is_one_line_naming_it(capsys, tmp_path, sql, match):
     # "A tampered store (a text metric, a foreign row, a dropped column, a garbage config)
     # gives `unexpected error: ArrowTypeError/KeyError/TypeError`, exit 1, without naming
@@ -416,13 +524,16 @@ def test_rows_of_unknown_status_are_counted(capsys, tmp_path):
 
 # -- inspect -----------------------------------------------------------------------------
 
+
 def test_inspect_finds_a_flipped_bit_in_a_chunk(capsys, tmp_path):
     # "`inspect` reports a bit-flipped MCAP as healthy (chunk CRCs not checked)"
     from mcap.reader import make_reader
 
     out = tmp_path / "r"
-    assert main(["run", "--plant", "analytic", "--duration", "0.3", "--no-plots",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["run", "--plant", "analytic", "--duration", "0.3", "--no-plots", "--out", str(out)])
+        == 0
+    )
     capsys.readouterr()
     assert main(["inspect", str(out)]) == 0
     capsys.readouterr()

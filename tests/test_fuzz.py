@@ -35,24 +35,57 @@ from heli_mj.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = int(os.environ.get("HELI_MJ_FUZZ_EXAMPLES", "100"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                       HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 CHEAP = ["--duration", "0.05", "--no-video", "--no-plots", "--no-overlay-run"]
 
 # -- values and mutations ---------------------------------------------------------------
 
-NASTY_NUMBERS = st.sampled_from([0, -1, 1, 2**63, -(2**63) - 1, 10**400, 1e308, -1e308,
-                                 float("inf"), float("-inf"), float("nan"), 5e-324, -0.0,
-                                 1e12, 86400.0, 1e-9])
+NASTY_NUMBERS = st.sampled_from(
+    [
+        0,
+        -1,
+        1,
+        2**63,
+        -(2**63) - 1,
+        10**400,
+        1e308,
+        -1e308,
+        float("inf"),
+        float("-inf"),
+        float("nan"),
+        5e-324,
+        -0.0,
+        1e12,
+        86400.0,
+        1e-9,
+    ]
+)
 SCALARS = st.one_of(
     NASTY_NUMBERS,
     st.booleans(),
     st.integers(min_value=-(10**30), max_value=10**30),
     st.floats(allow_nan=True, allow_infinity=True),
     st.text(max_size=12),
-    st.sampled_from(["", "1.0", "true", "nan", "case3", "integrated", "../etc/passwd",
-                     "/dev/zero", "é\x00", "a" * 300]),
+    st.sampled_from(
+        [
+            "",
+            "1.0",
+            "true",
+            "nan",
+            "case3",
+            "integrated",
+            "../etc/passwd",
+            "/dev/zero",
+            "é\x00",
+            "a" * 300,
+        ]
+    ),
 )
 VALUES = st.one_of(
     SCALARS,
@@ -142,17 +175,39 @@ def check_cli(capsys: Any, argv: list[str]) -> int:
 # -- the families -----------------------------------------------------------------------
 
 SCENARIO = tomllib.loads((ROOT / "examples" / "scenarios" / "sensor-faults.toml").read_text())
-SCENARIO["reference"] = tomllib.loads(
-    (ROOT / "examples" / "scenarios" / "lab.toml").read_text())["reference"]
-STUDY = {"name": "fuzz", "plant": "analytic", "designs": ["integrated"], "gains": ["paper"],
-         "cases": ["case3"], "duration": 0.05, "seed": 1,
-         "vary": {"params": {"K_f": {"values": [1.0], "relative": True}},
-                  "noise_std": {"values": [0.001]}},
-         "report": {"worst": 1, "success_deg": 1.0}}
-CONFIG = {"plant": "analytic", "case": "case3", "design": "integrated", "gains": "paper",
-          "duration": 0.05, "seed": 0, "dt_control": 0.001, "noise_std": 0.001,
-          "filter_hz": 7.0, "disturbance_scale": 1.0, "x0_deg": [30.0, 18.0, 0.0, 0.0],
-          "plant_params": {"K_f": 0.5}, "fault_scale": 1.0, "fault_shift_s": 0.0}
+SCENARIO["reference"] = tomllib.loads((ROOT / "examples" / "scenarios" / "lab.toml").read_text())[
+    "reference"
+]
+STUDY = {
+    "name": "fuzz",
+    "plant": "analytic",
+    "designs": ["integrated"],
+    "gains": ["paper"],
+    "cases": ["case3"],
+    "duration": 0.05,
+    "seed": 1,
+    "vary": {
+        "params": {"K_f": {"values": [1.0], "relative": True}},
+        "noise_std": {"values": [0.001]},
+    },
+    "report": {"worst": 1, "success_deg": 1.0},
+}
+CONFIG = {
+    "plant": "analytic",
+    "case": "case3",
+    "design": "integrated",
+    "gains": "paper",
+    "duration": 0.05,
+    "seed": 0,
+    "dt_control": 0.001,
+    "noise_std": 0.001,
+    "filter_hz": 7.0,
+    "disturbance_scale": 1.0,
+    "x0_deg": [30.0, 18.0, 0.0, 0.0],
+    "plant_params": {"K_f": 0.5},
+    "fault_scale": 1.0,
+    "fault_shift_s": 0.0,
+}
 
 
 def _gains_doc() -> dict[str, Any]:
@@ -176,8 +231,19 @@ def test_fuzz_scenario_files(capsys, pytestconfig, doc):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "s.toml"
         path.write_text(text)
-        check_cli(capsys, ["run", "--plant", "analytic", "--case", str(path), *CHEAP,
-                           "--out", str(Path(d) / "out")])
+        check_cli(
+            capsys,
+            [
+                "run",
+                "--plant",
+                "analytic",
+                "--case",
+                str(path),
+                *CHEAP,
+                "--out",
+                str(Path(d) / "out"),
+            ],
+        )
 
 
 @FUZZ
@@ -206,8 +272,19 @@ def test_fuzz_gains_files(capsys, pytestconfig, doc):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "g.json"
         path.write_text(json.dumps(doc))
-        check_cli(capsys, ["run", "--plant", "analytic", "--gains", str(path), *CHEAP,
-                           "--out", str(Path(d) / "out")])
+        check_cli(
+            capsys,
+            [
+                "run",
+                "--plant",
+                "analytic",
+                "--gains",
+                str(path),
+                *CHEAP,
+                "--out",
+                str(Path(d) / "out"),
+            ],
+        )
 
 
 @FUZZ
@@ -224,15 +301,55 @@ def test_fuzz_replay_configs(capsys, pytestconfig, doc, wrapped):
             assert json.loads((Path(d) / "out" / "metrics.json").read_text())
 
 
-RUN_OPTIONS = ["--plant", "--case", "--design", "--gains", "--seed", "--set", "--x0-deg",
-               "--dt-control", "--noise-std", "--controller", "--encoder-counts",
-               "--rate-source", "--rate-filter-hz", "--sensor-delay", "--command-limit",
-               "--slew", "--command-delay", "--duration", "--config"]
+RUN_OPTIONS = [
+    "--plant",
+    "--case",
+    "--design",
+    "--gains",
+    "--seed",
+    "--set",
+    "--x0-deg",
+    "--dt-control",
+    "--noise-std",
+    "--controller",
+    "--encoder-counts",
+    "--rate-source",
+    "--rate-filter-hz",
+    "--sensor-delay",
+    "--command-limit",
+    "--slew",
+    "--command-delay",
+    "--duration",
+    "--config",
+]
 TOKENS = st.one_of(
     st.sampled_from(RUN_OPTIONS),
-    st.sampled_from(["analytic", "mujoco", "case3", "integrated", "paper", "corrected",
-                     "K_f=1e308", "J_p=1e-7", "K_f=nan", "720,0", "1,2,3", "-1", "0", "nan",
-                     "inf", "1e308", "x.py:make", "estimated", "=", "--", "-", ""]),
+    st.sampled_from(
+        [
+            "analytic",
+            "mujoco",
+            "case3",
+            "integrated",
+            "paper",
+            "corrected",
+            "K_f=1e308",
+            "J_p=1e-7",
+            "K_f=nan",
+            "720,0",
+            "1,2,3",
+            "-1",
+            "0",
+            "nan",
+            "inf",
+            "1e308",
+            "x.py:make",
+            "estimated",
+            "=",
+            "--",
+            "-",
+            "",
+        ]
+    ),
     st.text(max_size=8),
     NASTY_NUMBERS.map(str),
 )
@@ -245,8 +362,9 @@ def test_fuzz_run_arguments(capsys, pytestconfig, tokens):
     with tempfile.TemporaryDirectory() as d:
         # the cheap options last: argparse keeps the last of a repeated option, so a valid
         # command line stays a 0.05 s analytic run
-        check_cli(capsys, ["run", *tokens, "--plant", "analytic", *CHEAP,
-                           "--out", str(Path(d) / "out")])
+        check_cli(
+            capsys, ["run", *tokens, "--plant", "analytic", *CHEAP, "--out", str(Path(d) / "out")]
+        )
 
 
 STUDY_OPTIONS = ["--jobs", "--report", "--out", "--log-runs", "--scheduler", "--batch"]
@@ -259,5 +377,4 @@ def test_fuzz_study_arguments(capsys, pytestconfig, tokens):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "s.toml"
         path.write_text(tomli_w.dumps(STUDY))
-        check_cli(capsys, ["study", str(path), *tokens, "--jobs", "1",
-                           "--out", str(Path(d) / "o")])
+        check_cli(capsys, ["study", str(path), *tokens, "--jobs", "1", "--out", str(Path(d) / "o")])

@@ -22,9 +22,24 @@ GOLDEN = json.loads((Path(__file__).parent / "golden" / "main_job_metrics.json")
 def test_main_job_metrics_unchanged(name, tmp_path):
     cfg = GOLDEN[name]["config"]
     out = tmp_path / name
-    rc = main(["run", "--no-video", "--out", str(out), "--plant", cfg["plant"], "--rig",
-               cfg["rig"], "--gains", cfg["gains"], "--case", cfg["case"],
-               "--duration", str(cfg["duration"])])
+    rc = main(
+        [
+            "run",
+            "--no-video",
+            "--out",
+            str(out),
+            "--plant",
+            cfg["plant"],
+            "--rig",
+            cfg["rig"],
+            "--gains",
+            cfg["gains"],
+            "--case",
+            cfg["case"],
+            "--duration",
+            str(cfg["duration"]),
+        ]
+    )
     assert rc == 0
     got = json.loads((out / "metrics.json").read_text())
     got.pop("wall_s")

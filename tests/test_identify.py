@@ -76,17 +76,32 @@ def profile(n: int, dt: float, kind: str) -> np.ndarray:
     return v
 
 
-def record(path: Path, plant: str, truth: dict, mismatch: dict, kind: str, dt: float,
-           duration: float, seed: int) -> Path:
+def record(
+    path: Path,
+    plant: str,
+    truth: dict,
+    mismatch: dict,
+    kind: str,
+    dt: float,
+    duration: float,
+    seed: int,
+) -> Path:
     """Step the plant of a run with the hidden ``truth`` and write what the encoders read."""
     from heli_mj.jobs.experiment import make_plant
     from heli_mj.sensing.chain import SensorChain
     from heli_mj.settings import RunConfig
 
     step = dt / math.ceil(dt / (1e-3 if plant == "analytic" else 5e-4) - 1e-9)
-    cfg = RunConfig.from_dict({"plant": plant, "dt_control": dt, "dt_plant": step,
-                               "disturbance_scale": 0.0, "plant_params": truth,
-                               "mismatch": mismatch})
+    cfg = RunConfig.from_dict(
+        {
+            "plant": plant,
+            "dt_control": dt,
+            "dt_plant": step,
+            "disturbance_scale": 0.0,
+            "plant_params": truth,
+            "mismatch": mismatch,
+        }
+    )
     pl = make_plant(cfg, cfg.plant_heli_params())
     n = int(round(duration / dt)) + 1
     v = profile(n, dt, kind)
@@ -118,16 +133,26 @@ ANALYTIC_TRUTH = {"K_f": 0.6, "J_eps": 0.8, "J_p": 0.042}  # +20 %, -12 %, +15 %
 @pytest.fixture(scope="module")
 def analytic_data(tmp_path_factory):
     d = tmp_path_factory.mktemp("analytic")
-    return (record(d / "ident.csv", "analytic", ANALYTIC_TRUTH, {}, "ident", 2e-3, 4.0, 1),
-            record(d / "valid.csv", "analytic", ANALYTIC_TRUTH, {}, "valid", 2e-3, 4.0, 2))
+    return (
+        record(d / "ident.csv", "analytic", ANALYTIC_TRUTH, {}, "ident", 2e-3, 4.0, 1),
+        record(d / "valid.csv", "analytic", ANALYTIC_TRUTH, {}, "valid", 2e-3, 4.0, 2),
+    )
 
 
 def test_recovery_analytic(analytic_data, tmp_path):
     ident, valid = analytic_data
-    res = identify(IdentifyRequest(out=tmp_path / "fit", identification=(ident,),
-                                   validation=(valid,), fit=("K_f", "J_eps", "J_p"),
-                                   plant="analytic", encoder_counts=COUNTS,
-                                   global_budget=24, name="recovered"))
+    res = identify(
+        IdentifyRequest(
+            out=tmp_path / "fit",
+            identification=(ident,),
+            validation=(valid,),
+            fit=("K_f", "J_eps", "J_p"),
+            plant="analytic",
+            encoder_counts=COUNTS,
+            global_budget=24,
+            name="recovered",
+        )
+    )
     assert not res.interrupted
     got = {p["name"]: p for p in res.info["parameters"]}
     for name, truth in ANALYTIC_TRUTH.items():
@@ -178,13 +203,23 @@ def test_recovery_mujoco(tmp_path):
     module docstring of its size): damping of 0.04 N m s/rad moves the elevation little,
     so its interval is wide compared with the gains'.
     """
-    ident = record(tmp_path / "ident.csv", "mujoco", MUJOCO_TRUTH, MUJOCO_MISMATCH, "ident",
-                   5e-3, 4.0, 3)
-    valid = record(tmp_path / "valid.csv", "mujoco", MUJOCO_TRUTH, MUJOCO_MISMATCH, "valid",
-                   5e-3, 4.0, 4)
-    res = identify(IdentifyRequest(out=tmp_path / "fit", identification=(ident,),
-                                   validation=(valid,), fit=("K_f", "J_p", "elev_damping"),
-                                   plant="mujoco", encoder_counts=COUNTS, max_evaluations=60))
+    ident = record(
+        tmp_path / "ident.csv", "mujoco", MUJOCO_TRUTH, MUJOCO_MISMATCH, "ident", 5e-3, 4.0, 3
+    )
+    valid = record(
+        tmp_path / "valid.csv", "mujoco", MUJOCO_TRUTH, MUJOCO_MISMATCH, "valid", 5e-3, 4.0, 4
+    )
+    res = identify(
+        IdentifyRequest(
+            out=tmp_path / "fit",
+            identification=(ident,),
+            validation=(valid,),
+            fit=("K_f", "J_p", "elev_damping"),
+            plant="mujoco",
+            encoder_counts=COUNTS,
+            max_evaluations=60,
+        )
+    )
     got = {p["name"]: p for p in res.info["parameters"]}
     for name, truth in MUJOCO_TRUTH.items():
         assert abs(got[name]["value"] / truth - 1) < 0.01, (name, got[name], truth)
@@ -267,16 +302,17 @@ def test_static_cli(tmp_path):
 
 
 GOOD = "t_s,v_front_V,v_back_V,elevation_rad,pitch_rad\n" + "".join(
-    f"{k * 0.01:.2f},0,0,0,0\n" for k in range(200))
+    f"{k * 0.01:.2f},0,0,0,0\n" for k in range(200)
+)
 
 
-def _bad(tmp_path, capsys, text: str | None, extra: list[str] | None = None,
-         name: str = "bad.csv") -> str:
+def _bad(
+    tmp_path, capsys, text: str | None, extra: list[str] | None = None, name: str = "bad.csv"
+) -> str:
     path = tmp_path / name
     if text is not None:
         path.write_text(text)
-    rc = main(["identify", str(path), "--fit", "K_f", "--out", str(tmp_path / "o"),
-               *(extra or [])])
+    rc = main(["identify", str(path), "--fit", "K_f", "--out", str(tmp_path / "o"), *(extra or [])])
     err = capsys.readouterr().err.strip()
     assert rc == 2, err
     assert len(err.split("\n")) == 1 and "Traceback" not in err, err  # (\r: the bar)
@@ -284,18 +320,24 @@ def _bad(tmp_path, capsys, text: str | None, extra: list[str] | None = None,
     return err
 
 
-@pytest.mark.parametrize("case,edit,expect", [
-    ("nan", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,nan,0,0"), "line 102: v_back_V is nan"),
-    ("time", lambda s: s.replace("1.00,0,0", "0.50,0,0"), "time is not increasing"),
-    ("short", lambda s: "\n".join(s.splitlines()[:20]) + "\n", "too short"),
-    ("column", lambda s: s.replace("pitch_rad", "roll_rad"), "missing column pitch"),
-    ("unit", lambda s: s.replace("elevation_rad", "elevation"), "not declared"),
-    ("declared", lambda s: "# units: angle=grad\n" + s.replace("elevation_rad", "elevation"),
-     "unknown angle unit 'grad'"),
-    ("text", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,x,0,0"), "'x' is not a number"),
-    ("uneven", lambda s: s.replace("1.00,", "1.003,"), "not uniformly sampled"),
-    ("twice", lambda s: "# units: angle=deg\n" + s, "column elevation_rad says angle in rad"),
-])
+@pytest.mark.parametrize(
+    "case,edit,expect",
+    [
+        ("nan", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,nan,0,0"), "line 102: v_back_V is nan"),
+        ("time", lambda s: s.replace("1.00,0,0", "0.50,0,0"), "time is not increasing"),
+        ("short", lambda s: "\n".join(s.splitlines()[:20]) + "\n", "too short"),
+        ("column", lambda s: s.replace("pitch_rad", "roll_rad"), "missing column pitch"),
+        ("unit", lambda s: s.replace("elevation_rad", "elevation"), "not declared"),
+        (
+            "declared",
+            lambda s: "# units: angle=grad\n" + s.replace("elevation_rad", "elevation"),
+            "unknown angle unit 'grad'",
+        ),
+        ("text", lambda s: s.replace("1.00,0,0,0,0", "1.00,0,x,0,0"), "'x' is not a number"),
+        ("uneven", lambda s: s.replace("1.00,", "1.003,"), "not uniformly sampled"),
+        ("twice", lambda s: "# units: angle=deg\n" + s, "column elevation_rad says angle in rad"),
+    ],
+)
 def test_bad_data(tmp_path, capsys, case, edit, expect):
     err = _bad(tmp_path, capsys, edit(GOOD))
     assert "bad.csv" in err and expect in err, err
@@ -322,8 +364,10 @@ def test_not_identifiable(analytic_data, tmp_path, capsys):
     """u_max never acts (no saturation): a zero column. m_h and g enter eq. (1) only as
     their product: a dependent pair. Each is refused before the fit, naming the file."""
     ident, _ = analytic_data
-    for names, expect in (("K_f,u_max", "u_max is not identifiable"),
-                          ("m_h,g", "is not identifiable from the data: it trades off")):
+    for names, expect in (
+        ("K_f,u_max", "u_max is not identifiable"),
+        ("m_h,g", "is not identifiable from the data: it trades off"),
+    ):
         rc = main(["identify", str(ident), "--fit", names, "--out", str(tmp_path / "o")])
         err = capsys.readouterr().err.strip()
         assert rc == 2 and expect in err and "ident.csv" in err, err
@@ -350,11 +394,28 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     master, slave = pty.openpty()
     # 24 x 80: a terminal of no size makes tqdm draw a bar of no width
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
-    proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "identify", str(ident),
-                             "--fit", "K_f,J_eps,J_p", "--global-budget", "100000",
-                             "--plant", "mujoco",  # slower rollouts: CMA-ES is still going
-                             "--encoder-counts", "4096,4096,8192", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=slave, env=ENV)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "identify",
+            str(ident),
+            "--fit",
+            "K_f,J_eps,J_p",
+            "--global-budget",
+            "100000",
+            "--plant",
+            "mujoco",  # slower rollouts: CMA-ES is still going
+            "--encoder-counts",
+            "4096,4096,8192",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        env=ENV,
+    )
     os.close(slave)
 
     def read() -> bytes:
@@ -409,8 +470,23 @@ def test_run_folder_and_mcap_as_data(tmp_path):
     from heli_mj.identify.data import load_experiment
 
     out = tmp_path / "run"
-    assert main(["run", "--plant", "analytic", "--duration", "3", "--no-video", "--no-plots",
-                 "--no-overlay-run", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--plant",
+                "analytic",
+                "--duration",
+                "3",
+                "--no-video",
+                "--no-plots",
+                "--no-overlay-run",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     for path in (out, out / "run.mcap"):
         exp = load_experiment(path)
         assert exp.n == 3000 and exp.dt == pytest.approx(1e-3, rel=1e-9)
@@ -449,8 +525,9 @@ def test_replay_matches_the_loop(plant):
     assert np.abs(sim - exp.angles).max() < 1e-6
 
 
-def test_a_refused_candidate_is_a_penalty_and_a_refused_start_an_error(analytic_data, tmp_path,
-                                                                      capsys):
+def test_a_refused_candidate_is_a_penalty_and_a_refused_start_an_error(
+    analytic_data, tmp_path, capsys
+):
     """A MuJoCo rig with J_eps below what its helicopter and arm give cannot be built: inside
     a search that candidate reads pi everywhere (the fit moves away); as the start, it is
     one line, exit 2."""
@@ -461,8 +538,20 @@ def test_a_refused_candidate_is_a_penalty_and_a_refused_start_an_error(analytic_
     exp = load_csv(ident)
     sim = simulate(ModelSpec("mujoco", "paper"), {"plant_params": {"J_eps": 0.1}}, exp)
     assert (sim == math.pi).all()
-    rc = main(["identify", str(ident), "--fit", "K_f", "--set", "J_eps=0.1", "--plant",
-               "mujoco", "--out", str(tmp_path / "o")])
+    rc = main(
+        [
+            "identify",
+            str(ident),
+            "--fit",
+            "K_f",
+            "--set",
+            "J_eps=0.1",
+            "--plant",
+            "mujoco",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "J_eps" in err and len(err.split("\n")) == 1, err
 
@@ -471,10 +560,13 @@ def test_bad_steady_points(tmp_path, capsys):
     """One side of the map without points cannot be fitted; a steady file without its
     voltage column is refused; both one line naming the file, exit 2."""
     for name, text, expect in (
-            ("one-side.csv", "vs_V,eps_ss_rad\n1,0.1\n2,0.2\n3,0.3\n4,0.4\n",
-             "negative side of the thrust map is not identifiable"),
-            ("no-voltage.csv", "volts,eps_ss_rad\n1,0.1\n2,0.2\n3,0.3\n4,0.4\n",
-             "missing column vs_V")):
+        (
+            "one-side.csv",
+            "vs_V,eps_ss_rad\n1,0.1\n2,0.2\n3,0.3\n4,0.4\n",
+            "negative side of the thrust map is not identifiable",
+        ),
+        ("no-voltage.csv", "volts,eps_ss_rad\n1,0.1\n2,0.2\n3,0.3\n4,0.4\n", "missing column vs_V"),
+    ):
         (tmp_path / name).write_text(text)
         rc = main(["identify", "--steady", str(tmp_path / name), "--out", str(tmp_path / "o")])
         err = capsys.readouterr().err.strip()
@@ -490,10 +582,18 @@ def test_workers_give_the_serial_fit(analytic_data, tmp_path):
     ident, _ = analytic_data
     fits = []
     for jobs in (1, 2):
-        res = identify(IdentifyRequest(out=tmp_path / f"j{jobs}", identification=(ident,),
-                                       fit=("K_f", "J_p"), dofs=("elevation", "pitch"),
-                                       global_budget=14, max_evaluations=10, jobs=jobs,
-                                       encoder_counts=COUNTS))
+        res = identify(
+            IdentifyRequest(
+                out=tmp_path / f"j{jobs}",
+                identification=(ident,),
+                fit=("K_f", "J_p"),
+                dofs=("elevation", "pitch"),
+                global_budget=14,
+                max_evaluations=10,
+                jobs=jobs,
+                encoder_counts=COUNTS,
+            )
+        )
         fits.append([p["value"] for p in res.info["parameters"]])
     assert fits[0] == fits[1]
 
@@ -509,7 +609,17 @@ def test_the_static_map_is_the_plants_map_of_half_the_voltage():
     for m in (BENCHMARK, PiecewiseThrustMap(-0.000581, -10.42, 0.001307, 18.79)):
         s = m.motor_settings()
         v = np.concatenate([np.linspace(-25, 25, 2001), [m.v_sn, m.v_sp, 0.0]])
-        plant = np.array([2.0 * m.p2_pos * equivalent_voltage(
-            x / 2.0, s["thrust_knee_V"], s["thrust_knee_reverse_V"], s["thrust_reverse_ratio"])
-            for x in v])
+        plant = np.array(
+            [
+                2.0
+                * m.p2_pos
+                * equivalent_voltage(
+                    x / 2.0,
+                    s["thrust_knee_V"],
+                    s["thrust_knee_reverse_V"],
+                    s["thrust_reverse_ratio"],
+                )
+                for x in v
+            ]
+        )
         np.testing.assert_allclose(m(v), plant, rtol=1e-12, atol=1e-14)

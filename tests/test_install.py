@@ -64,7 +64,7 @@ def test_the_install_commands_use_the_constraints():
     .ci/run runs the README's test command."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
-    main_job = 'pip install -e . -c constraints.txt && heli-mj run'
+    main_job = "pip install -e . -c constraints.txt && heli-mj run"
     tests = 'pip install -e ".[dev]" -c constraints.txt && python -m pytest -q'
     assert main_job in readme and tests in readme
     ci_line = next(ln for ln in ci.splitlines() if "pip install" in ln)
@@ -101,8 +101,12 @@ def test_the_solver_is_pinned_where_the_floor_test_passes():
 
 
 def _site_packages(python: Path) -> Path:
-    out = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                         capture_output=True, text=True, check=True).stdout.strip()
+    out = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     return Path(out)
 
 
@@ -116,11 +120,27 @@ def test_a_built_wheel_installs_and_runs_outside_the_source_tree(tmp_path):
     for name in ("pyproject.toml", "setup.py", "README.md"):
         shutil.copy2(ROOT / name, src / name)
     for name in ("heli_mj", "controllers", "assets"):
-        shutil.copytree(ROOT / name, src / name,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+        shutil.copytree(
+            ROOT / name,
+            src / name,
+            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"),
+        )
     dist = tmp_path / "dist"
-    subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir",
-                    str(dist), str(src)], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "build",
+            "--wheel",
+            "--no-isolation",
+            "--outdir",
+            str(dist),
+            str(src),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     wheel = next(dist.glob("heli_mj-*.whl"))
 
     venv = tmp_path / "venv"
@@ -130,8 +150,12 @@ def test_a_built_wheel_installs_and_runs_outside_the_source_tree(tmp_path):
     # editable finder of the source tree nor its path files
     here = Path(sysconfig.get_paths()["purelib"])
     (_site_packages(python) / "zz_borrowed_dependencies.pth").write_text(f"{here}\n")
-    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-index",
-                    str(wheel)], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
 
     work = tmp_path / "elsewhere"
     work.mkdir()
@@ -143,18 +167,37 @@ def test_a_built_wheel_installs_and_runs_outside_the_source_tree(tmp_path):
         "print(heli_mj_controllers.__file__)\n"
         "print(importlib.util.find_spec('controllers'))\n"
     )
-    out = subprocess.run([str(python), "-c", probe], cwd=work, env=env, capture_output=True,
-                         text=True, check=True).stdout.splitlines()
+    out = subprocess.run(
+        [str(python), "-c", probe], cwd=work, env=env, capture_output=True, text=True, check=True
+    ).stdout.splitlines()
     site = str(_site_packages(python))
     assert out[0].startswith(site) and out[1].startswith(site), out
     assert out[2] == "None", out
 
-    version = subprocess.run([str(venv / "bin" / "heli-mj"), "--version"], cwd=work, env=env,
-                             capture_output=True, text=True)
+    version = subprocess.run(
+        [str(venv / "bin" / "heli-mj"), "--version"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert version.returncode == 0 and version.stdout.strip() == f"heli-mj {PYPROJECT['version']}"
-    run = subprocess.run([str(venv / "bin" / "heli-mj"), "run", "--duration", "1", "--no-video",
-                          "--out", str(work / "run")], cwd=work, env=env, capture_output=True,
-                         text=True, timeout=300)
+    run = subprocess.run(
+        [
+            str(venv / "bin" / "heli-mj"),
+            "run",
+            "--duration",
+            "1",
+            "--no-video",
+            "--out",
+            str(work / "run"),
+        ],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     assert (work / "run" / "metrics.json").is_file()
 

@@ -27,7 +27,7 @@ def _documented_command() -> list[str]:
     """The ``heli-mj run`` line of docs/tracking.md for the lab task."""
     text = (ROOT / "docs" / "tracking.md").read_text(encoding="utf-8")
     start = text.index("`heli-mj run --case examples/scenarios/lab.toml")
-    line = text[start + 1:text.index("`", start + 1)]
+    line = text[start + 1 : text.index("`", start + 1)]
     return line.split()[1:]
 
 
@@ -43,8 +43,11 @@ def test_the_documented_run_of_lab_toml_is_the_run_of_heli_mj_lab(monkeypatch):
 
 
 def test_without_the_option_the_file_starts_elsewhere_and_says_so():
-    plain = _config_from_args(build_parser().parse_args(
-        ["run", "--case", str(SCENARIOS / "lab.toml"), "--duration", "60"]))
+    plain = _config_from_args(
+        build_parser().parse_args(
+            ["run", "--case", str(SCENARIOS / "lab.toml"), "--duration", "60"]
+        )
+    )
     assert plain.x0_deg != list(LAB_X0_DEG)  # the paper's start, as before
     for name in CASES.values():
         desc = tomllib.loads((SCENARIOS / f"{name}.toml").read_text())["description"]

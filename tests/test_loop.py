@@ -55,8 +55,18 @@ def _assert_same(a, b) -> None:
 def _both(make_plant, design, case="case3", duration=2.0, **kw):
     runs = []
     for loop in ("compiled", "plain"):
-        runs.append(simulate(make_plant(), make_controller(design, _gains(design)),
-                             builtin_scenario(case), X0, duration, loop=loop, seed=3, **kw))
+        runs.append(
+            simulate(
+                make_plant(),
+                make_controller(design, _gains(design)),
+                builtin_scenario(case),
+                X0,
+                duration,
+                loop=loop,
+                seed=3,
+                **kw,
+            )
+        )
     assert runs[0].meta["loop"] == "compiled" and runs[1].meta["loop"] == "plain"
     return runs
 
@@ -72,10 +82,15 @@ def test_plumbing_compiled_equals_plain_on_the_rig(design):
     _assert_same(*_both(MujocoPlant, design, duration=1.5))
 
 
-@pytest.mark.parametrize("mismatch", [
-    {"motor_lag_s": 0.02}, {"elev_friction": 0.05, "pitch_damping": 0.01},
-    {"counterweight_offset": 0.02, "rotor_torque_ratio": 0.01}, {"stop_timeconst": 0.01},
-])
+@pytest.mark.parametrize(
+    "mismatch",
+    [
+        {"motor_lag_s": 0.02},
+        {"elev_friction": 0.05, "pitch_damping": 0.01},
+        {"counterweight_offset": 0.02, "rotor_torque_ratio": 0.01},
+        {"stop_timeconst": 0.01},
+    ],
+)
 def test_plumbing_compiled_equals_plain_with_mismatch(mismatch):
     a, b = _both(lambda: MujocoPlant(mismatch=Mismatch(**mismatch)), "integrated", duration=1.0)
     _assert_same(a, b)
@@ -86,8 +101,14 @@ def test_plumbing_divergence_is_the_same_in_both_loops():
     g.Kx[:] = -50 * g.Kx  # positive feedback: runs away
 
     def one(loop):
-        return simulate(AnalyticPlant(stops=False), make_controller("nominal", g),
-                        builtin_scenario("case1"), X0, 20.0, loop=loop)
+        return simulate(
+            AnalyticPlant(stops=False),
+            make_controller("nominal", g),
+            builtin_scenario("case1"),
+            X0,
+            20.0,
+            loop=loop,
+        )
 
     a, b = one("compiled"), one("plain")
     assert a.diverged and a.n < 20000
@@ -97,8 +118,14 @@ def test_plumbing_divergence_is_the_same_in_both_loops():
 @pytest.mark.parametrize("loop", ["compiled", "plain"])
 @pytest.mark.parametrize("plant", [AnalyticPlant, MujocoPlant])
 def test_plumbing_blocks_stream_every_row_once_and_stop_keeps_a_prefix(loop, plant):
-    full = simulate(plant(), make_controller("integrated", _gains("integrated")),
-                    builtin_scenario("case3"), X0, 2.0, loop=loop)
+    full = simulate(
+        plant(),
+        make_controller("integrated", _gains("integrated")),
+        builtin_scenario("case3"),
+        X0,
+        2.0,
+        loop=loop,
+    )
     seen: list[tuple[int, int]] = []
     streamed = []
 
@@ -107,9 +134,17 @@ def test_plumbing_blocks_stream_every_row_once_and_stop_keeps_a_prefix(loop, pla
         streamed.append(traj.x[start:stop].copy())
 
     polls = []
-    cut = simulate(plant(), make_controller("integrated", _gains("integrated")),
-                   builtin_scenario("case3"), X0, 2.0, loop=loop, block_size=300,
-                   on_block=on_block, stop_requested=lambda: polls.append(1) or len(polls) >= 4)
+    cut = simulate(
+        plant(),
+        make_controller("integrated", _gains("integrated")),
+        builtin_scenario("case3"),
+        X0,
+        2.0,
+        loop=loop,
+        block_size=300,
+        on_block=on_block,
+        stop_requested=lambda: polls.append(1) or len(polls) >= 4,
+    )
     # polled once before the loop and after each block: the fourth poll follows block 3
     # the stop comes after the third block; the compiled loop has the fourth already
     # computed (it runs one block ahead of the log) and keeps it: whole blocks only
@@ -117,8 +152,8 @@ def test_plumbing_blocks_stream_every_row_once_and_stop_keeps_a_prefix(loop, pla
     assert cut.interrupted and cut.n == (1200 if ahead else 900)
     assert seen == [(0, 300), (300, 600), (600, 900)] + ([(900, 1200)] if ahead else [])
     np.testing.assert_array_equal(np.vstack(streamed), cut.x)
-    np.testing.assert_array_equal(cut.x, full.x[:cut.n])
-    np.testing.assert_array_equal(cut.u, full.u[:cut.n])
+    np.testing.assert_array_equal(cut.x, full.x[: cut.n])
+    np.testing.assert_array_equal(cut.u, full.u[: cut.n])
     # the final state is the state after the last kept row, as in the full run
     np.testing.assert_array_equal(cut.x_final, full.x[cut.n])
 
@@ -163,10 +198,13 @@ def test_a_python_controller_runs_in_the_plain_loop_with_its_signals():
     assert np.isnan(tr.fhat).all()  # no fault estimate: metrics say null, not 0
 
 
-@pytest.mark.parametrize(("value", "match"), [
-    (np.zeros(3), r"returned shape \(3,\), expected \(2,\)"),
-    ("volts", "must return 2 real numbers"),
-])
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        (np.zeros(3), r"returned shape \(3,\), expected \(2,\)"),
+        ("volts", "must return 2 real numbers"),
+    ],
+)
 def test_a_controller_with_a_wrong_output_is_one_line_naming_it(value, match):
     with pytest.raises(ControllerError, match="controller _Const: .*" + match) as err:
         simulate(AnalyticPlant(), _Const(value), builtin_scenario("case1"), X0, 0.1)
@@ -182,14 +220,18 @@ def test_a_controller_that_raises_is_one_line_with_the_time():
                 raise ZeroDivisionError("oops")
             return np.zeros(2)
 
-    with pytest.raises(ControllerError, match=r"controller bad: step\(\) raised at t = 0.0510 s: "
-                                              r"ZeroDivisionError: oops"):
+    with pytest.raises(
+        ControllerError,
+        match=r"controller bad: step\(\) raised at t = 0.0510 s: "
+        r"ZeroDivisionError: oops",
+    ):
         simulate(AnalyticPlant(), Bad(None), builtin_scenario("case1"), X0, 0.1)
 
 
 def test_a_non_finite_command_ends_the_run_as_diverged():
-    tr = simulate(AnalyticPlant(), _Const(np.array([np.nan, 0.0])), builtin_scenario("case1"),
-                  X0, 0.1)
+    tr = simulate(
+        AnalyticPlant(), _Const(np.array([np.nan, 0.0])), builtin_scenario("case1"), X0, 0.1
+    )
     assert tr.diverged and tr.n == 1
     assert tr.meta["diverged_reason"] == "controller output is not finite"
 
@@ -203,8 +245,14 @@ def test_a_controller_at_another_rate_is_refused():
 
 def test_loop_compiled_needs_a_kernel():
     with pytest.raises(ValueError, match="needs a controller with kernel"):
-        simulate(AnalyticPlant(), _Const(np.zeros(2)), builtin_scenario("case1"), X0, 0.1,
-                 loop="compiled")
+        simulate(
+            AnalyticPlant(),
+            _Const(np.zeros(2)),
+            builtin_scenario("case1"),
+            X0,
+            0.1,
+            loop="compiled",
+        )
 
 
 # -- independent ----------------------------------------------------------------
@@ -230,10 +278,13 @@ def _reference_closed_loop(gains, scenario, seconds, noise, Ts=1e-3):
     def f(t, x, u):
         e, p, de, dp = x
         w0, w1 = 0.01 * math.sin(10 * t), 0.01 * math.sin(5 * t)
-        return [de, dp,
-                (P.K_f * P.L_a * math.cos(p) * (u[0] + u[1]) - P.m_h * P.g * P.L_a * math.sin(e)
-                 + w0) / P.J_eps,
-                (P.K_f * P.L_h * (u[0] - u[1]) + w1) / P.J_p]
+        return [
+            de,
+            dp,
+            (P.K_f * P.L_a * math.cos(p) * (u[0] + u[1]) - P.m_h * P.g * P.L_a * math.sin(e) + w0)
+            / P.J_eps,
+            (P.K_f * P.L_h * (u[0] - u[1]) + w1) / P.J_p,
+        ]
 
     x = X0.copy()
     z = np.zeros(6)

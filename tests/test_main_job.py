@@ -23,8 +23,9 @@ def _messages(path: Path) -> dict[str, list[tuple[int, bytes, str]]]:
     out: dict[str, list[tuple[int, bytes, str]]] = {}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
-            out.setdefault(channel.topic, []).append((message.log_time, message.data,
-                                                      schema.name if schema else ""))
+            out.setdefault(channel.topic, []).append(
+                (message.log_time, message.data, schema.name if schema else "")
+            )
     return out
 
 
@@ -37,13 +38,26 @@ def main_run(tmp_path_factory):
 
 
 def test_main_job_writes_every_file(main_run):
-    for name in ("run.mcap", "video.mp4", "metrics.json", "angles.png", "efforts.png",
-                 "fault_estimates.png", "overlay_mujoco_vs_analytic.png", "gains.json",
-                 "scenario.toml", "config.json"):
+    for name in (
+        "run.mcap",
+        "video.mp4",
+        "metrics.json",
+        "angles.png",
+        "efforts.png",
+        "fault_estimates.png",
+        "overlay_mujoco_vs_analytic.png",
+        "gains.json",
+        "scenario.toml",
+        "config.json",
+    ):
         assert (main_run / name).stat().st_size > 0, name
     m = json.loads((main_run / "metrics.json").read_text())
-    assert (m["plant"], m["case"], m["design"], m["gains"]) == ("mujoco", "case3", "integrated",
-                                                                "corrected")
+    assert (m["plant"], m["case"], m["design"], m["gains"]) == (
+        "mujoco",
+        "case3",
+        "integrated",
+        "corrected",
+    )
     cfg = json.loads((main_run / "config.json").read_text())["config"]
     assert cfg["duration"] == 2.0 and cfg["plant"] == "mujoco"
 
@@ -96,13 +110,30 @@ def test_same_seed_gives_the_same_mcap_payloads(tmp_path):
 def test_sigint_leaves_a_readable_mcap_and_says_interrupted(tmp_path):
     out = tmp_path / "int"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "run", "--duration", "600",
-                             "--no-video", "--no-overlay-run", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "run",
+            "--duration",
+            "600",
+            "--no-video",
+            "--no-overlay-run",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     mcap = out / "run.mcap"
     partial = out / "run.mcap.partial"  # the MCAP streams here until it is closed
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not partial.exists() or partial.stat().st_size < 300_000):
+    while time.monotonic() < deadline and (
+        not partial.exists() or partial.stat().st_size < 300_000
+    ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
@@ -134,11 +165,19 @@ def test_every_metrics_key_is_documented_with_its_unit(main_run):
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "metrics.md").read_text()
     root = Path(__file__).resolve().parents[1]
-    tracking = run_experiment(RunConfig(
-        plant="analytic", case=str(root / "examples" / "scenarios" / "lab-case3.toml"),
-        duration=12.0, x0_deg=[0.0, 0.0, 0.0, 0.0])).metrics
+    tracking = run_experiment(
+        RunConfig(
+            plant="analytic",
+            case=str(root / "examples" / "scenarios" / "lab-case3.toml"),
+            duration=12.0,
+            x0_deg=[0.0, 0.0, 0.0, 0.0],
+        )
+    ).metrics
     assert "tracking" in tracking and tracking["tracking"]["steps"]
-    missing = [path for m in (json.loads((main_run / "metrics.json").read_text()), tracking)
-               for path, key in _keys(m)
-               if f"`{key}`" not in doc and f"`{key}[]`" not in doc]
+    missing = [
+        path
+        for m in (json.loads((main_run / "metrics.json").read_text()), tracking)
+        for path, key in _keys(m)
+        if f"`{key}`" not in doc and f"`{key}[]`" not in doc
+    ]
     assert not missing, missing

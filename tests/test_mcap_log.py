@@ -98,9 +98,16 @@ def synthetic_trajectory(n: int = N, *, extras: bool = True, seed: int = 0) -> T
     traj = Trajectory.empty(n, extra=shapes if extras else None, signals=SIGNAL_SHAPES)
     t = np.arange(n) * DT
     traj.t[:] = t
-    traj.x[:] = np.column_stack([0.5 * np.cos(3 * t), 0.3 * np.sin(5 * t), -1.5 * np.sin(3 * t),
-                                 1.5 * np.cos(5 * t), (0.2 * t if extras else 0.0 * t),
-                                 np.full(n, 0.2 if extras else 0.0)])
+    traj.x[:] = np.column_stack(
+        [
+            0.5 * np.cos(3 * t),
+            0.3 * np.sin(5 * t),
+            -1.5 * np.sin(3 * t),
+            1.5 * np.cos(5 * t),
+            (0.2 * t if extras else 0.0 * t),
+            np.full(n, 0.2 if extras else 0.0),
+        ]
+    )
     traj.y[:] = traj.x + 1e-3 * rng.standard_normal(traj.x.shape)
     traj.xhat[:] = traj.x[:, :4] + 1e-2 * rng.standard_normal((n, 4))
     traj.fhat[:] = rng.standard_normal((n, 2))
@@ -122,14 +129,22 @@ def synthetic_trajectory(n: int = N, *, extras: bool = True, seed: int = 0) -> T
     return traj
 
 
-def write_run(path: Path, traj: Trajectory, *, blocks: int = 1000, stop: int | None = None,
-              **kwargs) -> Path:
+def write_run(
+    path: Path, traj: Trajectory, *, blocks: int = 1000, stop: int | None = None, **kwargs
+) -> Path:
     """Write ``traj`` like the runner does: blocks of rows, then close."""
     stop = traj.n if stop is None else stop
-    kwargs.setdefault("metadata", default_metadata(seed=7, plant="analytic", case="c1",
-                                                   design="paper"))
-    kwargs.setdefault("attachments", {"config.json": json.dumps({"seed": 7}),
-                                      "heli3dof.xml": STAND_IN_XML, "blob.bin": b"\x00\x01"})
+    kwargs.setdefault(
+        "metadata", default_metadata(seed=7, plant="analytic", case="c1", design="paper")
+    )
+    kwargs.setdefault(
+        "attachments",
+        {
+            "config.json": json.dumps({"seed": 7}),
+            "heli3dof.xml": STAND_IN_XML,
+            "blob.bin": b"\x00\x01",
+        },
+    )
     with RunLogger(path, **kwargs) as log:
         log.log(0.0, "info", "run started")
         for start in range(0, stop, blocks):
@@ -145,7 +160,8 @@ def decoded(path: Path) -> dict[str, list[tuple[int, int, object]]]:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _schema, channel, message, proto in reader.iter_decoded_messages(log_time_order=True):
             out.setdefault(channel.topic, []).append(
-                (message.log_time, message.publish_time, proto))
+                (message.log_time, message.publish_time, proto)
+            )
     return out
 
 
@@ -240,10 +256,12 @@ def test_scalar_values_round_trip(messages: dict, traj: Trajectory) -> None:
         np.testing.assert_array_equal(values(cmd, f"u0_{side}"), traj.u0[:, i])
         np.testing.assert_array_equal(values(cmd, f"ctrl_{side}"), traj.v[:, i])
         np.testing.assert_array_equal(values(cmd, f"applied_{side}"), traj.u[:, i])
-        np.testing.assert_array_equal(values(cmd, f"force_{side}"),
-                                      traj.extra["actuator_force"][:, i])
-        np.testing.assert_array_equal(values(cmd, f"saturated_{side}"),
-                                      traj.u[:, i] != traj.v[:, i])
+        np.testing.assert_array_equal(
+            values(cmd, f"force_{side}"), traj.extra["actuator_force"][:, i]
+        )
+        np.testing.assert_array_equal(
+            values(cmd, f"saturated_{side}"), traj.u[:, i] != traj.v[:, i]
+        )
         np.testing.assert_array_equal(values(est, f"fhat_{side}"), traj.fhat[:, i])
         np.testing.assert_array_equal(values(fault, f"fa_{side}"), traj.fa[:, i])
         np.testing.assert_array_equal(values(fault, f"f0_{side}"), traj.f0[:, i])
@@ -261,8 +279,10 @@ def test_schema_fields_are_named_scalars(messages: dict) -> None:
     for topic, fields in SCALAR_FIELDS.items():
         desc = messages[topic][0][2].DESCRIPTOR
         assert tuple(f.name for f in desc.fields) == fields
-        assert {f.type for f in desc.fields} <= {FieldDescriptor.TYPE_DOUBLE,
-                                                 FieldDescriptor.TYPE_BOOL}
+        assert {f.type for f in desc.fields} <= {
+            FieldDescriptor.TYPE_DOUBLE,
+            FieldDescriptor.TYPE_BOOL,
+        }
     assert "elevation_deg" in SCALAR_FIELDS["/heli/state"]
     assert {"force_front", "force_back"} <= set(SCALAR_FIELDS["/heli/command"])
 
@@ -271,12 +291,21 @@ def test_attachments_metadata_and_log(run_file: Path, messages: dict) -> None:
     summary = read_summary(run_file)
     assert sorted(summary["attachments"]) == ["blob.bin", "config.json", "heli3dof.xml"]
     meta = summary["metadata"]["heli-mj"]
-    for key in ("heli_mj_version", "mujoco_version", "numpy_version", "python_version",
-                "git_revision"):
+    for key in (
+        "heli_mj_version",
+        "mujoco_version",
+        "numpy_version",
+        "python_version",
+        "git_revision",
+    ):
         assert meta[key]
     assert meta["mujoco_version"] == mujoco.__version__
     assert (meta["seed"], meta["plant"], meta["case"], meta["design"]) == (
-        "7", "analytic", "c1", "paper")
+        "7",
+        "analytic",
+        "c1",
+        "paper",
+    )
     with open(run_file, "rb") as f:
         atts = {a.name: a for a in make_reader(f).iter_attachments()}
     assert atts["heli3dof.xml"].data.decode() == STAND_IN_XML
@@ -341,8 +370,9 @@ def test_without_extras_travel_is_zero_and_force_is_kf_u(tmp_path: Path) -> None
     assert not values(msgs["/heli/state"], "travel_rad").any()
     np.testing.assert_allclose(values(msgs["/heli/command"], "force_back"), 0.25 * traj.u[:, 1])
     path = write_run(tmp_path / "analytic2.mcap", traj, metadata={})
-    np.testing.assert_allclose(values(decoded(path)["/heli/command"], "force_front"),
-                               NOMINAL.K_f * traj.u[:, 0])
+    np.testing.assert_allclose(
+        values(decoded(path)["/heli/command"], "force_front"), NOMINAL.K_f * traj.u[:, 0]
+    )
 
 
 def test_nan_is_kept(tmp_path: Path) -> None:
@@ -386,9 +416,13 @@ def test_default_geometry_tf(messages: dict, traj: Trajectory) -> None:
         assert [(t.child_frame_id, t.parent_frame_id) for t in msg.transforms] == list(FRAMES)
         e, p, tr = traj.x[row, 0], traj.x[row, 1], traj.x[row, 4]
         pos, rot = compose(tfs, "heli")
-        expected = np.array([g.arm_length * np.cos(e) * np.cos(tr),
-                             g.arm_length * np.cos(e) * np.sin(tr),
-                             g.post_height + g.arm_length * np.sin(e)])
+        expected = np.array(
+            [
+                g.arm_length * np.cos(e) * np.cos(tr),
+                g.arm_length * np.cos(e) * np.sin(tr),
+                g.post_height + g.arm_length * np.sin(e),
+            ]
+        )
         np.testing.assert_allclose(pos, expected, atol=1e-12)
         # Positive pitch raises the front motor (+y of the heli frame).
         front = pos + rot @ np.array([0.0, g.motor_offset, 0.0])
@@ -396,8 +430,9 @@ def test_default_geometry_tf(messages: dict, traj: Trajectory) -> None:
         assert np.sign(front[2] - back[2]) == np.sign(p)
 
 
-def check_tf_against_mujoco(model: mujoco.MjModel, path: Path, traj: Trajectory,
-                            heli_body: str) -> None:
+def check_tf_against_mujoco(
+    model: mujoco.MjModel, path: Path, traj: Trajectory, heli_body: str
+) -> None:
     data = mujoco.MjData(model)
     adr = {j: model.joint(j).qposadr[0] for j in ("travel", "elevation", "pitch")}
     tf = decoded(path)["/tf"]
@@ -435,8 +470,12 @@ def test_real_rig_tf_and_scene(tmp_path: Path) -> None:
     rig = pytest.importorskip("heli_mj.plants.rig")
     model = rig.build_model(scene=True)
     traj = synthetic_trajectory(300)
-    path = write_run(tmp_path / "rig.mcap", traj, model=model,
-                     attachments={"heli3dof.xml": rig.MODEL_XML.read_text()})
+    path = write_run(
+        tmp_path / "rig.mcap",
+        traj,
+        model=model,
+        attachments={"heli3dof.xml": rig.MODEL_XML.read_text()},
+    )
     check_tf_against_mujoco(model, path, traj, "helicopter")
     ents = {e.frame_id: e for e in decoded(path)["/scene"][0][2].entities}
     assert set(ents) == {"base", "travel", "arm", "heli"}
@@ -491,8 +530,9 @@ def test_default_metadata() -> None:
 
 
 @pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
-def test_every_write_path_gives_the_same_file(tmp_path: Path, traj: Trajectory,
-                                              compression: str) -> None:
+def test_every_write_path_gives_the_same_file(
+    tmp_path: Path, traj: Trajectory, compression: str
+) -> None:
     """The chunk path (numpy blocks into mcap's private chunk builder) and the public path
     (numpy-encoded messages, one Writer.add_message each) write exactly the file that
     messages built with the protobuf library and Writer.add_message give. This is the
@@ -500,8 +540,14 @@ def test_every_write_path_gives_the_same_file(tmp_path: Path, traj: Trajectory,
     model = mujoco.MjModel.from_xml_string(STAND_IN_XML)
     files = {}
     for path in ("protobuf", "public", "chunk"):
-        out = write_run(tmp_path / f"{path}.mcap", traj, model=model, compression=compression,
-                        write_path=path, blocks=700)
+        out = write_run(
+            tmp_path / f"{path}.mcap",
+            traj,
+            model=model,
+            compression=compression,
+            write_path=path,
+            blocks=700,
+        )
         files[path] = out.read_bytes()
     assert files["chunk"] == files["protobuf"]
     assert files["public"] == files["protobuf"]
@@ -512,20 +558,28 @@ def test_every_write_path_gives_the_same_file(tmp_path: Path, traj: Trajectory,
 
 # doubles whose encoding is easy to get wrong: zeros of both signs, NaN, infinities,
 # the smallest subnormal, the largest double
-AWKWARD = np.array([0.0, -0.0, 1.0, -1.5, np.nan, np.inf, -np.inf, 5e-324,
-                    1.7976931348623157e308, 1e-300, 12.0])
+AWKWARD = np.array(
+    [0.0, -0.0, 1.0, -1.5, np.nan, np.inf, -np.inf, 5e-324, 1.7976931348623157e308, 1e-300, 12.0]
+)
 
 
 def awkward(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
-    return np.where(rng.random(shape) < 0.5, rng.choice(AWKWARD, size=shape),
-                    rng.standard_normal(shape))
+    return np.where(
+        rng.random(shape) < 0.5, rng.choice(AWKWARD, size=shape), rng.standard_normal(shape)
+    )
 
 
 def test_flat_message_bytes_are_serialize_to_string() -> None:
     # 20 doubles and 2 bools: fields 16-22 have two-byte tags
-    spec = FlatMessage("heli_mj.Test", (Field("t", unit="s"),
-                                        *(Field(f"v{i}") for i in range(19)),
-                                        Field("a", "bool"), Field("b", "bool")))
+    spec = FlatMessage(
+        "heli_mj.Test",
+        (
+            Field("t", unit="s"),
+            *(Field(f"v{i}") for i in range(19)),
+            Field("a", "bool"),
+            Field("b", "bool"),
+        ),
+    )
     rng = np.random.default_rng(3)
     n = 400
     doubles = awkward(rng, (n, 20))
@@ -536,7 +590,7 @@ def test_flat_message_bytes_are_serialize_to_string() -> None:
     # one-byte bools; every field present (proto2 optional fields, all set)
     assert size == 15 + 7 * 2 + 20 * 8 + 2 * 1
     assert {len(r) for r in reference} == {size}
-    assert [buf[i * size:(i + 1) * size] for i in range(n)] == reference
+    assert [buf[i * size : (i + 1) * size] for i in range(n)] == reference
     # parsed by the protobuf library, bit for bit (NaN stays NaN, -0.0 stays -0.0)
     back = [spec.message_class.FromString(r) for r in reference[:50]]
     got = np.array([[getattr(m, f) for f in spec.double_names] for m in back])
@@ -555,7 +609,9 @@ def test_flat_message_schema_is_a_protobuf_descriptor() -> None:
     assert tuple(f.name for f in desc.fields) == SCALAR_FIELDS["/heli/command"]
     assert [f.number for f in desc.fields] == list(range(1, len(desc.fields) + 1))
     assert {f.name for f in desc.fields if f.type == FieldDescriptor.TYPE_BOOL} == {
-        "saturated_front", "saturated_back"}
+        "saturated_front",
+        "saturated_back",
+    }
     with pytest.raises(ValueError, match="before bool"):
         FlatMessage("a.B", (Field("x", "bool"), Field("y")))
     with pytest.raises(ValueError, match="duplicate"):
@@ -578,11 +634,13 @@ def test_frame_transforms_bytes_are_serialize_to_string() -> None:
         assert data[i][mask[i]].tobytes() == expected.SerializeToString(), i
     # proto3 leaves zeros off the wire: a row of zero poses at t = 0 is just the names,
     # empty timestamps and empty vectors
-    data, mask = frame_transforms_rows(np.zeros(1, dtype=np.int64), [("a", "b")],
-                                       np.zeros((1, 1, 3)), np.zeros((1, 1, 4)))
+    data, mask = frame_transforms_rows(
+        np.zeros(1, dtype=np.int64), [("a", "b")], np.zeros((1, 1, 3)), np.zeros((1, 1, 4))
+    )
     # transforms: tag + len; timestamp, translation, rotation: tag + 0; two one-char names
     assert data[0][mask[0]].tobytes() == bytes([0x0A, 12, 0x0A, 0, 0x12, 1]) + b"b" + bytes(
-        [0x1A, 1]) + b"a" + bytes([0x22, 0, 0x2A, 0])
+        [0x1A, 1]
+    ) + b"a" + bytes([0x22, 0, 0x2A, 0])
 
 
 # --------------------------------------------------------------------------- write paths
@@ -596,8 +654,13 @@ def test_chunk_path_private_members_and_pin() -> None:
     for name in mcap_blocks.PRIVATE_MEMBERS:
         assert hasattr(w, name), name
     builder = w._Writer__chunk_builder
-    for name in ("record_writer", "message_indices", "num_messages", "message_start_time",
-                 "message_end_time"):
+    for name in (
+        "record_writer",
+        "message_indices",
+        "num_messages",
+        "message_start_time",
+        "message_end_time",
+    ):
         assert hasattr(builder, name), name
     assert mcap_blocks.chunk_path_available(w)
     pyproject = (Path(__file__).resolve().parent.parent / "pyproject.toml").read_text()
@@ -605,8 +668,9 @@ def test_chunk_path_private_members_and_pin() -> None:
     assert f'"mcap>={low[0]}.{low[1]},<{high[0]}.{high[1]}"' in pyproject
 
 
-def test_without_private_members_the_public_path_is_used(tmp_path: Path, traj: Trajectory,
-                                                       monkeypatch) -> None:
+def test_without_private_members_the_public_path_is_used(
+    tmp_path: Path, traj: Trajectory, monkeypatch
+) -> None:
     w = Writer(io.BytesIO())
     w.start()
     del w._Writer__chunk_builder  # as in a release that renamed it
@@ -626,6 +690,7 @@ def test_without_private_members_the_public_path_is_used(tmp_path: Path, traj: T
 
 def test_blocks_and_single_messages_share_a_chunk() -> None:
     """A block on a channel between single add_message calls keeps the index in order."""
+
     def write(mixed: bool) -> bytes:
         buf = io.BytesIO()
         w = Writer(buf, compression=CompressionType.NONE)
@@ -635,7 +700,7 @@ def test_blocks_and_single_messages_share_a_chunk() -> None:
         blocks = mcap_blocks.BlockAppender(w, "chunk" if mixed else "public")
         w.add_message(cid, log_time=5, data=b"a", publish_time=5, sequence=0)
         block = blocks.new_block(3, 2)
-        block[:, blocks.header:] = np.frombuffer(b"bbccdd", dtype=np.uint8).reshape(3, 2)
+        block[:, blocks.header :] = np.frombuffer(b"bbccdd", dtype=np.uint8).reshape(3, 2)
         blocks.add_fixed(cid, 1, np.array([1, 9, 3]), block)
         w.add_message(cid, log_time=2, data=b"e", publish_time=2, sequence=4)
         w.finish()
@@ -652,8 +717,9 @@ def test_reference_and_command_path_topics(messages: dict, traj: Trajectory) -> 
     assert len(ref) == N and SCALAR_FIELDS["/heli/reference"][0] == "t"
     np.testing.assert_array_equal(values(ref, "elevation_rad"), traj.r[:, 0])
     np.testing.assert_array_equal(values(ref, "travel_rate_rad_s"), traj.r[:, 5])
-    np.testing.assert_allclose(values(ref, "elevation_deg"), np.where(traj.t >= 0.5, 5.0, 0.0),
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        values(ref, "elevation_deg"), np.where(traj.t >= 0.5, 5.0, 0.0), rtol=1e-15
+    )
     np.testing.assert_allclose(values(ref, "travel_deg"), np.degrees(0.1 * traj.t), rtol=1e-15)
     # the state and reference share field names, so they plot together
     assert set(SCALAR_FIELDS["/heli/reference"]) < set(SCALAR_FIELDS["/heli/state"])
@@ -665,13 +731,23 @@ def test_reference_and_command_path_topics(messages: dict, traj: Trajectory) -> 
     assert clipped.any()
 
 
-def test_controller_topic_flattens_the_declared_signals(messages: dict,
-                                                        traj: Trajectory) -> None:
+def test_controller_topic_flattens_the_declared_signals(messages: dict, traj: Trajectory) -> None:
     ctl = messages["/controller"]
     names = [f.name for f in ctl[0][2].DESCRIPTOR.fields]
     # SIGNAL_SHAPES: xhat (4,), fhat (2,), s (2,), eta_hat (), pitch_ref ()
-    assert names == ["t", "xhat_0", "xhat_1", "xhat_2", "xhat_3", "fhat_0", "fhat_1",
-                     "s_0", "s_1", "eta_hat", "pitch_ref"]
+    assert names == [
+        "t",
+        "xhat_0",
+        "xhat_1",
+        "xhat_2",
+        "xhat_3",
+        "fhat_0",
+        "fhat_1",
+        "s_0",
+        "s_1",
+        "eta_hat",
+        "pitch_ref",
+    ]
     np.testing.assert_array_equal(values(ctl, "xhat_2"), traj.signals["xhat"][:, 2])
     np.testing.assert_array_equal(values(ctl, "fhat_1"), traj.signals["fhat"][:, 1])
     np.testing.assert_array_equal(values(ctl, "eta_hat"), traj.signals["eta_hat"])
@@ -688,8 +764,18 @@ def test_controller_topic_from_declared_shapes(tmp_path: Path) -> None:
         log.write(traj, 0, 30)
     ctl = decoded(path)["/controller"]
     names = [f.name for f in ctl[0][2].DESCRIPTOR.fields]
-    assert names == ["t", "gain", "k_0_0", "k_0_1", "k_0_2", "k_1_0", "k_1_1", "k_1_2",
-                     "missing_0", "missing_1"]
+    assert names == [
+        "t",
+        "gain",
+        "k_0_0",
+        "k_0_1",
+        "k_0_2",
+        "k_1_0",
+        "k_1_1",
+        "k_1_2",
+        "missing_0",
+        "missing_1",
+    ]
     np.testing.assert_array_equal(values(ctl, "k_1_0"), traj.signals["k"][:, 1, 0])
     np.testing.assert_array_equal(values(ctl, "gain"), np.arange(30.0))
     assert np.isnan(values(ctl, "missing_1")).all()  # declared but not recorded
@@ -755,8 +841,9 @@ def test_camera_frame_in_tf(tmp_path: Path, which: str) -> None:
         pos, rot = camera_world_pose(tf[k][2])
         np.testing.assert_allclose(pos, data.cam_xpos[cam], atol=1e-9)
         # optical frame: x right, y down, z forward = MuJoCo's camera x, -y, -z
-        np.testing.assert_allclose(rot, data.cam_xmat[cam].reshape(3, 3) @ np.diag([1, -1, -1]),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            rot, data.cam_xmat[cam].reshape(3, 3) @ np.diag([1, -1, -1]), atol=1e-9
+        )
         if target is None:
             continue
         # and the camera looks at its target body (targetbody mode): +z points at it
@@ -797,9 +884,14 @@ def hand_made(n: int = 100) -> Trajectory:
 
 
 def test_run_events_of_a_hand_made_run() -> None:
-    sc = Scenario("test", (FaultComponent.drift(1, (0.5,), onset=0.25, end=0.7),
-                           FaultComponent.stuck(0, 2.0, onset=0.6),
-                           FaultComponent.loe(0, 0.5, onset=5.0)))  # after the run: left out
+    sc = Scenario(
+        "test",
+        (
+            FaultComponent.drift(1, (0.5,), onset=0.25, end=0.7),
+            FaultComponent.stuck(0, 2.0, onset=0.6),
+            FaultComponent.loe(0, 0.5, onset=5.0),
+        ),
+    )  # after the run: left out
     events = run_events(hand_made(), sc, u_max=12.0)
     times = [round(e[0], 9) for e in events]
     assert times == sorted(times)
@@ -855,9 +947,10 @@ def test_read_summary_recovers_a_cut_file(tmp_path: Path, traj: Trajectory) -> N
     whole = write_run(tmp_path / "whole.mcap", traj, blocks=250).read_bytes()
     total = read_summary(tmp_path / "whole.mcap")["message_count"]
     # the footer (29 bytes before the closing magic) says where the summary starts
-    summary_start = int.from_bytes(whole[-37 + 9:-37 + 17], "little")
-    offsets = sorted({*np.linspace(0, len(whole) - 1, 41).astype(int).tolist(),
-                      summary_start, len(whole) - 30})
+    summary_start = int.from_bytes(whole[-37 + 9 : -37 + 17], "little")
+    offsets = sorted(
+        {*np.linspace(0, len(whole) - 1, 41).astype(int).tolist(), summary_start, len(whole) - 30}
+    )
     cut = tmp_path / "cut.mcap"
     counts = {}
     for offset in offsets:
@@ -871,11 +964,13 @@ def test_read_summary_recovers_a_cut_file(tmp_path: Path, traj: Trajectory) -> N
     assert 0 == seq[0] and max(seq) <= total
     # cut where the summary starts: every chunk is there
     assert counts[summary_start] == total
-    cut.write_bytes(whole[:summary_start // 2])
+    cut.write_bytes(whole[: summary_start // 2])
     s = read_summary(cut)
     assert 0 < s["message_count"] < total
-    assert s["note"] == (f"file was not closed; read {s['message_count']} messages up to "
-                         f"t = {s['end_ns'] / 1e9:.3f} s (the last complete chunk)")
+    assert s["note"] == (
+        f"file was not closed; read {s['message_count']} messages up to "
+        f"t = {s['end_ns'] / 1e9:.3f} s (the last complete chunk)"
+    )
     with pytest.raises(ValueError, match="not an MCAP file"):
         (tmp_path / "junk.mcap").write_bytes(b"hello world")
         read_summary(tmp_path / "junk.mcap")
@@ -898,8 +993,12 @@ os.kill(os.getpid(), signal.SIGKILL)
 def test_a_killed_writer_leaves_every_written_block(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
     code = KILLED_WRITER.format(tests=str(Path(__file__).resolve().parent), path=str(path))
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120,
-                          env={**os.environ, "MUJOCO_GL": "egl"})
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        timeout=120,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
     s = read_summary(path)
     assert s["recovered"]
@@ -907,9 +1006,11 @@ def test_a_killed_writer_leaves_every_written_block(tmp_path: Path) -> None:
         assert s["topics"][topic][2] == 750, topic
     assert s["topics"]["/tf"][2] == 75
     assert s["end_ns"] == round(749 * DT * 1e9)
-    assert s["note"] == ("file was not closed; read "
-                         f"{s['message_count']} messages up to t = 0.749 s "
-                         "(the last complete chunk)")
+    assert s["note"] == (
+        "file was not closed; read "
+        f"{s['message_count']} messages up to t = 0.749 s "
+        "(the last complete chunk)"
+    )
     assert s["metadata"]["heli-mj"]["heli_mj_version"]
 
 
@@ -934,15 +1035,19 @@ def mcap_fields(path: Path) -> dict[str, set[str]]:
 def test_layout_matches_the_mcap_it_is_for(tmp_path: Path, with_fhat: bool) -> None:
     signals = dict(SIGNAL_SHAPES) if with_fhat else {"u_eq": (2,)}
     traj = synthetic_trajectory(300)
-    traj = Trajectory(**{**traj.__dict__, "signals": {
-        k: np.zeros((300, *s)) for k, s in signals.items()}})
-    path = write_run(tmp_path / "run.mcap", traj, model=mujoco.MjModel.from_xml_string(
-        STAND_IN_XML), signal_shapes=signals)
+    traj = Trajectory(
+        **{**traj.__dict__, "signals": {k: np.zeros((300, *s)) for k, s in signals.items()}}
+    )
+    path = write_run(
+        tmp_path / "run.mcap",
+        traj,
+        model=mujoco.MjModel.from_xml_string(STAND_IN_XML),
+        signal_shapes=signals,
+    )
     with RunLogger(tmp_path / "cam.mcap") as log:
         log.write_camera(0.0, b"\x00\x00\x00\x01\x67", "h264")
     layout = run_layout(signals, camera=True)
-    assert set(layout) == {"configById", "globalVariables", "userNodes", "playbackConfig",
-                           "layout"}
+    assert set(layout) == {"configById", "globalVariables", "userNodes", "playbackConfig", "layout"}
     ids = panel_ids(layout)
     assert len(ids) == len(set(ids)) and set(ids) == set(layout["configById"])
     assert {i.split("!")[0] for i in ids} <= PANEL_TYPES

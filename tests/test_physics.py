@@ -50,8 +50,14 @@ PF_QUIET = pack_params(P, NOMINAL_TRAVEL, 1e-3, 1, 0.0)  # disturbance off
 def _states(n: int, seed: int) -> np.ndarray:
     """Random rows [eps, p, u_front, u_back] inside the stops and the voltage range."""
     rng = np.random.default_rng(seed)
-    return np.column_stack([rng.uniform(-0.5, 0.5, n), rng.uniform(-0.55, 0.55, n),
-                            rng.uniform(-12, 12, n), rng.uniform(-12, 12, n)])
+    return np.column_stack(
+        [
+            rng.uniform(-0.5, 0.5, n),
+            rng.uniform(-0.55, 0.55, n),
+            rng.uniform(-12, 12, n),
+            rng.uniform(-12, 12, n),
+        ]
+    )
 
 
 def _xdot(eps: float, p: float, u0: float, u1: float) -> np.ndarray:
@@ -135,7 +141,8 @@ def test_eq1_equals_mujoco_generalised_forces_at_nonzero_elevation_and_pitch(nom
             np.testing.assert_allclose([P.J_eps * acc[0], P.J_p * acc[1]], f, rtol=0, atol=1e-9)
         M = r.mass()[np.ix_(r.rows, r.rows)]
         np.testing.assert_allclose(
-            M, np.diag([P.J_eps + (P.J_p - iyy) * math.sin(p) ** 2, P.J_p]), rtol=0, atol=1e-9)
+            M, np.diag([P.J_eps + (P.J_p - iyy) * math.sin(p) ** 2, P.J_p]), rtol=0, atol=1e-9
+        )
 
 
 def _fd_jacobian(f, z0: np.ndarray) -> np.ndarray:
@@ -153,15 +160,25 @@ def _eq1_jacobian(eps: float, p: float, u0: float, u1: float) -> np.ndarray:
     """d[eps'', p'']/d[eps, p, u0, u1] of eq. (1), differentiated by hand."""
     ke = P.K_f * P.L_a / P.J_eps
     kp = P.K_f * P.L_h / P.J_p
-    return np.array([
-        [-P.m_h * P.g * P.L_a * math.cos(eps) / P.J_eps, -ke * math.sin(p) * (u0 + u1),
-         ke * math.cos(p), ke * math.cos(p)],
-        [0.0, 0.0, kp, -kp],
-    ])
+    return np.array(
+        [
+            [
+                -P.m_h * P.g * P.L_a * math.cos(eps) / P.J_eps,
+                -ke * math.sin(p) * (u0 + u1),
+                ke * math.cos(p),
+                ke * math.cos(p),
+            ],
+            [0.0, 0.0, kp, -kp],
+        ]
+    )
 
 
-OPERATING_POINTS = [(0.25, 0.45, 6.0, 4.0), (-0.3, -0.5, 3.0, 8.0), (0.4, 0.3, 9.0, 5.0),
-                    (-0.1, 0.5, -2.0, 7.0)]
+OPERATING_POINTS = [
+    (0.25, 0.45, 6.0, 4.0),
+    (-0.3, -0.5, 3.0, 8.0),
+    (0.4, 0.3, 9.0, 5.0),
+    (-0.1, 0.5, -2.0, 7.0),
+]
 
 
 @pytest.mark.parametrize("z0", OPERATING_POINTS)
@@ -177,8 +194,11 @@ def test_eq1_jacobian_equals_mujoco_finite_differences_at_nonzero_pitch(round_ri
     z0 = np.array(z0)
     J = _eq1_jacobian(*z0)
     mj = _fd_jacobian(lambda e, p, a, b: round_rig.locked_qacc(e, p, (a, b)), z0)
-    for name, got in (("MuJoCo", mj), ("xdot", _fd_jacobian(_xdot, z0)),
-                      ("accelerations", _fd_jacobian(lambda *z: _plant(*z)[:2], z0))):
+    for name, got in (
+        ("MuJoCo", mj),
+        ("xdot", _fd_jacobian(_xdot, z0)),
+        ("accelerations", _fd_jacobian(lambda *z: _plant(*z)[:2], z0)),
+    ):
         np.testing.assert_allclose(got, J, rtol=1e-6, atol=1e-6, err_msg=name)
 
 
@@ -214,8 +234,7 @@ def test_travel_equation_against_mujoco(nominal_rig):
         J = NOMINAL_TRAVEL.inertia(eps)
         assert r.mass()[t, t] == pytest.approx(J, rel=1e-9)
         r.at(eps, p, (u0, u1), dtravel=rate)
-        assert r.force()[t] == pytest.approx(J * _plant(eps, p, u0, u1, lam_rate=rate)[2],
-                                             abs=1e-9)
+        assert r.force()[t] == pytest.approx(J * _plant(eps, p, u0, u1, lam_rate=rate)[2], abs=1e-9)
         r.at(eps, 0.0, (u0, u1))
         pitch_torque = P.K_f * P.L_h * math.sin(eps) * (u0 - u1)
         assert r.force()[t] == pytest.approx(pitch_torque, abs=1e-9)
@@ -225,8 +244,9 @@ def test_travel_equation_against_mujoco(nominal_rig):
 def _free_swing_plant() -> AnalyticPlant:
     """The analytic plant with no travel damping, no disturbance, no stops."""
     t = NOMINAL_TRAVEL
-    return AnalyticPlant(disturbance_scale=0.0, stops=False,
-                         travel=TravelModel(t.J0, t.Jc, t.Js, damping=0.0))
+    return AnalyticPlant(
+        disturbance_scale=0.0, stops=False, travel=TravelModel(t.J0, t.Jc, t.Js, damping=0.0)
+    )
 
 
 def test_travel_conserves_angular_momentum_while_the_elevation_swings():
@@ -310,8 +330,11 @@ def test_elevation_swing_conserves_its_energy_at_nonzero_pitch():
     p0, u = 0.45, 3.0
 
     def energy(eps: np.ndarray, rate: np.ndarray) -> np.ndarray:
-        return (0.5 * P.J_eps * rate**2 - 2 * P.K_f * P.L_a * math.cos(p0) * u * eps
-                - P.m_h * P.g * P.L_a * np.cos(eps))
+        return (
+            0.5 * P.J_eps * rate**2
+            - 2 * P.K_f * P.L_a * math.cos(p0) * u * eps
+            - P.m_h * P.g * P.L_a * np.cos(eps)
+        )
 
     plant = AnalyticPlant(disturbance_scale=0.0, stops=False)
     plant.reset(np.array([-0.2, p0, 0.0, 0.0]))
@@ -327,8 +350,14 @@ def test_elevation_swing_conserves_its_energy_at_nonzero_pitch():
     # the rates first (a NaN there keeps solve_ivp refining its step for minutes)
     x1 = np.array([-0.2, p0, 0.3, -0.1])
     np.testing.assert_array_equal(design.xdot(x1, np.array([u, u]), np.zeros(2), PV)[:2], x1[2:])
-    sol = solve_ivp(lambda t, x: design.xdot(x, np.array([u, u]), np.zeros(2), PV), (0, 3),
-                    [-0.2, p0, 0.0, 0.0], rtol=1e-11, atol=1e-12, dense_output=True)
+    sol = solve_ivp(
+        lambda t, x: design.xdot(x, np.array([u, u]), np.zeros(2), PV),
+        (0, 3),
+        [-0.2, p0, 0.0, 0.0],
+        rtol=1e-11,
+        atol=1e-12,
+        dense_output=True,
+    )
     ys = sol.sol(np.linspace(0, 3, 301))
     np.testing.assert_allclose(ys[1], p0, rtol=0, atol=1e-12)
     assert np.ptp(energy(ys[0], ys[2])) < 1e-8
@@ -355,8 +384,14 @@ def test_pitch_follows_its_closed_form_with_the_paper_disturbance():
         plant.step(k * 1e-3, np.array([u0, u1]))
         ps.append(plant.state()[1])
     np.testing.assert_allclose(ps, closed(ts), rtol=0, atol=1e-10)
-    sol = solve_ivp(lambda t, x: design.xdot(x, np.array([u0, u1]), design.disturbance(t), PV),
-                    (0, 0.5), [0.2, p0, 0.0, dp0], rtol=1e-12, atol=1e-13, dense_output=True)
+    sol = solve_ivp(
+        lambda t, x: design.xdot(x, np.array([u0, u1]), design.disturbance(t), PV),
+        (0, 0.5),
+        [0.2, p0, 0.0, dp0],
+        rtol=1e-12,
+        atol=1e-13,
+        dense_output=True,
+    )
     np.testing.assert_allclose(sol.sol(ts)[1], closed(ts), rtol=0, atol=1e-10)
 
 
@@ -367,16 +402,16 @@ def test_disturbance_torques_are_the_papers():
     for t in np.linspace(0.05, 9.0, 20):
         w = np.array([0.01 * math.sin(10 * t), 0.01 * math.sin(5 * t)])
         np.testing.assert_allclose(design.disturbance(t), w, rtol=0, atol=1e-16)
-        np.testing.assert_allclose(design.disturbance(t, amplitude=2.0), 2 * w, rtol=0,
-                                   atol=1e-16)
+        np.testing.assert_allclose(design.disturbance(t, amplitude=2.0), 2 * w, rtol=0, atol=1e-16)
         x = np.array([0.1, 0.2, 0.0, 0.0])
         with_w = design.xdot(x, np.array([1.0, 2.0]), w, PV)[2:]
         without = design.xdot(x, np.array([1.0, 2.0]), np.zeros(2), PV)[2:]
         np.testing.assert_allclose(with_w - without, [w[0] / P.J_eps, w[1] / P.J_p], atol=1e-15)
         a = np.array(accelerations(0.1, 0.2, 0.0, 0.0, 1.0, 2.0, t, pf_half))
         a0 = np.array(accelerations(0.1, 0.2, 0.0, 0.0, 1.0, 2.0, t, PF_QUIET))
-        np.testing.assert_allclose((a - a0)[:2], [0.5 * w[0] / P.J_eps, 0.5 * w[1] / P.J_p],
-                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            (a - a0)[:2], [0.5 * w[0] / P.J_eps, 0.5 * w[1] / P.J_p], rtol=0, atol=1e-15
+        )
         assert a[2] == a0[2]
 
 
@@ -392,12 +427,16 @@ def test_xdot_integrates_the_rates_and_g_is_the_gravity_term():
         np.testing.assert_array_equal(out[:2], x[2:])
         g = design.g_nonlinear(x, PV)
         np.testing.assert_allclose(
-            g, [0, 0, -P.m_h * P.g * P.L_a * math.sin(x[0]) / P.J_eps, 0], rtol=0, atol=1e-15)
+            g, [0, 0, -P.m_h * P.g * P.L_a * math.sin(x[0]) / P.J_eps, 0], rtol=0, atol=1e-15
+        )
         # xdot = A x + B u + g(x) of eq. (5) at cos p = 1 (p = 0)
         m = design.design_model(P)
         x[1] = 0.0
-        np.testing.assert_allclose(design.xdot(x, u, np.zeros(2), PV),
-                                   m.A @ x + m.B @ u + design.g_nonlinear(x, PV), atol=1e-13)
+        np.testing.assert_allclose(
+            design.xdot(x, u, np.zeros(2), PV),
+            m.A @ x + m.B @ u + design.g_nonlinear(x, PV),
+            atol=1e-13,
+        )
 
 
 def test_params_vector_follows_the_parameters():
@@ -408,8 +447,10 @@ def test_params_vector_follows_the_parameters():
     for name in ("J_eps", "J_p", "K_f", "m_h", "L_a", "L_h", "g"):
         q = P.replace(**{name: 2 * getattr(P, name)})
         acc = design.xdot(x, u, np.zeros(2), design.params_vector(q))[2:]
-        expected = [(q.K_f * q.L_a * math.cos(0.4) * 7.0 - q.m_h * q.g * q.L_a * math.sin(0.3))
-                    / q.J_eps, q.K_f * q.L_h * 3.0 / q.J_p]
+        expected = [
+            (q.K_f * q.L_a * math.cos(0.4) * 7.0 - q.m_h * q.g * q.L_a * math.sin(0.3)) / q.J_eps,
+            q.K_f * q.L_h * 3.0 / q.J_p,
+        ]
         np.testing.assert_allclose(acc, expected, rtol=1e-12, err_msg=name)
 
 
@@ -480,11 +521,16 @@ def test_perturbed_parameters_reach_the_plant():
     plant.reset(x0)
     plant.step(0.0, np.array([4.0, 2.5]))
     # the rates first (a NaN there keeps solve_ivp at rtol 1e-12 refining its step)
-    np.testing.assert_array_equal(design.xdot(x0, np.array([4.0, 2.5]), np.zeros(2),
-                                              design.params_vector(q))[:2], x0[2:])
-    ref = solve_ivp(lambda t, x: design.xdot(x, np.array([4.0, 2.5]), np.zeros(2),
-                                             design.params_vector(q)),
-                    (0, 1e-2), x0, rtol=1e-12, atol=1e-13).y[:, -1]
+    np.testing.assert_array_equal(
+        design.xdot(x0, np.array([4.0, 2.5]), np.zeros(2), design.params_vector(q))[:2], x0[2:]
+    )
+    ref = solve_ivp(
+        lambda t, x: design.xdot(x, np.array([4.0, 2.5]), np.zeros(2), design.params_vector(q)),
+        (0, 1e-2),
+        x0,
+        rtol=1e-12,
+        atol=1e-13,
+    ).y[:, -1]
     np.testing.assert_allclose(plant.state()[:4], ref, rtol=0, atol=1e-10)
 
 
@@ -584,8 +630,10 @@ def test_the_analytic_plant_reports_its_divergence():
 # -- the design model (eqs. (5), (8)) and the plant's construction ---------------------
 
 
-@pytest.mark.parametrize("change", [{}, {"J_eps": 1.2, "J_p": 0.05, "K_f": 0.6, "L_a": 0.7,
-                                         "L_h": 0.2, "m_h": 1.1, "g": 9.7}])
+@pytest.mark.parametrize(
+    "change",
+    [{}, {"J_eps": 1.2, "J_p": 0.05, "K_f": 0.6, "L_a": 0.7, "L_h": 0.2, "m_h": 1.1, "g": 9.7}],
+)
 def test_design_model_is_eqs_5_and_8_written_out(change):
     """A, B, C, D of eq. (5) and the augmented matrices of eq. (8) entry by entry, with
     b1 = K_f L_a / J_eps, b2 = K_f L_h / J_p and L_f = m_h g L_a / J_eps (Remark 2)."""
@@ -633,8 +681,11 @@ def test_y1_from_lambda_places_the_sliding_motion():
             v = -np.linalg.solve(N1[:, 2:], N1[:, :2] @ a)
             np.testing.assert_allclose(v, -target @ a, rtol=0, atol=1e-12)
         np.testing.assert_allclose(design.sliding_motion_matrix(B, Y1), -target, atol=1e-12)
-    with pytest.raises(ValueError, match=r"^Lambda: expected a scalar, 2 values or a 2x2 "
-                                         r"matrix, found shape \(1, 3\)$"):
+    with pytest.raises(
+        ValueError,
+        match=r"^Lambda: expected a scalar, 2 values or a 2x2 "
+        r"matrix, found shape \(1, 3\)$",
+    ):
         design.y1_from_lambda(B, (1.0, 2.0, 3.0))
 
 
@@ -662,10 +713,19 @@ def test_a_new_analytic_plant_and_its_refusals():
         np.testing.assert_array_equal(pair[0].applied(), pair[1].applied())
     fresh.reset(np.array([0.1, 0.2, 0.0, 0.0]))
     assert fresh.applied().shape == (2,) and fresh.contact().dtype == np.bool_
-    for dt_control, dt in ((1e-3, 0.0), (1e-3, 3e-4), (1e-3, 2e-3), (1e-3, -1e-3),
-                           (1e-3, math.nan)):
-        with pytest.raises(ValueError, match=re.escape(
-                f"control period {dt_control} s must be a whole number of plant steps of {dt} s")):
+    for dt_control, dt in (
+        (1e-3, 0.0),
+        (1e-3, 3e-4),
+        (1e-3, 2e-3),
+        (1e-3, -1e-3),
+        (1e-3, math.nan),
+    ):
+        with pytest.raises(
+            ValueError,
+            match=re.escape(
+                f"control period {dt_control} s must be a whole number of plant steps of {dt} s"
+            ),
+        ):
             AnalyticPlant(dt_control=dt_control, dt=dt)
     assert AnalyticPlant(dt_control=1e-3, dt=1e-3 / 3).substeps == 3
 

@@ -42,7 +42,7 @@ def test_envelope_keeps_min_and_max_of_every_bin(n: int, bins: int) -> None:
     np.testing.assert_array_equal(t[keep], td)
     np.testing.assert_array_equal(y[keep], yd)
     for k, (lo, hi) in enumerate(brute_envelope(y, bins)):
-        got = yd[2 * k:2 * k + 2]
+        got = yd[2 * k : 2 * k + 2]
         if math.isnan(lo):
             assert np.isnan(got).all()
         else:
@@ -71,18 +71,23 @@ def test_markers_of_the_papers_cases() -> None:
     ]
     assert plots.fault_markers(case3)[-1] == FaultMarker(20.0, "end", ("front", "back"))
     assert plots.fault_markers(builtin_scenario("case2"), 20.0) == [
-        FaultMarker(0.0, "onset", ("front",)), FaultMarker(10.0, "switch", ("front",))]
+        FaultMarker(0.0, "onset", ("front",)),
+        FaultMarker(10.0, "switch", ("front",)),
+    ]
     assert plots.fault_markers(builtin_scenario("case1")) == []
     assert plots.fault_episodes(case3) == {"front": [(0.0, 20.0)], "back": [(0.0, 20.0)]}
 
 
 def test_markers_of_a_scenario_with_gaps() -> None:
-    sc = Scenario("gaps", (
-        FaultComponent.stuck(1, 2.0, onset=2.0, end=5.0),
-        FaultComponent.drift(0, (1.0,), onset=3.0),
-        FaultComponent.oscillation(1, 1.0, 2.0, onset=4.0, end=6.0),  # overlaps: a switch
-        FaultComponent.loe(1, 0.5, onset=8.0, end=9.0),
-    ))
+    sc = Scenario(
+        "gaps",
+        (
+            FaultComponent.stuck(1, 2.0, onset=2.0, end=5.0),
+            FaultComponent.drift(0, (1.0,), onset=3.0),
+            FaultComponent.oscillation(1, 1.0, 2.0, onset=4.0, end=6.0),  # overlaps: a switch
+            FaultComponent.loe(1, 0.5, onset=8.0, end=9.0),
+        ),
+    )
     assert plots.fault_markers(sc, t_end=8.5) == [
         FaultMarker(2.0, "onset", ("back",)),
         FaultMarker(3.0, "onset", ("front",)),
@@ -91,8 +96,10 @@ def test_markers_of_a_scenario_with_gaps() -> None:
         FaultMarker(6.0, "end", ("back",)),
         FaultMarker(8.0, "onset", ("back",)),
     ]
-    assert plots.fault_episodes(sc) == {"front": [(3.0, math.inf)],
-                                        "back": [(2.0, 6.0), (8.0, 9.0)]}
+    assert plots.fault_episodes(sc) == {
+        "front": [(3.0, math.inf)],
+        "back": [(2.0, 6.0), (8.0, 9.0)],
+    }
     assert FaultMarker(2.0, "onset", ("back",)).label == "fault onset"
 
 
@@ -113,15 +120,24 @@ def test_markers_from_a_recorded_fault() -> None:
 # --------------------------------------------------------------------------- figures
 
 
-def run(seconds: float = 8.0, dt: float = 1e-3, *, fhat: bool = True,
-        command_path: bool = False) -> Trajectory:
+def run(
+    seconds: float = 8.0, dt: float = 1e-3, *, fhat: bool = True, command_path: bool = False
+) -> Trajectory:
     """A regulation run with a front fault from 2 s that the command compensates."""
     n = int(round(seconds / dt))
     traj = Trajectory.empty(n, signals={"fhat": (2,)} if fhat else None, Ts=dt)
     t = traj.t
     decay = np.exp(-2.0 * t)
-    traj.x[:] = np.column_stack([0.5 * decay * np.cos(5 * t) + 1e-3 * np.sin(3 * t),
-                                 0.3 * decay, np.zeros(n), np.zeros(n), 0.1 * t, np.zeros(n)])
+    traj.x[:] = np.column_stack(
+        [
+            0.5 * decay * np.cos(5 * t) + 1e-3 * np.sin(3 * t),
+            0.3 * decay,
+            np.zeros(n),
+            np.zeros(n),
+            0.1 * t,
+            np.zeros(n),
+        ]
+    )
     fault = np.where(t >= 2.0, 9.0, 0.0)
     traj.u_ctrl[:] = np.column_stack([-fault + 14.0 * decay, 2.0 * decay])
     traj.u0[:] = traj.u_ctrl + (0.3 if command_path else 0.0)
@@ -141,8 +157,9 @@ def not_blank(path: Path) -> None:
 
 def test_plot_run_writes_the_three_figures(tmp_path: Path) -> None:
     sc = Scenario("front", (FaultComponent.stuck(0, 9.0, onset=2.0),))
-    files = plots.plot_run(run(), tmp_path / "out", "analytic", title="a run", scenario=sc,
-                           u_max=12.0)
+    files = plots.plot_run(
+        run(), tmp_path / "out", "analytic", title="a run", scenario=sc, u_max=12.0
+    )
     assert sorted(files) == ["angles", "efforts", "fault_estimates"]
     for name, path in files.items():
         assert path == tmp_path / "out" / f"{name}.png"
@@ -153,8 +170,9 @@ def test_plot_run_writes_the_three_figures(tmp_path: Path) -> None:
     assert not (tmp_path / "nominal" / "fault_estimates.png").exists()
 
 
-def test_a_run_with_a_travel_reference_gets_a_travel_figure(tmp_path: Path,
-                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_run_with_a_travel_reference_gets_a_travel_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Plumbing: ``plot_run`` adds ``travel.png`` when the reference moves travel, and
     its panels draw travel, the reference and their difference (deg) as given."""
     traj = run()
@@ -169,8 +187,9 @@ def test_a_run_with_a_travel_reference_gets_a_travel_figure(tmp_path: Path,
     lines = {line.get_label(): line for line in top.get_lines()}
     # decimated to min/max envelopes: compare the extremes with the signals'
     np.testing.assert_allclose(max(lines["travel reference"].get_ydata()), 60.0, atol=1e-9)
-    np.testing.assert_allclose(max(lines["mujoco"].get_ydata()),
-                               np.degrees(traj.x[:, 4]).max(), atol=1e-9)
+    np.testing.assert_allclose(
+        max(lines["mujoco"].get_ydata()), np.degrees(traj.x[:, 4]).max(), atol=1e-9
+    )
     err = np.degrees(traj.x[:, 4] - traj.r[:, 4])
     np.testing.assert_allclose(min(bottom.get_lines()[0].get_ydata()), err.min(), atol=1e-9)
     plots.plt.close(made[0])
@@ -196,11 +215,17 @@ def legend_texts(fig) -> list[str]:
 
 
 def test_efforts_show_command_and_applied_input_with_limits_and_markers(
-        tmp_path: Path, figures: list) -> None:
+    tmp_path: Path, figures: list
+) -> None:
     plots.plot_efforts({"mujoco": run(command_path=True)}, tmp_path / "e.png", u_max=12.0)
     texts = legend_texts(figures[0])
-    for expected in ("controller command u_ctrl", "command after command path u0",
-                     "applied input u = sat(v)", "saturation ±12 V", "fault onset: 2 s front"):
+    for expected in (
+        "controller command u_ctrl",
+        "command after command path u0",
+        "applied input u = sat(v)",
+        "saturation ±12 V",
+        "fault onset: 2 s front",
+    ):
         assert any(text.startswith(expected) for text in texts), (expected, texts)
     assert any(text.startswith("actuator input v = u0 + fa") for text in texts)
     # the command (-9 V after 2 s) is on the plot, not only the applied input (0 V)
@@ -228,21 +253,30 @@ def test_angles_zoom_and_stops(tmp_path: Path, figures: list) -> None:
     full, zoom = left[0], right[0]
     assert full.get_ylim()[1] > 30.0  # the stops are on the full panel
     assert zoom.get_ylim()[1] < 0.5  # the zoom has its own, small scale
-    assert min(line.get_xdata().min() for line in zoom.get_lines()
-               if line.get_label() == "analytic") >= 5.0
+    assert (
+        min(line.get_xdata().min() for line in zoom.get_lines() if line.get_label() == "analytic")
+        >= 5.0
+    )
 
 
 def test_overlay_has_the_residual(tmp_path: Path, figures: list) -> None:
     analytic = run()
     mujoco = run()
     mujoco.x[:, 0] += 2e-4 * np.sin(analytic.t)  # 0.011 deg of mismatch
-    plots.plot_angles({"mujoco": mujoco, "analytic": analytic}, tmp_path / "o.png",
-                      title="MuJoCo rig vs analytic model")
+    plots.plot_angles(
+        {"mujoco": mujoco, "analytic": analytic},
+        tmp_path / "o.png",
+        title="MuJoCo rig vs analytic model",
+    )
     fig = figures[0]
     texts = legend_texts(fig)
     assert "elevation: mujoco − analytic" in texts and "pitch: mujoco − analytic" in texts
-    residuals = [line for ax in fig.axes for line in ax.get_lines()
-                 if line.get_label() == "elevation: mujoco − analytic"]
+    residuals = [
+        line
+        for ax in fig.axes
+        for line in ax.get_lines()
+        if line.get_label() == "elevation: mujoco − analytic"
+    ]
     assert len(residuals) == 2  # full time, and zoomed on t >= 5 s
     full, zoom = sorted(residuals, key=lambda line: line.get_xdata().min())
     assert np.nanmax(np.abs(full.get_ydata())) == pytest.approx(np.degrees(2e-4), rel=0.05)
@@ -273,9 +307,11 @@ def test_paper_style_calls_still_work(tmp_path: Path) -> None:
     """The paper report's calls: several designs per figure, positional title."""
     sel = {"nominal": run(fhat=False), "separated": run(), "integrated": run()}
     fe = {k: v for k, v in sel.items() if k != "nominal"}
-    for path in (plots.plot_angles(sel, tmp_path / "a.png", "case 3"),
-                 plots.plot_efforts(sel, tmp_path / "e.png", "case 3"),
-                 plots.plot_fault_estimates(fe, tmp_path / "f.png", "case 3")):
+    for path in (
+        plots.plot_angles(sel, tmp_path / "a.png", "case 3"),
+        plots.plot_efforts(sel, tmp_path / "e.png", "case 3"),
+        plots.plot_fault_estimates(fe, tmp_path / "f.png", "case 3"),
+    ):
         not_blank(path)
 
 
@@ -288,8 +324,9 @@ def test_a_fault_touching_zero_is_not_ended() -> None:
     assert plots.markers_from_faults(t, fa) == [FaultMarker(0.001, "onset", ("back",))]
 
 
-def test_a_plot_that_fails_midway_leaves_nothing_under_its_final_name(tmp_path: Path,
-                                                                        monkeypatch) -> None:
+def test_a_plot_that_fails_midway_leaves_nothing_under_its_final_name(
+    tmp_path: Path, monkeypatch
+) -> None:
     """Issue 18: ``plots._save`` wrote the PNG in place, so a failure (a full disk, a kill)
     left a partial file under the final name. Now it writes a temporary name and renames."""
     from matplotlib.figure import Figure

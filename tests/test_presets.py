@@ -93,9 +93,9 @@ def test_quanser_masses_solve_both_equations():
     assert QUANSER.arm_moment == pytest.approx(-M_X_PUB, rel=1e-12, abs=0)
     assert QUANSER.arm_moment > 0.0  # nose heavy
     # the closed-form solution, written out again (Cramer's rule on the 2 x 2 system)
-    det = -L_A**2 * L_W - L_W**2 * L_A
+    det = -(L_A**2) * L_W - L_W**2 * L_A
     assert front == pytest.approx((-J_E_PUB * L_W + M_X_PUB * L_W**2) / det, rel=1e-12)
-    assert lay.m_cw == pytest.approx((-L_A**2 * M_X_PUB - L_A * J_E_PUB) / det, rel=1e-12)
+    assert lay.m_cw == pytest.approx((-(L_A**2) * M_X_PUB - L_A * J_E_PUB) / det, rel=1e-12)
     # about 0.150 kg of arm on the helicopter side and a 1.573 kg counterweight
     assert round(lay.m_arm, 4) == 0.1501 and round(lay.m_cw, 4) == 1.5734
 
@@ -187,7 +187,8 @@ def test_quanser_trim_voltage(quanser):
     mujoco.mj_forward(quanser, data)
     # the closed form: eps'' = -g |M_x| / J_eps at level, J_eps with the own inertias
     assert data.qacc[index.elevation] == pytest.approx(
-        -G * abs(M_X_PUB) / rig.joint_inertia(quanser)[0], rel=1e-12)
+        -G * abs(M_X_PUB) / rig.joint_inertia(quanser)[0], rel=1e-12
+    )
 
 
 @pytest.mark.parametrize("plant", ["analytic", "mujoco"])
@@ -209,11 +210,16 @@ def test_quanser_rig_falls_to_its_helicopter_side_stop(plant):
         eps = math.degrees(index.state(data)[0])
         assert eps == pytest.approx(lo, abs=0.01)
         assert index.limit_force(data)[0] == pytest.approx(
-            G * abs(M_X_PUB) * math.cos(math.radians(eps)), rel=1e-6)
+            G * abs(M_X_PUB) * math.cos(math.radians(eps)), rel=1e-6
+        )
         return
-    an = AnalyticPlant(QUANSER.params, dt_control=1e-3, disturbance_scale=0.0,
-                       travel=TravelModel(*QUANSER.travel_inertia()),
-                       arm_moment=QUANSER.arm_moment)
+    an = AnalyticPlant(
+        QUANSER.params,
+        dt_control=1e-3,
+        disturbance_scale=0.0,
+        travel=TravelModel(*QUANSER.travel_inertia()),
+        arm_moment=QUANSER.arm_moment,
+    )
     an.reset(np.zeros(4))
     for k in range(3000):
         an.step(k * 1e-3, np.zeros(2))
@@ -225,14 +231,18 @@ def test_quanser_counterweight_offset_moves_the_fitted_counterweight(quanser):
     """``counterweight_offset`` moves the preset's (fitted) counterweight towards the pivot:
     the arm grows more nose heavy by m_cw delta, -m_cw g delta cos(eps) more torque."""
     delta = 0.01
-    moved = rig.build_model(QUANSER.params, rig.Mismatch(counterweight_offset=delta),
-                            preset="quanser")
+    moved = rig.build_model(
+        QUANSER.params, rig.Mismatch(counterweight_offset=delta), preset="quanser"
+    )
     np.testing.assert_allclose(moved.body("counterweight").pos, [-L_W + delta, 0.0, 0.0])
     eps = np.radians(np.linspace(-31.75, 31.75, 9))
-    extra = np.array([rig.gravity_torque_elevation(moved, e)
-                      - rig.gravity_torque_elevation(quanser, e) for e in eps])
-    np.testing.assert_allclose(extra, -QUANSER.layout.m_cw * G * delta * np.cos(eps),
-                               rtol=1e-9)
+    extra = np.array(
+        [
+            rig.gravity_torque_elevation(moved, e) - rig.gravity_torque_elevation(quanser, e)
+            for e in eps
+        ]
+    )
+    np.testing.assert_allclose(extra, -QUANSER.layout.m_cw * G * delta * np.cos(eps), rtol=1e-9)
 
 
 def test_quanser_analytic_torques_equal_mujoco(quanser):
@@ -243,8 +253,7 @@ def test_quanser_analytic_torques_equal_mujoco(quanser):
     p = QUANSER.params
     from heli_mj.plants.analytic import TravelModel
 
-    pf = pack_params(p, TravelModel(*QUANSER.travel_inertia()), 1e-3, 1, 0.0,
-                     QUANSER.arm_moment)
+    pf = pack_params(p, TravelModel(*QUANSER.travel_inertia()), 1e-3, 1, 0.0, QUANSER.arm_moment)
     index = rig.RigIndex.of(quanser)
     data = mujoco.MjData(quanser)
     M = np.zeros((quanser.nv, quanser.nv))
@@ -296,17 +305,23 @@ def test_quanser_rig_visual_parts_reach_what_they_join():
     spec = rig.build_spec(QUANSER.params, preset="quanser")
     xml = mujoco.MjSpec.from_file(str(rig.MODEL_XML))
     size = np.array(spec.geom("frame").size)
-    np.testing.assert_allclose(size, [xml.geom("frame").size[0], L_H, xml.geom("frame").size[2]],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        size, [xml.geom("frame").size[0], L_H, xml.geom("frame").size[2]], rtol=0, atol=1e-12
+    )
     cw = spec.body("counterweight")
     radius = float(xml.geom("counterweight_mass").size[0])
     clamp = np.array(spec.geom("pitch_clamp").fromto)
-    np.testing.assert_allclose(spec.geom("arm_tube").fromto,
-                               [cw.pos[0] - radius, 0.0, 0.0, L_A + clamp[0], 0.0, 0.0],
-                               rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.array(cw.inertia) / cw.mass,
-                               np.array(xml.body("counterweight").inertia)
-                               / xml.body("counterweight").mass, rtol=1e-12)
+    np.testing.assert_allclose(
+        spec.geom("arm_tube").fromto,
+        [cw.pos[0] - radius, 0.0, 0.0, L_A + clamp[0], 0.0, 0.0],
+        rtol=0,
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        np.array(cw.inertia) / cw.mass,
+        np.array(xml.body("counterweight").inertia) / xml.body("counterweight").mass,
+        rtol=1e-12,
+    )
 
 
 def test_quanser_rig_runs_under_random_controls(quanser):
@@ -337,27 +352,41 @@ def test_bad_rig_names_give_one_line(capsys, tmp_path):
     with pytest.raises(ConfigError, match=rf"environment options: rig: {known}"):
         run_config({"rig": "lab"})
     with pytest.raises(StudyError, match=rf"^s.toml: rig: {known}"):
-        Study.from_dict({"plant": "analytic", "rig": "lab", "designs": ["integrated"],
-                         "cases": ["case1"]}, source="s.toml")
+        Study.from_dict(
+            {"plant": "analytic", "rig": "lab", "designs": ["integrated"], "cases": ["case1"]},
+            source="s.toml",
+        )
     for argv in (["run", "--rig", "lab"], ["compare", "--rig", "lab"], ["synth", "--rig", "lab"]):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and ("invalid choice: 'lab'" in err or
-                                               "unknown rig 'lab'" in err), err
+        assert len(err.splitlines()) == 1 and (
+            "invalid choice: 'lab'" in err or "unknown rig 'lab'" in err
+        ), err
 
 
 def test_quanser_refuses_what_its_masses_fix():
-    with pytest.raises(ConfigError, match=r"plant_params: J_eps: the quanser rig's value follows "
-                                          r"from its masses .* it takes J_p, K_f"):
+    with pytest.raises(
+        ConfigError,
+        match=r"plant_params: J_eps: the quanser rig's value follows "
+        r"from its masses .* it takes J_p, K_f",
+    ):
         RunConfig.from_dict({"rig": "quanser", "plant_params": {"J_eps": 1.0}})
     cfg = RunConfig.from_dict({"rig": "quanser", "plant_params": {"K_f": 0.2}})
-    assert cfg.plant_heli_params().K_f == 0.2 and cfg.plant_heli_params().J_eps == QUANSER.params.J_eps
-    with pytest.raises(ValueError, match=r"^HeliParams\.m_h=0: the paper rig's helicopter is its "
-                                         r"pendulum and needs a mass \(a rig with no pendulum "
-                                         r"term: --rig quanser\)$"):
+    assert (
+        cfg.plant_heli_params().K_f == 0.2 and cfg.plant_heli_params().J_eps == QUANSER.params.J_eps
+    )
+    with pytest.raises(
+        ValueError,
+        match=r"^HeliParams\.m_h=0: the paper rig's helicopter is its "
+        r"pendulum and needs a mass \(a rig with no pendulum "
+        r"term: --rig quanser\)$",
+    ):
         rig.build_spec(NOMINAL.replace(m_h=0.0))
-    with pytest.raises(ValueError, match=rf"^HeliParams\.m_h={NOMINAL.m_h}: a rig with its masses "
-                                         r"on the arm line has no pendulum term \(m_h = 0\)$"):
+    with pytest.raises(
+        ValueError,
+        match=rf"^HeliParams\.m_h={NOMINAL.m_h}: a rig with its masses "
+        r"on the arm line has no pendulum term \(m_h = 0\)$",
+    ):
         rig.build_spec(NOMINAL, preset="quanser")
 
 
@@ -368,8 +397,9 @@ def test_hardware_is_exposed_not_applied():
     assert QUANSER.command_settings() == {"limit_V": 24.0}
     cfg = RunConfig(rig="quanser")
     assert cfg.sensor.encoder_counts == [0, 0, 0] and cfg.command.limit_V is None
-    applied = RunConfig(rig="quanser", sensor=QUANSER.sensor_settings(),
-                        command=QUANSER.command_settings())
+    applied = RunConfig(
+        rig="quanser", sensor=QUANSER.sensor_settings(), command=QUANSER.command_settings()
+    )
     assert applied.sensor_chain().encoder_counts == (4096, 4096, 8192)
     assert applied.command_path().limit_V == 24.0
     lab = RunConfig.from_dict(json.loads((ROOT / "examples/rigs/quanser-lab.json").read_text()))
@@ -387,8 +417,9 @@ def test_quanser_run_holds_the_trim(plant):
     give the closed-form trim on average."""
     from heli_mj.jobs.experiment import run_experiment
 
-    exp = run_experiment(RunConfig(plant=plant, rig="quanser", gains="corrected-quanser",
-                                   duration=8.0))
+    exp = run_experiment(
+        RunConfig(plant=plant, rig="quanser", gains="corrected-quanser", duration=8.0)
+    )
     m = exp.metrics
     assert not m["diverged"] and m["rig"] == "quanser"
     assert m["trim_V"] == pytest.approx(QUANSER.trim_voltage(), rel=1e-12)
@@ -433,7 +464,8 @@ def test_shipped_quanser_gains_are_the_synthesis(design):
     shipped = corrected_gains(design, "quanser")
     assert shipped.design_params() == QUANSER.params
     fresh = (S.corrected_gains if design == "integrated" else S.corrected_separated_gains)(
-        QUANSER.params)
+        QUANSER.params
+    )
     for key in MATRIX_KEYS:
         a, b = getattr(shipped, key), getattr(fresh, key)
         assert np.abs(a - b).max() <= 1e-6 * max(1.0, np.abs(b).max()), key
@@ -452,7 +484,8 @@ def test_quanser_design_meets_the_corrected_specification():
     assert lam_c.real.max() < -0.5 and np.abs(lam_c).max() < 10.0
     assert lam_o.real.max() < -20.0 and np.abs(lam_o).max() < 40.0
     assert g.provenance["corrected_design"]["eps1"] == pytest.approx(
-        500.0 * (NOMINAL.b1 / QUANSER.params.b1) ** 2)
+        500.0 * (NOMINAL.b1 / QUANSER.params.b1) ** 2
+    )
 
 
 def test_gains_check_eq11_against_their_own_model():
@@ -486,8 +519,13 @@ def test_synth_on_the_quanser_model_writes_what_corrected_quanser_runs(capsys, t
 def test_a_study_on_the_quanser_rig():
     from heli_mj.jobs.study.spec import Study, run_id
 
-    d = {"plant": "analytic", "designs": ["integrated"], "cases": ["case1"],
-         "gains": ["corrected", "corrected-quanser"], "duration": 1.0}
+    d = {
+        "plant": "analytic",
+        "designs": ["integrated"],
+        "cases": ["case1"],
+        "gains": ["corrected", "corrected-quanser"],
+        "duration": 1.0,
+    }
     paper, quanser = Study.from_dict(d), Study.from_dict({**d, "rig": "quanser"})
     assert {r.config["rig"] for r in quanser.runs()} == {"quanser"}
     assert quanser.base_config().plant_heli_params() == QUANSER.params
@@ -502,8 +540,13 @@ def test_a_study_refuses_a_fixed_quanser_parameter():
     from heli_mj.jobs.study import StudyError
     from heli_mj.jobs.study.spec import Study
 
-    d = {"plant": "analytic", "rig": "quanser", "designs": ["integrated"], "cases": ["case1"],
-         "vary": {"params": {"J_eps": {"values": [0.9, 1.0]}}}}
+    d = {
+        "plant": "analytic",
+        "rig": "quanser",
+        "designs": ["integrated"],
+        "cases": ["case1"],
+        "vary": {"params": {"J_eps": {"values": [0.9, 1.0]}}},
+    }
     with pytest.raises(StudyError, match=r"vary.params.J_eps: J_eps: the quanser rig's value"):
         Study.from_dict(d, source="s.toml")
 

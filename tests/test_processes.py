@@ -25,7 +25,7 @@ from heli_mj.cli import main
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
 
-HOSTILE = '''
+HOSTILE = """
 import os, sys, time
 import numpy as np
 
@@ -99,7 +99,7 @@ class Wide(C):
 
 def wide(params, Ts):
     return Wide("ok")
-'''
+"""
 
 STUDY = """
 name = "procs"
@@ -120,13 +120,19 @@ relative = true
 """
 
 
-def _study(tmp_path: Path, controllers=(), designs=("integrated",), samples=1,
-           duration=0.6) -> Path:
+def _study(
+    tmp_path: Path, controllers=(), designs=("integrated",), samples=1, duration=0.6
+) -> Path:
     (tmp_path / "hostile.py").write_text(HOSTILE)
     path = tmp_path / "study.toml"
-    path.write_text(STUDY.format(designs=json.dumps(list(designs)),
-                                 controllers=json.dumps([f"hostile.py:{c}" for c in controllers]),
-                                 samples=samples, duration=duration))
+    path.write_text(
+        STUDY.format(
+            designs=json.dumps(list(designs)),
+            controllers=json.dumps([f"hostile.py:{c}" for c in controllers]),
+            samples=samples,
+            duration=duration,
+        )
+    )
     return path
 
 
@@ -188,9 +194,15 @@ def _gone(sid: int, timeout: float = 5.0) -> list[int]:
 def test_a_killed_pool_worker_ends_the_study_with_exit_1_and_a_resumable_store(tmp_path):
     path = _study(tmp_path, samples=300, duration=5.0)
     out = tmp_path / "out"
-    proc = subprocess.Popen(_cli("study", str(path), "--out", str(out), "--jobs", "2"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
-                            start_new_session=True, cwd=tmp_path)
+    proc = subprocess.Popen(
+        _cli("study", str(path), "--out", str(out), "--jobs", "2"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        start_new_session=True,
+        cwd=tmp_path,
+    )
     try:
         deadline = time.monotonic() + 120
         while _count(out) < 1 and time.monotonic() < deadline and proc.poll() is None:
@@ -212,8 +224,14 @@ def test_a_killed_pool_worker_ends_the_study_with_exit_1_and_a_resumable_store(t
     assert not left, f"left behind: {left}"
     stored = _count(out)
     assert 0 < stored < 300
-    again = subprocess.run(_cli("study", str(path), "--out", str(out), "--jobs", "1"),
-                           capture_output=True, text=True, env=ENV, timeout=300, cwd=tmp_path)
+    again = subprocess.run(
+        _cli("study", str(path), "--out", str(out), "--jobs", "1"),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert again.returncode == 0, again.stderr
     assert _count(out) == 300
 
@@ -226,10 +244,15 @@ def test_hostile_controllers_in_a_study_become_error_rows_with_their_reason(tmp_
     modes = ["ok", "osexit", "segv", "exit0", "kbd", "sleep", "busy", "fork"]
     path = _study(tmp_path, controllers=modes, designs=())
     out = tmp_path / "out"
-    proc = subprocess.Popen(_cli("study", str(path), "--out", str(out), "--jobs", str(jobs),
-                                 "--run-time-limit", "2"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
-                            start_new_session=True, cwd=tmp_path)
+    proc = subprocess.Popen(
+        _cli("study", str(path), "--out", str(out), "--jobs", str(jobs), "--run-time-limit", "2"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        start_new_session=True,
+        cwd=tmp_path,
+    )
     try:
         stdout, stderr = proc.communicate(timeout=240)
         left = _gone(proc.pid)
@@ -240,10 +263,14 @@ def test_hostile_controllers_in_a_study_become_error_rows_with_their_reason(tmp_
     assert not left, f"left behind (a fork of the controller?): {left}"
     rows = {d.rsplit(":", 1)[1]: (status, error) for d, status, error in _rows(out)}
     assert set(rows) == set(modes)
-    expect = {"osexit": "exited with code 7", "segv": "killed by SIGSEGV",
-              "exit0": "step() raised at t = 0.5010 s: SystemExit: 0",
-              "kbd": "step() raised at t = 0.5010 s: KeyboardInterrupt",
-              "sleep": "wall-clock limit of 2 s", "busy": "wall-clock limit of 2 s"}
+    expect = {
+        "osexit": "exited with code 7",
+        "segv": "killed by SIGSEGV",
+        "exit0": "step() raised at t = 0.5010 s: SystemExit: 0",
+        "kbd": "step() raised at t = 0.5010 s: KeyboardInterrupt",
+        "sleep": "wall-clock limit of 2 s",
+        "busy": "wall-clock limit of 2 s",
+    }
     for mode, text in expect.items():
         status, error = rows[mode]
         assert status == "error" and text in error, (mode, rows[mode])
@@ -253,9 +280,15 @@ def test_hostile_controllers_in_a_study_become_error_rows_with_their_reason(tmp_
 def test_ctrl_c_stops_a_study_whose_controller_hangs_within_seconds(tmp_path):
     path = _study(tmp_path, controllers=["sleep", "busy"], designs=(), samples=4)
     out = tmp_path / "out"
-    proc = subprocess.Popen(_cli("study", str(path), "--out", str(out), "--jobs", "2"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
-                            start_new_session=True, cwd=tmp_path)
+    proc = subprocess.Popen(
+        _cli("study", str(path), "--out", str(out), "--jobs", "2"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        start_new_session=True,
+        cwd=tmp_path,
+    )
     try:
         deadline = time.monotonic() + 120  # until the hung runs are under way
         while time.monotonic() < deadline and len(_session(proc.pid)) < 5:
@@ -281,11 +314,26 @@ def test_ctrl_c_stops_a_study_whose_controller_hangs_within_seconds(tmp_path):
 def test_one_signal_stops_a_run_whose_controller_hangs(tmp_path, mode, sig):
     (tmp_path / "hostile.py").write_text(HOSTILE)
     out = tmp_path / "run"
-    proc = subprocess.Popen(_cli("run", "--plant", "analytic", "--duration", "2", "--no-video",
-                                 "--no-plots", "--controller", f"hostile.py:{mode}", "--out",
-                                 str(out)),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
-                            cwd=tmp_path)
+    proc = subprocess.Popen(
+        _cli(
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "2",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            f"hostile.py:{mode}",
+            "--out",
+            str(out),
+        ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        cwd=tmp_path,
+    )
     try:
         deadline = time.monotonic() + 120
         while not (out / "run.mcap.partial").exists() and time.monotonic() < deadline:
@@ -314,8 +362,21 @@ def test_one_signal_stops_a_run_whose_controller_hangs(tmp_path, mode, sig):
 def test_a_controller_exiting_in_step_is_a_failed_run_with_its_files(tmp_path, capsys, mode):
     (tmp_path / "hostile.py").write_text(HOSTILE)
     out = tmp_path / "run"
-    rc = main(["run", "--plant", "analytic", "--duration", "1", "--no-video", "--no-plots",
-               "--controller", f"{tmp_path / 'hostile.py'}:{mode}", "--out", str(out)])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "1",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            f"{tmp_path / 'hostile.py'}:{mode}",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 1, capsys.readouterr().err  # neither 0 (sys.exit(0)) nor 130 (no signal)
     m = json.loads((out / "metrics.json").read_text())
     assert m["diverged"] is True and "step() raised at t = 0.5010 s" in m["diverged_reason"]
@@ -326,22 +387,38 @@ def test_a_controller_exiting_in_step_is_a_failed_run_with_its_files(tmp_path, c
 # -- item 14: controller checks with gaps --------------------------------------------------
 
 
-@pytest.mark.parametrize(("factory", "message"), [
-    ("factory_exit", "factory_exit(params, Ts) raised SystemExit: 0"),
-    ("nan_ts", "Ts must be a positive, finite number of seconds, got nan"),
-    ("klass", "is the class C, not an instance"),
-    ("reset_raises", "reset() raised RuntimeError: no reset"),
-    ("bogus", "kernel() must return (tick, constants, state)"),
-    ("wide", "signal_shapes declare 2048 values; at most 2046"),
-    ("str", "must return 2 real numbers (volts), got list of strings"),
-    ("bool", "must return 2 real numbers (volts), got list of booleans"),
-    ("complex", "must return 2 real numbers (volts), got list of complex numbers"),
-])
+@pytest.mark.parametrize(
+    ("factory", "message"),
+    [
+        ("factory_exit", "factory_exit(params, Ts) raised SystemExit: 0"),
+        ("nan_ts", "Ts must be a positive, finite number of seconds, got nan"),
+        ("klass", "is the class C, not an instance"),
+        ("reset_raises", "reset() raised RuntimeError: no reset"),
+        ("bogus", "kernel() must return (tick, constants, state)"),
+        ("wide", "signal_shapes declare 2048 values; at most 2046"),
+        ("str", "must return 2 real numbers (volts), got list of strings"),
+        ("bool", "must return 2 real numbers (volts), got list of booleans"),
+        ("complex", "must return 2 real numbers (volts), got list of complex numbers"),
+    ],
+)
 def test_a_controller_that_cannot_run_is_one_line_and_exit_2(tmp_path, capsys, factory, message):
     (tmp_path / "hostile.py").write_text(HOSTILE)
     spec = f"{tmp_path / 'hostile.py'}:{factory}"
-    rc = main(["run", "--plant", "analytic", "--duration", "1", "--no-video", "--no-plots",
-               "--controller", spec, "--out", str(tmp_path / "run")])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "1",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            spec,
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("heli-mj:")]
     assert rc == 2 and len(err) == 1, err
     assert err[0].startswith(f"heli-mj: error: controller {spec}:") and message in err[0], err
@@ -349,8 +426,20 @@ def test_a_controller_that_cannot_run_is_one_line_and_exit_2(tmp_path, capsys, f
 
 def test_an_import_that_exits_is_one_line_and_exit_2(tmp_path, capsys):
     (tmp_path / "leaves.py").write_text("import sys\nsys.exit(0)\n")
-    rc = main(["run", "--plant", "analytic", "--duration", "1", "--no-video", "--controller",
-               f"{tmp_path / 'leaves.py'}:make", "--out", str(tmp_path / "run")])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "1",
+            "--no-video",
+            "--controller",
+            f"{tmp_path / 'leaves.py'}:make",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
     assert rc == 2
     assert "leaves.py failed: SystemExit: 0" in capsys.readouterr().err
 
@@ -372,18 +461,28 @@ def _signal_at(module: str, fn: str, sig: str, argv: list[str]) -> str:
     """)
 
 
-@pytest.mark.parametrize(("command", "module", "fn"), [
-    ("study", "heli_mj.jobs.study.report", "write_report"),
-    ("boundary", "heli_mj.jobs.falsify.boundary", "write_report"),
-])
+@pytest.mark.parametrize(
+    ("command", "module", "fn"),
+    [
+        ("study", "heli_mj.jobs.study.report", "write_report"),
+        ("boundary", "heli_mj.jobs.falsify.boundary", "write_report"),
+    ],
+)
 def test_a_signal_during_the_report_phase_gives_128_plus_signal_and_a_note(
-        tmp_path, command, module, fn):
+    tmp_path, command, module, fn
+):
     path = _study(tmp_path, samples=2, duration=0.5)
     argv = [command, str(path), "--out", str(tmp_path / "out"), "--jobs", "1"]
     if command == "boundary":
         argv += ["--x", "params.K_f", "--budget", "3"]
-    proc = subprocess.run([sys.executable, "-c", _signal_at(module, fn, "SIGTERM", argv)],
-                          capture_output=True, text=True, env=ENV, timeout=240, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-c", _signal_at(module, fn, "SIGTERM", argv)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=240,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 143, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "SIGTERM arrived after the runs were complete" in proc.stderr
@@ -418,8 +517,9 @@ def test_a_full_store_is_a_failure_of_the_machine_exit_1(tmp_path):
     assert code == 1 and "the disk is full" in line and "study.sqlite" in line, line
 
 
-def test_a_lock_on_the_store_is_one_line_at_start_and_a_failure_mid_study(tmp_path,
-                                                                           monkeypatch, capsys):
+def test_a_lock_on_the_store_is_one_line_at_start_and_a_failure_mid_study(
+    tmp_path, monkeypatch, capsys
+):
     from heli_mj.cli.errors import classify
     from heli_mj.jobs.study import store as store_module
     from heli_mj.jobs.study.spec import StudyFailure
@@ -453,8 +553,7 @@ def test_the_error_handler_imports_nothing_heavy():
         print(sorted(m for m in ("cvxpy", "scipy", "mujoco", "numpy", "numba")
                      if m in sys.modules))
     """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
 
 

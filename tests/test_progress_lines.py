@@ -30,9 +30,11 @@ def test_a_long_phase_on_a_log_is_a_line_a_minute_and_one_at_the_end(capsys, clo
     err = capsys.readouterr().err
     assert "\r" not in err
     lines = err.splitlines()
-    assert lines[:3] == ["mujoco case3: simulate: 5900/20000 step",
-                         "mujoco case3: simulate: 11900/20000 step",
-                         "mujoco case3: simulate: 17900/20000 step"]
+    assert lines[:3] == [
+        "mujoco case3: simulate: 5900/20000 step",
+        "mujoco case3: simulate: 11900/20000 step",
+        "mujoco case3: simulate: 17900/20000 step",
+    ]
     assert lines[3:] == ["mujoco case3: simulate: done, 20000 step in 201 s"]
 
 
@@ -50,13 +52,26 @@ def test_an_unfinished_long_phase_says_where_it_stopped(capsys, clock):
         bars("simulate", k, 1000)
     bars.close()
     lines = capsys.readouterr().err.splitlines()
-    assert lines == ["analytic case3: simulate: 59/1000 step",
-                     "analytic case3: simulate: left at 99/1000 step"]
+    assert lines == [
+        "analytic case3: simulate: 59/1000 step",
+        "analytic case3: simulate: left at 99/1000 step",
+    ]
 
 
 def test_a_run_into_a_log_writes_no_carriage_returns(tmp_path, capsys):
-    rc = main(["run", "--plant", "analytic", "--duration", "2", "--no-video", "--no-plots",
-               "--out", str(tmp_path / "run")])
+    rc = main(
+        [
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "2",
+            "--no-video",
+            "--no-plots",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
     assert rc == 0
     err = capsys.readouterr().err
     assert "\r" not in err and "%|" not in err, err

@@ -71,16 +71,29 @@ def test_every_design_and_case_has_twenty_seeds_and_seed_zero_is_the_reported_ru
     table's run (the claims rest on the same runs the report shows)."""
     _, _, results = report
     samples = results["seed_samples"]
-    assert set(samples) == {f"{s}/{c}/{d}" for c in ("case1", "case2", "case3")
-                            for s, d in (("paper", "nominal"), ("paper", "integrated"),
-                                         ("corrected", "nominal"), ("corrected", "separated"),
-                                         ("corrected", "integrated"))}
+    assert set(samples) == {
+        f"{s}/{c}/{d}"
+        for c in ("case1", "case2", "case3")
+        for s, d in (
+            ("paper", "nominal"),
+            ("paper", "integrated"),
+            ("corrected", "nominal"),
+            ("corrected", "separated"),
+            ("corrected", "integrated"),
+        )
+    }
     for key, runs in samples.items():
         assert [r["seed"] for r in runs] == list(range(N_SEEDS)), key
     for m in results["runs"]:
         s0 = samples[f"{m['gains']}/{m['case']}/{m['design']}"][0]
-        for k in ("rms_elev_last10_deg", "rms_pitch_last10_deg", "settling_time_s",
-                  "sat_fraction", "fe_rms_V", "stop_hit"):
+        for k in (
+            "rms_elev_last10_deg",
+            "rms_pitch_last10_deg",
+            "settling_time_s",
+            "sat_fraction",
+            "fe_rms_V",
+            "stop_hit",
+        ):
             assert s0[k] == m[k], (k, m)
     # different seeds are different noise: the FE RMS of one design is not constant
     fe = [r["fe_rms_V"] for r in samples["corrected/case2/integrated"]]
@@ -95,21 +108,31 @@ REP, NOT, ND, PART, NA = "reproduced", "not reproduced", "not distinguishable", 
 SAME = "no practical difference"
 # The practical thresholds, written out again: 5 % of the larger mean, at least these.
 REL = 0.05
-FLOOR = {"settling_censored_s": 0.1, "overshoot_deg": 0.1, "iae5_deg_s": 0.5, "fe_rms_V": 0.005,
-         "rms_elev_last10_deg": 0.05, "rms_pitch_last10_deg": 0.05, "effort_rms_V": 0.05}
+FLOOR = {
+    "settling_censored_s": 0.1,
+    "overshoot_deg": 0.1,
+    "iae5_deg_s": 0.5,
+    "fe_rms_V": 0.005,
+    "rms_elev_last10_deg": 0.05,
+    "rms_pitch_last10_deg": 0.05,
+    "effort_rms_V": 0.05,
+}
 
 
 def interval(values):
     """(mean, lo, hi): the 95 % Student-t interval of the mean."""
     assert all(v is not None and math.isfinite(v) for v in values)
     m = statistics.fmean(values)
-    half = student_t.interval(0.95, len(values) - 1)[1] * statistics.stdev(values) / math.sqrt(
-        len(values))
+    half = (
+        student_t.interval(0.95, len(values) - 1)[1]
+        * statistics.stdev(values)
+        / math.sqrt(len(values))
+    )
     return m, m - half, m + half
 
 
 def cmp(a, b, key):
-    """"same" if the means differ by less than the key's practical threshold; else -1 if
+    """ "same" if the means differ by less than the key's practical threshold; else -1 if
     interval a lies below b, +1 above, 0 if they overlap."""
     am, alo, ahi = interval(a)
     bm, blo, bhi = interval(b)
@@ -142,8 +165,12 @@ class Recompute:
         return None if runs is None else any(self.stab(r) for r in runs)
 
     def best(self, case, others, keys):
-        rel = [cmp(self.values(case, "integrated", k), self.values(case, o, k), k)
-               for k in keys for o in others if self.get(case, o) is not None]
+        rel = [
+            cmp(self.values(case, "integrated", k), self.values(case, o, k), k)
+            for k in keys
+            for o in others
+            if self.get(case, o) is not None
+        ]
         if 1 in rel:
             return NOT
         if any(self.get(case, o) is None for o in others):
@@ -187,8 +214,10 @@ def expected(cid, R):
             return NA
         flags, undecided = [], False
         for key in ("iae5_deg_s", "overshoot_deg", "settling_censored_s"):
-            rel = [cmp(R.values(c, "separated", key), R.values(c, "integrated", key), key)
-                   for c in cases]
+            rel = [
+                cmp(R.values(c, "separated", key), R.values(c, "integrated", key), key)
+                for c in cases
+            ]
             if -1 in rel or "same" in rel:
                 flags.append(False)
             elif all(r == 1 for r in rel):
@@ -201,8 +230,11 @@ def expected(cid, R):
         got = [R.all_stab("case1", d) for d in ("nominal", "separated", "integrated")]
         return NOT if False in got else NA if None in got else REP
     if cid == "6.1-similar-effort":
-        means = [statistics.fmean(R.values("case1", d, "effort_rms_V"))
-                 for d in ("nominal", "separated", "integrated") if R.get("case1", d)]
+        means = [
+            statistics.fmean(R.values("case1", d, "effort_rms_V"))
+            for d in ("nominal", "separated", "integrated")
+            if R.get("case1", d)
+        ]
         if max(means) / min(means) > SIMILAR:  # 'similar' is its own threshold
             return NOT
         return NA if len(means) < 3 else REP
@@ -220,17 +252,21 @@ def expected(cid, R):
         runs = R.get("case2", "separated")
         if runs is None:
             return NA
-        return parts([all(r["rms_elev_last10_deg"] < STABLE for r in runs),
-                      all(r["rms_pitch_last10_deg"] >= STABLE for r in runs)])
+        return parts(
+            [
+                all(r["rms_elev_last10_deg"] < STABLE for r in runs),
+                all(r["rms_pitch_last10_deg"] >= STABLE for r in runs),
+            ]
+        )
     if cid in ("6.2-nominal-saturates", "6.3-nominal-saturates"):
         runs = R.get(cid[:3].replace("6.", "case"), "nominal")
-        return parts([all(r["stop_hit"] for r in runs),
-                      all(r["sat_fraction"] > SAT for r in runs)])
+        return parts([all(r["stop_hit"] for r in runs), all(r["sat_fraction"] > SAT for r in runs)])
     if cid == "6.3-better-fe":
         return R.best("case3", ("nominal", "separated"), ("fe_rms_V",))
     if cid == "6.3-better-stabilisation":
-        return R.best("case3", ("nominal", "separated"),
-                      ("rms_elev_last10_deg", "rms_pitch_last10_deg"))
+        return R.best(
+            "case3", ("nominal", "separated"), ("rms_elev_last10_deg", "rms_pitch_last10_deg")
+        )
     if cid == "6.3-separated-pitch":
         return R.osc("case3")
     if cid == "6-summary-best-transient":
@@ -239,13 +275,21 @@ def expected(cid, R):
         best = combine([R.best(c, ("nominal", "separated"), TRANSIENT) for c in cases])
         return combine([stab_out, best])
     if cid == "6-summary-integrated-no-saturation":  # avoids: at most SAT, the same split
-        return REP if all(r["sat_fraction"] <= SAT for c in cases
-                          for r in R.get(c, "integrated")) else NOT
+        return (
+            REP
+            if all(r["sat_fraction"] <= SAT for c in cases for r in R.get(c, "integrated"))
+            else NOT
+        )
     if cid == "6-summary-separated-no-saturation":
         if R.get("case2", "separated") is None:
             return NA
-        return REP if all(r["sat_fraction"] <= SAT for c in ("case2", "case3")
-                          for r in R.get(c, "separated")) else NOT
+        return (
+            REP
+            if all(
+                r["sat_fraction"] <= SAT for c in ("case2", "case3") for r in R.get(c, "separated")
+            )
+            else NOT
+        )
     if cid == "6-summary-separated-pitch":
         return combine([R.osc("case2"), R.osc("case3")])
     if cid == "6-summary-better-fe":
@@ -280,10 +324,19 @@ def test_every_claim_verdict_follows_from_its_numbers(report):
         if c["source"] == "printed values":
             assert c["outcome"] == expected_lmi(c["id"], results), c["id"]
             continue
-        assert c["outcome"] == expected(c["id"], Recompute(samples, c["source"])), \
-            (c["id"], c["source"], c["verdict"])
-        head = {REP: "reproduced", NOT: "**not reproduced**", ND: "not distinguishable",
-                PART: "partly", NA: "n/a", SAME: SAME}[c["outcome"]]
+        assert c["outcome"] == expected(c["id"], Recompute(samples, c["source"])), (
+            c["id"],
+            c["source"],
+            c["verdict"],
+        )
+        head = {
+            REP: "reproduced",
+            NOT: "**not reproduced**",
+            ND: "not distinguishable",
+            PART: "partly",
+            NA: "n/a",
+            SAME: SAME,
+        }[c["outcome"]]
         assert c["verdict"].startswith(head)
         for cd, by_key in c["stats"].items():
             case, design = cd.split("/")
@@ -308,12 +361,18 @@ def test_the_overclaims_of_the_issue_are_not_reproduced(report):
     make 'best transients', 'only integrated' and 'separated avoids saturation' fail."""
     _, _, results = report
     by = {(c["id"], c["source"]): c for c in results["claims"]}
-    for cid in ("6.1-best-transient", "6.2-only-integrated", "6-summary-separated-no-saturation",
-                "6.3-separated-pitch"):
+    for cid in (
+        "6.1-best-transient",
+        "6.2-only-integrated",
+        "6-summary-separated-no-saturation",
+        "6.3-separated-pitch",
+    ):
         assert by[(cid, "corrected")]["outcome"] == NOT, cid
     s = results["seed_samples"]
-    settle = {d: statistics.fmean(r["settling_censored_s"] for r in s[f"corrected/case1/{d}"])
-              for d in ("nominal", "separated", "integrated")}
+    settle = {
+        d: statistics.fmean(r["settling_censored_s"] for r in s[f"corrected/case1/{d}"])
+        for d in ("nominal", "separated", "integrated")
+    }
     assert settle["integrated"] > settle["separated"] > settle["nominal"]
     assert all(r["sat_fraction"] > 0.03 for r in s["corrected/case2/separated"])
 
@@ -326,30 +385,73 @@ def _world(changes=None, spread=None):
     (seed k multiplies every value by 1 + 1e-3 k, or by ``1 + spread k / 20`` where
     ``spread`` names a (case, design))."""
     base = {
-        "nominal": dict(rms_elev_last10_deg=10.0, rms_pitch_last10_deg=32.0, stop_hit=True,
-                        sat_fraction=0.2, fe_rms_V=3.0, settling_censored_s=20.0,
-                        overshoot_deg=5.0, iae5_deg_s=60.0, effort_rms_V=1.1),
-        "separated": dict(rms_elev_last10_deg=0.2, rms_pitch_last10_deg=3.0, stop_hit=False,
-                          sat_fraction=0.0, fe_rms_V=0.3, settling_censored_s=20.0,
-                          overshoot_deg=8.0, iae5_deg_s=40.0, effort_rms_V=1.05),
-        "integrated": dict(rms_elev_last10_deg=0.1, rms_pitch_last10_deg=0.1, stop_hit=False,
-                           sat_fraction=0.0, fe_rms_V=0.1, settling_censored_s=2.0,
-                           overshoot_deg=1.0, iae5_deg_s=20.0, effort_rms_V=1.0),
+        "nominal": dict(
+            rms_elev_last10_deg=10.0,
+            rms_pitch_last10_deg=32.0,
+            stop_hit=True,
+            sat_fraction=0.2,
+            fe_rms_V=3.0,
+            settling_censored_s=20.0,
+            overshoot_deg=5.0,
+            iae5_deg_s=60.0,
+            effort_rms_V=1.1,
+        ),
+        "separated": dict(
+            rms_elev_last10_deg=0.2,
+            rms_pitch_last10_deg=3.0,
+            stop_hit=False,
+            sat_fraction=0.0,
+            fe_rms_V=0.3,
+            settling_censored_s=20.0,
+            overshoot_deg=8.0,
+            iae5_deg_s=40.0,
+            effort_rms_V=1.05,
+        ),
+        "integrated": dict(
+            rms_elev_last10_deg=0.1,
+            rms_pitch_last10_deg=0.1,
+            stop_hit=False,
+            sat_fraction=0.0,
+            fe_rms_V=0.1,
+            settling_censored_s=2.0,
+            overshoot_deg=1.0,
+            iae5_deg_s=20.0,
+            effort_rms_V=1.0,
+        ),
     }
-    case1 = {"nominal": dict(rms_elev_last10_deg=0.2, rms_pitch_last10_deg=0.3, stop_hit=False,
-                             sat_fraction=0.0, settling_censored_s=3.0, iae5_deg_s=30.0),
-             "separated": dict(rms_pitch_last10_deg=0.4, settling_censored_s=4.0)}
+    case1 = {
+        "nominal": dict(
+            rms_elev_last10_deg=0.2,
+            rms_pitch_last10_deg=0.3,
+            stop_hit=False,
+            sat_fraction=0.0,
+            settling_censored_s=3.0,
+            iae5_deg_s=30.0,
+        ),
+        "separated": dict(rms_pitch_last10_deg=0.4, settling_censored_s=4.0),
+    }
     changes, spread = changes or {}, spread or {}
     samples = {}
     for case in ("case1", "case2", "case3"):
         for design, vals in base.items():
-            vals = {**vals, **(case1.get(design, {}) if case == "case1" else {}),
-                    **changes.get((case, design), {})}
+            vals = {
+                **vals,
+                **(case1.get(design, {}) if case == "case1" else {}),
+                **changes.get((case, design), {}),
+            }
             w = spread.get((case, design), 0.02) / N_SEEDS
             samples[("corrected", case, design)] = [
-                {**{k: (v * (1 + w * k_) if isinstance(v, float) and v else v)
-                    for k, v in vals.items()}, "seed": k_, "diverged": False,
-                 "settling_time_s": None} for k_ in range(N_SEEDS)]
+                {
+                    **{
+                        k: (v * (1 + w * k_) if isinstance(v, float) and v else v)
+                        for k, v in vals.items()
+                    },
+                    "seed": k_,
+                    "diverged": False,
+                    "settling_time_s": None,
+                }
+                for k_ in range(N_SEEDS)
+            ]
     return samples
 
 
@@ -372,8 +474,12 @@ def test_criteria_pass_in_a_world_where_the_paper_holds_and_fail_when_it_does_no
     assert tie["6-summary-best-transient"] == PART
     # settling 2.8 +- 0.59 s against nominal's 3.03 s: 0.23 s apart (above the 0.15 s
     # threshold), intervals overlapping
-    overlap = _outcomes(_world({("case1", "integrated"): dict(settling_censored_s=1.85)},
-                               spread={("case1", "integrated"): 1.08}))
+    overlap = _outcomes(
+        _world(
+            {("case1", "integrated"): dict(settling_censored_s=1.85)},
+            spread={("case1", "integrated"): 1.08},
+        )
+    )
     assert overlap["6.1-best-transient"] == ND
     sat = _outcomes(_world({("case3", "separated"): dict(sat_fraction=0.04)}))
     assert sat["6-summary-separated-no-saturation"] == NOT
@@ -392,8 +498,9 @@ def test_a_difference_below_the_practical_threshold_is_no_difference_whatever_th
     assert fe["6.2-better-fe"] == SAME
     fe10 = _outcomes(_world({("case2", "separated"): dict(fe_rms_V=0.11)}))
     assert fe10["6.2-better-fe"] == REP
-    little = _outcomes(_world({(c, "separated"): dict(sat_fraction=0.0039)
-                               for c in ("case2", "case3")}))
+    little = _outcomes(
+        _world({(c, "separated"): dict(sat_fraction=0.0039) for c in ("case2", "case3")})
+    )
     assert little["6-summary-separated-no-saturation"] == REP
     more = _outcomes(_world({("case2", "separated"): dict(sat_fraction=0.015)}))
     assert more["6-summary-separated-no-saturation"] == NOT
@@ -412,8 +519,14 @@ def test_seeds_other_than_the_first_vary_onset_pose_and_parameters_within_table_
     assert drawn[0] == C.seed_settings(1, 0)  # a pure function of the seed
     assert len({d["fault_shift_s"] for d in drawn}) == len(drawn)
     printed = {"J_eps": 0.91, "J_p": 0.0364, "K_f": 0.5, "m_h": 1.01, "L_a": 0.66, "L_h": 0.177}
-    half_unit = {"J_eps": 0.005, "J_p": 0.00005, "K_f": 0.05, "m_h": 0.005, "L_a": 0.005,
-                 "L_h": 0.0005}
+    half_unit = {
+        "J_eps": 0.005,
+        "J_p": 0.00005,
+        "K_f": 0.05,
+        "m_h": 0.005,
+        "L_a": 0.005,
+        "L_h": 0.0005,
+    }
     for d in drawn:
         assert 0.0 <= d["fault_shift_s"] <= 1.0
         assert abs(d["x0_deg"][0] - 30.0) <= 1.5 and abs(d["x0_deg"][1] - 18.0) <= 1.5
@@ -450,12 +563,17 @@ def test_gamma_floor_table_lies_below_every_minimal_gamma_and_hugs_it(report):
             continue
         if r["feasible"]:
             assert r["floor"] < r["min_gamma"], r
-        if r["eps1"] >= FLOOR_HUG_EPS1 and r["eps3"] <= 0.015 and not r["regions"] \
-                and r["feasible"]:
+        if (
+            r["eps1"] >= FLOOR_HUG_EPS1
+            and r["eps3"] <= 0.015
+            and not r["regions"]
+            and r["feasible"]
+        ):
             assert r["min_gamma"] < r["floor"] * (1 + FLOOR_HUG_REL), r
     paper = next(r for r in rows if r["eps1"] == 50.0 and not r["regions"])
-    assert paper["min_gamma"] == pytest.approx(results["lmi"]["thm4_matched_min"]["gamma"],
-                                               rel=1e-6)
+    assert paper["min_gamma"] == pytest.approx(
+        results["lmi"]["thm4_matched_min"]["gamma"], rel=1e-6
+    )
     assert "gamma_min(eps1) = sigma / sqrt(1 - sigma^2 / eps1)" in text
     assert f"{paper['floor']:.5g}" in text
 
@@ -470,8 +588,14 @@ def test_corrected_design_section_lists_every_parameter_readably(report):
     assert "{" not in sec.replace("1_{4x2}", "")
     for v in (i["eps1"], i["eps3"]):
         assert f"| {v:.3g} |" in sec
-    for v in (i["gamma"], i["gamma_min"], s["gamma_s1"], s["gamma_s1_min"], s["gamma_s2"],
-              s["gamma_s2_min"]):
+    for v in (
+        i["gamma"],
+        i["gamma_min"],
+        s["gamma_s1"],
+        s["gamma_s1_min"],
+        s["gamma_s2"],
+        s["gamma_s2_min"],
+    ):
         assert f"{v:.4g}" in sec
     assert i["gamma_ratio"] == pytest.approx(1.1, rel=1e-9)
     assert f"{i['theta0']:.3g}" in sec and f"{s['theta0']:.3g}" in sec
@@ -507,8 +631,10 @@ def test_literal_filter_is_simulated_and_fails_everywhere(report):
     lit = results["literal_filter"]
     assert lit["tau_s"] == pytest.approx(2 * math.pi * 7.0, rel=1e-12)
     assert len(lit["runs"]) == 15
-    assert all(m["stop_hit"] and not (m["rms_elev_last10_deg"] < 1.0
-                                      and m["rms_pitch_last10_deg"] < 1.0) for m in lit["runs"])
+    assert all(
+        m["stop_hit"] and not (m["rms_elev_last10_deg"] < 1.0 and m["rms_pitch_last10_deg"] < 1.0)
+        for m in lit["runs"]
+    )
     assert all(r["spectral_radius"] > 1.0 for r in lit["linear"])
     assert "## The printed filter read literally" in text
 
@@ -524,12 +650,15 @@ def test_a_stop_between_runs_writes_no_report_and_says_so(tmp_path):
         return len(calls) > 3
 
     seen = []
-    assert write_report(tmp_path, progress=lambda d, n: seen.append(d), stop_requested=stop) \
-        is None
+    assert write_report(tmp_path, progress=lambda d, n: seen.append(d), stop_requested=stop) is None
     assert seen == [1, 2, 3]
     assert not (tmp_path / "report.md").exists()
     assert not (tmp_path / "results.json").exists()
     assert not list((tmp_path / "figures").glob("*.png"))
     assert sorted(p.name for p in (tmp_path / "gains").glob("*.json")) == [
-        "corrected-integrated.json", "corrected-nominal.json", "corrected-separated.json",
-        "paper-integrated.json", "paper-nominal.json"]
+        "corrected-integrated.json",
+        "corrected-nominal.json",
+        "corrected-separated.json",
+        "paper-integrated.json",
+        "paper-nominal.json",
+    ]

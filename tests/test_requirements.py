@@ -67,12 +67,14 @@ def test_requirement_on_a_hand_made_trajectory():
     for name in ("u_ctrl", "u0", "v", "u", "y"):
         getattr(traj, name)[:] = 0.0
     sig = rq.run_signals(traj, dt=0.1, duration=1.0)
-    req = rq.compile_requirement("settle", "always[0.4:0.9](abs(elev_err_deg) <= 1)",
-                                 dt=0.1, duration=1.0)
+    req = rq.compile_requirement(
+        "settle", "always[0.4:0.9](abs(elev_err_deg) <= 1)", dt=0.1, duration=1.0
+    )
     # samples 4..9: max |elev| = 0.5 -> margin 1 - 0.5
     assert req.robustness(sig) == pytest.approx(0.5)
-    early = rq.compile_requirement("early", "always[0.2:0.4](abs(elev_deg) <= 1)",
-                                   dt=0.1, duration=1.0)
+    early = rq.compile_requirement(
+        "early", "always[0.2:0.4](abs(elev_deg) <= 1)", dt=0.1, duration=1.0
+    )
     assert early.robustness(sig) == pytest.approx(1.0 - 1.5)
     # A record that ended early (divergence) is held at its last sample to the duration.
     short = traj.truncate(3)
@@ -84,8 +86,9 @@ def test_requirement_on_a_hand_made_trajectory():
     fe = rq.compile_requirement("fe", "always(abs(fe_front) <= 1)", dt=0.1, duration=1.0)
     assert math.isnan(fe.robustness(sig))
     # No fault in the scenario: the time since onset is -inf, the implication vacuous.
-    vac = rq.compile_requirement("v", "always((since_fault_s >= 0) -> (elev_deg <= 1))",
-                                 dt=0.1, duration=1.0)
+    vac = rq.compile_requirement(
+        "v", "always((since_fault_s >= 0) -> (elev_deg <= 1))", dt=0.1, duration=1.0
+    )
     assert vac.robustness(sig) == math.inf
     onset = rq.run_signals(traj, dt=0.1, duration=1.0, fault_onset_s=0.25)
     # k: max(-(t - 0.25), 1 - elev): 0.25, 0.15, 0.05 (elev 1.5 at 0.2 s, 0.05 s before the
@@ -141,9 +144,11 @@ def test_numpy_equals_rtamt_on_a_run():
 
     exp = run_experiment(RunConfig(plant="analytic", case="case3", gains="paper", duration=3.0))
     sig = rq.experiment_signals(exp)
-    for text in ("always[1:3](abs(elev_err_deg) <= 5 and abs(pitch_err_deg) <= 5)",
-                 "always((since_fault_s >= 1) -> (abs(fe_front) <= 0.5))",
-                 "eventually[0:2](abs(pitch_rate_deg_s) < 1)"):
+    for text in (
+        "always[1:3](abs(elev_err_deg) <= 5 and abs(pitch_err_deg) <= 5)",
+        "always((since_fault_s >= 1) -> (abs(fe_front) <= 0.5))",
+        "eventually[0:2](abs(pitch_rate_deg_s) < 1)",
+    ):
         req = rq.compile_requirement("r", text, dt=exp.config.dt_control, duration=3.0)
         env = {k: sig[k] for k in req.node.signals()}
         assert req.robustness(sig) == stl.rtamt_robustness(text, env, exp.config.dt_control)[0]
@@ -152,18 +157,23 @@ def test_numpy_equals_rtamt_on_a_run():
 # -- checks ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("text", "match"), [
-    ("always(elv_deg < 1)", "unknown signal 'elv_deg'; signals: at_stop"),
-    ("always(elev_deg < 1", "not a formula rtamt can parse (1:19: Syntax ERROR"),
-    ("elev_deg", "expected a formula where 'elev_deg' stands"),
-    ("always[0.0005:1](elev_deg < 1)", "0.0005 s is not a whole number of control periods"),
-    ("always[1:0.5](elev_deg < 1)", "bounds must satisfy 0 <= lower <= upper"),
-    ("always[2:6](elev_deg < 1)", "looks 6 s ahead but a run lasts 5 s"),
-    ("", "expected a formula"),
-])
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("always(elv_deg < 1)", "unknown signal 'elv_deg'; signals: at_stop"),
+        ("always(elev_deg < 1", "not a formula rtamt can parse (1:19: Syntax ERROR"),
+        ("elev_deg", "expected a formula where 'elev_deg' stands"),
+        ("always[0.0005:1](elev_deg < 1)", "0.0005 s is not a whole number of control periods"),
+        ("always[1:0.5](elev_deg < 1)", "bounds must satisfy 0 <= lower <= upper"),
+        ("always[2:6](elev_deg < 1)", "looks 6 s ahead but a run lasts 5 s"),
+        ("", "expected a formula"),
+    ],
+)
 def test_bad_requirements_are_one_line(tmp_path, text, match):
-    body = ('plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
-            f'cases = ["case3"]\nduration = 5.0\n[requirements]\nr = {json.dumps(text)}\n')
+    body = (
+        'plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
+        f'cases = ["case3"]\nduration = 5.0\n[requirements]\nr = {json.dumps(text)}\n'
+    )
     path = tmp_path / "s.toml"
     path.write_text(body)
     with pytest.raises(StudyError) as info:
@@ -173,9 +183,13 @@ def test_bad_requirements_are_one_line(tmp_path, text, match):
 
 
 def test_requirements_file_and_name_checks(tmp_path):
-    (tmp_path / "reqs.toml").write_text('[requirements]\nsettle = "always[1:2](abs(elev_deg) <= 30)"\n')
-    base = ('plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
-            'cases = ["case3"]\nduration = 2.0\n')
+    (tmp_path / "reqs.toml").write_text(
+        '[requirements]\nsettle = "always[1:2](abs(elev_deg) <= 30)"\n'
+    )
+    base = (
+        'plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
+        'cases = ["case3"]\nduration = 2.0\n'
+    )
     (tmp_path / "s.toml").write_text(base + 'requirements = "reqs.toml"\n')
     study = load_study(tmp_path / "s.toml")
     assert [r.name for r in study.requirements] == ["settle"]
@@ -194,13 +208,20 @@ def test_requirements_file_and_name_checks(tmp_path):
 
 
 def test_robustness_is_stored_per_run_and_summarised(tmp_path):
-    study = Study.from_dict({
-        "plant": "analytic", "designs": ["integrated", "nominal"], "gains": ["corrected"],
-        "cases": ["case3", "case1"], "duration": 4.0,
-        "vary": {"params": {"K_f": {"values": [0.9, 1.1], "relative": True}}},
-        "requirements": {
-            "settle": "always[2:4](abs(elev_err_deg) <= 2 and abs(pitch_err_deg) <= 2)",
-            "tracked": "always((since_fault_s >= 1) -> (abs(fe_front) <= 0.5))"}})
+    study = Study.from_dict(
+        {
+            "plant": "analytic",
+            "designs": ["integrated", "nominal"],
+            "gains": ["corrected"],
+            "cases": ["case3", "case1"],
+            "duration": 4.0,
+            "vary": {"params": {"K_f": {"values": [0.9, 1.1], "relative": True}}},
+            "requirements": {
+                "settle": "always[2:4](abs(elev_err_deg) <= 2 and abs(pitch_err_deg) <= 2)",
+                "tracked": "always((since_fault_s >= 1) -> (abs(fe_front) <= 0.5))",
+            },
+        }
+    )
     out = tmp_path / "out"
     assert run_study(study, out, jobs=1).complete
     with Store.open_existing(out) as s:
@@ -219,8 +240,10 @@ def test_robustness_is_stored_per_run_and_summarised(tmp_path):
 
     summary = write_report(out)["summary"].read_text()
     assert "## Requirements" in summary and "`always[2:4](abs(elev_err_deg) <= 2" in summary
-    assert "| integrated | corrected | case1 | `tracked` | 2 | 2 | 100.0 % | 34.2-100.0 % | +inf |" \
+    assert (
+        "| integrated | corrected | case1 | `tracked` | 2 | 2 | 100.0 % | 34.2-100.0 % | +inf |"
         in summary
+    )
     assert "| design | gains | case | runs | successes | rate | 95 % CI |" in summary
 
 

@@ -550,8 +550,12 @@ def test_random_controls_no_warnings(mismatch: rig.Mismatch) -> None:
 
 @pytest.mark.parametrize(
     "change",
-    [{}, {"L_a": 0.8, "L_h": 0.21}, {"J_eps": 1.3, "J_p": 0.05, "m_h": 1.3},
-     {"J_eps": 0.8, "m_h": 0.9, "L_a": 0.6, "L_h": 0.15, "g": 9.7}],
+    [
+        {},
+        {"L_a": 0.8, "L_h": 0.21},
+        {"J_eps": 1.3, "J_p": 0.05, "m_h": 1.3},
+        {"J_eps": 0.8, "m_h": 0.9, "L_a": 0.6, "L_h": 0.15, "g": 9.7},
+    ],
 )
 def test_builder_realises_the_parameters_exactly(change: dict[str, float]) -> None:
     """The solved layout gives Table 2 to round-off (1e-9), not only to the 2 % of the
@@ -567,7 +571,8 @@ def test_builder_realises_the_parameters_exactly(change: dict[str, float]) -> No
     assert J_p == pytest.approx(params.J_p, rel=1e-12)
     assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
     assert rig.gravity_torque_elevation(m, 0.3, 0.2) == pytest.approx(
-        -params.m_h * params.g * params.L_a * math.sin(0.3), rel=1e-9)
+        -params.m_h * params.g * params.L_a * math.sin(0.3), rel=1e-9
+    )
     heli = spec.body("helicopter")
     assert list(heli.pos) == pytest.approx([params.L_a, 0.0, 0.0], abs=1e-15)
     assert list(heli.inertia) == pytest.approx([params.J_p, 0.002, params.J_p], abs=1e-15)
@@ -586,8 +591,9 @@ def test_builder_realises_the_parameters_exactly(change: dict[str, float]) -> No
     link = np.array(spec.geom("counterweight_link").fromto)
     np.testing.assert_allclose(link, [0, 0, 0, 0, 0, -cw.pos[2]], rtol=0, atol=1e-15)
     xml = mujoco.MjSpec.from_file(str(rig.MODEL_XML)).body("counterweight")
-    np.testing.assert_allclose(np.array(cw.inertia) / cw.mass,
-                               np.array(xml.inertia) / xml.mass, rtol=1e-12)
+    np.testing.assert_allclose(
+        np.array(cw.inertia) / cw.mass, np.array(xml.inertia) / xml.mass, rtol=1e-12
+    )
 
 
 def test_the_counterweight_is_the_light_root_and_the_nominal_one_is_the_xml() -> None:
@@ -595,10 +601,12 @@ def test_the_counterweight_is_the_light_root_and_the_nominal_one_is_the_xml() ->
     one, which at the nominal parameters is the XML's (2.0765 kg), not ~550 kg."""
     spec = rig.build_spec()
     xml = mujoco.MjSpec.from_file(str(rig.MODEL_XML))
-    assert spec.body("counterweight").mass == pytest.approx(xml.body("counterweight").mass,
-                                                           rel=1e-9)
-    np.testing.assert_allclose(spec.body("counterweight").pos, xml.body("counterweight").pos,
-                               rtol=1e-9)
+    assert spec.body("counterweight").mass == pytest.approx(
+        xml.body("counterweight").mass, rel=1e-9
+    )
+    np.testing.assert_allclose(
+        spec.body("counterweight").pos, xml.body("counterweight").pos, rtol=1e-9
+    )
 
 
 def test_a_too_small_inertia_names_the_smallest_that_works() -> None:
@@ -623,8 +631,11 @@ def test_build_defaults_are_the_bare_rig_and_bad_arguments_say_what_came() -> No
         assert (m.nbody, m.ngeom, m.nlight) == (bare.nbody, bare.ngeom, bare.nlight)
     scene = rig.build_model(scene=True)
     assert scene.ngeom > bare.ngeom and scene.nlight > bare.nlight
-    with pytest.raises(ValueError, match=r"^timestep must be a positive number of seconds, "
-                                         r"got 0\.0$"):
+    with pytest.raises(
+        ValueError,
+        match=r"^timestep must be a positive number of seconds, "
+        r"got 0\.0$",
+    ):
         rig.build_spec(timestep=0.0)
     with pytest.raises(ValueError, match=r"^params: expected HeliParams, found str$"):
         rig.build_spec("nominal")  # type: ignore[arg-type]
@@ -666,7 +677,8 @@ def test_set_state_and_the_named_read_outs(nominal: mujoco.MjModel, index: rig.R
     np.testing.assert_array_equal(index.read(d, "front_force"), [12.0])
     assert rig.joint_inertia(nominal) == rig.joint_inertia(nominal, 0.0, 0.0)
     assert rig.gravity_torque_elevation(nominal, 0.2) == rig.gravity_torque_elevation(
-        nominal, 0.2, 0.0)
+        nominal, 0.2, 0.0
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -686,19 +698,24 @@ def _edited_xml(tmp_path, monkeypatch, *edits: tuple[str, str]) -> None:
 
 
 @pytest.mark.parametrize("change", [{}, {"J_eps": 1.3, "m_h": 0.9, "L_a": 0.7}])
-def test_builder_realises_the_parameters_off_the_arm_line(tmp_path, monkeypatch,
-                                                          change: dict[str, float]) -> None:
+def test_builder_realises_the_parameters_off_the_arm_line(
+    tmp_path, monkeypatch, change: dict[str, float]
+) -> None:
     """Physics: the layout equations of ``_mass_layout`` (assets/README.md) hold for an arm
     whose centre of mass is above the arm line (z = 0.015 m) with a tube inertia not
     symmetric about it (iyy != izz), and a helicopter hung 0.02 m below the line: MuJoCo's
     mass matrix gives J_eps (1e-9) and its gravity torque is the balanced pendulum
     -m_h g L_a sin(eps) (1e-9). The shipped XML has all three at zero or equal, where the
     z terms of the layout and the choice of iyy cannot be seen."""
-    _edited_xml(tmp_path, monkeypatch,
-                ('<inertial pos="0.09 0 0" mass="0.25" diaginertia="0.00004 0.021675 0.021675"/>',
-                 '<inertial pos="0.09 0 0.015" mass="0.25" diaginertia="0.004 0.021675 0.024"/>'),
-                ('<body name="helicopter" pos="0.66 0 0">',
-                 '<body name="helicopter" pos="0.66 0 -0.02">'))
+    _edited_xml(
+        tmp_path,
+        monkeypatch,
+        (
+            '<inertial pos="0.09 0 0" mass="0.25" diaginertia="0.00004 0.021675 0.021675"/>',
+            '<inertial pos="0.09 0 0.015" mass="0.25" diaginertia="0.004 0.021675 0.024"/>',
+        ),
+        ('<body name="helicopter" pos="0.66 0 0">', '<body name="helicopter" pos="0.66 0 -0.02">'),
+    )
     params = NOMINAL.replace(**change)
     m = rig.build_model(params)
     assert float(m.body("arm").ipos[2]) == 0.015 and float(m.body("helicopter").pos[2]) == -0.02
@@ -708,20 +725,23 @@ def test_builder_realises_the_parameters_off_the_arm_line(tmp_path, monkeypatch,
     assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
     for eps, p in ((0.3, 0.2), (-0.25, -0.4)):
         assert rig.gravity_torque_elevation(m, eps, p) == pytest.approx(
-            -params.m_h * params.g * params.L_a * math.sin(eps), rel=1e-9)
+            -params.m_h * params.g * params.L_a * math.sin(eps), rel=1e-9
+        )
 
 
 @pytest.mark.parametrize("integrator", ["implicitfast", "RK4"])
 def test_motor_lag_is_the_exact_first_order_response_under_either_integrator(
-        tmp_path, monkeypatch, integrator: str) -> None:
+    tmp_path, monkeypatch, integrator: str
+) -> None:
     """Physics: with a motor lag tau the applied input after n physics steps of a step
     command u is ``u (1 - exp(-n h / tau))`` to 1e-7 V at every step, under the XML's
     implicitfast (``filterexact``, exact) and under RK4, for which the builder switches to
     the plain ``filter`` (RK4's error here is ~2e-9 V; ``filterexact`` under RK4 would lag
     by half a step, ~0.1 V at first; assets/README.md)."""
     if integrator != "implicitfast":
-        _edited_xml(tmp_path, monkeypatch,
-                    ('integrator="implicitfast"', f'integrator="{integrator}"'))
+        _edited_xml(
+            tmp_path, monkeypatch, ('integrator="implicitfast"', f'integrator="{integrator}"')
+        )
     tau = 0.02
     m = rig.build_model(mismatch=rig.Mismatch(motor_lag_s=tau))
     assert m.opt.integrator == getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
@@ -734,8 +754,9 @@ def test_motor_lag_is_the_exact_first_order_response_under_either_integrator(
         mujoco.mj_step(m, d)
         mujoco.mj_forward(m, d)
         want = np.array([10.0, -6.0]) * (1.0 - math.exp(-n * h / tau))
-        np.testing.assert_allclose(index.applied_input(d), want, rtol=0, atol=1e-7,
-                                   err_msg=f"step {n}")
+        np.testing.assert_allclose(
+            index.applied_input(d), want, rtol=0, atol=1e-7, err_msg=f"step {n}"
+        )
 
 
 def test_a_spec_in_radians_gets_the_same_stops(tmp_path, monkeypatch) -> None:
@@ -746,7 +767,9 @@ def test_a_spec_in_radians_gets_the_same_stops(tmp_path, monkeypatch) -> None:
     _edited_xml(tmp_path, monkeypatch, ('angle="degree"', 'angle="radian"'))
     radians = rig.build_model(NOMINAL.replace(elev_limit_deg=25.0, pitch_limit_deg=30.0))
     for joint, deg in (("elevation", 25.0), ("pitch", 30.0)):
-        np.testing.assert_allclose(radians.joint(joint).range, degrees.joint(joint).range,
-                                   rtol=0, atol=1e-15)
-        np.testing.assert_allclose(radians.joint(joint).range,
-                                   [-math.radians(deg), math.radians(deg)], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            radians.joint(joint).range, degrees.joint(joint).range, rtol=0, atol=1e-15
+        )
+        np.testing.assert_allclose(
+            radians.joint(joint).range, [-math.radians(deg), math.radians(deg)], rtol=0, atol=1e-15
+        )

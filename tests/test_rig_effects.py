@@ -38,8 +38,9 @@ def test_piecewise_map_is_the_benchmark_table_per_motor():
     for v in np.linspace(-6.0, 6.0, 241):
         got = slope * equivalent_voltage.py_func(float(v), knee, knee_r, ratio)
         assert got == pytest.approx(_F(2.0 * v) / 2.0, abs=5e-7), v
-        assert equivalent_voltage(float(v), knee, knee_r, ratio) == \
-            equivalent_voltage.py_func(float(v), knee, knee_r, ratio)
+        assert equivalent_voltage(float(v), knee, knee_r, ratio) == equivalent_voltage.py_func(
+            float(v), knee, knee_r, ratio
+        )
 
 
 def test_map_is_c1_at_its_knees():
@@ -47,8 +48,10 @@ def test_map_is_c1_at_its_knees():
     h = 1e-7
     for v0, slope in ((knee, 1.0), (-knee_r, ratio)):
         for side in (-1.0, 1.0):
-            d = (equivalent_voltage.py_func(v0 + side * 2 * h, knee, knee_r, ratio)
-                 - equivalent_voltage.py_func(v0 + side * h, knee, knee_r, ratio)) / (side * h)
+            d = (
+                equivalent_voltage.py_func(v0 + side * 2 * h, knee, knee_r, ratio)
+                - equivalent_voltage.py_func(v0 + side * h, knee, knee_r, ratio)
+            ) / (side * h)
             assert d == pytest.approx(slope, rel=1e-5)
 
 
@@ -92,8 +95,9 @@ def test_drag_torque_handedness(eps):
     # The thrust itself: +-L_h sin(eps) on travel from the front (+) and back (-) motor.
     lever = PAPER.params.L_h * math.sin(eps)
     f, b = _travel_torque_of_thrust(Mismatch(drag_torque_front=k, drag_torque_back=k), eps)
-    assert (f - lever, b + lever) == pytest.approx((k * math.cos(eps), k * math.cos(eps)),
-                                                   rel=1e-12)
+    assert (f - lever, b + lever) == pytest.approx(
+        (k * math.cos(eps), k * math.cos(eps)), rel=1e-12
+    )
     f, b = _travel_torque_of_thrust(Mismatch(drag_torque_front=k, drag_torque_back=-k), eps)
     assert f + b == pytest.approx(0.0, abs=1e-15)
     f2, b2 = _travel_torque_of_thrust(Mismatch(rotor_torque_ratio=k), eps)
@@ -123,8 +127,9 @@ def test_mass_offsets_add_a_pendulum_moment(preset):
     dropping the helicopter (m_heli) below the pitch axis by h adds m g h sin(p) on pitch."""
     d, h, eps, p = 0.02, 0.01, 0.3, 0.2
     base = build_model(preset.params, Mismatch(), preset=preset)
-    moved = build_model(preset.params, Mismatch(counterweight_drop=d, helicopter_drop=h),
-                        preset=preset)
+    moved = build_model(
+        preset.params, Mismatch(counterweight_drop=d, helicopter_drop=h), preset=preset
+    )
     m_cw = float(base.body("counterweight").mass[0])
     m_heli = float(base.body("helicopter").mass[0])
     g = preset.params.g
@@ -142,8 +147,9 @@ def test_mass_offsets_add_a_pendulum_moment(preset):
     # m h g sin(eps) cos(p)).
     want_e = g * (m_cw * d * math.sin(eps) + m_heli * h * math.sin(eps) * math.cos(p))
     assert delta[index.elevation] == pytest.approx(want_e, rel=1e-9)
-    assert delta[index.pitch] == pytest.approx(m_heli * g * h * math.sin(p) * math.cos(eps),
-                                               rel=1e-9)
+    assert delta[index.pitch] == pytest.approx(
+        m_heli * g * h * math.sin(p) * math.cos(eps), rel=1e-9
+    )
 
 
 def test_effects_are_off_on_paper_and_quanser_and_on_on_trento():
@@ -165,10 +171,30 @@ def test_compiled_and_plain_loops_agree_with_the_thrust_map(tmp_path):
     got = []
     for loop in ("compiled", "plain"):
         out = tmp_path / loop
-        assert main(["run", "--rig", "trento", "--gains", "corrected-trento", "--set",
-                     "thrust_reverse_ratio=1", "--duration", "1", "--loop", loop,
-                     "--no-video", "--no-mcap", "--no-plots", "--no-overlay-run",
-                     "--out", str(out)]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "--rig",
+                    "trento",
+                    "--gains",
+                    "corrected-trento",
+                    "--set",
+                    "thrust_reverse_ratio=1",
+                    "--duration",
+                    "1",
+                    "--loop",
+                    loop,
+                    "--no-video",
+                    "--no-mcap",
+                    "--no-plots",
+                    "--no-overlay-run",
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         m = json.loads((out / "metrics.json").read_text())
         m.pop("wall_s")
         got.append(m)

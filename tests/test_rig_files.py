@@ -23,8 +23,11 @@ def test_every_preset_is_a_rig_file_read_back_equal(name, tmp_path):
     assert back.params == preset.params
     assert dict(back.effects) == dict(preset.effects)
     assert back.layout == preset.layout
-    assert (back.encoder_counts, back.command_limit_V, back.control_model) == \
-        (preset.encoder_counts, preset.command_limit_V, preset.control_model)
+    assert (back.encoder_counts, back.command_limit_V, back.control_model) == (
+        preset.encoder_counts,
+        preset.command_limit_V,
+        preset.control_model,
+    )
 
 
 def _write(path, text):
@@ -34,31 +37,42 @@ def _write(path, text):
 
 def test_set_names_reach_params_and_effects_and_bases_chain(tmp_path):
     (tmp_path / "sub").mkdir()
-    lab = _write(tmp_path / "lab.toml", '# heli-mj rig file (docs/rigs.md)\nname = "lab"\n'
-                 'base = "trento"\n[set]\nK_f = 0.15\nelev_damping = 0.07\n')
-    mine = _write(tmp_path / "sub" / "mine.toml",
-                  'name = "mine"\ndescription = "lab, less drag"\nbase = "../lab.toml"\n'
-                  '[set]\ndrag_torque_back = -0.05\nelev_damping = 0.09\n')
+    lab = _write(
+        tmp_path / "lab.toml",
+        '# heli-mj rig file (docs/rigs.md)\nname = "lab"\n'
+        'base = "trento"\n[set]\nK_f = 0.15\nelev_damping = 0.07\n',
+    )
+    mine = _write(
+        tmp_path / "sub" / "mine.toml",
+        'name = "mine"\ndescription = "lab, less drag"\nbase = "../lab.toml"\n'
+        "[set]\ndrag_torque_back = -0.05\nelev_damping = 0.09\n",
+    )
     rig = get_preset(mine)
     assert rig.params.K_f == 0.15
     effects = dict(rig.effects)
-    assert (effects["elev_damping"], effects["drag_torque_back"],
-            effects["drag_torque_front"]) == (0.09, -0.05, -0.0676)
+    assert (effects["elev_damping"], effects["drag_torque_back"], effects["drag_torque_front"]) == (
+        0.09,
+        -0.05,
+        -0.0676,
+    )
     assert rig.layout == PRESETS["trento"].layout
     assert get_preset(lab).params.K_f == 0.15
 
 
-@pytest.mark.parametrize("text, problem", [
-    ('name = "x"\nbase = "trento"\ncolour = 1\n', "colour"),
-    ('name = "x"\nbase = "trento"\n[set]\nK_ff = 0.1\n', "set.K_ff: unknown name"),
-    ('name = "x"\nbase = "trento"\n[set]\nJ_eps = 0.1\n', "J_eps"),
-    ('name = "x"\nbase = "nowhere"\n', "base: unknown rig 'nowhere'"),
-    ('name = "x"\nbase = "self.toml"\n', "circle"),
-    ('base = "paper"\n', "name"),
-    ('name = "x"\nbase = "paper"\n[set]\nK_f = "0.5"\n', "K_f: expected a number"),
-    ('name = "x"\nbase = "paper"\n[set]\nelev_damping = -1.0\n', "elev_damping"),
-    ('name = "x"\nbase = "paper"\n[set\n', "TOML syntax error"),
-])
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ('name = "x"\nbase = "trento"\ncolour = 1\n', "colour"),
+        ('name = "x"\nbase = "trento"\n[set]\nK_ff = 0.1\n', "set.K_ff: unknown name"),
+        ('name = "x"\nbase = "trento"\n[set]\nJ_eps = 0.1\n', "J_eps"),
+        ('name = "x"\nbase = "nowhere"\n', "base: unknown rig 'nowhere'"),
+        ('name = "x"\nbase = "self.toml"\n', "circle"),
+        ('base = "paper"\n', "name"),
+        ('name = "x"\nbase = "paper"\n[set]\nK_f = "0.5"\n', "K_f: expected a number"),
+        ('name = "x"\nbase = "paper"\n[set]\nelev_damping = -1.0\n', "elev_damping"),
+        ('name = "x"\nbase = "paper"\n[set\n', "TOML syntax error"),
+    ],
+)
 def test_bad_rig_files_get_one_line_naming_the_file(text, problem, tmp_path):
     path = _write(tmp_path / "self.toml", text)
     with pytest.raises(RigFileError) as err:
@@ -69,15 +83,18 @@ def test_bad_rig_files_get_one_line_naming_the_file(text, problem, tmp_path):
 
 def test_cli_bad_rig_file_exits_2_with_one_line(tmp_path, capsys):
     path = _write(tmp_path / "bad.toml", 'name = "x"\nbase = "trento"\n[set]\nnope = 1\n')
-    rc = main(["run", "--rig", path, "--no-video", "--duration", "0.01",
-               "--out", str(tmp_path / "out")])
+    rc = main(
+        ["run", "--rig", path, "--no-video", "--duration", "0.01", "--out", str(tmp_path / "out")]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and path in err[0] and "set.nope" in err[0], err
 
 
 def test_run_records_the_rig_file_and_its_replay_is_exact(tmp_path):
-    path = _write(tmp_path / "lab.toml", 'name = "lab"\nbase = "trento"\n[set]\n'
-                  'K_f = 0.15\ntravel_friction = 0.01\n')
+    path = _write(
+        tmp_path / "lab.toml",
+        'name = "lab"\nbase = "trento"\n[set]\nK_f = 0.15\ntravel_friction = 0.01\n',
+    )
     out = tmp_path / "run"
     args = ["--no-video", "--no-mcap", "--no-plots", "--duration", "0.3", "--case", "case1"]
     assert main(["run", "--rig", path, "--out", str(out), *args]) == 0
@@ -89,8 +106,21 @@ def test_run_records_the_rig_file_and_its_replay_is_exact(tmp_path):
     assert (out / "rig.toml").read_text() == record["flattened"]
     assert config["replay"]["rig"] == "rig.toml"
     again = tmp_path / "again"
-    assert main(["run", "--config", str(out / "config.json"), "--out", str(again),
-                 "--no-video", "--no-mcap", "--no-plots"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(out / "config.json"),
+                "--out",
+                str(again),
+                "--no-video",
+                "--no-mcap",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     a = json.loads((out / "metrics.json").read_text())
     b = json.loads((again / "metrics.json").read_text())
     for key in ("wall_s", "gains", "rig"):  # the time, and labels: the files the replay read

@@ -30,8 +30,15 @@ DRIVER = ROOT / "tests" / "helpers" / "run_with_signal.py"
 DURATION = 4.0  # four blocks: a stop half way leaves the loop one block ahead, unfinished
 ARGS = ["run", "--duration", str(DURATION)]
 # the phase a signal at each point cuts short (None: the run was complete)
-CUT = {"before-loop": "simulate", "simulate": "simulate", "outputs": "plots",
-       "plots": "overlay", "overlay": "overlay", "video": "video", "after": None}
+CUT = {
+    "before-loop": "simulate",
+    "simulate": "simulate",
+    "outputs": "plots",
+    "plots": "overlay",
+    "overlay": "overlay",
+    "video": "video",
+    "after": None,
+}
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", MUJOCO_GL="egl")
 
 
@@ -69,8 +76,14 @@ def _check_folder(out: Path, cut: str | None) -> dict:
 @pytest.mark.parametrize("phase", list(CUT))
 def test_a_signal_at_each_phase_leaves_whole_files_that_agree(tmp_path, sig, phase):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, str(DRIVER), sig, phase, *ARGS, "--out", str(out)],
-                          capture_output=True, text=True, env=ENV, timeout=300, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, str(DRIVER), sig, phase, *ARGS, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+        cwd=tmp_path,
+    )
     signum = int(getattr(signal, sig))
     assert proc.returncode == 128 + signum, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout, proc.stderr
@@ -96,9 +109,14 @@ def _wait_for_handlers(pid: int, timeout: float = 60.0) -> None:
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_a_signal_at_start_up_writes_nothing_and_prints_no_traceback(tmp_path, sig):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", *ARGS, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
-                            cwd=tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "heli_mj.cli", *ARGS, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        cwd=tmp_path,
+    )
     _wait_for_handlers(proc.pid)  # then the heavy imports are under way
     proc.send_signal(getattr(signal, sig))
     stdout, stderr = proc.communicate(timeout=300)
@@ -110,9 +128,26 @@ def test_a_signal_at_start_up_writes_nothing_and_prints_no_traceback(tmp_path, s
 
 def test_sigint_stops_a_long_analytic_run_at_its_next_block(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, str(DRIVER), "SIGINT", "simulate", "run", "--plant",
-                           "analytic", "--duration", "600", "--out", str(out)],
-                          capture_output=True, text=True, env=ENV, timeout=300, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(DRIVER),
+            "SIGINT",
+            "simulate",
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "600",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 130, proc.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["interrupted"] is True and m["interrupted_in"] == "simulate"
@@ -122,14 +157,29 @@ def test_sigint_stops_a_long_analytic_run_at_its_next_block(tmp_path):
 
 def test_a_killed_run_leaves_an_mcap_that_inspect_recovers(tmp_path, capsys):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", "run", "--plant", "analytic",
-                             "--duration", "600", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
-                            cwd=tmp_path)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "600",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=ENV,
+        cwd=tmp_path,
+    )
     partial = out / "run.mcap.partial"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not partial.exists()
-                                           or partial.stat().st_size < 5_000_000):
+    while time.monotonic() < deadline and (
+        not partial.exists() or partial.stat().st_size < 5_000_000
+    ):
         time.sleep(0.05)
     proc.kill()
     proc.wait(timeout=60)
@@ -148,9 +198,14 @@ def test_a_signal_during_the_paper_report_stops_it_and_writes_no_report(tmp_path
     """Plumbing: ``heli-mj paper`` stops at the run after the signal (not after all 321),
     writes no report (it needs every run), says so in one line and exits 128 + signal."""
     out = tmp_path / "paper"
-    proc = subprocess.run([sys.executable, str(DRIVER), sig, "paper-run", "paper", "--out",
-                           str(out)], capture_output=True, text=True, env=ENV, timeout=300,
-                          cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, str(DRIVER), sig, "paper-run", "paper", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 128 + int(getattr(signal, sig)), proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout, proc.stderr
     assert "interrupted: no report written" in proc.stdout

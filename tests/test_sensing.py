@@ -61,7 +61,9 @@ def test_rate_estimator_matches_its_transfer_function(freq_hz):
     H = wc * s / (s + wc)
     expected = 0.01 * np.abs(H) * np.sin(w * t + np.angle(H))
     tail = t > 3.0  # past the transient
-    np.testing.assert_allclose(y[tail, 2], expected[tail], rtol=0, atol=1e-6 * 0.01 * abs(H) + 1e-12)
+    np.testing.assert_allclose(
+        y[tail, 2], expected[tail], rtol=0, atol=1e-6 * 0.01 * abs(H) + 1e-12
+    )
     b0, a1 = differentiator_coefficients(TS, fc)  # the same filter, from its coefficients
     assert b0 == pytest.approx(wc * (2 / TS) / (2 / TS + wc))
     assert a1 == pytest.approx((wc - 2 / TS) / (2 / TS + wc))
@@ -85,18 +87,18 @@ def test_each_sensor_fault_is_its_formula():
     n = 1000
     t = np.arange(n) * TS
     x = np.zeros((n, 6))
-    x[:, 0] = 0.2 * np.sin(3 * t)          # elevation
-    x[:, 1] = 0.1 + 0.05 * t               # pitch
-    x[:, 2] = 0.6 * np.cos(3 * t)          # elevation rate
-    x[:, 3] = np.full(n, 0.05)             # pitch rate
-    x[:, 4] = 0.3 * t                      # travel
+    x[:, 0] = 0.2 * np.sin(3 * t)  # elevation
+    x[:, 1] = 0.1 + 0.05 * t  # pitch
+    x[:, 2] = 0.6 * np.cos(3 * t)  # elevation rate
+    x[:, 3] = np.full(n, 0.05)  # pitch rate
+    x[:, 4] = 0.3 * t  # travel
     table = _fault_rows(
-        (0, BIAS, 0.2, 0.6, 0.05),                       # elevation + 0.05 on [0.2, 0.6)
-        (1, DRIFT, 0.1, np.inf, 0.01, 0.5, -0.2),        # pitch + 0.01 + 0.5 tau - 0.2 tau^2
-        (2, SCALE, 0.3, 0.5, 0.8),                       # elevation rate x 0.8
-        (4, STUCK, 0.4, 0.7),                            # travel frozen at its onset reading
-        (3, DROPOUT, 0.5, 0.9, 1.0),                     # pitch rate reads 0
-        (5, NOISE_BURST, 0.0, np.inf, 0.5),              # travel rate + 0.5 N(0, 1)
+        (0, BIAS, 0.2, 0.6, 0.05),  # elevation + 0.05 on [0.2, 0.6)
+        (1, DRIFT, 0.1, np.inf, 0.01, 0.5, -0.2),  # pitch + 0.01 + 0.5 tau - 0.2 tau^2
+        (2, SCALE, 0.3, 0.5, 0.8),  # elevation rate x 0.8
+        (4, STUCK, 0.4, 0.7),  # travel frozen at its onset reading
+        (3, DROPOUT, 0.5, 0.9, 1.0),  # pitch rate reads 0
+        (5, NOISE_BURST, 0.0, np.inf, 0.5),  # travel rate + 0.5 N(0, 1)
     )
     y = SensorChain(**QUIET).measure(x, TS, seed=4, fault_table=table)
     burst = np.random.default_rng([4, 0x62757273]).standard_normal((n, 6))
@@ -104,7 +106,7 @@ def test_each_sensor_fault_is_its_formula():
     exp = x.copy()
     exp[on(0.2, 0.6), 0] += 0.05
     tau = t - 0.1
-    exp[t >= 0.1, 1] += (0.01 + 0.5 * tau - 0.2 * tau ** 2)[t >= 0.1]
+    exp[t >= 0.1, 1] += (0.01 + 0.5 * tau - 0.2 * tau**2)[t >= 0.1]
     exp[on(0.3, 0.5), 2] *= 0.8
     k_on = int(round(0.4 / TS))
     exp[on(0.4, 0.7), 4] = x[k_on, 4]
@@ -130,7 +132,8 @@ def test_an_estimated_rate_differentiates_the_faulty_angle():
     x[:, 0] = 0.5 * t
     x[:, 2] = 0.5
     y = SensorChain(rate_source="estimated", **QUIET).measure(
-        x, TS, fault_table=_fault_rows((0, STUCK, 1.0, np.inf)))
+        x, TS, fault_table=_fault_rows((0, STUCK, 1.0, np.inf))
+    )
     assert y[999, 2] == pytest.approx(0.5, rel=1e-3)  # tracks the ramp's slope
     assert abs(y[-1, 2]) < 1e-6  # after the encoder stuck: no motion seen
 
@@ -141,7 +144,8 @@ def test_the_command_path_limits_slews_and_delays():
     st = np.zeros(path.state_size())
     out = np.zeros(2)
     seq = [np.array([9.0, -9.0]), np.array([0.3, 0.2]), np.array([-7.0, 4.0])] + [
-        np.array([0.0, 0.0])] * 6
+        np.array([0.0, 0.0])
+    ] * 6
     got = []
     for k, u in enumerate(seq):
         command(k, u, c, st, out)
@@ -170,7 +174,8 @@ def test_the_command_limit_bounds_u0_in_the_record():
         def step(self, t, y, r):
             return ctrl_out
 
-    tr = simulate(plant, Loud(), Scenario("none"), np.zeros(4), 0.05,
-                  command_path=CommandPath(limit_V=10.0))
+    tr = simulate(
+        plant, Loud(), Scenario("none"), np.zeros(4), 0.05, command_path=CommandPath(limit_V=10.0)
+    )
     assert np.all(tr.u_ctrl == ctrl_out) and np.all(np.abs(tr.u0) <= 10.0)
     np.testing.assert_array_equal(tr.u0, np.clip(tr.u_ctrl, -10, 10))

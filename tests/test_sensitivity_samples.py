@@ -21,8 +21,18 @@ def test_a_bad_sample_count_is_refused_before_the_loop_loads(tmp_path, capsys, m
 
     monkeypatch.setattr(commands, "prepare_loop", no_loading)
     monkeypatch.setattr("heli_mj.jobs.study.load_study", no_loading)
-    rc = main(["sensitivity", str(tmp_path / "any.toml"), "--requirement", "r", "--samples",
-               "6", "--out", str(tmp_path / "x")])
+    rc = main(
+        [
+            "sensitivity",
+            str(tmp_path / "any.toml"),
+            "--requirement",
+            "r",
+            "--samples",
+            "6",
+            "--out",
+            str(tmp_path / "x"),
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "power of 2" in err, err
 
@@ -38,6 +48,7 @@ def test_the_rule_matches_the_estimators_error_on_a_known_function():
     """Physics of the rule: for y = 4 x0 + x1 (ST0 = 16/17) the spread of the Sobol
     estimate of ST0 over seeds is about 1/sqrt(N) times a constant of order one: at N = 4 an
     index leaves [0, 1] for some seed, at N = 64 every estimate is within 0.2 of the truth."""
+
     def st0(n: int, seed: int) -> float:
         x = design_matrix(3, n, "sobol", seed=seed)
         return float(analyse(x, 4.0 * x[:, 0] + x[:, 1], "sobol", seed=seed)["ST"][0])
@@ -51,12 +62,23 @@ def test_the_rule_matches_the_estimators_error_on_a_known_function():
 def test_a_small_run_is_warned_on_the_command_line(tmp_path, capsys, monkeypatch):
     """The warning is printed before the work starts (here the work is cut short: the
     stand-in setup fails, which the command line reports as exit 1)."""
+
     def stop(*a, **k):
         raise RuntimeError("stopped here")
 
     monkeypatch.setattr(commands, "_search_setup", stop)
-    rc = main(["sensitivity", str(tmp_path / "any.toml"), "--requirement", "r", "--samples",
-               "4", "--out", str(tmp_path / "x")])
+    rc = main(
+        [
+            "sensitivity",
+            str(tmp_path / "any.toml"),
+            "--requirement",
+            "r",
+            "--samples",
+            "4",
+            "--out",
+            str(tmp_path / "x"),
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 1 and "stopped here" in err
     assert "warning: 4 base samples is too few" in err

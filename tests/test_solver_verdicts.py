@@ -18,7 +18,9 @@ from heli_mj_controllers import synthesis as S
 
 @pytest.fixture
 def failing_solver(monkeypatch):
-    monkeypatch.setattr(S, "_solve_once", lambda problem, options: "error: Solver 'CLARABEL' failed.")
+    monkeypatch.setattr(
+        S, "_solve_once", lambda problem, options: "error: Solver 'CLARABEL' failed."
+    )
 
 
 def test_gamma_floor_table_says_solver_failed_where_the_solver_failed(failing_solver):

@@ -104,17 +104,29 @@ def test_grid_and_random_samples(tmp_path):
     assert [r.config for r in again.runs()] == [r.config for r in runs]
     other = load_study(_write(tmp_path, SMALL.replace("seed = 3", "seed = 4"), "other.toml"))
     assert [v["noise_std"] for _, v in other.sample_values()] != noise
-    more = load_study(_write(tmp_path, SMALL + '\n[vary.fault.scale]\ndist = "uniform"\n'
-                                               "low = 0.5\nhigh = 1.5\n", "more.toml"))
+    more = load_study(
+        _write(
+            tmp_path,
+            SMALL + '\n[vary.fault.scale]\ndist = "uniform"\nlow = 0.5\nhigh = 1.5\n',
+            "more.toml",
+        )
+    )
     assert [v["noise_std"] for _, v in more.sample_values()] == noise
 
 
 def test_distributions_and_log_grid():
-    d = {"plant": "analytic", "designs": ["integrated"], "gains": ["paper"], "cases": ["case1"],
-         "samples": 500, "vary": {
-             "x0": {"pitch_deg": {"dist": "normal", "mean": 10.0, "std": 2.0}},
-             "noise_std": {"dist": "loguniform", "low": 1e-4, "high": 1e-2},
-             "fault": {"scale": {"start": 0.1, "stop": 10.0, "num": 3, "log": True}}}}
+    d = {
+        "plant": "analytic",
+        "designs": ["integrated"],
+        "gains": ["paper"],
+        "cases": ["case1"],
+        "samples": 500,
+        "vary": {
+            "x0": {"pitch_deg": {"dist": "normal", "mean": 10.0, "std": 2.0}},
+            "noise_std": {"dist": "loguniform", "low": 1e-4, "high": 1e-2},
+            "fault": {"scale": {"start": 0.1, "stop": 10.0, "num": 3, "log": True}},
+        },
+    }
     study = Study.from_dict(d)
     values = study.sample_values()
     assert len(values) == 1500
@@ -137,8 +149,13 @@ def test_run_id_stable_and_input_dependent(tmp_path):
     assert run_id(cfg) == ids[0]
     assert run_id(dict(reversed(list(cfg.items())))) == ids[0]  # key order does not matter
     assert run_id(RunConfig.from_dict(cfg).to_dict()) == ids[0]
-    for change in ({"seed": cfg["seed"] + 1}, {"duration": 2.5}, {"design": "separated"},
-                   {"plant_params": {"K_f": 0.46}}, {"noise_std": 0.003}):
+    for change in (
+        {"seed": cfg["seed"] + 1},
+        {"duration": 2.5},
+        {"design": "separated"},
+        {"plant_params": {"K_f": 0.46}},
+        {"noise_std": 0.003},
+    ):
         assert run_id({**cfg, **change}) != ids[0], change
     # A gains file enters by its content, not by where it lies.
     from heli_mj_controllers.gains import paper_gains
@@ -157,9 +174,16 @@ def test_examples_parse():
     counts = {}
     for path in sorted(EXAMPLES.glob("*.toml")):
         counts[path.stem] = load_study(path).n_runs
-    assert counts == {"controllers-case3": 40, "fault-magnitude-command-limit": 297,
-                      "fault-magnitude-onset": 297, "mismatch-monte-carlo": 80,
-                      "realism": 160, "trento-uncertainty": 36, "thrust-inertia-grid": 351, "uncertainty-box": 120}
+    assert counts == {
+        "controllers-case3": 40,
+        "fault-magnitude-command-limit": 297,
+        "fault-magnitude-onset": 297,
+        "mismatch-monte-carlo": 80,
+        "realism": 160,
+        "trento-uncertainty": 36,
+        "thrust-inertia-grid": 351,
+        "uncertainty-box": 120,
+    }
 
 
 # -- bad study files -----------------------------------------------------------------
@@ -171,27 +195,49 @@ BASE = 'plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\ncases =
     ("text", "match"),
     [
         (BASE + 'desings = ["nominal"]\n', "desings: unknown key (allowed: name, description"),
-        (BASE + "[vary.params.K_x]\nvalues = [1.0]\n",
-         "vary.params.K_x: unknown variable; valid: params.J_eps"),
-        (BASE + '[vary.noise_std]\ndist = "gauss"\nlow = 0\nhigh = 1\n',
-         "vary.noise_std.dist: must be one of 'uniform', 'normal' or 'loguniform', got the string 'gauss'"),
-        (BASE + 'samples = 3\n[vary.noise_std]\ndist = "uniform"\nlow = 0.01\nhigh = 0.001\n',
-         "uniform needs low < high"),
-        (BASE + 'samples = 3\n[vary.noise_std]\ndist = "uniform"\nlow = 0.0\n',
-         "uniform needs low and high (missing: high)"),
-        (BASE + 'samples = 3\n[vary.noise_std]\ndist = "normal"\nmean = 0.001\nstd = 0\n',
-         "vary.noise_std.std: expected a positive number"),
-        (BASE + "[vary.params.K_f]\nstart = 0.4\nstop = 0.6\nnum = 0\n",
-         "vary.params.K_f.num: must be >= 1, got 0"),
+        (
+            BASE + "[vary.params.K_x]\nvalues = [1.0]\n",
+            "vary.params.K_x: unknown variable; valid: params.J_eps",
+        ),
+        (
+            BASE + '[vary.noise_std]\ndist = "gauss"\nlow = 0\nhigh = 1\n',
+            "vary.noise_std.dist: must be one of 'uniform', 'normal' or 'loguniform', got the string 'gauss'",
+        ),
+        (
+            BASE + 'samples = 3\n[vary.noise_std]\ndist = "uniform"\nlow = 0.01\nhigh = 0.001\n',
+            "uniform needs low < high",
+        ),
+        (
+            BASE + 'samples = 3\n[vary.noise_std]\ndist = "uniform"\nlow = 0.0\n',
+            "uniform needs low and high (missing: high)",
+        ),
+        (
+            BASE + 'samples = 3\n[vary.noise_std]\ndist = "normal"\nmean = 0.001\nstd = 0\n',
+            "vary.noise_std.std: expected a positive number",
+        ),
+        (
+            BASE + "[vary.params.K_f]\nstart = 0.4\nstop = 0.6\nnum = 0\n",
+            "vary.params.K_f.num: must be >= 1, got 0",
+        ),
         (BASE + "[vary.params.K_f]\nstart = 0.4\nstop = 0.6\n", "start/stop/num: missing num"),
-        (BASE + "[vary.params.K_f]\nvalues = [0.4]\ndist = \"uniform\"\n",
-         "give exactly one of values"),
+        (
+            BASE + '[vary.params.K_f]\nvalues = [0.4]\ndist = "uniform"\n',
+            "give exactly one of values",
+        ),
         (BASE + "[vary.params.K_f]\nvalues = [0.4, 0.4]\n", "duplicate values"),
-        (BASE + "[vary.params.K_f]\nvalues = [-0.4]\n", "vary.params.K_f: HeliParams.K_f: must be > 0.0, got -0.4"),
-        (BASE + "[vary.params.K_f]\nvalues = [\"big\"]\n", "vary.params.K_f.values[1]: must be a number, got the string 'big'"),
+        (
+            BASE + "[vary.params.K_f]\nvalues = [-0.4]\n",
+            "vary.params.K_f: HeliParams.K_f: must be > 0.0, got -0.4",
+        ),
+        (
+            BASE + '[vary.params.K_f]\nvalues = ["big"]\n',
+            "vary.params.K_f.values[1]: must be a number, got the string 'big'",
+        ),
         (BASE + "[vary.fault.onset_shift]\nvalues = [-1.0]\n", "below 0"),
-        (BASE + '[vary.noise_std]\ndist = "uniform"\nlow = 0\nhigh = 1\n',
-         "samples: missing: random variables need samples = N"),
+        (
+            BASE + '[vary.noise_std]\ndist = "uniform"\nlow = 0\nhigh = 1\n',
+            "samples: missing: random variables need samples = N",
+        ),
         ('designs = ["integrated"]\ncases = ["case3"]\n', "plant: missing"),
         ('plant = "analytic"\ndesigns = ["integrated"]\n', "cases: missing"),
         (BASE + 'duration = "20"\n', "duration: must be a number, got the string '20'"),
@@ -199,29 +245,47 @@ BASE = 'plant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\ncases =
         (BASE + "samples = 0\n", "samples: must be >= 1, got 0"),
         (BASE + "[base]\nnoise_std = -1\n", "base.noise_std: must be >= 0.0, got -1"),
         (BASE + "[base]\nspeed = 2\n", "base.speed: unknown key (allowed: dt_control"),
-        (BASE + "[vary.mismatch.motor_lag_s]\nvalues = [0.01]\n",
-         'vary.mismatch.motor_lag_s: mismatch options need plant = "mujoco"'),
-        (BASE + "[base.mismatch]\nmotor_lag_s = 0.01\n",
-         'base.mismatch: mismatch options need plant = "mujoco"'),
-        (BASE.replace('"analytic"', '"mujoco"') + "[vary.mismatch.lag]\nvalues = [0.01]\n",
-         "vary.mismatch.lag: unknown variable; valid: params.J_eps"),
-        (BASE.replace('"analytic"', '"mujoco"') + "[vary.mismatch.motor_lag_s]\nvalues = [-1.0]\n",
-         "Mismatch.motor_lag_s: must be >= 0.0, got -1.0"),
+        (
+            BASE + "[vary.mismatch.motor_lag_s]\nvalues = [0.01]\n",
+            'vary.mismatch.motor_lag_s: mismatch options need plant = "mujoco"',
+        ),
+        (
+            BASE + "[base.mismatch]\nmotor_lag_s = 0.01\n",
+            'base.mismatch: mismatch options need plant = "mujoco"',
+        ),
+        (
+            BASE.replace('"analytic"', '"mujoco"') + "[vary.mismatch.lag]\nvalues = [0.01]\n",
+            "vary.mismatch.lag: unknown variable; valid: params.J_eps",
+        ),
+        (
+            BASE.replace('"analytic"', '"mujoco"')
+            + "[vary.mismatch.motor_lag_s]\nvalues = [-1.0]\n",
+            "Mismatch.motor_lag_s: must be >= 0.0, got -1.0",
+        ),
         (BASE.replace('"analytic"', '"rig"'), "plant: must be one of 'analytic' or 'mujoco'"),
-        (BASE.replace('["integrated"]', '["best"]'), "designs[1]: must be one of 'nominal', 'separated' or 'integrated', got the string 'best'"),
+        (
+            BASE.replace('["integrated"]', '["best"]'),
+            "designs[1]: must be one of 'nominal', 'separated' or 'integrated', got the string 'best'",
+        ),
         (BASE.replace('["paper"]', '["fancy"]'), "gains: unknown gain source 'fancy'"),
         (BASE.replace('["paper"]', '["missing.json"]'), "gains file 'missing.json' not found"),
-        (BASE.replace('["integrated"]', '["separated"]'),
-         "prints no gains for the separated design"),
+        (
+            BASE.replace('["integrated"]', '["separated"]'),
+            "prints no gains for the separated design",
+        ),
         (BASE.replace('["case3"]', '["case9"]'), "cases: unknown case 'case9'"),
         (BASE.replace('["case3"]', '["missing.toml"]'), "missing.toml: scenario file not found"),
-        (BASE + "[vary.params.K_f]\nvalues = [1.0]\n[report]\nmap = [\"params.K_f\", \"seed\"]\n",
-         "'seed' is not a varied quantity of this study"),
-        (BASE + "[report]\nmetric = \"speed\"\n", "report.metric: unknown metric 'speed'"),
+        (
+            BASE + '[vary.params.K_f]\nvalues = [1.0]\n[report]\nmap = ["params.K_f", "seed"]\n',
+            "'seed' is not a varied quantity of this study",
+        ),
+        (BASE + '[report]\nmetric = "speed"\n', "report.metric: unknown metric 'speed'"),
         # issue 18: map and an empty maps were accepted silently (only a non-empty maps was caught)
-        (BASE + "[vary.params.K_f]\nvalues = [1.0, 2.0]\n[vary.params.J_eps]\nvalues = [1.0]\n"
-                "[report]\nmap = [\"params.K_f\", \"params.J_eps\"]\nmaps = []\n",
-         "report: give map = [x, y] or maps = [[x, y], ...], not both"),
+        (
+            BASE + "[vary.params.K_f]\nvalues = [1.0, 2.0]\n[vary.params.J_eps]\nvalues = [1.0]\n"
+            '[report]\nmap = ["params.K_f", "params.J_eps"]\nmaps = []\n',
+            "report: give map = [x, y] or maps = [[x, y], ...], not both",
+        ),
         (BASE + "duration = \n", "TOML syntax error"),
     ],
 )
@@ -262,8 +326,11 @@ def test_process_pool_and_dask_give_identical_rows(tmp_path):
     pytest.importorskip("distributed")
     study = load_study(_write(tmp_path, SMALL))
     results = {}
-    for name, kw in (("inproc", {"jobs": 1}), ("pool", {"jobs": 2, "batch": 5}),
-                     ("dask", {"jobs": 2, "scheduler": "local"})):
+    for name, kw in (
+        ("inproc", {"jobs": 1}),
+        ("pool", {"jobs": 2, "batch": 5}),
+        ("dask", {"jobs": 2, "scheduler": "local"}),
+    ):
         r = run_study(study, tmp_path / name, **kw)
         assert r.complete and r.ran == 12 and not r.interrupted, (name, r)
         results[name] = _rows(tmp_path / name)
@@ -276,10 +343,23 @@ def test_process_pool_and_dask_give_identical_rows(tmp_path):
 
 def _start(study_file: Path, out: Path, jobs: int = 2) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "heli_mj.cli", "study", str(study_file), "--out", str(out),
-         "--jobs", str(jobs)],
-        cwd=study_file.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "study",
+            str(study_file),
+            "--out",
+            str(out),
+            "--jobs",
+            str(jobs),
+        ],
+        cwd=study_file.parent,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _wait_rows(proc: subprocess.Popen, db: Path, at_least: int, timeout: float = 60.0) -> int:
@@ -338,11 +418,13 @@ def test_a_study_with_user_controllers_resumes_after_kill_9(tmp_path):
     """Issue 7: the example controllers beside a built-in design, killed and resumed,
     give the rows of an uninterrupted study and a summary that ranks every arm."""
     ctl = Path(__file__).resolve().parent.parent / "examples" / "controllers"
-    text = (f'name = "mixed"\nplant = "analytic"\ndesigns = ["integrated"]\n'
-            f'controllers = ["{ctl / "pid.py"}:make", "{ctl / "lqr.py"}:make"]\n'
-            f'gains = ["corrected"]\ncases = ["case3"]\nduration = 4.0\nseed = 5\n'
-            f'samples = 30\n[vary.noise_std]\ndist = "uniform"\nlow = 0.0005\n'
-            f'high = 0.002\n')
+    text = (
+        f'name = "mixed"\nplant = "analytic"\ndesigns = ["integrated"]\n'
+        f'controllers = ["{ctl / "pid.py"}:make", "{ctl / "lqr.py"}:make"]\n'
+        f'gains = ["corrected"]\ncases = ["case3"]\nduration = 4.0\nseed = 5\n'
+        f'samples = 30\n[vary.noise_std]\ndist = "uniform"\nlow = 0.0005\n'
+        f"high = 0.002\n"
+    )
     path = _write(tmp_path, text)
     out = tmp_path / "killed"
     db = out / "study.sqlite"
@@ -397,8 +479,12 @@ def test_report_rebuilds_without_rerunning(tmp_path, monkeypatch, capsys):
     out = tmp_path / "out"
     assert main(["study", str(path), "--out", str(out), "--jobs", "1"]) == 0
     summary = (out / "summary.md").read_text()
-    for f in ("summary.md", "distributions.png", "map_params.K_f__noise_std.png",
-              "results.parquet"):
+    for f in (
+        "summary.md",
+        "distributions.png",
+        "map_params.K_f__noise_std.png",
+        "results.parquet",
+    ):
         assert (out / f).stat().st_size > 0, f
         (out / f).unlink()
 
@@ -426,8 +512,9 @@ def test_report_rebuilds_without_rerunning(tmp_path, monkeypatch, capsys):
 
 
 def test_failed_runs_are_rows_not_crashes(tmp_path):
-    text = BASE + ('duration = 0.5\nsamples = 30\n[vary.params.K_f]\ndist = "normal"\n'
-                   "mean = 0.5\nstd = 0.5\n")
+    text = BASE + (
+        'duration = 0.5\nsamples = 30\n[vary.params.K_f]\ndist = "normal"\nmean = 0.5\nstd = 0.5\n'
+    )
     out = tmp_path / "out"
     r = run_study(load_study(_write(tmp_path, text)), out, jobs=1)
     assert r.complete and r.status["error"] > 0 and r.status["ok"] > 0
@@ -447,9 +534,18 @@ def test_replay_command_reproduces_the_run(tmp_path):
     from heli_mj.jobs.experiment import run_experiment
     from heli_mj.jobs.study.report import replay_command
 
-    cfg = RunConfig(plant="analytic", case="case3", design="integrated", gains="paper",
-                    duration=0.5, seed=12345, plant_params={"K_f": 0.45}, fault_scale=1.5,
-                    noise_std=0.002, x0_deg=(20.0, -10.0, 0.0, 0.0))
+    cfg = RunConfig(
+        plant="analytic",
+        case="case3",
+        design="integrated",
+        gains="paper",
+        duration=0.5,
+        seed=12345,
+        plant_params={"K_f": 0.45},
+        fault_scale=1.5,
+        noise_std=0.002,
+        x0_deg=(20.0, -10.0, 0.0, 0.0),
+    )
     cfg_path = tmp_path / "run.json"
     cfg_path.write_text(json.dumps(cfg.to_dict()))
     argv = shlex.split(replay_command("abc", cfg_path))
@@ -465,8 +561,12 @@ def test_replay_command_reproduces_the_run(tmp_path):
 
 def test_example_study_on_the_command_line(tmp_path, capsys):
     out = tmp_path / "grid"
-    assert main(["study", str(EXAMPLES / "thrust-inertia-grid.toml"), "--out", str(out),
-                 "--jobs", "2"]) == 0
+    assert (
+        main(
+            ["study", str(EXAMPLES / "thrust-inertia-grid.toml"), "--out", str(out), "--jobs", "2"]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "351 runs (351 run now, 0 already stored)" in text
     assert "integrated:" in text and "% success" in text
@@ -477,9 +577,11 @@ def test_example_study_on_the_command_line(tmp_path, capsys):
 
 
 def test_mujoco_study(tmp_path):
-    text = ('plant = "mujoco"\ndesigns = ["integrated"]\ngains = ["paper"]\ncases = ["case3"]\n'
-            "duration = 0.3\n[vary.mismatch.motor_lag_s]\nvalues = [0.0, 0.02]\n"
-            "[vary.params.J_p]\nvalues = [1.0, 1.2]\nrelative = true\n")
+    text = (
+        'plant = "mujoco"\ndesigns = ["integrated"]\ngains = ["paper"]\ncases = ["case3"]\n'
+        "duration = 0.3\n[vary.mismatch.motor_lag_s]\nvalues = [0.0, 0.02]\n"
+        "[vary.params.J_p]\nvalues = [1.0, 1.2]\nrelative = true\n"
+    )
     out = tmp_path / "mj"
     r = run_study(load_study(_write(tmp_path, text)), out, jobs=1)
     assert r.complete and r.status["ok"] == 4, r
@@ -492,15 +594,17 @@ def test_mujoco_study(tmp_path):
     summary = write_report(out)["summary"].read_text()
     assert "heli-mj run --config " in summary
     replays = sorted((out / "replay").glob("*.json"))
-    assert replays and any(json.loads(p.read_text())["mismatch"] == {"motor_lag_s": 0.02}
-                           for p in replays)
+    assert replays and any(
+        json.loads(p.read_text())["mismatch"] == {"motor_lag_s": 0.02} for p in replays
+    )
 
 
 def test_cli_needs_a_file_or_a_report_folder(tmp_path, capsys):
-    for argv, match in ((["study"], "a study FILE.toml is required"),
-                        (["study", str(_write(tmp_path, SMALL)), "--report", str(tmp_path)],
-                         "not both"),
-                        (["study", str(tmp_path / "none.toml")], "study file not found")):
+    for argv, match in (
+        (["study"], "a study FILE.toml is required"),
+        (["study", str(_write(tmp_path, SMALL)), "--report", str(tmp_path)], "not both"),
+        (["study", str(tmp_path / "none.toml")], "study file not found"),
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and match in err, err
@@ -509,16 +613,17 @@ def test_cli_needs_a_file_or_a_report_folder(tmp_path, capsys):
 def test_log_runs_writes_one_record_per_run(tmp_path, capsys):
     text = BASE + "duration = 0.5\n[vary.params.K_f]\nvalues = [0.9, 1.1]\nrelative = true\n"
     out = tmp_path / "logged"
-    assert main(["study", str(_write(tmp_path, text)), "--out", str(out), "--jobs", "1",
-                 "--log-runs"]) == 0
+    assert (
+        main(["study", str(_write(tmp_path, text)), "--out", str(out), "--jobs", "1", "--log-runs"])
+        == 0
+    )
     rows = _rows(out)
     assert [r["status"] for r in rows] == ["ok", "ok"]
     for r in rows:
         record = out / "runs" / r["run_id"]
         assert (record / "run.mcap").stat().st_size > 0
         logged = json.loads((record / "metrics.json").read_text())
-        assert logged["rms_pitch_last10_deg"] == pytest.approx(r["rms_pitch_last10_deg"],
-                                                               abs=1e-9)
+        assert logged["rms_pitch_last10_deg"] == pytest.approx(r["rms_pitch_last10_deg"], abs=1e-9)
 
 
 def test_changed_gains_or_version_refuse_to_resume(tmp_path, monkeypatch):
@@ -550,7 +655,8 @@ def test_a_junk_store_or_a_bad_out_folder_give_one_line(tmp_path, capsys):
 def test_realism_switches_and_chain_variables_set_the_run(tmp_path):
     text = BASE.replace('"analytic"', '"mujoco"') + (
         "duration = 0.5\n[vary.realism]\nencoders = [0, 1]\ncommand_limit = [0, 1]\n"
-        "[vary.command.delay_periods]\nvalues = [0, 2]\n")
+        "[vary.command.delay_periods]\nvalues = [0, 2]\n"
+    )
     study = load_study(_write(tmp_path, text))
     cfgs = [RunConfig.from_dict(s.config) for s in study.runs()]
     assert len(cfgs) == 8
@@ -571,10 +677,14 @@ def test_run_study_refuses_a_callback_that_is_not_callable_before_writing(tmp_pa
     """docs/studies.md's "From Python" snippet passed ``progress=True``: the study folder
     and its study.sqlite were written, then the first batch raised "'bool' object is not
     callable". Now a TypeError names the argument and nothing is written."""
-    study = Study.from_dict({"plant": "analytic", "designs": ["integrated"],
-                             "cases": ["case1"], "duration": 0.1})
+    study = Study.from_dict(
+        {"plant": "analytic", "designs": ["integrated"], "cases": ["case1"], "duration": 0.1}
+    )
     out = tmp_path / "s"
-    with pytest.raises(TypeError, match=rf"^run_study: {arg} must be a callable or None, "
-                                        r"got bool True$"):
+    with pytest.raises(
+        TypeError,
+        match=rf"^run_study: {arg} must be a callable or None, "
+        r"got bool True$",
+    ):
         st.run_study(study, out, jobs=1, **{arg: True})
     assert not out.exists()

@@ -40,11 +40,21 @@ relative = true
 
 
 def _start(path: Path, out: Path, jobs: int, log_runs: bool) -> subprocess.Popen:
-    argv = [sys.executable, "-m", "heli_mj.cli", "study", str(path), "--out", str(out),
-            "--jobs", str(jobs)] + (["--log-runs"] if log_runs else [])
+    argv = [
+        sys.executable,
+        "-m",
+        "heli_mj.cli",
+        "study",
+        str(path),
+        "--out",
+        str(out),
+        "--jobs",
+        str(jobs),
+    ] + (["--log-runs"] if log_runs else [])
     # A session of its own: Ctrl-C at a terminal reaches the whole foreground group.
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    return subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
 
 
 def _wait_rows(proc: subprocess.Popen, db: Path, n: int, timeout: float = 120.0) -> None:
@@ -86,8 +96,11 @@ def _rows(out: Path) -> list[dict]:
         return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in store.rows()]
 
 
-@pytest.mark.parametrize(("jobs", "log_runs"), [(1, False), (2, False), (1, True), (2, True)],
-                         ids=["in-process", "pool", "in-process-log-runs", "pool-log-runs"])
+@pytest.mark.parametrize(
+    ("jobs", "log_runs"),
+    [(1, False), (2, False), (1, True), (2, True)],
+    ids=["in-process", "pool", "in-process-log-runs", "pool-log-runs"],
+)
 def test_ctrl_c_stops_the_study_and_stores_only_finished_runs(tmp_path, jobs, log_runs):
     samples, duration = (40, 2.0) if log_runs else (300, 5.0)
     path = tmp_path / "study.toml"
@@ -110,9 +123,23 @@ def test_ctrl_c_stops_the_study_and_stores_only_finished_runs(tmp_path, jobs, lo
         assert row["status"] in ("ok", "diverged") and not row["interrupted"], row
         assert row["rms_elev_last10_deg"] is not None or row["status"] == "diverged", row
     # resume: the rest runs, nothing twice, and the rows equal an uninterrupted study's
-    again = subprocess.run([sys.executable, "-m", "heli_mj.cli", "study", str(path), "--out",
-                            str(out), "--jobs", str(jobs)] + (["--log-runs"] if log_runs else []),
-                           capture_output=True, text=True, timeout=300)
+    again = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "study",
+            str(path),
+            "--out",
+            str(out),
+            "--jobs",
+            str(jobs),
+        ]
+        + (["--log-runs"] if log_runs else []),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert again.returncode == 0, again.stderr
     reference = run_study(load_study(path), tmp_path / "reference", jobs=1)
     assert reference.complete

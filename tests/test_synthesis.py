@@ -32,19 +32,19 @@ FREQS = np.concatenate([[0.0], np.logspace(-3, 4, 1500)])
 def hinf_sweep(A: np.ndarray, Bw: np.ndarray, Cz: np.ndarray) -> float:
     """max over FREQS of sigma_max(Cz (jw - A)^-1 Bw): a lower bound of the H-infinity norm."""
     n = A.shape[0]
-    return max(
-        np.linalg.norm(Cz @ np.linalg.solve(1j * w * np.eye(n) - A, Bw), 2) for w in FREQS
-    )
+    return max(np.linalg.norm(Cz @ np.linalg.solve(1j * w * np.eye(n) - A, Bw), 2) for w in FREQS)
 
 
 def composite_system(g: Gains, Cx: np.ndarray, Ce: np.ndarray):
     """The linear part of (23): states [x; e], input dbar = [d; fdot], output Cx x + Ce e."""
     Theta = theta_matrix(MODEL.B, g.N1)
     Xi = np.eye(6) - g.H @ MODEL.Cbar
-    A = np.block([
-        [Theta @ MODEL.A - MODEL.B @ g.Kx, MODEL.B @ g.K],
-        [np.zeros((6, 4)), Xi @ MODEL.Abar - g.L1 @ MODEL.Cbar],
-    ])
+    A = np.block(
+        [
+            [Theta @ MODEL.A - MODEL.B @ g.Kx, MODEL.B @ g.K],
+            [np.zeros((6, 4)), Xi @ MODEL.Abar - g.L1 @ MODEL.Cbar],
+        ]
+    )
     Bw = np.vstack([np.hstack([Theta @ MODEL.D, np.zeros((4, 2))]), Xi @ MODEL.Dbar])
     return A, Bw, np.hstack([Cx, Ce])
 
@@ -75,14 +75,20 @@ def assert_nuio_unbiased(g: Gains, seed: int = 0) -> None:
         return xbar_dot - (z_dot + g.H @ (C @ xbar_dot))
 
     for _ in range(5):
-        xbar, u0, gbar, e = rng.normal(size=6), rng.normal(size=2), rng.normal(size=6), \
-            rng.normal(size=6)
+        xbar, u0, gbar, e = (
+            rng.normal(size=6),
+            rng.normal(size=2),
+            rng.normal(size=6),
+            rng.normal(size=6),
+        )
         scale = max(np.abs(g.M).max(), np.abs(g.L).max(), 1.0) * 10.0
-        np.testing.assert_allclose(error_rate(xbar, np.zeros(6), u0, gbar), 0.0, rtol=0,
-                                   atol=1e-9 * scale)
+        np.testing.assert_allclose(
+            error_rate(xbar, np.zeros(6), u0, gbar), 0.0, rtol=0, atol=1e-9 * scale
+        )
         want = (A - g.H @ C @ A - g.L1 @ C) @ e
-        np.testing.assert_allclose(error_rate(xbar, e, u0, np.zeros(6)), want, rtol=0,
-                                   atol=1e-9 * scale)
+        np.testing.assert_allclose(
+            error_rate(xbar, e, u0, np.zeros(6)), want, rtol=0, atol=1e-9 * scale
+        )
 
 
 def hurwitz(A: np.ndarray) -> bool:
@@ -105,8 +111,14 @@ def thm2_min():
 # -- structure of Theta (item 1 of docs/paper-notes.md) -----------------------
 
 
-@pytest.mark.parametrize("Y1", [y1_paper(), y1_from_lambda(MODEL.B, np.diag([2.0, 4.0])),
-                                np.random.default_rng(1).normal(size=(2, 4))])
+@pytest.mark.parametrize(
+    "Y1",
+    [
+        y1_paper(),
+        y1_from_lambda(MODEL.B, np.diag([2.0, 4.0])),
+        np.random.default_rng(1).normal(size=(2, 4)),
+    ],
+)
 def test_theta_kills_g_and_d(Y1):
     N1 = sliding_matrix(MODEL.B, Y1)
     Theta = theta_matrix(MODEL.B, N1)
@@ -252,8 +264,9 @@ def thm4_fixed():
 def test_theorem4_solution_satisfies_the_proof_inequality_27(thm4_fixed):
     r = thm4_fixed
     Theta = theta_matrix(MODEL.B, r.gains.N1)
-    P27 = S.theorem4_proof_matrix(r.variables, 12.0**2, MODEL, Theta, np.eye(4), PAPER_CE,
-                                  "matched", 500.0, 5.0)
+    P27 = S.theorem4_proof_matrix(
+        r.variables, 12.0**2, MODEL, Theta, np.eye(4), PAPER_CE, "matched", 500.0, 5.0
+    )
     # (24) < 0 implies (27) < 0 via the Young relation and Schur complements
     assert np.linalg.eigvalsh(P27).max() < 0.0
 
@@ -290,9 +303,9 @@ def test_theorem4_lmi_rebuilt_independently(thm4_fixed):
     T = np.zeros((n, n))
 
     def put(i, j, blk):
-        T[off[i]:off[i] + blk.shape[0], off[j]:off[j] + blk.shape[1]] = blk
+        T[off[i] : off[i] + blk.shape[0], off[j] : off[j] + blk.shape[1]] = blk
         if i != j:
-            T[off[j]:off[j] + blk.shape[1], off[i]:off[i] + blk.shape[0]] = blk.T
+            T[off[j] : off[j] + blk.shape[1], off[i] : off[i] + blk.shape[0]] = blk.T
 
     put(0, 0, (Theta @ A @ Z - B @ v["M1"]) + (Theta @ A @ Z - B @ v["M1"]).T)
     put(0, 1, np.hstack([np.zeros((4, 4)), B]))
@@ -316,8 +329,16 @@ def test_theorem4_lmi_rebuilt_independently(thm4_fixed):
 
 def test_provenance_fields(thm4_fixed):
     prov = thm4_fixed.gains.provenance
-    for key in ("theorem", "variant", "parameters", "solver", "status", "lmi_max_eig",
-                "solve_time_s", "gamma"):
+    for key in (
+        "theorem",
+        "variant",
+        "parameters",
+        "solver",
+        "status",
+        "lmi_max_eig",
+        "solve_time_s",
+        "gamma",
+    ):
         assert key in prov
     assert prov["theorem"] == 4 and prov["variant"] == "matched" and prov["solver"] == "CLARABEL"
     assert prov["status"] == "optimal"
@@ -530,8 +551,7 @@ def test_theorem4_floor_closed_form_against_the_reduced_sdp(eps1):
     R = cp.Variable((2, 2), symmetric=True)
     g2 = cp.Variable(nonneg=True)
     X = reduced_floor_matrix(M4, R, g2, eps1, numeric=False)
-    prob = cp.Problem(cp.Minimize(g2), [(X + X.T) / 2 << -1e-9 * np.eye(16),
-                                        R >> 1e-9 * np.eye(2)])
+    prob = cp.Problem(cp.Minimize(g2), [(X + X.T) / 2 << -1e-9 * np.eye(16), R >> 1e-9 * np.eye(2)])
     prob.solve(solver=cp.CLARABEL)
     assert prob.status == cp.OPTIMAL
     assert math.sqrt(g2.value) == pytest.approx(closed, rel=1e-6)
@@ -553,10 +573,12 @@ def test_theorem4_floor_has_no_gamma_below_sigma_squared():
 
 def _failing_solver(monkeypatch, calls: list | None = None):
     """Every CLARABEL attempt ends as cvxpy's SolverError would (what clarabel 0.11 did)."""
+
     def fail(problem, options):
         if calls is not None:
             calls.append(dict(options))
         return "error: Solver 'CLARABEL' failed."
+
     monkeypatch.setattr(S, "_solve_once", fail)
 
 
@@ -573,6 +595,7 @@ def test_a_solver_crash_is_solver_failed_not_infeasible(monkeypatch):
     assert calls == [S.SOLVER_OPTIONS, *S.SOLVER_RETRY_OPTIONS]
     # the verdict survives pickling (study workers send errors across processes)
     import pickle
+
     assert pickle.loads(pickle.dumps(info.value)).verdict == S.SOLVER_FAILED
 
 
@@ -665,9 +688,10 @@ def _assert_blocks(got: np.ndarray, expected: list[list[np.ndarray]], names: lis
     off = np.concatenate([[0], np.cumsum(sizes)])
     for i in range(len(sizes)):
         for j in range(len(sizes)):
-            blk = got[off[i]:off[i + 1], off[j]:off[j + 1]]
-            np.testing.assert_allclose(blk, expected[i][j], rtol=0, atol=tol,
-                                       err_msg=f"block ({names[i]}, {names[j]})")
+            blk = got[off[i] : off[i + 1], off[j] : off[j + 1]]
+            np.testing.assert_allclose(
+                blk, expected[i][j], rtol=0, atol=tol, err_msg=f"block ({names[i]}, {names[j]})"
+            )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -681,9 +705,11 @@ def test_theorem2_lmi_blocks_at_random_variables(seed):
     Xi = np.eye(6) - H @ MODEL.Cbar
     Mo = Xi @ MODEL.Abar - L1 @ MODEL.Cbar
     z = np.zeros
-    T = [[_he(Qs @ Mo), Qs @ Xi @ MODEL.Dbar, Cs1.T],
-         [(Qs @ Xi @ MODEL.Dbar).T, -g2 * np.eye(4), z((4, 6))],
-         [Cs1, z((6, 4)), -np.eye(6)]]
+    T = [
+        [_he(Qs @ Mo), Qs @ Xi @ MODEL.Dbar, Cs1.T],
+        [(Qs @ Xi @ MODEL.Dbar).T, -g2 * np.eye(4), z((4, 6))],
+        [Cs1, z((6, 4)), -np.eye(6)],
+    ]
     names = ["e", "dbar", "z"]
     _assert_blocks(S.theorem2_lmi(Qs, Ms1, Ms2, g2, MODEL, Cs1, numeric=True), T, names)
     v = _with_values({"Qs": Qs, "Ms1": Ms1, "Ms2": Ms2, "g2": g2})
@@ -699,28 +725,36 @@ def test_theorem3_lmi_blocks_at_random_variables(variant, seed):
     Lipschitz column Ps with block -(eps_s L_f^2)^-1 I4."""
     rng = np.random.default_rng(10 + seed)
     Ps, Ms3 = _spd(rng, 4), rng.normal(size=(2, 4))
-    g2, eps_s, Cs2, Theta = rng.uniform(0.5, 5.0), rng.uniform(0.1, 0.7), rng.normal(
-        size=(4, 4)), _random_theta(rng)
+    g2, eps_s, Cs2, Theta = (
+        rng.uniform(0.5, 5.0),
+        rng.uniform(0.1, 0.7),
+        rng.normal(size=(4, 4)),
+        _random_theta(rng),
+    )
     Kx = Ms3 @ np.linalg.inv(Ps)
     A, B, D = MODEL.A, MODEL.B, MODEL.D
     z = np.zeros
     pi11 = _he((Theta @ A - B @ Kx) @ Ps)
     if variant == "printed":
         pi11 = pi11 + Theta @ Theta.T / eps_s
-        T = [[pi11, D, Ps @ Cs2.T, Ps],
-             [D.T, -g2 * np.eye(2), z((2, 4)), z((2, 4))],
-             [Cs2 @ Ps, z((4, 2)), -np.eye(4), z((4, 4))],
-             [Ps, z((4, 2)), z((4, 4)), -np.eye(4) / (eps_s * LF**2)]]
+        T = [
+            [pi11, D, Ps @ Cs2.T, Ps],
+            [D.T, -g2 * np.eye(2), z((2, 4)), z((2, 4))],
+            [Cs2 @ Ps, z((4, 2)), -np.eye(4), z((4, 4))],
+            [Ps, z((4, 2)), z((4, 4)), -np.eye(4) / (eps_s * LF**2)],
+        ]
         names = ["x", "d", "z", "lipschitz"]
     else:
-        T = [[pi11, D, Ps @ Cs2.T], [D.T, -g2 * np.eye(2), z((2, 4))],
-             [Cs2 @ Ps, z((4, 2)), -np.eye(4)]]
+        T = [
+            [pi11, D, Ps @ Cs2.T],
+            [D.T, -g2 * np.eye(2), z((2, 4))],
+            [Cs2 @ Ps, z((4, 2)), -np.eye(4)],
+        ]
         names = ["x", "d", "z"]
     args = (MODEL, Theta, Cs2, variant, eps_s)
     _assert_blocks(S.theorem3_lmi(Ps, Ms3, g2, *args, numeric=True), T, names)
     v = _with_values({"Ps": Ps, "Ms3": Ms3, "g2": g2})
-    _assert_blocks(S.theorem3_lmi(v["Ps"], v["Ms3"], v["g2"], *args, numeric=False).value, T,
-                   names)
+    _assert_blocks(S.theorem3_lmi(v["Ps"], v["Ms3"], v["g2"], *args, numeric=False).value, T, names)
 
 
 def _theorem4_point(seed: int) -> dict:
@@ -728,14 +762,32 @@ def _theorem4_point(seed: int) -> dict:
     rng = np.random.default_rng(20 + seed)
     Z, Q, R = _spd(rng, 4), _spd(rng, 4), _spd(rng, 2)
     Kx, H, L1 = rng.normal(size=(2, 4)), rng.normal(size=(6, 4)), rng.normal(size=(6, 4))
-    v = {"Z": Z, "Q": Q, "R": R, "M1": Kx @ Z, "M2": Q @ H[:4], "M3": Q @ L1[:4],
-         "M4": R @ H[4:], "M5": R @ L1[4:]}
+    v = {
+        "Z": Z,
+        "Q": Q,
+        "R": R,
+        "M1": Kx @ Z,
+        "M2": Q @ H[:4],
+        "M3": Q @ L1[:4],
+        "M4": R @ H[4:],
+        "M5": R @ L1[4:],
+    }
     P1 = np.zeros((6, 6))
     P1[:4, :4], P1[4:, 4:] = Q, R
-    return {"v": v, "Kx": Kx, "H": H, "L1": L1, "P1": P1, "g2": rng.uniform(1.0, 50.0),
-            "eps1": rng.uniform(0.2, 0.8), "eps2": rng.uniform(2.0, 6.0),
-            "eps3": rng.uniform(0.1, 0.6), "Cx": rng.normal(size=(4, 4)),
-            "Ce": rng.normal(size=(4, 6)), "Theta": _random_theta(rng)}
+    return {
+        "v": v,
+        "Kx": Kx,
+        "H": H,
+        "L1": L1,
+        "P1": P1,
+        "g2": rng.uniform(1.0, 50.0),
+        "eps1": rng.uniform(0.2, 0.8),
+        "eps2": rng.uniform(2.0, 6.0),
+        "eps3": rng.uniform(0.1, 0.6),
+        "Cx": rng.normal(size=(4, 4)),
+        "Ce": rng.normal(size=(4, 6)),
+        "Theta": _random_theta(rng),
+    }
 
 
 @pytest.mark.parametrize("variant", ["printed", "matched"])
@@ -772,8 +824,10 @@ def test_theorem4_lmi_blocks_at_random_variables(variant, seed):
     xe = np.hstack([z((4, 4)), B])
     T = [[xx, xe] + [c[0] for c in cols], [xe.T, ee] + [c[1] for c in cols]]
     for i, (cx, ce, d) in enumerate(cols):
-        T.append([cx.T, ce.T] + [d if i == j else z((d.shape[0], c[2].shape[0]))
-                                 for j, c in enumerate(cols)])
+        T.append(
+            [cx.T, ce.T]
+            + [d if i == j else z((d.shape[0], c[2].shape[0])) for j, c in enumerate(cols)]
+        )
     args = (MODEL, Theta, Cx, Ce, variant, eps1, eps2, eps3)
     got = S.theorem4_lmi(v, g2, *args, numeric=True)
     assert got.shape == (S.theorem4_lmi_size(variant),) * 2
@@ -781,10 +835,18 @@ def test_theorem4_lmi_blocks_at_random_variables(variant, seed):
     cv = _with_values({**v, "g2": g2})
     _assert_blocks(S.theorem4_lmi(cv, cv["g2"], *args, numeric=False).value, T, names)
     # the observer product of the pole regions is the same P1 (Xi Abar - L1 Cbar)
-    np.testing.assert_allclose(S.observer_lyapunov_product(v, MODEL, numeric=True), P1 @ Mo,
-                               rtol=0, atol=1e-11 * np.abs(P1 @ Mo).max())
-    np.testing.assert_allclose(S.observer_lyapunov_product(cv, MODEL, numeric=False).value,
-                               P1 @ Mo, rtol=0, atol=1e-11 * np.abs(P1 @ Mo).max())
+    np.testing.assert_allclose(
+        S.observer_lyapunov_product(v, MODEL, numeric=True),
+        P1 @ Mo,
+        rtol=0,
+        atol=1e-11 * np.abs(P1 @ Mo).max(),
+    )
+    np.testing.assert_allclose(
+        S.observer_lyapunov_product(cv, MODEL, numeric=False).value,
+        P1 @ Mo,
+        rtol=0,
+        atol=1e-11 * np.abs(P1 @ Mo).max(),
+    )
 
 
 @pytest.mark.parametrize("variant", ["printed", "matched"])
@@ -808,8 +870,12 @@ def test_theorem4_proof_matrix_blocks_at_random_variables(variant, seed):
     BK = B @ np.hstack([Kx, np.eye(2)])
     D1 = np.hstack([Theta @ D, z((4, 2))])
     PXD = P1 @ Xi @ MODEL.Dbar
-    T = [[J11, BK, D1, Z @ Cx.T], [BK.T, J22, PXD, Ce.T],
-         [D1.T, PXD.T, -g2 * np.eye(4), z((4, 4))], [Cx @ Z, Ce, z((4, 4)), -np.eye(4)]]
+    T = [
+        [J11, BK, D1, Z @ Cx.T],
+        [BK.T, J22, PXD, Ce.T],
+        [D1.T, PXD.T, -g2 * np.eye(4), z((4, 4))],
+        [Cx @ Z, Ce, z((4, 4)), -np.eye(4)],
+    ]
     got = S.theorem4_proof_matrix(v, g2, MODEL, Theta, Cx, Ce, variant, eps1, eps2)
     _assert_blocks(got, T, ["x", "e", "dbar", "zc"])
 
@@ -823,13 +889,20 @@ def test_structural_bound_and_reason_closed_forms():
     only when L_f > 1 (at L_f = 1 the bound is 0, which proves nothing)."""
     assert S.printed_structural_bound(0.5, 2.0) == pytest.approx(1.5, rel=1e-15)
     assert S.printed_structural_bound(4.0, 3.0) == pytest.approx(2.0 / 9.0, rel=1e-15)
-    expected = ("the top-left 2x2 block of the x-block is >= {name}^-1 (1 - 1/L_f^2) I2 = 1.5 I2 "
-                "> 0 for every Z > 0 because L_f = 2 > 1 (the Lipschitz bound on Theta g(x) == 0)")
+    expected = (
+        "the top-left 2x2 block of the x-block is >= {name}^-1 (1 - 1/L_f^2) I2 = 1.5 I2 "
+        "> 0 for every Z > 0 because L_f = 2 > 1 (the Lipschitz bound on Theta g(x) == 0)"
+    )
     assert S.structural_infeasibility(3, "printed", 0.5, 2.0) == expected.format(name="eps_s")
     assert S.structural_infeasibility(4, "printed", 0.5, 2.0) == expected.format(name="eps2")
     assert S.structural_infeasibility(4, "printed", 0.5, 1.5) is not None
-    for theorem, variant, lf in ((3, "matched", 2.0), (4, "matched", 7.0), (2, "printed", 7.0),
-                                 (3, "printed", 1.0), (4, "printed", 0.5)):
+    for theorem, variant, lf in (
+        (3, "matched", 2.0),
+        (4, "matched", 7.0),
+        (2, "printed", 7.0),
+        (3, "printed", 1.0),
+        (4, "printed", 0.5),
+    ):
         assert S.structural_infeasibility(theorem, variant, 0.5, lf) is None
 
 
@@ -839,8 +912,12 @@ def test_printed_x_block_at_random_variables():
     matrix's Lipschitz column (``Pi11 + eps L_f^2 Ps Ps`` with Ps = Z, Ms3 = M1); 1e-11."""
     rng = np.random.default_rng(40)
     for _ in range(5):
-        Z, M1, Theta, eps = _spd(rng, 4), rng.normal(size=(2, 4)), _random_theta(rng), rng.uniform(
-            0.1, 0.9)
+        Z, M1, Theta, eps = (
+            _spd(rng, 4),
+            rng.normal(size=(2, 4)),
+            _random_theta(rng),
+            rng.uniform(0.1, 0.9),
+        )
         T = _he(Theta @ MODEL.A @ Z - MODEL.B @ M1) + Theta @ Theta.T / eps + eps * LF**2 * Z @ Z
         got = S.printed_x_block(Z, M1, MODEL, Theta, eps)
         np.testing.assert_allclose(got, T, rtol=0, atol=1e-11 * np.abs(T).max())
@@ -874,11 +951,12 @@ def test_gamma_lower_bounds_for_other_performance_outputs():
     # the output matrices are taken in float64 whatever they come as (float32 here): the
     # same bound to round-off as the float64 copies of the same numbers (a float32
     # pseudo-inverse would be off by ~1e-7)
-    Cs1, Cx, Ce = (rng.normal(size=shape).astype(np.float32)
-                   for shape in ((6, 6), (3, 4), (3, 6)))
+    Cs1, Cx, Ce = (rng.normal(size=shape).astype(np.float32) for shape in ((6, 6), (3, 4), (3, 6)))
     assert S.gamma_lower_bound(2, Cs1=Cs1) == pytest.approx(
-        S.gamma_lower_bound(2, Cs1=Cs1.astype(float)), rel=1e-13)
+        S.gamma_lower_bound(2, Cs1=Cs1.astype(float)), rel=1e-13
+    )
     assert S.gamma_lower_bound(4, Cx=Cx, Ce=Ce) == pytest.approx(
-        S.gamma_lower_bound(4, Cx=Cx.astype(float), Ce=Ce.astype(float)), rel=1e-13)
+        S.gamma_lower_bound(4, Cx=Cx.astype(float), Ce=Ce.astype(float)), rel=1e-13
+    )
     with pytest.raises(ValueError, match="gamma_lower_bound: theorem must be 2 or 4, got 3"):
         S.gamma_lower_bound(3)

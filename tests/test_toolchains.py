@@ -44,8 +44,14 @@ ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 
 
 def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "heli_mj.cli", *args], capture_output=True,
-                          text=True, timeout=timeout, env=ENV, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "heli_mj.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=ENV,
+        cwd=ROOT,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +60,8 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
         pytest.skip("gcc is needed to build the test FMUs")
     out = tmp_path_factory.mktemp("fmu")
     return {
-        "fmi2": build_fmu(out, 2), "fmi3": build_fmu(out, 3),
+        "fmi2": build_fmu(out, 2),
+        "fmi3": build_fmu(out, 3),
         "me": build_fmu(out, 2, name="me.fmu", cosimulation=False),
         "platform": build_fmu(out, 2, name="platform.fmu", platform="darwin64"),
         "no_output": build_fmu(out, 3, name="no_output.fmu", drop_output="u_back"),
@@ -63,16 +70,25 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 def _run(controller, **kw):
-    cfg = RunConfig(**{"plant": "analytic", "case": "case1", "duration": 2.0, **kw,
-                       **({"controller": controller} if isinstance(controller, str) else {})})
+    cfg = RunConfig(
+        **{
+            "plant": "analytic",
+            "case": "case1",
+            "duration": 2.0,
+            **kw,
+            **({"controller": controller} if isinstance(controller, str) else {}),
+        }
+    )
     return run_experiment(cfg, controller=None if isinstance(controller, str) else controller)
 
 
 def _same(a, b) -> float:
     """The largest difference of two runs' states and commands."""
     assert a.trajectory.n == b.trajectory.n
-    return max(float(np.max(np.abs(a.trajectory.x - b.trajectory.x))),
-               float(np.max(np.abs(a.trajectory.u_ctrl - b.trajectory.u_ctrl))))
+    return max(
+        float(np.max(np.abs(a.trajectory.x - b.trajectory.x))),
+        float(np.max(np.abs(a.trajectory.u_ctrl - b.trajectory.u_ctrl))),
+    )
 
 
 # -- FMU -------------------------------------------------------------------------------
@@ -105,15 +121,28 @@ def test_fmu_parameters_are_set_per_run_and_by_the_sidecar(fmus, tmp_path):
         _run(str(side))
 
 
-@pytest.mark.parametrize("which, message", [
-    ("me", "no co-simulation interface"),
-    ("platform", "no binary for this platform"),
-    ("no_output", "no variable 'u_back'"),
-    ("extra_input", "FMU input 'humidity' is not a heli-mj signal"),
-])
+@pytest.mark.parametrize(
+    "which, message",
+    [
+        ("me", "no co-simulation interface"),
+        ("platform", "no binary for this platform"),
+        ("no_output", "no variable 'u_back'"),
+        ("extra_input", "FMU input 'humidity' is not a heli-mj signal"),
+    ],
+)
 def test_a_mismatched_fmu_is_one_line_exit_2(fmus, tmp_path, which, message):
-    p = _cli("run", "--plant", "analytic", "--controller", str(fmus[which]), "--duration", "1",
-             "--no-video", "--out", str(tmp_path / "r"))
+    p = _cli(
+        "run",
+        "--plant",
+        "analytic",
+        "--controller",
+        str(fmus[which]),
+        "--duration",
+        "1",
+        "--no-video",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert p.returncode == 2, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and message in lines[0], p.stderr
@@ -140,9 +169,21 @@ def test_an_fmi_error_status_mid_run_ends_it_with_the_reason_and_a_whole_mcap(fm
     from heli_mj.records.mcap_log import read_summary
 
     out = tmp_path / "r"
-    p = _cli("run", "--plant", "analytic", "--controller", str(fmus["fmi2"]),
-             "--controller-param", "fail_at=0.5", "--duration", "2", "--no-video",
-             "--no-plots", "--out", str(out))
+    p = _cli(
+        "run",
+        "--plant",
+        "analytic",
+        "--controller",
+        str(fmus["fmi2"]),
+        "--controller-param",
+        "fail_at=0.5",
+        "--duration",
+        "2",
+        "--no-video",
+        "--no-plots",
+        "--out",
+        str(out),
+    )
     assert p.returncode != 0
     assert "doStep at t = 0.5000 s failed" in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
@@ -158,14 +199,24 @@ def test_an_fmu_run_has_the_records_of_a_python_run_and_its_identity(fmus, tmp_p
     from heli_mj.records.mcap_log import read_summary
 
     a, b = tmp_path / "fmu", tmp_path / "py"
-    pa = _cli("run", "--controller", str(fmus["fmi2"]), "--duration", "1", "--no-video",
-              "--out", str(a))
-    pb = _cli("run", "--controller", f"{EXAMPLES / 'fmu' / 'pid.py'}:make", "--duration", "1",
-              "--no-video", "--out", str(b))
+    pa = _cli(
+        "run", "--controller", str(fmus["fmi2"]), "--duration", "1", "--no-video", "--out", str(a)
+    )
+    pb = _cli(
+        "run",
+        "--controller",
+        f"{EXAMPLES / 'fmu' / 'pid.py'}:make",
+        "--duration",
+        "1",
+        "--no-video",
+        "--out",
+        str(b),
+    )
     assert pa.returncode == 0 and pb.returncode == 0, pa.stderr + pb.stderr
     copies = {"controller.fmu", "controller.py"}  # each run keeps its own controller file
-    assert sorted(p.name for p in a.iterdir() if p.name not in copies) == \
-        sorted(p.name for p in b.iterdir() if p.name not in copies)
+    assert sorted(p.name for p in a.iterdir() if p.name not in copies) == sorted(
+        p.name for p in b.iterdir() if p.name not in copies
+    )
     assert (a / "controller.fmu").is_file() and (b / "controller.py").is_file()
     sa, sb = read_summary(a / "run.mcap"), read_summary(b / "run.mcap")
     assert sa["topics"] == sb["topics"]
@@ -184,8 +235,7 @@ def test_an_fmu_run_has_the_records_of_a_python_run_and_its_identity(fmus, tmp_p
 
 class _Server:
     def __init__(self, cmd: list[str]) -> None:
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True,
-                                     start_new_session=True)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, start_new_session=True)
         line = self.proc.stdout.readline()
         assert line.startswith("listening on "), line
         self.port = int(line.split()[-1])
@@ -204,8 +254,7 @@ def python_server(request):
     servers = []
 
     def start(*options: str) -> _Server:
-        s = _Server([sys.executable, str(EXAMPLES / "lockstep" / "pid_server.py"), "0",
-                     *options])
+        s = _Server([sys.executable, str(EXAMPLES / "lockstep" / "pid_server.py"), "0", *options])
         servers.append(s)
         return s
 
@@ -219,8 +268,18 @@ def c_server_binary(tmp_path_factory) -> Path:
     if shutil.which("gcc") is None:
         pytest.skip("gcc is needed to build the C lockstep client")
     exe = tmp_path_factory.mktemp("c") / "pid_server"
-    subprocess.run(["gcc", "-O2", "-ffp-contract=off", f"-I{EXAMPLES / 'fmu'}", "-o", str(exe),
-                    str(EXAMPLES / "lockstep" / "pid_server.c")], check=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-O2",
+            "-ffp-contract=off",
+            f"-I{EXAMPLES / 'fmu'}",
+            "-o",
+            str(exe),
+            str(EXAMPLES / "lockstep" / "pid_server.c"),
+        ],
+        check=True,
+    )
     return exe
 
 
@@ -237,19 +296,35 @@ def test_a_c_process_in_lockstep_gives_the_python_trajectory(c_server_binary):
         s.stop()
 
 
-@pytest.mark.parametrize("options, message", [
-    (("--slow", "5"), "no reply within 0.5 s at t = 0.0000 s"),
-    (("--drop-at", "0.3"), "closed the connection at t = 0.3000 s"),
-    (("--garbage-at", "0.2"), "is not a heli-mj lockstep reply"),
-])
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (("--slow", "5"), "no reply within 0.5 s at t = 0.0000 s"),
+        (("--drop-at", "0.3"), "closed the connection at t = 0.3000 s"),
+        (("--garbage-at", "0.2"), "is not a heli-mj lockstep reply"),
+    ],
+)
 def test_a_slow_vanishing_or_garbled_peer_ends_the_run_with_a_reason_and_a_whole_mcap(
-        python_server, tmp_path, options, message):
+    python_server, tmp_path, options, message
+):
     from heli_mj.records.mcap_log import read_summary
 
     s = python_server(*options)
     out = tmp_path / "r"
-    p = _cli("run", "--plant", "analytic", "--controller", f"{s.spec}?timeout=0.5",
-             "--duration", "2", "--no-video", "--no-plots", "--out", str(out), timeout=120)
+    p = _cli(
+        "run",
+        "--plant",
+        "analytic",
+        "--controller",
+        f"{s.spec}?timeout=0.5",
+        "--duration",
+        "2",
+        "--no-video",
+        "--no-plots",
+        "--out",
+        str(out),
+        timeout=120,
+    )
     assert p.returncode != 0
     assert message in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
@@ -263,12 +338,30 @@ def test_no_listener_and_bad_addresses_are_one_line(tmp_path):
     with socket.socket() as probe:  # a port nobody listens on
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    p = _cli("run", "--plant", "analytic", "--controller", f"tcp://127.0.0.1:{port}",
-             "--duration", "1", "--no-video", "--out", str(tmp_path / "r"))
+    p = _cli(
+        "run",
+        "--plant",
+        "analytic",
+        "--controller",
+        f"tcp://127.0.0.1:{port}",
+        "--duration",
+        "1",
+        "--no-video",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert p.returncode == 2 and "cannot connect" in p.stderr, p.stderr
     for spec in ("tcp://127.0.0.1", "tcp://:80", "tcp://h:1?timeout=-1", "tcp://h:1?foo=2"):
-        p = _cli("run", "--plant", "analytic", "--controller", spec, "--no-video",
-                 "--out", str(tmp_path / "s"))
+        p = _cli(
+            "run",
+            "--plant",
+            "analytic",
+            "--controller",
+            spec,
+            "--no-video",
+            "--out",
+            str(tmp_path / "s"),
+        )
         assert p.returncode == 2, (spec, p.stderr)
         assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
 
@@ -282,9 +375,11 @@ def test_a_study_runs_fmu_and_lockstep_controllers(fmus, python_server, tmp_path
 
     s = python_server()
     shutil.copy(fmus["fmi3"], tmp_path / "pid3.fmu")
-    text = (f'name = "toolchains"\nplant = "analytic"\ndesigns = []\n'
-            f'controllers = ["pid3.fmu", "{s.spec}", "{EXAMPLES / "fmu" / "pid.py"}:make"]\n'
-            'cases = ["case1"]\nduration = 2.0\nseed = 3\n')
+    text = (
+        f'name = "toolchains"\nplant = "analytic"\ndesigns = []\n'
+        f'controllers = ["pid3.fmu", "{s.spec}", "{EXAMPLES / "fmu" / "pid.py"}:make"]\n'
+        'cases = ["case1"]\nduration = 2.0\nseed = 3\n'
+    )
     path = tmp_path / "study.toml"
     path.write_text(text)
     result = run_study(load_study(path), tmp_path / "out", jobs=2)
@@ -329,8 +424,9 @@ def test_a_paced_run_takes_its_time_and_changes_no_number():
 
     free = run_experiment(RunConfig(plant="analytic", case="case3", duration=0.5))
     t0 = time.perf_counter()
-    paced = run_experiment(RunConfig(plant="analytic", case="case3", duration=0.5),
-                           pacer=Pacer(2.0))
+    paced = run_experiment(
+        RunConfig(plant="analytic", case="case3", duration=0.5), pacer=Pacer(2.0)
+    )
     wall = time.perf_counter() - t0
     assert wall >= 0.5 / 2.0 * 0.95, wall
     assert np.array_equal(free.trajectory.x, paced.trajectory.x)
@@ -370,8 +466,9 @@ def test_the_live_view_serves_the_mcap_topics_and_messages(tmp_path):
     async def client() -> tuple[dict, list[tuple[int, int, bytes]]]:
         channels: dict[int, dict] = {}
         got: list[tuple[int, int, bytes]] = []
-        async with websockets.connect(f"ws://127.0.0.1:{live.port}",
-                                      subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]) as ws:
+        async with websockets.connect(
+            f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+        ) as ws:
             subscribed = {}
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline and len(got) < 40:
@@ -385,8 +482,17 @@ def test_the_live_view_serves_the_mcap_topics_and_messages(tmp_path):
                         # foxglove-sdk 0.30 may refuse a subscription sent at once after
                         # a channel's advertisement (a race on its side): ask again
                         await asyncio.sleep(0.2)
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": sid, "channelId": cid} for sid, cid in subscribed.items()]}))
+                        await ws.send(
+                            json.dumps(
+                                {
+                                    "op": "subscribe",
+                                    "subscriptions": [
+                                        {"id": sid, "channelId": cid}
+                                        for sid, cid in subscribed.items()
+                                    ],
+                                }
+                            )
+                        )
                     if op.get("op") == "advertise":
                         subs = []
                         for ch in op["channels"]:
@@ -396,8 +502,7 @@ def test_the_live_view_serves_the_mcap_topics_and_messages(tmp_path):
                                 subscribed[sid] = ch["id"]
                                 subs.append({"id": sid, "channelId": ch["id"]})
                         if subs:
-                            await ws.send(json.dumps({"op": "subscribe",
-                                                      "subscriptions": subs}))
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
                 elif msg[0] == 1:  # message data: opcode, subscription id, log time, payload
                     sid, log_time = struct.unpack_from("<IQ", msg, 1)
                     got.append((subscribed[sid], log_time, bytes(msg[13:])))
@@ -414,8 +519,9 @@ def test_the_live_view_serves_the_mcap_topics_and_messages(tmp_path):
     with open(out / "run.mcap", "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        mcap_topics = {c.topic: summary.schemas[c.schema_id].name
-                       for c in summary.channels.values()}
+        mcap_topics = {
+            c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()
+        }
         state = {m.log_time: m.data for _, c, m in reader.iter_messages(topics=["/heli/state"])}
     live_topics = {c["topic"]: c["schemaName"] for c in channels.values()}
     assert live_topics.items() <= mcap_topics.items(), (live_topics, mcap_topics)
@@ -443,9 +549,9 @@ def test_a_study_publishes_its_progress_on_the_live_view():
 
     async def client() -> list[dict]:
         got: list[dict] = []
-        async with websockets.connect(f"ws://127.0.0.1:{live.port}",
-                                      subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
-                                      ) as ws:
+        async with websockets.connect(
+            f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+        ) as ws:
             while len(got) < 3:
                 msg = await asyncio.wait_for(ws.recv(), timeout=10)
                 if isinstance(msg, str):
@@ -455,8 +561,11 @@ def test_a_study_publishes_its_progress_on_the_live_view():
                         await asyncio.sleep(0.2)
                         cid = ids[0] if ids else channel[0]
                         channel[:] = [cid]
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": 1, "channelId": cid}]}))
+                        await ws.send(
+                            json.dumps(
+                                {"op": "subscribe", "subscriptions": [{"id": 1, "channelId": cid}]}
+                            )
+                        )
                 elif msg[0] == 1:
                     got.append(json.loads(bytes(msg[13:])))
         return got
@@ -482,20 +591,33 @@ def test_an_fmu_run_replays_from_its_own_copy(fmus, tmp_path):
     shutil.copy(fmus["fmi2"], src / "law.fmu")
     (src / "law.toml").write_text("[parameters]\nK_i = 7.0\n")
     run = tmp_path / "run"
-    p = _cli("run", "--plant", "analytic", "--controller", str(src / "law.fmu"),
-             "--duration", "1", "--no-video", "--no-plots", "--out", str(run))
+    p = _cli(
+        "run",
+        "--plant",
+        "analytic",
+        "--controller",
+        str(src / "law.fmu"),
+        "--duration",
+        "1",
+        "--no-video",
+        "--no-plots",
+        "--out",
+        str(run),
+    )
     assert p.returncode == 0, p.stderr
     assert (run / "controller.fmu").read_bytes() == (src / "law.fmu").read_bytes()
     assert (run / "controller.toml").read_text() == "[parameters]\nK_i = 7.0\n"
     shutil.rmtree(src)  # the original is gone: the replay needs only the run folder
     again = tmp_path / "again"
-    p = _cli("run", "--config", str(run / "config.json"), "--no-video", "--no-plots",
-             "--out", str(again))
+    p = _cli(
+        "run", "--config", str(run / "config.json"), "--no-video", "--no-plots", "--out", str(again)
+    )
     assert p.returncode == 0, p.stderr
     a, b = (json.loads((d / "metrics.json").read_text()) for d in (run, again))
     assert a["rms_elev_last10_deg"] == b["rms_elev_last10_deg"]
     with open(run / "controller.fmu", "ab") as f:
         f.write(b"\0")
-    p = _cli("run", "--config", str(run / "config.json"), "--no-video", "--out",
-             str(tmp_path / "third"))
+    p = _cli(
+        "run", "--config", str(run / "config.json"), "--no-video", "--out", str(tmp_path / "third")
+    )
     assert p.returncode == 2 and "is not the one that ran" in p.stderr, p.stderr

@@ -46,8 +46,9 @@ def test_profile_samples_equal_their_formula():
         reference_at(float(t), table, r)
         e, de = _formula(elev, t)
         lam, dlam = _formula(travel, t)
-        np.testing.assert_allclose(np.degrees(r), [e, 0.0, de, 0.0, lam, dlam], rtol=0,
-                                   atol=1e-9, err_msg=f"t = {t}")
+        np.testing.assert_allclose(
+            np.degrees(r), [e, 0.0, de, 0.0, lam, dlam], rtol=0, atol=1e-9, err_msg=f"t = {t}"
+        )
     reference_at(5.0, table, r)  # a step takes its new level at its time
     assert math.degrees(r[0]) == pytest.approx(10.0)
 
@@ -97,8 +98,10 @@ def test_travel_equation_against_mujoco_at_two_poses(eps, p):
 
     h = 1e-3
     mj = (travel_acc([2.0 + h, 2.0 + h]) - travel_acc([2.0 - h, 2.0 - h])) / (4 * h)
-    an = (accelerations(eps, p, 0.0, 0.0, 2.0 + h, 2.0 + h, 0.0, PF)[2]
-          - accelerations(eps, p, 0.0, 0.0, 2.0 - h, 2.0 - h, 0.0, PF)[2]) / (4 * h)
+    an = (
+        accelerations(eps, p, 0.0, 0.0, 2.0 + h, 2.0 + h, 0.0, PF)[2]
+        - accelerations(eps, p, 0.0, 0.0, 2.0 - h, 2.0 - h, 0.0, PF)[2]
+    ) / (4 * h)
     closed = -NOMINAL.K_f * NOMINAL.L_a * math.cos(eps) * math.sin(p) / NOMINAL_TRAVEL.inertia(eps)
     assert an == pytest.approx(closed, rel=1e-9)
     assert math.copysign(1, mj) == math.copysign(1, an)
@@ -124,9 +127,10 @@ def test_the_plant_integrates_travel_like_solve_ivp():
 def test_plumbing_a_zero_reference_changes_nothing():
     base = RunConfig(plant="analytic", duration=3.0)
     a = run_experiment(base)
-    zero = RunScenario(builtin_scenario("case3"),
-                       reference=Reference.from_degrees({"elevation": [[0, 0]],
-                                                         "pitch": [[0, 0]]}))
+    zero = RunScenario(
+        builtin_scenario("case3"),
+        reference=Reference.from_degrees({"elevation": [[0, 0]], "pitch": [[0, 0]]}),
+    )
     from heli_mj.jobs import experiment as ex
 
     original = ex.resolve_case
@@ -144,10 +148,12 @@ def test_plumbing_a_zero_reference_changes_nothing():
 
 def test_the_integrated_design_follows_an_elevation_step_and_stays_in_band(tmp_path):
     path = tmp_path / "step.toml"
-    path.write_text('name = "step"\n[reference]\nelevation_deg = [[0, 0], [4, 0], [4, 12], '
-                    '[20, 12]]\n')
-    e = run_experiment(RunConfig(plant="analytic", case=str(path), duration=20.0,
-                                 x0_deg=[0, 0, 0, 0]))
+    path.write_text(
+        'name = "step"\n[reference]\nelevation_deg = [[0, 0], [4, 0], [4, 12], [20, 12]]\n'
+    )
+    e = run_experiment(
+        RunConfig(plant="analytic", case=str(path), duration=20.0, x0_deg=[0, 0, 0, 0])
+    )
     step = e.metrics["tracking"]["steps"][0]
     assert step["axis"] == "elevation" and step["to_deg"] == pytest.approx(12.0)
     settle = step["settling_s"]

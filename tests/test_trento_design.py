@@ -18,7 +18,8 @@ def test_shipped_trento_gains_are_the_synthesis(design):
     shipped = corrected_gains(design, "trento")
     assert shipped.design_params() == TRENTO.params
     fresh = (S.corrected_gains if design == "integrated" else S.corrected_separated_gains)(
-        TRENTO.params)
+        TRENTO.params
+    )
     for key in MATRIX_KEYS:
         a, b = getattr(shipped, key), getattr(fresh, key)
         assert np.abs(a - b).max() <= 1e-6 * max(1.0, np.abs(b).max()), key
@@ -34,7 +35,8 @@ def test_trento_eq1_terms_follow_from_the_benchmark():
     p = TRENTO.params
     assert p.K_f == pytest.approx(1.2722661 * 0.111111, rel=1e-12)
     assert p.m_h * p.L_a == pytest.approx(m1 * d1 + m3 * d2, rel=1e-12)
-    assert p.J_eps == pytest.approx(m1 * (l1**2 + d1**2) + m2 * l2**2 + m3 * (l2**2 + d2**2),
-                                    rel=1e-12)
+    assert p.J_eps == pytest.approx(
+        m1 * (l1**2 + d1**2) + m2 * l2**2 + m3 * (l2**2 + d2**2), rel=1e-12
+    )
     assert p.J_p == pytest.approx(m3 * (l3**2 + d2**2), rel=1e-12)
     assert (p.L_a, p.L_h) == (l2, l3)

@@ -79,18 +79,26 @@ def _mass_matrix(q):
 def _g_paper(q):
     """Eq. (4c) of the benchmark."""
     _, eps, th = q
-    return np.array([0.0,
-                     G / L1 * math.sin(eps) * (D1 * L2 * (M2 + M3) + D2 * L1 * M3 * math.cos(th)),
-                     G * D2 * M3 * math.sin(th) * math.cos(eps)])
+    return np.array(
+        [
+            0.0,
+            G / L1 * math.sin(eps) * (D1 * L2 * (M2 + M3) + D2 * L1 * M3 * math.cos(th)),
+            G * D2 * M3 * math.sin(th) * math.cos(eps),
+        ]
+    )
 
 
 def _s_paper(q):
     """Eq. (4d): S = S1 + S2, columns f_s = f1 + f2, f_d = f1 - f2."""
     _, eps, th = q
-    S1 = np.array([[-L2 * math.cos(eps) * math.sin(th), 0.0], [L2 * math.cos(th), 0.0],
-                   [0.0, L3]])
-    S2 = np.array([[KGF * math.cos(eps) * math.cos(th), L3 * math.sin(eps)],
-                   [KGF * math.sin(th), 0.0], [0.0, 0.0]])
+    S1 = np.array([[-L2 * math.cos(eps) * math.sin(th), 0.0], [L2 * math.cos(th), 0.0], [0.0, L3]])
+    S2 = np.array(
+        [
+            [KGF * math.cos(eps) * math.cos(th), L3 * math.sin(eps)],
+            [KGF * math.sin(th), 0.0],
+            [0.0, 0.0],
+        ]
+    )
     return S1 + S2
 
 
@@ -102,8 +110,10 @@ def rig():
 
 def _poses(n=6, seed=3):
     rng = np.random.default_rng(seed)
-    return [np.array([rng.uniform(-math.pi, math.pi), rng.uniform(-0.5, 0.5),
-                      rng.uniform(-0.5, 0.5)]) for _ in range(n)]
+    return [
+        np.array([rng.uniform(-math.pi, math.pi), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5)])
+        for _ in range(n)
+    ]
 
 
 def _at(model, index, q):
@@ -170,5 +180,4 @@ def test_travel_inertia_coefficients_are_the_mass_matrix(rig):
     J0, Jc, Js = TRENTO.travel_inertia()
     for eps in (-0.5, -0.1, 0.0, 0.3, 0.55):
         ref = _mass_matrix(np.array([0.0, eps, 0.0]))[0, 0]
-        assert J0 + Jc * math.cos(2 * eps) + Js * math.sin(2 * eps) == pytest.approx(ref,
-                                                                                    rel=1e-9)
+        assert J0 + Jc * math.cos(2 * eps) + Js * math.sin(2 * eps) == pytest.approx(ref, rel=1e-9)

@@ -79,8 +79,16 @@ def swinging(seconds: float, dt: float = 0.001, *, fault_at: float = 1.0) -> Tra
     n = int(round(seconds / dt))
     traj = Trajectory.empty(n, Ts=dt)
     t = traj.t
-    traj.x[:] = np.column_stack([0.5 * np.sin(2.0 * t), 0.5 * np.sin(3.0 * t), np.zeros(n),
-                                 np.zeros(n), 0.8 * t, np.full(n, 0.8)])
+    traj.x[:] = np.column_stack(
+        [
+            0.5 * np.sin(2.0 * t),
+            0.5 * np.sin(3.0 * t),
+            np.zeros(n),
+            np.zeros(n),
+            0.8 * t,
+            np.full(n, 0.8),
+        ]
+    )
     traj.u0[:] = np.column_stack([6.0 + 8.0 * np.sin(t), 5.0 + np.zeros(n)])
     fa = np.zeros((n, 2))
     fa[t >= fault_at, 1] = -2.5
@@ -105,8 +113,9 @@ def decode(path: Path) -> tuple[list[np.ndarray], av.video.stream.VideoStream]:
         return frames, stream
 
 
-def test_short_video_frames_size_and_content(gl: None, model: mujoco.MjModel,
-                                             tmp_path: Path) -> None:
+def test_short_video_frames_size_and_content(
+    gl: None, model: mujoco.MjModel, tmp_path: Path
+) -> None:
     traj = swinging(2.0)
     info = render_video(model, traj, tmp_path / "out" / "run.mp4", fps=FPS)
     assert isinstance(info, VideoInfo)
@@ -132,8 +141,12 @@ def test_short_video_frames_size_and_content(gl: None, model: mujoco.MjModel,
 
 
 def test_frame_count_follows_duration() -> None:
-    for n, dt, fps, expected in ((2000, 0.001, 30, 60), (1234, 0.001, 30, 37),
-                                 (500, 0.002, 25, 25), (1, 0.001, 30, 1)):
+    for n, dt, fps, expected in (
+        (2000, 0.001, 30, 60),
+        (1234, 0.001, 30, 37),
+        (500, 0.002, 25, 25),
+        (1, 0.001, 30, 1),
+    ):
         traj = Trajectory.empty(n)
         traj.t[:] = np.arange(n) * dt
         times, rows = video._frame_rows(traj, fps)
@@ -144,8 +157,12 @@ def test_frame_count_follows_duration() -> None:
 
 
 def test_replay_leaves_model_alone(gl: None, model: mujoco.MjModel, tmp_path: Path) -> None:
-    before = (model.vis.global_.offwidth, model.vis.quality.offsamples,
-              model.geom_size.copy(), model.qpos0.copy())
+    before = (
+        model.vis.global_.offwidth,
+        model.vis.quality.offsamples,
+        model.geom_size.copy(),
+        model.qpos0.copy(),
+    )
     render_video(model, swinging(0.2), tmp_path / "a.mp4")
     assert (model.vis.global_.offwidth, model.vis.quality.offsamples) == before[:2]
     np.testing.assert_array_equal(model.geom_size, before[2])
@@ -154,13 +171,13 @@ def test_replay_leaves_model_alone(gl: None, model: mujoco.MjModel, tmp_path: Pa
 
 def test_on_frame_h264_access_units(gl: None, model: mujoco.MjModel, tmp_path: Path) -> None:
     got: list[tuple[float, bytes]] = []
-    info = render_video(model, swinging(2.0), tmp_path / "b.mp4",
-                        on_frame=lambda t, d: got.append((t, d)))
+    info = render_video(
+        model, swinging(2.0), tmp_path / "b.mp4", on_frame=lambda t, d: got.append((t, d))
+    )
     assert len(got) == info.frames == 60
     np.testing.assert_allclose([t for t, _ in got], np.arange(60) / FPS, atol=1e-9)
     types = [nal_types(d) for _, d in got]
-    assert all(d.startswith(b"\x00\x00\x00\x01") or d.startswith(b"\x00\x00\x01")
-               for _, d in got)
+    assert all(d.startswith(b"\x00\x00\x00\x01") or d.startswith(b"\x00\x00\x01") for _, d in got)
     assert types[0] == [7, 8, 5]  # exactly SPS, PPS, IDR slice: no SEI in front
     assert types[30] == [7, 8, 5]  # a keyframe every second, with its SPS/PPS
     assert 5 not in types[1] and 1 in types[1] and 7 not in types[1]
@@ -172,8 +189,13 @@ def test_on_frame_h264_access_units(gl: None, model: mujoco.MjModel, tmp_path: P
 
 def test_on_frame_jpeg(gl: None, model: mujoco.MjModel, tmp_path: Path) -> None:
     got: list[tuple[float, bytes]] = []
-    render_video(model, swinging(0.5), tmp_path / "c.mp4", frame_format="jpeg",
-                 on_frame=lambda t, d: got.append((t, d)))
+    render_video(
+        model,
+        swinging(0.5),
+        tmp_path / "c.mp4",
+        frame_format="jpeg",
+        on_frame=lambda t, d: got.append((t, d)),
+    )
     assert len(got) == 15
     img = Image.open(io.BytesIO(got[3][1]))
     assert img.format == "JPEG" and img.size == (W, H)
@@ -242,8 +264,7 @@ def test_callback_error_propagates(gl: None, model: mujoco.MjModel, tmp_path: Pa
             raise OSError("disk full")
 
     with pytest.raises(OSError, match="disk full"):
-        render_video(model, swinging(2.0), tmp_path / "d.mp4", frame_format="jpeg",
-                     on_frame=fail)
+        render_video(model, swinging(2.0), tmp_path / "d.mp4", frame_format="jpeg", on_frame=fail)
     assert len(calls) == 3
 
 
@@ -253,8 +274,13 @@ def test_workers_make_the_same_video(gl: None, model: mujoco.MjModel, tmp_path: 
     units: dict[int, list[bytes]] = {1: [], 2: []}
     videos = {}
     for workers in (1, 2):
-        info = render_video(model, traj, tmp_path / f"w{workers}.mp4", workers=workers,
-                            on_frame=lambda t, d, w=workers: units[w].append(d))
+        info = render_video(
+            model,
+            traj,
+            tmp_path / f"w{workers}.mp4",
+            workers=workers,
+            on_frame=lambda t, d, w=workers: units[w].append(d),
+        )
         assert info.workers == workers and info.frames == 60 and not info.interrupted
         videos[workers], _ = decode(info.path)
     assert len(videos[1]) == len(videos[2]) == 60
@@ -279,8 +305,9 @@ def test_auto_workers(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_stop_requested_leaves_no_file(gl: None, model: mujoco.MjModel, tmp_path: Path,
-                                       workers: int) -> None:
+def test_stop_requested_leaves_no_file(
+    gl: None, model: mujoco.MjModel, tmp_path: Path, workers: int
+) -> None:
     import multiprocessing
 
     path = tmp_path / "stopped.mp4"
@@ -292,8 +319,15 @@ def test_stop_requested_leaves_no_file(gl: None, model: mujoco.MjModel, tmp_path
         return len(polls) > 10
 
     got: list[float] = []
-    info = render_video(model, swinging(8.0), path, workers=workers, stop_requested=stop,
-                        frame_format="jpeg", on_frame=lambda t, d: got.append(t))
+    info = render_video(
+        model,
+        swinging(8.0),
+        path,
+        workers=workers,
+        stop_requested=stop,
+        frame_format="jpeg",
+        on_frame=lambda t, d: got.append(t),
+    )
     assert info.interrupted and info.frames == 10 and info.seconds == pytest.approx(10 / FPS)
     assert path.read_bytes() == b"the previous, complete video"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stopped.mp4"]  # no partial file
@@ -340,8 +374,9 @@ def test_workers_die_with_their_parent(gl: None, tmp_path: Path) -> None:
 
     script = tmp_path / "parent.py"
     script.write_text(WORKER_PARENT.format(tests=str(Path(__file__).parent)))
-    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "v.mp4")],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(tmp_path / "v.mp4")], stdout=subprocess.PIPE, text=True
+    )
     try:
         assert proc.stdout is not None
         pids = [int(p) for p in proc.stdout.readline().split()]
@@ -366,23 +401,29 @@ def test_workers_die_with_their_parent(gl: None, tmp_path: Path) -> None:
 
 def test_overlay_shows_command_fault_and_applied_input() -> None:
     text = video._Overlay(W, H, 12.0)
-    lines = text.lines(10.0, np.array([-9.0, 3.2]), np.array([0.0, 12.0]),
-                       np.array([0.0, 13.5]), np.array([9.0, -1.25]))
+    lines = text.lines(
+        10.0,
+        np.array([-9.0, 3.2]),
+        np.array([0.0, 12.0]),
+        np.array([0.0, 13.5]),
+        np.array([9.0, -1.25]),
+    )
     rows = ["".join(piece for piece, _ in line) for line in lines]
     assert rows[0].startswith("t =  10.00 s") and "fault active" in rows[0]
     assert rows[1].split() == ["command", "fault", "applied"]
     assert rows[2].split() == ["front", "-9.00", "+9.00", "+0.00", "V"]
     assert rows[3].split() == ["back", "+3.20", "-1.25", "+12.00", "V", "SAT"]
-    calm = text.lines(1.0, np.array([2.0, 2.0]), np.array([2.0, 2.0]), np.array([2.0, 2.0]),
-                      np.zeros(2))
+    calm = text.lines(
+        1.0, np.array([2.0, 2.0]), np.array([2.0, 2.0]), np.array([2.0, 2.0]), np.zeros(2)
+    )
     assert "no fault" in "".join(p for p, _ in calm[0])
     assert not any("SAT" in p for line in calm for p, _ in line)
     # drawn: the box is darker than the picture, the text brighter
     rgb = np.full((H, W, 3), 120, np.uint8)
     text.draw(rgb, lines)
-    box = rgb[:len(lines) * (text.size + 5), :300]
+    box = rgb[: len(lines) * (text.size + 5), :300]
     assert box.min() < 60 and box.max() > 200
-    assert (rgb[H // 2:] == 120).all()
+    assert (rgb[H // 2 :] == 120).all()
 
 
 def test_scene_model_wraps_the_runs_rig() -> None:
@@ -403,8 +444,9 @@ def test_scene_model_wraps_the_runs_rig() -> None:
     np.testing.assert_allclose(again.body_pos, scene.body_pos, atol=1e-6)
 
 
-def test_a_full_disk_after_the_last_frame_ends_the_render(gl: None, model: mujoco.MjModel,
-                                                          tmp_path: Path, monkeypatch) -> None:
+def test_a_full_disk_after_the_last_frame_ends_the_render(
+    gl: None, model: mujoco.MjModel, tmp_path: Path, monkeypatch
+) -> None:
     """Issue 22, item 2: the encoder's thread failing after it took the end marker (the
     mp4 closed on a full disk) waited for a second marker while the caller waited for it:
     ``run`` hung in its video phase. Now the error reaches the caller and no file stays."""

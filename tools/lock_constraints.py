@@ -110,16 +110,22 @@ def render(pinned: dict[str, str], missing: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true",
-                        help="exit 1 if constraints.txt differs from this environment")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 1 if constraints.txt differs from this environment",
+    )
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     text = render(*closure())
     if args.check:
         current = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
         if current != text:
-            print(f"{args.out.name}: differs from this environment "
-                  f"(run python tools/lock_constraints.py)", file=sys.stderr)
+            print(
+                f"{args.out.name}: differs from this environment "
+                f"(run python tools/lock_constraints.py)",
+                file=sys.stderr,
+            )
             return 1
         return 0
     tmp = args.out.with_name(args.out.name + ".tmp")

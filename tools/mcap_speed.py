@@ -35,13 +35,17 @@ _clock = time.process_time
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python tools/mcap_speed.py",
-                                     description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python tools/mcap_speed.py", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("--quick", action="store_true", help="2 s instead of 20 s")
     parser.add_argument("--repeat", type=int, default=5, help="best of this many (default 5)")
-    parser.add_argument("--wall", action="store_true",
-                        help="wall-clock time instead of process CPU time (the default, "
-                             "which other jobs on a shared machine disturb less)")
+    parser.add_argument(
+        "--wall",
+        action="store_true",
+        help="wall-clock time instead of process CPU time (the default, "
+        "which other jobs on a shared machine disturb less)",
+    )
     args = parser.parse_args(argv)
     global _clock
     _clock = time.perf_counter if args.wall else time.process_time
@@ -61,25 +65,37 @@ def main(argv: list[str] | None = None) -> int:
 
     def write_all(path: Path, **kw: object) -> Callable[[], None]:
         def go() -> None:
-            with RunLogger(path, metadata=default_metadata(), model=model,
-                           signal_shapes=shapes, **kw) as log:
+            with RunLogger(
+                path, metadata=default_metadata(), model=model, signal_shapes=shapes, **kw
+            ) as log:
                 for start in range(0, traj.n, 1000):
                     log.write(traj, start, min(traj.n, start + 1000))
+
         return go
 
     kind = "wall" if args.wall else "cpu"
-    print(f"{traj.n} rows ({duration:g} s at {1 / traj.dt:g} Hz); best of {args.repeat}, "
-          f"{kind} time")
-    print(f"{'write path':<10} {'compression':<12} {'messages':>9} {kind + ' s':>8} "
-          f"{'us/message':>11} {'MB':>6}")
-    for path, compression in (("chunk", "zstd"), ("chunk", "lz4"), ("chunk", "none"),
-                              ("public", "zstd"), ("protobuf", "zstd")):
+    print(
+        f"{traj.n} rows ({duration:g} s at {1 / traj.dt:g} Hz); best of {args.repeat}, {kind} time"
+    )
+    print(
+        f"{'write path':<10} {'compression':<12} {'messages':>9} {kind + ' s':>8} "
+        f"{'us/message':>11} {'MB':>6}"
+    )
+    for path, compression in (
+        ("chunk", "zstd"),
+        ("chunk", "lz4"),
+        ("chunk", "none"),
+        ("public", "zstd"),
+        ("protobuf", "zstd"),
+    ):
         out = tmp / f"{path}-{compression}.mcap"
         repeat = args.repeat if path == "chunk" else max(1, args.repeat // 3)
         wall = _best(write_all(out, write_path=path, compression=compression), repeat)
         count = read_summary(out)["message_count"]
-        print(f"{path:<10} {compression:<12} {count:>9} {wall:>8.4f} "
-              f"{1e6 * wall / count:>11.2f} {out.stat().st_size / 1e6:>6.1f}")
+        print(
+            f"{path:<10} {compression:<12} {count:>9} {wall:>8.4f} "
+            f"{1e6 * wall / count:>11.2f} {out.stat().st_size / 1e6:>6.1f}"
+        )
 
     rig = build_model()
     data = mujoco.MjData(rig)
@@ -92,18 +108,24 @@ def main(argv: list[str] | None = None) -> int:
             mujoco.mj_step(rig, data)
 
     def logged(compression: str) -> None:
-        with RunLogger(tmp / "loop.mcap", metadata=default_metadata(), model=model,
-                       signal_shapes=shapes, compression=compression) as log:
+        with RunLogger(
+            tmp / "loop.mcap",
+            metadata=default_metadata(),
+            model=model,
+            signal_shapes=shapes,
+            compression=compression,
+        ) as log:
             run_experiment(cfg, model=model, on_block=log.write)
 
     t_bare = _best(bare, args.repeat)
     t_loop = _best(lambda: run_experiment(cfg, model=model), args.repeat)
-    print(f"bare mj_step {t_bare:.4f} s; closed loop {t_loop:.4f} s "
-          f"(ratio {t_bare / t_loop:.2f})")
+    print(f"bare mj_step {t_bare:.4f} s; closed loop {t_loop:.4f} s (ratio {t_bare / t_loop:.2f})")
     for compression in ("zstd", "lz4", "none"):
         t_logged = _best(lambda c=compression: logged(c), args.repeat)
-        print(f"  with full-rate logging ({compression}): {t_logged:.4f} s, ratio "
-              f"{t_bare / t_logged:.2f} (target >= 0.70); logging {t_logged - t_loop:.4f} s")
+        print(
+            f"  with full-rate logging ({compression}): {t_logged:.4f} s, ratio "
+            f"{t_bare / t_logged:.2f} (target >= 0.70); logging {t_logged - t_loop:.4f} s"
+        )
     return 0
 
 

@@ -41,10 +41,21 @@ SCOPE: dict[str, tuple[str, ...]] = {
     # the LMI assembly and the structural facts; the solve wrappers around them are not
     # scored (each mutant there costs several LMI solves)
     "heli_mj_controllers.synthesis": (
-        "_sym", "_he", "_assemble", "printed_structural_bound", "printed_x_block",
-        "structural_infeasibility", "observer_dc_gain", "gamma_lower_bound", "_paper_ce",
-        "theorem2_lmi", "theorem3_lmi", "observer_lyapunov_product", "theorem4_lmi",
-        "theorem4_lmi_size", "theorem4_proof_matrix",
+        "_sym",
+        "_he",
+        "_assemble",
+        "printed_structural_bound",
+        "printed_x_block",
+        "structural_infeasibility",
+        "observer_dc_gain",
+        "gamma_lower_bound",
+        "_paper_ce",
+        "theorem2_lmi",
+        "theorem3_lmi",
+        "observer_lyapunov_product",
+        "theorem4_lmi",
+        "theorem4_lmi_size",
+        "theorem4_proof_matrix",
     ),
     "heli_mj_controllers.designs": ("ftc_tick",),
     "heli_mj.plants.analytic": ("*",),
@@ -56,10 +67,16 @@ SCOPE: dict[str, tuple[str, ...]] = {
 #: (issue "What a reader sees is true"): label and edits (file, text, replacement).
 #: Eq. (1) lives in two places (docs/testing.md); the first mutant drops ``cos p`` from
 #: both at once, which a test comparing one with the other cannot see.
-_COS_MODEL = ("controllers/model.py", "K_f * L_a * math.cos(x[1]) * (u[0] + u[1])",
-              "K_f * L_a * (u[0] + u[1])")
-_COS_PLANT = ("heli_mj/plants/analytic.py", "K_f * L_a * math.cos(p) * (u0 + u1)",
-              "K_f * L_a * (u0 + u1)")
+_COS_MODEL = (
+    "controllers/model.py",
+    "K_f * L_a * math.cos(x[1]) * (u[0] + u[1])",
+    "K_f * L_a * (u[0] + u[1])",
+)
+_COS_PLANT = (
+    "heli_mj/plants/analytic.py",
+    "K_f * L_a * math.cos(p) * (u0 + u1)",
+    "K_f * L_a * (u0 + u1)",
+)
 _XI23 = "xi23 = Q @ B - M2 @ C @ B - A.T @ C.T @ M4.T - C.T @ M5.T"
 
 
@@ -72,16 +89,21 @@ NAMED: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (
     ("eq. (1) without cos p, in the model only", (_COS_MODEL,)),
     ("eq. (1) without cos p, in the plant only", (_COS_PLANT,)),
     ("Theorem 4, Xi23 with +Q B", (_xi23("-Q @ B - M2 @ C @ B - A.T @ C.T @ M4.T - C.T @ M5.T"),)),
-    ("Theorem 4, Xi23 with +M2 C B",
-     (_xi23("Q @ B + M2 @ C @ B - A.T @ C.T @ M4.T - C.T @ M5.T"),)),
-    ("Theorem 4, Xi23 with +A^T C^T M4^T",
-     (_xi23("Q @ B - M2 @ C @ B + A.T @ C.T @ M4.T - C.T @ M5.T"),)),
-    ("Theorem 4, Xi23 with +C^T M5^T",
-     (_xi23("Q @ B - M2 @ C @ B - A.T @ C.T @ M4.T + C.T @ M5.T"),)),
+    (
+        "Theorem 4, Xi23 with +M2 C B",
+        (_xi23("Q @ B + M2 @ C @ B - A.T @ C.T @ M4.T - C.T @ M5.T"),),
+    ),
+    (
+        "Theorem 4, Xi23 with +A^T C^T M4^T",
+        (_xi23("Q @ B - M2 @ C @ B + A.T @ C.T @ M4.T - C.T @ M5.T"),),
+    ),
+    (
+        "Theorem 4, Xi23 with +C^T M5^T",
+        (_xi23("Q @ B - M2 @ C @ B - A.T @ C.T @ M4.T + C.T @ M5.T"),),
+    ),
 )
 
-STATUSES = ("killed", "survived", "timeout", "no tests", "suspicious", "segfault",
-            "not checked")
+STATUSES = ("killed", "survived", "timeout", "no tests", "suspicious", "segfault", "not checked")
 
 
 def patterns() -> list[str]:
@@ -104,8 +126,9 @@ def in_scope(name: str) -> bool:
 
 def results() -> list[tuple[str, str]]:
     """``(mutant, status)`` of every mutant in scope, from ``mutmut results --all true``."""
-    out = subprocess.run(["mutmut", "results", "--all", "true"], capture_output=True,
-                         text=True, check=True, cwd=TREE).stdout
+    out = subprocess.run(
+        ["mutmut", "results", "--all", "true"], capture_output=True, text=True, check=True, cwd=TREE
+    ).stdout
     rows = re.findall(r"^\s+(\S+__mutmut_\d+): (.+)$", out, re.M)
     return [(name, status.strip()) for name, status in rows if in_scope(name)]
 
@@ -120,10 +143,10 @@ def report() -> int:
     print(f"{'module':28s} " + " ".join(f"{c:>11s}" for c in cols) + f" {'total':>7s}")
     for module in SCOPE:
         c = table[module]
-        print(f"{module:28s} " + " ".join(f"{c[s]:11d}" for s in cols)
-              + f" {sum(c.values()):7d}")
-    print(f"{'all':28s} " + " ".join(f"{total[s]:11d}" for s in cols)
-          + f" {sum(total.values()):7d}")
+        print(f"{module:28s} " + " ".join(f"{c[s]:11d}" for s in cols) + f" {sum(c.values()):7d}")
+    print(
+        f"{'all':28s} " + " ".join(f"{total[s]:11d}" for s in cols) + f" {sum(total.values()):7d}"
+    )
     rest = [(n, s) for n, s in rows if s != "killed"]
     if rest:
         print("\nnot killed:")
@@ -171,8 +194,11 @@ def named(tests: list[str]) -> int:
             # copied under those names, so
             # the copy on PYTHONPATH (not the editable install's source) is what imports
             for item in ("controllers", "heli_mj", "tests", "assets", "examples"):
-                shutil.copytree(ROOT / item, Path(tmp) / _IMPORTED_AS.get(item, item),
-                                ignore=shutil.ignore_patterns("__pycache__"))
+                shutil.copytree(
+                    ROOT / item,
+                    Path(tmp) / _IMPORTED_AS.get(item, item),
+                    ignore=shutil.ignore_patterns("__pycache__"),
+                )
             shutil.copy(ROOT / "pyproject.toml", tmp)
             for path, text, replacement in edits:
                 folder, _, rest = path.partition("/")
@@ -181,9 +207,12 @@ def named(tests: list[str]) -> int:
                 if source.count(text) != 1:
                     raise SystemExit(f"{path}: the text of {label!r} is not there once")
                 target.write_text(source.replace(text, replacement))
-            code = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p",
-                                   "no:cacheprovider", *tests], cwd=tmp,
-                                  env=dict(env, PYTHONPATH=tmp), capture_output=True).returncode
+            code = subprocess.run(
+                [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
+                cwd=tmp,
+                env=dict(env, PYTHONPATH=tmp),
+                capture_output=True,
+            ).returncode
         if not edits:
             if code != 0:
                 raise SystemExit(f"the tests fail without a mutation (pytest exit {code})")
@@ -197,10 +226,18 @@ def named(tests: list[str]) -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=("run", "report", "named"))
-    parser.add_argument("tests", nargs="*", help="named: the tests to run (default: those "
-                        "of [tool.mutmut] pytest_add_cli_args_test_selection)")
-    parser.add_argument("--max-children", type=int, default=None,
-                        help="parallel mutants (mutmut's default: one per CPU)")
+    parser.add_argument(
+        "tests",
+        nargs="*",
+        help="named: the tests to run (default: those "
+        "of [tool.mutmut] pytest_add_cli_args_test_selection)",
+    )
+    parser.add_argument(
+        "--max-children",
+        type=int,
+        default=None,
+        help="parallel mutants (mutmut's default: one per CPU)",
+    )
     args = parser.parse_args()
     if args.what == "named":
         return named(args.tests or _test_selection())

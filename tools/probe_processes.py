@@ -59,19 +59,30 @@ def count(out: Path) -> int:
         return 0
 
 
-def study_file(d: Path, controllers=(), designs=("integrated",), samples=1,
-               duration=0.6) -> Path:
+def study_file(d: Path, controllers=(), designs=("integrated",), samples=1, duration=0.6) -> Path:
     (d / "hostile.py").write_text(HOSTILE)
     p = d / f"study-{len(list(d.iterdir()))}.toml"
-    p.write_text(STUDY.format(designs=json.dumps(list(designs)),
-                              controllers=json.dumps([f"hostile.py:{c}" for c in controllers]),
-                              samples=samples, duration=duration))
+    p.write_text(
+        STUDY.format(
+            designs=json.dumps(list(designs)),
+            controllers=json.dumps([f"hostile.py:{c}" for c in controllers]),
+            samples=samples,
+            duration=duration,
+        )
+    )
     return p
 
 
 def start(argv: list[str], cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ENV, start_new_session=True, cwd=cwd)
+    return subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        start_new_session=True,
+        cwd=cwd,
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float = 120) -> tuple[int | None, str, float, list]:
@@ -94,8 +105,16 @@ def finish(proc: subprocess.Popen, timeout: float = 120) -> tuple[int | None, st
     return proc.returncode, err, took, left
 
 
-def record(case: str, rc, err: str, took: float, left: list, want: int, extra: str = "",
-           ok_extra: bool = True) -> None:
+def record(
+    case: str,
+    rc,
+    err: str,
+    took: float,
+    left: list,
+    want: int,
+    extra: str = "",
+    ok_extra: bool = True,
+) -> None:
     problems = []
     if rc is None:
         problems.append("HANG")
@@ -108,8 +127,9 @@ def record(case: str, rc, err: str, took: float, left: list, want: int, extra: s
     if not ok_extra:
         problems.append(extra)
     verdict = "ok" if not problems else "DEFECT: " + "; ".join(problems)
-    ROWS.append((case, f"exit {rc}, {took:.1f} s" + (f"; {extra}" if extra and ok_extra else ""),
-                 verdict))
+    ROWS.append(
+        (case, f"exit {rc}, {took:.1f} s" + (f"; {extra}" if extra and ok_extra else ""), verdict)
+    )
     print(f"| {case} | {ROWS[-1][1]} | {verdict} |", flush=True)
 
 
@@ -120,8 +140,14 @@ def wait_rows(proc, out: Path, n: int, timeout: float = 120) -> None:
 
 
 def resumes(path: Path, out: Path, cwd: Path, total: int) -> bool:
-    r = subprocess.run(cli("study", str(path), "--out", str(out), "--jobs", "1"),
-                       capture_output=True, text=True, env=ENV, cwd=cwd, timeout=600)
+    r = subprocess.run(
+        cli("study", str(path), "--out", str(out), "--jobs", "1"),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        cwd=cwd,
+        timeout=600,
+    )
     return r.returncode == 0 and count(out) == total
 
 
@@ -134,8 +160,16 @@ def killed_worker(d: Path, how: str, k: int) -> None:
     os.kill(workers[0], getattr(signal, how))
     rc, err, took, left = finish(proc)
     ok = resumes(path, out, d, 300)
-    record(f"`kill -{how[3:]}` of a pool worker (try {k})", rc, err, took, left, 1,
-           "rerun completes" if ok else "rerun does not complete", ok)
+    record(
+        f"`kill -{how[3:]}` of a pool worker (try {k})",
+        rc,
+        err,
+        took,
+        left,
+        1,
+        "rerun completes" if ok else "rerun does not complete",
+        ok,
+    )
 
 
 def stopped_worker(d: Path) -> None:
@@ -151,41 +185,93 @@ def stopped_worker(d: Path) -> None:
     time.sleep(2)
     os.kill(proc.pid, signal.SIGCONT)
     rc, err, took, left = finish(proc, 300)
-    record("SIGSTOP/SIGCONT of a worker (3 s) and of the study (2 s)", rc, err, took, left, 0,
-           f"{count(out)} of 200 rows", count(out) == 200)
+    record(
+        "SIGSTOP/SIGCONT of a worker (3 s) and of the study (2 s)",
+        rc,
+        err,
+        took,
+        left,
+        0,
+        f"{count(out)} of 200 rows",
+        count(out) == 200,
+    )
 
 
 def hostile_study(d: Path, jobs: int) -> None:
     modes = ["ok", "exit0", "kbd", "osexit", "segv", "sleep", "busy", "fork"]
     path = study_file(d, controllers=modes, designs=())
     out = d / f"hostile-{jobs}"
-    proc = start(cli("study", str(path), "--out", str(out), "--jobs", str(jobs),
-                     "--run-time-limit", "2"), d)
+    proc = start(
+        cli("study", str(path), "--out", str(out), "--jobs", str(jobs), "--run-time-limit", "2"), d
+    )
     rc, err, took, left = finish(proc, 300)
     with sqlite3.connect(out / "study.sqlite") as c:
         rows = dict(c.execute("SELECT design, status FROM runs"))
     errors = sum(1 for v in rows.values() if v == "error")
-    record(f"study --jobs {jobs}: controllers that sys.exit(0), raise KeyboardInterrupt, "
-           "os._exit(7), segfault, sleep, spin, fork", rc, err, took, left, 0,
-           f"{errors} error rows of {len(rows)} (6 expected)", errors == 6 and len(rows) == 8)
+    record(
+        f"study --jobs {jobs}: controllers that sys.exit(0), raise KeyboardInterrupt, "
+        "os._exit(7), segfault, sleep, spin, fork",
+        rc,
+        err,
+        took,
+        left,
+        0,
+        f"{errors} error rows of {len(rows)} (6 expected)",
+        errors == 6 and len(rows) == 8,
+    )
 
 
 def hostile_run(d: Path, mode: str, want: int) -> None:
     (d / "hostile.py").write_text(HOSTILE)
-    proc = start(cli("run", "--plant", "analytic", "--duration", "1", "--no-video",
-                     "--no-plots", "--controller", f"hostile.py:{mode}", "--out",
-                     str(d / f"run-{mode}")), d)
+    proc = start(
+        cli(
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "1",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            f"hostile.py:{mode}",
+            "--out",
+            str(d / f"run-{mode}"),
+        ),
+        d,
+    )
     rc, err, took, left = finish(proc)
     lines = [ln for ln in err.splitlines() if ln.startswith("heli-mj")]
-    record(f"run, controller `{mode}`", rc, err, took, left, want,
-           lines[-1][:90] if lines else "", True)
+    record(
+        f"run, controller `{mode}`",
+        rc,
+        err,
+        took,
+        left,
+        want,
+        lines[-1][:90] if lines else "",
+        True,
+    )
 
 
 def hung_run(d: Path, mode: str, sig: str) -> None:
     (d / "hostile.py").write_text(HOSTILE)
     out = d / f"hung-{mode}-{sig}"
-    proc = start(cli("run", "--plant", "analytic", "--duration", "2", "--no-video",
-                     "--no-plots", "--controller", f"hostile.py:{mode}", "--out", str(out)), d)
+    proc = start(
+        cli(
+            "run",
+            "--plant",
+            "analytic",
+            "--duration",
+            "2",
+            "--no-video",
+            "--no-plots",
+            "--controller",
+            f"hostile.py:{mode}",
+            "--out",
+            str(out),
+        ),
+        d,
+    )
     end = time.monotonic() + 120
     while not (out / "run.mcap.partial").exists() and time.monotonic() < end:
         time.sleep(0.05)
@@ -194,9 +280,17 @@ def hung_run(d: Path, mode: str, sig: str) -> None:
     rc, err, took, left = finish(proc, 30)
     m = out / "metrics.json"
     ok = m.exists() and json.loads(m.read_text())["interrupted"] is True
-    record(f"run with a controller that {'sleeps' if mode == 'sleep' else 'spins'} in step(), "
-           f"one {sig}", rc, err, took, left, 128 + int(getattr(signal, sig)),
-           "metrics.json says interrupted" if ok else "no metrics.json", ok)
+    record(
+        f"run with a controller that {'sleeps' if mode == 'sleep' else 'spins'} in step(), "
+        f"one {sig}",
+        rc,
+        err,
+        took,
+        left,
+        128 + int(getattr(signal, sig)),
+        "metrics.json says interrupted" if ok else "no metrics.json",
+        ok,
+    )
 
 
 def hung_study(d: Path, sig: str) -> None:
@@ -209,8 +303,14 @@ def hung_study(d: Path, sig: str) -> None:
     time.sleep(2)
     os.killpg(proc.pid, getattr(signal, sig))
     rc, err, took, left = finish(proc, 60)
-    record(f"study --jobs 2 of hung controllers, {sig} to the group", rc, err, took, left,
-           128 + int(getattr(signal, sig)))
+    record(
+        f"study --jobs 2 of hung controllers, {sig} to the group",
+        rc,
+        err,
+        took,
+        left,
+        128 + int(getattr(signal, sig)),
+    )
 
 
 HOOK = """
@@ -241,15 +341,27 @@ def signal_at(d: Path, command: str, phase: str, module: str, fn: str, sig: str)
 def dask_local_ctrl_c(d: Path) -> None:
     path = study_file(d, samples=400, duration=5.0)
     out = d / "dask-local"
-    proc = start(cli("study", str(path), "--out", str(out), "--jobs", "2", "--scheduler",
-                     "local"), d)
+    proc = start(
+        cli("study", str(path), "--out", str(out), "--jobs", "2", "--scheduler", "local"), d
+    )
     wait_rows(proc, out, 1, 180)
     os.killpg(proc.pid, signal.SIGINT)
     rc, err, took, left = finish(proc, 120)
-    said = [ln for ln in err.splitlines()  # progress bars aside ("\r" splits lines too)
-            if ln.strip() and not any(u in ln for u in ("run/s", "part/s", "it/s"))]
-    record("study --scheduler local, Ctrl-C (SIGINT to the group)", rc, err, took, left, 130,
-           f"{len(said)} line(s) on stderr besides progress bars", len(said) <= 2)
+    said = [
+        ln
+        for ln in err.splitlines()  # progress bars aside ("\r" splits lines too)
+        if ln.strip() and not any(u in ln for u in ("run/s", "part/s", "it/s"))
+    ]
+    record(
+        "study --scheduler local, Ctrl-C (SIGINT to the group)",
+        rc,
+        err,
+        took,
+        left,
+        130,
+        f"{len(said)} line(s) on stderr besides progress bars",
+        len(said) <= 2,
+    )
 
 
 def dask_no_workers(d: Path) -> None:
@@ -266,8 +378,15 @@ def dask_no_workers(d: Path) -> None:
     path = study_file(d, samples=4)
     proc = start([sys.executable, "-c", code, str(path), str(d / "dask-none")], d)
     rc, err, took, left = finish(proc, 120)
-    record("study against a Dask scheduler with 0 workers (wait 3 s)", rc, err, took, left, 1,
-           (err.strip().splitlines() or [""])[-1][:80])
+    record(
+        "study against a Dask scheduler with 0 workers (wait 3 s)",
+        rc,
+        err,
+        took,
+        left,
+        1,
+        (err.strip().splitlines() or [""])[-1][:80],
+    )
 
 
 def main() -> None:
@@ -285,25 +404,46 @@ def main() -> None:
         stopped_worker(d)
         for jobs in (1, 2):
             hostile_study(d, jobs)
-        for mode, want in (("exit0", 1), ("kbd", 1), ("factory_exit", 2), ("klass", 2),
-                           ("nan_ts", 2), ("reset_raises", 2), ("bogus", 2), ("wide", 2),
-                           ("str", 2), ("bool", 2), ("complex", 2)):
+        for mode, want in (
+            ("exit0", 1),
+            ("kbd", 1),
+            ("factory_exit", 2),
+            ("klass", 2),
+            ("nan_ts", 2),
+            ("reset_raises", 2),
+            ("bogus", 2),
+            ("wide", 2),
+            ("str", 2),
+            ("bool", 2),
+            ("complex", 2),
+        ):
             hostile_run(d, mode, want)
-        for mode, sig in (("sleep", "SIGTERM"), ("busy", "SIGTERM"), ("sleep", "SIGINT"),
-                          ("busy", "SIGINT")):
+        for mode, sig in (
+            ("sleep", "SIGTERM"),
+            ("busy", "SIGTERM"),
+            ("sleep", "SIGINT"),
+            ("busy", "SIGINT"),
+        ):
             hung_run(d, mode, sig)
         for sig in ("SIGINT", "SIGTERM"):
             hung_study(d, sig)
         for sig in ("SIGINT", "SIGTERM"):
             signal_at(d, "study", "the plan", "heli_mj.jobs.study.runner", "tasks_of", sig)
-            signal_at(d, "study", "the first stored batch", "heli_mj.jobs.study.store",
-                      "Store.insert", sig)
-            signal_at(d, "study", "the report", "heli_mj.jobs.study.report", "write_report",
-                      sig)
-            signal_at(d, "boundary", "the first round", "heli_mj.jobs.falsify.engine",
-                      "tasks_of", sig)
-            signal_at(d, "boundary", "the report", "heli_mj.jobs.falsify.boundary",
-                      "write_report", sig)
+            signal_at(
+                d,
+                "study",
+                "the first stored batch",
+                "heli_mj.jobs.study.store",
+                "Store.insert",
+                sig,
+            )
+            signal_at(d, "study", "the report", "heli_mj.jobs.study.report", "write_report", sig)
+            signal_at(
+                d, "boundary", "the first round", "heli_mj.jobs.falsify.engine", "tasks_of", sig
+            )
+            signal_at(
+                d, "boundary", "the report", "heli_mj.jobs.falsify.boundary", "write_report", sig
+            )
         dask_no_workers(d)
         dask_local_ctrl_c(d)
     bad = [r for r in ROWS if r[2] != "ok"]

@@ -54,8 +54,12 @@ class LQRIntegral:
         e0, e1, e2, e3 = y0 - r0, y1 - r1, y2 - r2, y3 - r3
         q0, q1 = self.q
         (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5) = self._k
-        u = np.array((-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * q0 + a5 * q1),
-                      -(b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * q0 + b5 * q1)))
+        u = np.array(
+            (
+                -(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * q0 + a5 * q1),
+                -(b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * q0 + b5 * q1),
+            )
+        )
         self.e = [e0, e1, e2, e3]
         self.q = [q0 + self.Ts * e0, q1 + self.Ts * e1]
         return u
@@ -64,8 +68,9 @@ class LQRIntegral:
         return {"integral": self.q, "error": self.e}
 
 
-def design(params, *, eps_max_deg: float = 5.0, p_max_deg: float = 10.0,
-           q_integral: float = 50.0) -> np.ndarray:
+def design(
+    params, *, eps_max_deg: float = 5.0, p_max_deg: float = 10.0, q_integral: float = 50.0
+) -> np.ndarray:
     b1 = params.K_f * params.L_a / params.J_eps
     b2 = params.K_f * params.L_h / params.J_p
     gg = params.m_h * params.g * params.L_a / params.J_eps
@@ -76,9 +81,17 @@ def design(params, *, eps_max_deg: float = 5.0, p_max_deg: float = 10.0,
     B = np.zeros((6, 2))
     B[2] = [b1, b1]
     B[3] = [b2, -b2]
-    Q = np.diag([1 / math.radians(eps_max_deg) ** 2, 1 / math.radians(p_max_deg) ** 2,
-                 0.1, 0.1, q_integral, q_integral])
-    R = np.eye(2) / params.u_max ** 2
+    Q = np.diag(
+        [
+            1 / math.radians(eps_max_deg) ** 2,
+            1 / math.radians(p_max_deg) ** 2,
+            0.1,
+            0.1,
+            q_integral,
+            q_integral,
+        ]
+    )
+    R = np.eye(2) / params.u_max**2
     K, _, _ = control.lqr(A, B, Q, R)
     return np.asarray(K)
 

@@ -37,8 +37,17 @@ import numpy as np
 
 #: Weights of the lab's form: angles (rad), rates (rad/s), integrals (rad s), and the
 #: sum/difference voltages (V); Bryson-style, chosen here (not the lab's numbers).
-Q_DIAG = {"eps": 200.0, "p": 20.0, "lambda": 10.0, "deps": 5.0, "dp": 1.0, "dlambda": 5.0,
-          "ieps": 50.0, "ilambda": 1.0, "ip": 5.0}
+Q_DIAG = {
+    "eps": 200.0,
+    "p": 20.0,
+    "lambda": 10.0,
+    "deps": 5.0,
+    "dp": 1.0,
+    "dlambda": 5.0,
+    "ieps": 50.0,
+    "ilambda": 1.0,
+    "ip": 5.0,
+}
 R_DIAG = (0.05, 0.05)
 TRIM_MIN_V = 0.05  # below this the rig has no travel authority at level (the paper rig)
 
@@ -51,8 +60,11 @@ def design(rig, q: dict[str, float] | None = None) -> tuple[np.ndarray, bool]:
     b2 = rig.thrust.K_f_N_per_V * p.L_h / rig.J_p_kg_m2
     gg = rig.gravity_m_s2 * p.m_h * p.L_a / rig.J_eps_kg_m2
     with_travel = abs(rig.trim_voltage_V) >= TRIM_MIN_V
-    names = (["eps", "p", "lambda", "deps", "dp", "dlambda", "ieps", "ilambda"] if with_travel
-             else ["eps", "p", "deps", "dp", "ieps", "ip"])
+    names = (
+        ["eps", "p", "lambda", "deps", "dp", "dlambda", "ieps", "ilambda"]
+        if with_travel
+        else ["eps", "p", "deps", "dp", "ieps", "ip"]
+    )
     n = len(names)
     i = {name: k for k, name in enumerate(names)}
     A = np.zeros((n, n))
@@ -64,8 +76,9 @@ def design(rig, q: dict[str, float] | None = None) -> tuple[np.ndarray, bool]:
     A[i["ieps"], i["eps"]] = 1.0
     if with_travel:
         A[i["lambda"], i["dlambda"]] = 1.0
-        A[i["dlambda"], i["p"]] = (-2.0 * rig.thrust.K_f_N_per_V * p.L_a * rig.trim_voltage_V
-                                   / rig.J_lambda(0.0))
+        A[i["dlambda"], i["p"]] = (
+            -2.0 * rig.thrust.K_f_N_per_V * p.L_a * rig.trim_voltage_V / rig.J_lambda(0.0)
+        )
         A[i["ilambda"], i["lambda"]] = 1.0
     else:
         A[i["ip"], i["p"]] = 1.0
@@ -84,8 +97,9 @@ class LabLQR:
         self.with_travel = with_travel
         self.rig = rig
         self.Ts = rig.Ts_s
-        self.u_max = rig.u_max_V if rig.command_limit_V is None else min(
-            rig.u_max_V, rig.command_limit_V)
+        self.u_max = (
+            rig.u_max_V if rig.command_limit_V is None else min(rig.u_max_V, rig.command_limit_V)
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -97,8 +111,18 @@ class LabLQR:
         eps, p, deps, dp, lam, dlam = y.tolist()
         eps_r, p_r, deps_r, dp_r, lam_r, dlam_r = r.tolist()
         if self.with_travel:
-            z = np.array((eps - eps_r, p - p_r, lam - lam_r, deps - deps_r, dp - dp_r,
-                          dlam - dlam_r, self.ie, self.il))
+            z = np.array(
+                (
+                    eps - eps_r,
+                    p - p_r,
+                    lam - lam_r,
+                    deps - deps_r,
+                    dp - dp_r,
+                    dlam - dlam_r,
+                    self.ie,
+                    self.il,
+                )
+            )
         else:
             z = np.array((eps - eps_r, p - p_r, deps - deps_r, dp - dp_r, self.ie, self.il))
         vs, vd = (-self.K @ z).tolist()

@@ -56,8 +56,11 @@ class CascadedPID:
         return limited
 
     def signals(self) -> dict[str, float]:
-        return {"int_elevation": self.ie, "int_pitch_rate": self.ip,
-                "pitch_rate_ref": self.rate_ref}
+        return {
+            "int_elevation": self.ie,
+            "int_pitch_rate": self.ip,
+            "pitch_rate_ref": self.rate_ref,
+        }
 
 
 def design(params, w_e: float = 4.0, w_out: float = 4.0) -> dict[str, float]:
@@ -69,8 +72,14 @@ def design(params, w_e: float = 4.0, w_out: float = 4.0) -> dict[str, float]:
     kp_e = (3 * w_e**2 + gg) / (2 * b1)
     ki_e = w_e**3 / (2 * b1)
     w_in = 5 * w_out  # inner rate loop: s^2 + 2 b2 Kp s + 2 b2 Ki = (s + w_in)^2
-    return {"kp_e": kp_e, "ki_e": ki_e, "kd_e": kd_e, "kp_out": w_out,
-            "kp_in": 2 * w_in / (2 * b2), "ki_in": w_in**2 / (2 * b2)}
+    return {
+        "kp_e": kp_e,
+        "ki_e": ki_e,
+        "kd_e": kd_e,
+        "kp_out": w_out,
+        "kp_in": 2 * w_in / (2 * b2),
+        "ki_in": w_in**2 / (2 * b2),
+    }
 
 
 def make(params, Ts: float) -> CascadedPID:

@@ -124,8 +124,12 @@ class TrentoFL:
         return np.array([voltage(0.5 * (f_s + f_d)), voltage(0.5 * (f_s - f_d))])
 
     def signals(self) -> dict[str, object]:
-        return {"qhat": np.asarray(self.qhat, dtype=float), "qdot_hat": self.vhat.copy(),
-                "theta_ref": float(self.theta_ref), "nu": self.nu.copy()}
+        return {
+            "qhat": np.asarray(self.qhat, dtype=float),
+            "qdot_hat": self.vhat.copy(),
+            "theta_ref": float(self.theta_ref),
+            "nu": self.nu.copy(),
+        }
 
 
 def make(params: object, Ts: float) -> TrentoFL:

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-DEFAULTS = {"K_eps": 40.0, "K_p": 10.0, "K_deps": 15.0, "K_dp": 2.0, "K_i": 20.0,
-            "u_trim": 0.0}
+DEFAULTS = {"K_eps": 40.0, "K_p": 10.0, "K_deps": 15.0, "K_dp": 2.0, "K_i": 20.0, "u_trim": 0.0}
 
 
 class PID:

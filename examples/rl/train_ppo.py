@@ -30,16 +30,30 @@ import numpy as np
 
 import heli_mj.envs  # noqa: F401 - registers heli_mj/Heli3DOF-v0
 
-ENV_KW = {"plant": "mujoco", "case": "case1", "action_period": 0.01,
-          "action_space": "normalized", "observation": "flat", "info": "basic"}
+ENV_KW = {
+    "plant": "mujoco",
+    "case": "case1",
+    "action_period": 0.01,
+    "action_space": "normalized",
+    "observation": "flat",
+    "info": "basic",
+}
 
 
 def make_env(duration: float = 20.0, **extra: Any) -> gymnasium.Env:
     return gymnasium.make("heli_mj/Heli3DOF-v0", duration=duration, **ENV_KW, **extra)
 
 
-def train(steps: int, out: Path, *, seed: int = 0, n_envs: int = 4, duration: float = 20.0,
-          normalize: bool = False, progress: bool = False) -> tuple[Any, list[tuple[int, float]]]:
+def train(
+    steps: int,
+    out: Path,
+    *,
+    seed: int = 0,
+    n_envs: int = 4,
+    duration: float = 20.0,
+    normalize: bool = False,
+    progress: bool = False,
+) -> tuple[Any, list[tuple[int, float]]]:
     """Train PPO for ``steps`` environment steps; returns the model and its learning curve.
 
     ``normalize``: stable-baselines3's ``VecNormalize`` (running mean and variance of the
@@ -70,10 +84,22 @@ def train(steps: int, out: Path, *, seed: int = 0, n_envs: int = 4, duration: fl
                     curve.append((self.num_timesteps, float(np.mean(self.returns[-8:]))))
             return True
 
-    model = PPO("MlpPolicy", vec, n_steps=500, batch_size=250, n_epochs=10, gamma=0.99,
-                gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0, clip_range=0.2,
-                policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0}, seed=seed,
-                device="cpu", verbose=0)
+    model = PPO(
+        "MlpPolicy",
+        vec,
+        n_steps=500,
+        batch_size=250,
+        n_epochs=10,
+        gamma=0.99,
+        gae_lambda=0.95,
+        learning_rate=3e-4,
+        ent_coef=0.0,
+        clip_range=0.2,
+        policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
     model.learn(total_timesteps=steps, callback=Curve(), progress_bar=progress)
     model.vec_normalize = vec if normalize else None
     vec.close()
@@ -102,8 +128,15 @@ def evaluate(model: Any, duration: float = 20.0) -> dict[str, Any]:
     base = env.unwrapped
     traj = base.trajectory()
     traj.meta.update(duration_requested=duration, dt_control=base.config.dt_control)
-    metrics = compute_metrics(traj, u_max=base.u_max, plant="mujoco", case="case1",
-                              design="ppo", gains="examples/rl", duration=duration)
+    metrics = compute_metrics(
+        traj,
+        u_max=base.u_max,
+        plant="mujoco",
+        case="case1",
+        design="ppo",
+        gains="examples/rl",
+        duration=duration,
+    )
     metrics["return"] = total
     env.close()
     return metrics
@@ -134,12 +167,14 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("runs/rl"))
-    ap.add_argument("--normalize", action="store_true",
-                    help="VecNormalize the observation and the return")
+    ap.add_argument(
+        "--normalize", action="store_true", help="VecNormalize the observation and the return"
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
-    model, curve = train(args.steps, args.out, seed=args.seed, n_envs=args.envs,
-                         normalize=args.normalize)
+    model, curve = train(
+        args.steps, args.out, seed=args.seed, n_envs=args.envs, normalize=args.normalize
+    )
     wall = time.perf_counter() - t0
     model.save(args.out / "ppo_case1.zip")
     plot(curve, args.out / "learning_curve.png")
@@ -148,9 +183,21 @@ def main() -> None:
     metrics["train_steps"] = args.steps
     metrics["normalize"] = args.normalize
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
-    print(json.dumps({k: metrics[k] for k in ("rms_elev_last10_deg", "rms_pitch_last10_deg",
-                                              "max_abs_elev_after5_deg", "return",
-                                              "train_wall_s")}, indent=2))
+    print(
+        json.dumps(
+            {
+                k: metrics[k]
+                for k in (
+                    "rms_elev_last10_deg",
+                    "rms_pitch_last10_deg",
+                    "max_abs_elev_after5_deg",
+                    "return",
+                    "train_wall_s",
+                )
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

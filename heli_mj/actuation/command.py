@@ -48,8 +48,12 @@ class CommandPath:
 
     def constants(self, Ts: float) -> np.ndarray:
         c = np.zeros(MC_LEN)
-        c[MC_LIMIT], c[MC_SLEW], c[MC_DELAY], c[MC_TS] = (self.limit_V, self.slew_V_per_s,
-                                                          self.delay_periods, Ts)
+        c[MC_LIMIT], c[MC_SLEW], c[MC_DELAY], c[MC_TS] = (
+            self.limit_V,
+            self.slew_V_per_s,
+            self.delay_periods,
+            Ts,
+        )
         return c
 
     def state_size(self) -> int:

@@ -44,8 +44,9 @@ def equivalent_voltage(v: float, knee: float, knee_reverse: float, reverse_ratio
     return -reverse_ratio * v * v / (2.0 * knee_reverse)
 
 
-def benchmark_map(p2_pos: float, v_sp: float, p2_neg: float, v_sn: float
-                  ) -> tuple[float, float, float, float]:
+def benchmark_map(
+    p2_pos: float, v_sp: float, p2_neg: float, v_sn: float
+) -> tuple[float, float, float, float]:
     """``(slope, knee, knee_reverse, reverse_ratio)`` per motor from the benchmark's
     total-voltage map: its linear slopes ``p2`` and its knees ``v_sp > 0``, ``v_sn < 0``
     (V of total voltage); ``p1 = p2 / (2 v_th)`` and ``p3 = -p1 v_th^2`` follow (C1).

@@ -45,8 +45,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         if not INTERRUPT.requested and not isinstance(exc, SignalInterrupt):
             # no signal came: code of the user's raised it (a controller's own)
-            print("heli-mj: error: KeyboardInterrupt raised by code, not by a signal",
-                  file=sys.stderr)
+            print(
+                "heli-mj: error: KeyboardInterrupt raised by code, not by a signal", file=sys.stderr
+            )
             return EXIT_FAILURE
         print("heli-mj: interrupted", file=sys.stderr)
         return INTERRUPT.exit_code if INTERRUPT.requested else EXIT_INTERRUPTED

@@ -61,23 +61,31 @@ def _classify(exc: BaseException) -> tuple[int, str]:
         if name in _FAILURE:
             return EXIT_FAILURE, one_line(f"{_FAILURE[name]}{exc}")
         if name.startswith("sqlite3."):
-            return EXIT_FAILURE, one_line(f"heli-mj: error: the study store failed: {exc}; "
-                                          "what was stored is kept, rerun to resume")
+            return EXIT_FAILURE, one_line(
+                f"heli-mj: error: the study store failed: {exc}; "
+                "what was stored is kept, rerun to resume"
+            )
     if isinstance(exc, OSError):
         if exc.errno == errno.ENOSPC:
-            return EXIT_FAILURE, one_line(f"heli-mj: error: the disk is full (writing "
-                                          f"{exc.filename or 'an output'}); free space and "
-                                          "rerun")
+            return EXIT_FAILURE, one_line(
+                f"heli-mj: error: the disk is full (writing "
+                f"{exc.filename or 'an output'}); free space and "
+                "rerun"
+            )
         if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EISDIR):
-            return EXIT_USAGE, one_line(f"heli-mj: error: cannot write "
-                                        f"{exc.filename or 'output'}: {exc.strerror}")
-        return EXIT_FAILURE, one_line(f"heli-mj: error: {exc.strerror or exc}: "
-                                      f"{exc.filename or ''}")
+            return EXIT_USAGE, one_line(
+                f"heli-mj: error: cannot write {exc.filename or 'output'}: {exc.strerror}"
+            )
+        return EXIT_FAILURE, one_line(
+            f"heli-mj: error: {exc.strerror or exc}: {exc.filename or ''}"
+        )
     if isinstance(exc, MemoryError):
         return EXIT_FAILURE, "heli-mj: error: out of memory (a shorter run or fewer workers)"
     if isinstance(exc, RuntimeError) and "can't start new thread" in str(exc):
-        return EXIT_FAILURE, ("heli-mj: error: out of memory or threads (cannot start a "
-                              "thread; a limit such as ulimit -v or -u?)")
+        return EXIT_FAILURE, (
+            "heli-mj: error: out of memory or threads (cannot start a "
+            "thread; a limit such as ulimit -v or -u?)"
+        )
     return EXIT_FAILURE, one_line(f"heli-mj: unexpected error: {type(exc).__name__}: {exc}")
 
 

@@ -53,8 +53,10 @@ class Interrupt:
     def _handle(self, signum: int, frame: object) -> None:
         self.count += 1
         if self.count >= 3:  # a third: nothing the two before did ended it
-            os.write(2, f"heli-mj: {signal.Signals(signum).name} a third time: stopped at "
-                        "once\n".encode())
+            os.write(
+                2,
+                f"heli-mj: {signal.Signals(signum).name} a third time: stopped at once\n".encode(),
+            )
             os._exit(self.exit_code)
         if self.requested:  # a second signal: give up at once
             raise SignalInterrupt(signum, first=False)

@@ -25,8 +25,11 @@ def register() -> None:
     except ImportError:  # pragma: no cover - the envs extra is not installed
         return
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="heli_mj.envs.gym_env:Heli3DOFEnv",
-                           vector_entry_point="heli_mj.envs.vector:Heli3DOFVectorEnv")
+        gymnasium.register(
+            id=ENV_ID,
+            entry_point="heli_mj.envs.gym_env:Heli3DOFEnv",
+            vector_entry_point="heli_mj.envs.vector:Heli3DOFVectorEnv",
+        )
 
 
 register()

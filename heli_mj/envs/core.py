@@ -40,9 +40,25 @@ import numpy as np
 from heli_mj.settings import RunConfig
 
 #: Options of a run (constructor keywords and ``reset(options=...)``).
-RUN_OPTION_KEYS = ("plant", "rig", "case", "x0_deg", "duration", "noise_std", "filter_hz",
-                   "params", "mismatch", "randomize", "sensor", "command", "reference",
-                   "disturbance_scale", "fault_scale", "fault_shift_s", "reward")
+RUN_OPTION_KEYS = (
+    "plant",
+    "rig",
+    "case",
+    "x0_deg",
+    "duration",
+    "noise_std",
+    "filter_hz",
+    "params",
+    "mismatch",
+    "randomize",
+    "sensor",
+    "command",
+    "reference",
+    "disturbance_scale",
+    "fault_scale",
+    "fault_shift_s",
+    "reward",
+)
 #: Options fixed for an environment's life (constructor keywords only): they shape its spaces.
 SPACE_OPTION_KEYS = ("action_period", "action_space", "observation", "info", "seed")
 OPTION_KEYS = RUN_OPTION_KEYS + SPACE_OPTION_KEYS
@@ -68,15 +84,27 @@ class Reward:
 
         for name in ("w_travel", "w_effort", "divergence_penalty"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                    math.isfinite(value) and value >= 0):
-                raise ConfigError(f"environment options: reward: {name} must be a finite "
-                                  f"number >= 0, got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (math.isfinite(value) and value >= 0)
+            ):
+                raise ConfigError(
+                    f"environment options: reward: {name} must be a finite "
+                    f"number >= 0, got {value!r}"
+                )
 
     def __call__(self, x: np.ndarray, r: np.ndarray, u: np.ndarray, Ts: float) -> float:
         e = np.degrees(x - r)
-        return float(-Ts * (e[0] ** 2 + e[1] ** 2 + self.w_travel * e[4] ** 2
-                            + self.w_effort * (u[0] ** 2 + u[1] ** 2)))
+        return float(
+            -Ts
+            * (
+                e[0] ** 2
+                + e[1] ** 2
+                + self.w_travel * e[4] ** 2
+                + self.w_effort * (u[0] ** 2 + u[1] ** 2)
+            )
+        )
 
     def weights(self) -> np.ndarray:
         """``[w_travel, w_effort, divergence_penalty]`` for the compiled step."""
@@ -94,12 +122,16 @@ class Reward:
         if isinstance(value, dict):
             unknown = sorted(set(value) - {"w_travel", "w_effort", "divergence_penalty"})
             if unknown:
-                raise ConfigError(f"environment options: reward: unknown {', '.join(unknown)}; "
-                                  "known: w_travel, w_effort, divergence_penalty")
+                raise ConfigError(
+                    f"environment options: reward: unknown {', '.join(unknown)}; "
+                    "known: w_travel, w_effort, divergence_penalty"
+                )
             return cls(**value)
-        raise ConfigError("environment options: reward: expected heli_mj.envs.core.Reward or a "
-                          "table of its weights (w_travel, w_effort, divergence_penalty), got "
-                          f"{type(value).__name__}")
+        raise ConfigError(
+            "environment options: reward: expected heli_mj.envs.core.Reward or a "
+            "table of its weights (w_travel, w_effort, divergence_penalty), got "
+            f"{type(value).__name__}"
+        )
 
 
 def _choice(options: dict[str, Any], key: str, known: tuple[str, ...]) -> str:
@@ -107,8 +139,9 @@ def _choice(options: dict[str, Any], key: str, known: tuple[str, ...]) -> str:
 
     value = options.get(key, known[0])
     if value not in known:
-        raise ConfigError(f"environment options: {key}: expected one of {', '.join(known)}, "
-                          f"got {value!r}")
+        raise ConfigError(
+            f"environment options: {key}: expected one of {', '.join(known)}, got {value!r}"
+        )
     return value
 
 
@@ -127,19 +160,25 @@ class Spaces:
         from heli_mj.settings import ConfigError
 
         period = options.get("action_period")
-        if period is not None and (isinstance(period, bool) or not isinstance(
-                period, int | float) or not (math.isfinite(period) and period > 0)):
-            raise ConfigError("environment options: action_period: expected a positive number "
-                              f"of seconds, got {period!r}")
+        if period is not None and (
+            isinstance(period, bool)
+            or not isinstance(period, int | float)
+            or not (math.isfinite(period) and period > 0)
+        ):
+            raise ConfigError(
+                "environment options: action_period: expected a positive number "
+                f"of seconds, got {period!r}"
+            )
         seed = options.get("seed")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
-                                 or seed < 0):
-            raise ConfigError(f"environment options: seed: expected an integer >= 0, got "
-                              f"{seed!r}")
-        return cls(None if period is None else float(period),
-                   _choice(options, "action_space", ACTION_SPACES),
-                   _choice(options, "observation", OBSERVATIONS),
-                   _choice(options, "info", INFOS), seed)
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise ConfigError(f"environment options: seed: expected an integer >= 0, got {seed!r}")
+        return cls(
+            None if period is None else float(period),
+            _choice(options, "action_space", ACTION_SPACES),
+            _choice(options, "observation", OBSERVATIONS),
+            _choice(options, "info", INFOS),
+            seed,
+        )
 
     def periods(self, Ts: float) -> int:
         """Control periods per environment step (the action is held over them)."""
@@ -149,8 +188,10 @@ class Spaces:
             return 1
         m = self.action_period / Ts
         if abs(m - round(m)) > 1e-9 or round(m) < 1:
-            raise ConfigError(f"environment options: action_period: {self.action_period:g} s is "
-                              f"not a whole number of control periods of {Ts:g} s")
+            raise ConfigError(
+                f"environment options: action_period: {self.action_period:g} s is "
+                f"not a whole number of control periods of {Ts:g} s"
+            )
         return int(round(m))
 
 
@@ -160,12 +201,25 @@ def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) 
 
     unknown = sorted(set(options) - set(OPTION_KEYS))
     if unknown:
-        raise ConfigError(f"environment options: unknown {', '.join(unknown)}; known: "
-                          f"{', '.join(OPTION_KEYS)}")
-    d: dict[str, Any] = {"plant": options.get("plant", "mujoco"),
-                         "case": options.get("case", "case3")}
-    for key in ("rig", "x0_deg", "duration", "noise_std", "filter_hz", "sensor", "command",
-                "disturbance_scale", "fault_scale", "fault_shift_s"):
+        raise ConfigError(
+            f"environment options: unknown {', '.join(unknown)}; known: {', '.join(OPTION_KEYS)}"
+        )
+    d: dict[str, Any] = {
+        "plant": options.get("plant", "mujoco"),
+        "case": options.get("case", "case3"),
+    }
+    for key in (
+        "rig",
+        "x0_deg",
+        "duration",
+        "noise_std",
+        "filter_hz",
+        "sensor",
+        "command",
+        "disturbance_scale",
+        "fault_scale",
+        "fault_shift_s",
+    ):
         if key in options:
             d[key] = list(options[key]) if key == "x0_deg" else options[key]
     if "params" in options:
@@ -196,8 +250,10 @@ def reference_table(option: Any, scenario_table: np.ndarray | None) -> np.ndarra
         return scenario_table
     entry = {"profile": option} if isinstance(option, str) else option
     if not isinstance(entry, dict):
-        raise ConfigError("environment options: reference: expected a profile name or a "
-                          f"[reference] table, got {type(option).__name__}")
+        raise ConfigError(
+            "environment options: reference: expected a profile name or a "
+            f"[reference] table, got {type(option).__name__}"
+        )
     try:
         return ReferenceEntry.model_validate(entry).reference().table()
     except ValueError as exc:  # pydantic's ValidationError and ScenarioError
@@ -207,8 +263,11 @@ def reference_table(option: Any, scenario_table: np.ndarray | None) -> np.ndarra
 
 def observation(y: np.ndarray, r: np.ndarray, t: float) -> dict[str, np.ndarray]:
     """A fresh observation dict (never views of the loop's buffers)."""
-    return {"y": np.array(y, dtype=np.float64), "r": np.array(r, dtype=np.float64),
-            "t": np.array([t], dtype=np.float64)}
+    return {
+        "y": np.array(y, dtype=np.float64),
+        "r": np.array(r, dtype=np.float64),
+        "t": np.array([t], dtype=np.float64),
+    }
 
 
 def bounds() -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -40,8 +40,7 @@ from heli_mj.envs import core
 from heli_mj.envs.stepping import O_CODE, O_LEN, O_REWARD, episode_tuple, held_first, typed_list
 from heli_mj.plants.base import divergence_reason
 
-_PLANT_KEYS = ("rig", "plant_params", "mismatch", "dt_control", "dt_plant",
-               "disturbance_scale")
+_PLANT_KEYS = ("rig", "plant_params", "mismatch", "dt_control", "dt_plant", "disturbance_scale")
 
 
 class HeliPhysics(dmj.Physics):
@@ -91,22 +90,33 @@ class HeliPhysics(dmj.Physics):
 
     def state6(self) -> np.ndarray:
         """``[eps, p, eps', p', lambda, lambda']``, heli-mj's state order."""
-        return np.array([self.elevation(), self.pitch(), self.elevation_rate(),
-                         self.pitch_rate(), self.travel(), self.travel_rate()])
+        return np.array(
+            [
+                self.elevation(),
+                self.pitch(),
+                self.elevation_rate(),
+                self.pitch_rate(),
+                self.travel(),
+                self.travel_rate(),
+            ]
+        )
 
     def at_stop(self) -> np.ndarray:
         """Bool (2,): the elevation / pitch hinge presses into its stop (jointlimitfrc)."""
         sd = self.named.data.sensordata
-        return np.array([sd["elevation_limit_force"][0] != 0.0,
-                         sd["pitch_limit_force"][0] != 0.0])
+        return np.array([sd["elevation_limit_force"][0] != 0.0, sd["pitch_limit_force"][0] != 0.0])
 
 
 def _model(cfg: Any) -> Any:
     from heli_mj.plants.rig import build_model, effective_mismatch
 
     # the rig's own effects (the trento preset's friction, drag, thrust map) under the run's
-    return build_model(cfg.plant_heli_params(), effective_mismatch(cfg.rig, cfg.mismatch),
-                       timestep=cfg.dt_plant, preset=cfg.rig)
+    return build_model(
+        cfg.plant_heli_params(),
+        effective_mismatch(cfg.rig, cfg.mismatch),
+        timestep=cfg.dt_plant,
+        preset=cfg.rig,
+    )
 
 
 def _plant_key(cfg: Any) -> str:
@@ -116,8 +126,14 @@ def _plant_key(cfg: Any) -> str:
 class HeliTask(base.Task):
     """heli-mj's scenario, command path and sensor chain around the agent (module docstring)."""
 
-    def __init__(self, options: dict[str, Any], cfg: Any, random: Any = None,
-                 reward: core.Reward | None = None, spaces: core.Spaces | None = None) -> None:
+    def __init__(
+        self,
+        options: dict[str, Any],
+        cfg: Any,
+        random: Any = None,
+        reward: core.Reward | None = None,
+        spaces: core.Spaces | None = None,
+    ) -> None:
         super().__init__(random=random)
         self.options = options
         self.cfg = cfg
@@ -151,15 +167,23 @@ class HeliTask(base.Task):
         scenario = resolve_case(cfg.case, cfg)
         ref = core.reference_table(self.options.get("reference"), scenario.reference_table())
         self.n = n = control_periods(cfg.dt_control, self.plant.dt_control, cfg.duration)
-        self.episode = ep = Episode(self.plant, scenario.faults, cfg.x0(), n + 1,
-                                    Ts=cfg.dt_control, sensor=cfg.sensor_chain(),
-                                    seed=cfg.seed, command_path=cfg.command_path(),
-                                    sensor_fault_table=scenario.sensor_table(),
-                                    reference_table=ref)
+        self.episode = ep = Episode(
+            self.plant,
+            scenario.faults,
+            cfg.x0(),
+            n + 1,
+            Ts=cfg.dt_control,
+            sensor=cfg.sensor_chain(),
+            seed=cfg.seed,
+            command_path=cfg.command_path(),
+            sensor_fault_table=scenario.sensor_table(),
+            reference_table=ref,
+        )
         self._tuple = episode_tuple(ep, n, self.reward_fn.weights())
         self._list = typed_list([self._tuple])
-        self._scale = (cfg.plant_heli_params().u_max
-                       if self.spaces.action_space == "normalized" else 1.0)
+        self._scale = (
+            cfg.plant_heli_params().u_max if self.spaces.action_space == "normalized" else 1.0
+        )
         self._out[:] = 0.0
         self.code = 0
         ep.observe(0)
@@ -184,13 +208,16 @@ class HeliTask(base.Task):
 
     def observation_spec(self, physics: HeliPhysics) -> collections.OrderedDict:
         return collections.OrderedDict(
-            y=specs.Array((6,), np.float64, name="y"), r=specs.Array((6,), np.float64, name="r"),
-            t=specs.Array((1,), np.float64, name="t"))
+            y=specs.Array((6,), np.float64, name="y"),
+            r=specs.Array((6,), np.float64, name="r"),
+            t=specs.Array((1,), np.float64, name="t"),
+        )
 
     def get_observation(self, physics: HeliPhysics) -> collections.OrderedDict:
         ep = self.episode
-        return collections.OrderedDict(y=ep.y.copy(), r=ep.r.copy(),
-                                       t=np.array([self._tuple[0][0] * self.Ts]))
+        return collections.OrderedDict(
+            y=ep.y.copy(), r=ep.r.copy(), t=np.array([self._tuple[0][0] * self.Ts])
+        )
 
     def get_reward(self, physics: HeliPhysics) -> float:
         return float(self._out[O_REWARD])
@@ -202,19 +229,24 @@ class HeliTask(base.Task):
         return divergence_reason(self.code)
 
 
-def make_environment(seed: int | None = None, reward: Any = None,
-                     **options: Any) -> control.Environment:
+def make_environment(
+    seed: int | None = None, reward: Any = None, **options: Any
+) -> control.Environment:
     """A dm_control environment of the rig (options: :mod:`heli_mj.envs.core`)."""
     from heli_mj.settings import ConfigError
 
     options.setdefault("plant", "mujoco")
     if options["plant"] != "mujoco":
-        raise ConfigError("environment options: plant: the dm_control environment is the "
-                          "MuJoCo rig (plant = 'mujoco')")
+        raise ConfigError(
+            "environment options: plant: the dm_control environment is the "
+            "MuJoCo rig (plant = 'mujoco')"
+        )
     for key in ("observation", "info", "seed"):
         if key in options:
-            raise ConfigError(f"environment options: {key}: a Gymnasium option; the dm_control "
-                              "environment takes seed= and observes a dict")
+            raise ConfigError(
+                f"environment options: {key}: a Gymnasium option; the dm_control "
+                "environment takes seed= and observes a dict"
+            )
     spaces = core.Spaces.of(options)
     run = {k: v for k, v in options.items() if k not in core.SPACE_OPTION_KEYS}
     reward_fn = core.Reward.of(run.pop("reward", reward))
@@ -224,5 +256,6 @@ def make_environment(seed: int | None = None, reward: Any = None,
     physics = HeliPhysics.from_model(wrapper.MjModel(_model(cfg)))
     task = HeliTask(run, cfg, random=random, reward=reward_fn, spaces=spaces)
     period = task.periods * cfg.dt_control
-    return control.Environment(physics, task, time_limit=cfg.duration,
-                               control_timestep=period, legacy_step=False)
+    return control.Environment(
+        physics, task, time_limit=cfg.duration, control_timestep=period, legacy_step=False
+    )

@@ -33,8 +33,15 @@ from heli_mj.envs.stepping import (
     typed_list,
 )
 
-_PLANT_KEYS = ("plant", "rig", "plant_params", "mismatch", "dt_control", "dt_plant",
-               "disturbance_scale")
+_PLANT_KEYS = (
+    "plant",
+    "rig",
+    "plant_params",
+    "mismatch",
+    "dt_control",
+    "dt_plant",
+    "disturbance_scale",
+)
 
 
 class Heli3DOFEnv(gym.Env):
@@ -42,13 +49,21 @@ class Heli3DOFEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
 
-    def __init__(self, render_mode: str | None = None, width: int = 640, height: int = 480,
-                 camera: str = "track", reward: Any = None, **options: Any) -> None:
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera: str = "track",
+        reward: Any = None,
+        **options: Any,
+    ) -> None:
         from heli_mj.settings import ConfigError
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
-                             f"got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
         if "reward" in options:  # only by a dict of options: the keyword takes it otherwise
             raise ConfigError("environment options: reward given twice")
         self.render_mode = render_mode
@@ -72,7 +87,8 @@ class Heli3DOFEnv(gym.Env):
         else:
             b = core.bounds()
             self.observation_space = spaces.Dict(
-                {k: spaces.Box(b[k][0], b[k][1], dtype=np.float64) for k in ("y", "r", "t")})
+                {k: spaces.Box(b[k][0], b[k][1], dtype=np.float64) for k in ("y", "r", "t")}
+            )
         self._episode: Any = None
         self._renderer: Any = None
         self._render_model: Any = None
@@ -84,8 +100,9 @@ class Heli3DOFEnv(gym.Env):
 
     # -- episode --------------------------------------------------------------------
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[Any, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         from heli_mj.jobs.experiment import make_plant, resolve_case
         from heli_mj.loop.simulate import Episode, control_periods
         from heli_mj.settings import ConfigError
@@ -94,8 +111,10 @@ class Heli3DOFEnv(gym.Env):
         fixed = sorted(set(options) & set(core.SPACE_OPTION_KEYS))
         if fixed:
             hint = " (give reset(seed=...))" if "seed" in fixed else ""
-            raise ConfigError(f"environment options: {', '.join(fixed)}: a constructor option, "
-                              f"fixed for the environment's life{hint}")
+            raise ConfigError(
+                f"environment options: {', '.join(fixed)}: a constructor option, "
+                f"fixed for the environment's life{hint}"
+            )
         if seed is None and not self._seeded:
             seed = self.spec_options.seed
         super().reset(seed=seed)
@@ -105,12 +124,16 @@ class Heli3DOFEnv(gym.Env):
         cfg = core.run_config(merged, self.np_random)
         if cfg.dt_control * self.periods != self.action_period:
             raise ConfigError("environment options: the control period cannot change at reset")
-        if (self.spec_options.action_space == "volts"
-                and cfg.plant_heli_params().u_max != self.u_max):
-            raise ConfigError(f"environment options: the motor limit of this episode "
-                              f"({cfg.plant_heli_params().u_max:g} V) is not the action "
-                              f"space's ({self.u_max:g} V): give rig and params to the "
-                              "constructor, or use action_space='normalized'")
+        if (
+            self.spec_options.action_space == "volts"
+            and cfg.plant_heli_params().u_max != self.u_max
+        ):
+            raise ConfigError(
+                f"environment options: the motor limit of this episode "
+                f"({cfg.plant_heli_params().u_max:g} V) is not the action "
+                f"space's ({self.u_max:g} V): give rig and params to the "
+                "constructor, or use action_space='normalized'"
+            )
         self.noise_seed = int(self.np_random.integers(2**31 - 1))
         cfg = cfg.replace(seed=self.noise_seed)
         self.config = cfg
@@ -122,17 +145,25 @@ class Heli3DOFEnv(gym.Env):
         plant = self._plant
         n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
         self._n = n  # one more row than periods: the observation after the last one
-        self._episode = ep = Episode(plant, scenario.faults, cfg.x0(), n + 1, Ts=cfg.dt_control,
-                                     sensor=cfg.sensor_chain(), seed=cfg.seed,
-                                     command_path=cfg.command_path(),
-                                     sensor_fault_table=scenario.sensor_table(),
-                                     reference_table=ref)
+        self._episode = ep = Episode(
+            plant,
+            scenario.faults,
+            cfg.x0(),
+            n + 1,
+            Ts=cfg.dt_control,
+            sensor=cfg.sensor_chain(),
+            seed=cfg.seed,
+            command_path=cfg.command_path(),
+            sensor_fault_table=scenario.sensor_table(),
+            reference_table=ref,
+        )
         self.scenario = scenario
         self._tuple = episode_tuple(ep, n, reward.weights())
         self._list = typed_list([self._tuple])
         self._kk = self._tuple[0]
-        self._scale = float(cfg.plant_heli_params().u_max
-                            if self.spec_options.action_space == "normalized" else 1.0)
+        self._scale = float(
+            cfg.plant_heli_params().u_max if self.spec_options.action_space == "normalized" else 1.0
+        )
         self._flat = self.spec_options.observation == "flat"
         self._full = self.spec_options.info == "full"
         self._entries: dict[Any, Any] = {}
@@ -153,8 +184,9 @@ class Heli3DOFEnv(gym.Env):
         flat = np.empty(core.FLAT_SIZE, dtype=np.float32)
         step = self._entries.get(u.dtype)
         if step is None:  # the compiled step for this action dtype, without the dispatcher
-            step = self._entries[u.dtype] = entry_point(held_first, self._list, u, self._scale,
-                                                        self.periods, out, flat)
+            step = self._entries[u.dtype] = entry_point(
+                held_first, self._list, u, self._scale, self.periods, out, flat
+            )
         step(self._list, u, self._scale, self.periods, out, flat)
         code = int(out[O_CODE])
         terminated = code != 0
@@ -165,8 +197,10 @@ class Heli3DOFEnv(gym.Env):
         elif terminated:
             from heli_mj.plants.base import divergence_reason
 
-            info = {"t": float(kk[0] * self._episode.Ts), "diverged_reason":
-                    divergence_reason(code)}
+            info = {
+                "t": float(kk[0] * self._episode.Ts),
+                "diverged_reason": divergence_reason(code),
+            }
         else:
             info = {}
         return obs, float(out[O_REWARD]), terminated, truncated, info
@@ -182,8 +216,10 @@ class Heli3DOFEnv(gym.Env):
         from heli_mj.plants.base import divergence_reason
 
         ep = self._episode
-        info: dict[str, Any] = {"t": float(self._kk[0]) * ep.Ts,
-                                "diverged_reason": divergence_reason(code)}
+        info: dict[str, Any] = {
+            "t": float(self._kk[0]) * ep.Ts,
+            "diverged_reason": divergence_reason(code),
+        }
         if not self._full:
             return info
         info.update(x=ep.pk.x.copy(), noise_seed=self.noise_seed)
@@ -191,9 +227,13 @@ class Heli3DOFEnv(gym.Env):
         if k is not None and last >= k:  # the last period of this step
             row = ep.rec[last]
             u0, v, u = row[20:22], row[22:24], row[24:26]
-            info.update(fault=(v - u0).copy(), command=u0.copy(), applied=u.copy(),
-                        saturated=np.abs(u) >= self.config.plant_heli_params().u_max - 1e-9,
-                        at_stop=ep.contact[last].copy())
+            info.update(
+                fault=(v - u0).copy(),
+                command=u0.copy(),
+                applied=u.copy(),
+                saturated=np.abs(u) >= self.config.plant_heli_params().u_max - 1e-9,
+                at_stop=ep.contact[last].copy(),
+            )
         return info
 
     def trajectory(self) -> Any:
@@ -212,8 +252,7 @@ class Heli3DOFEnv(gym.Env):
             from heli_mj.plants.rig import build_model
 
             # the rig of the first rendered episode (its geometry; the pose comes from x)
-            rig = self.config.rig if self.config is not None else self.defaults.get("rig",
-                                                                                   "paper")
+            rig = self.config.rig if self.config is not None else self.defaults.get("rig", "paper")
             self._render_model = build_model(get_preset(rig).params, scene=True, preset=rig)
             self._render_model.vis.global_.offwidth = max(self.width, 640)
             self._render_model.vis.global_.offheight = max(self.height, 480)

@@ -25,12 +25,18 @@ from typing import Any
 import mujoco
 import numpy as np
 
-RL_OPTIONS = {"plant": "mujoco", "case": "case1", "action_space": "normalized",
-              "observation": "flat", "info": "basic"}
+RL_OPTIONS = {
+    "plant": "mujoco",
+    "case": "case1",
+    "action_space": "normalized",
+    "observation": "flat",
+    "info": "basic",
+}
 
 
-def _best(runs: dict[str, tuple[Callable[[], None], Callable[[], None] | None]], repeat: int
-          ) -> dict[str, float]:
+def _best(
+    runs: dict[str, tuple[Callable[[], None], Callable[[], None] | None]], repeat: int
+) -> dict[str, float]:
     """Best wall seconds of each ``(run, before)`` of ``runs``, interleaved ``repeat`` times.
 
     Interleaving puts each run and its bare reference side by side in time, so a busy
@@ -85,8 +91,10 @@ def gymnasium_overhead(steps: int = 4000, repeat: int = 3) -> dict[str, float]:
     def ip_restore() -> None:
         mujoco.mj_copyData(ip.data, ip.model, start)
 
-    runs: dict[str, Any] = {"pendulum_step": (ip_steps, ip_restore),
-                            "pendulum_bare": (_bare(ip.model, start, steps, ip.frame_skip), None)}
+    runs: dict[str, Any] = {
+        "pendulum_step": (ip_steps, ip_restore),
+        "pendulum_bare": (_bare(ip.model, start, steps, ip.frame_skip), None),
+    }
     for key, period in (("rig", None), ("rig10", 0.01)):
         env = _rig_env(steps, action_period=period)
         zero2 = np.zeros(2, dtype=np.float32)
@@ -105,8 +113,10 @@ def gymnasium_overhead(steps: int = 4000, repeat: int = 3) -> dict[str, float]:
         start_rig = mujoco.MjData(plant.model)
         mujoco.mj_copyData(start_rig, plant.model, plant.data)
         runs[f"{key}_step"] = (env_steps, env_reset)
-        runs[f"{key}_bare"] = (_bare(plant.model, start_rig, steps,
-                                     plant.substeps * env.periods), None)
+        runs[f"{key}_bare"] = (
+            _bare(plant.model, start_rig, steps, plant.substeps * env.periods),
+            None,
+        )
         out[f"{key}_physics_steps"] = float(plant.substeps * env.periods)
     out.update({k: v / steps for k, v in _best(runs, repeat).items()})
     ip.close()
@@ -169,7 +179,8 @@ def vector_rates(n: int = 16, steps: int = 1000, repeat: int = 3) -> dict[str, f
     substeps = vec.envs[0]._plant.substeps
     physics = n * steps * substeps
     sync = gymnasium.vector.SyncVectorEnv(
-        [lambda: Heli3DOFEnv(duration=duration, **RL_OPTIONS) for _ in range(n)])
+        [lambda: Heli3DOFEnv(duration=duration, **RL_OPTIONS) for _ in range(n)]
+    )
 
     def sync_reset() -> None:
         sync.reset(seed=0)
@@ -191,8 +202,14 @@ def vector_rates(n: int = 16, steps: int = 1000, repeat: int = 3) -> dict[str, f
         for run in bares:
             run()
 
-    best = _best({"vector": (vec_steps, vec_reset), "sync": (sync_steps, sync_reset),
-                  "bare": (bare_all, None)}, repeat)
+    best = _best(
+        {
+            "vector": (vec_steps, vec_reset),
+            "sync": (sync_steps, sync_reset),
+            "bare": (bare_all, None),
+        },
+        repeat,
+    )
     sync.close()
     vec.close()
     return {k: physics / v for k, v in best.items()}

@@ -34,8 +34,31 @@ REC_APPLIED = 24  # the applied input's columns in the loop's record (24, 25)
 @jit
 def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> None:
     """Up to ``m`` periods of episode ``e`` with ``u * scale`` (V) held; results in ``out``."""
-    (kk, n, Ts, sc, ss, noise, sft, burst, ref, mc, ms, table, pf, x, ws, mj, warn, ix, iv,
-     cflags, rec, contact, wr) = e
+    (
+        kk,
+        n,
+        Ts,
+        sc,
+        ss,
+        noise,
+        sft,
+        burst,
+        ref,
+        mc,
+        ms,
+        table,
+        pf,
+        x,
+        ws,
+        mj,
+        warn,
+        ix,
+        iv,
+        cflags,
+        rec,
+        contact,
+        wr,
+    ) = e
     k = kk[0]
     u0 = u[0] * scale
     u1 = u[1] * scale
@@ -53,8 +76,9 @@ def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> N
                 break
             ws[W_UC] = u0
             ws[W_UC + 1] = u1
-            code = actuate(k, k * Ts, ws, mc, ms, table, pf, x, mj, warn, ix, iv, cflags, rec,
-                           contact)
+            code = actuate(
+                k, k * Ts, ws, mc, ms, table, pf, x, mj, warn, ix, iv, cflags, rec, contact
+            )
             k += 1
             done += 1
             if code != 0:
@@ -66,8 +90,9 @@ def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> N
             de = x[0] - r[0]
             dp = x[1] - r[1]
             dl = x[4] - r[4]
-            total -= Ts * (DEG2 * (de * de + dp * dp + wr[0] * dl * dl)
-                           + wr[1] * (ue * ue + uf * uf))
+            total -= Ts * (
+                DEG2 * (de * de + dp * dp + wr[0] * dl * dl) + wr[1] * (ue * ue + uf * uf)
+            )
     kk[0] = k
     out[O_REWARD] = total
     out[O_CODE] = code
@@ -76,9 +101,18 @@ def held_step(e: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray) -> N
 
 
 @jit
-def held_steps(es: Any, u: np.ndarray, scale: np.ndarray, m: int, ended: np.ndarray,
-               out: np.ndarray, flat: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
-               truncated: np.ndarray) -> bool:
+def held_steps(
+    es: Any,
+    u: np.ndarray,
+    scale: np.ndarray,
+    m: int,
+    ended: np.ndarray,
+    out: np.ndarray,
+    flat: np.ndarray,
+    reward: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+) -> bool:
     """:func:`held_step` of each episode of the list ``es`` not ``ended`` (the vector env).
 
     ``u`` (N, 2) the actions, ``scale`` (N,), ``out`` (N, :data:`O_LEN`), ``flat``
@@ -117,10 +151,31 @@ def episode_tuple(ep: Any, n: int, weights: np.ndarray) -> tuple:
     ``weights``: ``[w_travel, w_effort, divergence_penalty]``.
     """
     mj_arrays, warn, ix = ep.pk.mj
-    return (np.zeros(1, dtype=np.int64), int(n), float(ep.Ts), ep.sc, ep.ss, ep.noise, ep.sft,
-            ep.burst, ep.ref, ep.mc, ep.ms, ep.table, ep.pk.pf, ep.pk.x, ep.ws, mj_arrays, warn,
-            ix, ep.iv, ep.cflags, ep.rec, ep.contact,
-            np.ascontiguousarray(weights, dtype=np.float64))
+    return (
+        np.zeros(1, dtype=np.int64),
+        int(n),
+        float(ep.Ts),
+        ep.sc,
+        ep.ss,
+        ep.noise,
+        ep.sft,
+        ep.burst,
+        ep.ref,
+        ep.mc,
+        ep.ms,
+        ep.table,
+        ep.pk.pf,
+        ep.pk.x,
+        ep.ws,
+        mj_arrays,
+        warn,
+        ix,
+        ep.iv,
+        ep.cflags,
+        ep.rec,
+        ep.contact,
+        np.ascontiguousarray(weights, dtype=np.float64),
+    )
 
 
 def typed_list(items: list[tuple]) -> Any:
@@ -138,8 +193,9 @@ def typed_list(items: list[tuple]) -> Any:
 
 
 @jit
-def held_first(es: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray,
-               flat: np.ndarray) -> None:
+def held_first(
+    es: Any, u: np.ndarray, scale: float, m: int, out: np.ndarray, flat: np.ndarray
+) -> None:
     """:func:`held_step` of the list's one episode, and its flat observation into ``flat``."""
     e = es[0]
     held_step(e, u, scale, m, out)

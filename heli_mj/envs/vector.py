@@ -32,11 +32,14 @@ class Heli3DOFVectorEnv(VectorEnv):
         from heli_mj.settings import ConfigError
 
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ConfigError(f"environment options: num_envs: expected an integer >= 1, got "
-                              f"{num_envs!r}")
+            raise ConfigError(
+                f"environment options: num_envs: expected an integer >= 1, got {num_envs!r}"
+            )
         if "render_mode" in options:
-            raise ConfigError("environment options: render_mode: the vector environment does "
-                              "not render (render one Heli3DOFEnv instead)")
+            raise ConfigError(
+                "environment options: render_mode: the vector environment does "
+                "not render (render one Heli3DOFEnv instead)"
+            )
         self.envs = [Heli3DOFEnv(reward=reward, **options) for _ in range(num_envs)]
         first = self.envs[0]
         self.num_envs = num_envs
@@ -44,8 +47,10 @@ class Heli3DOFVectorEnv(VectorEnv):
         self.single_observation_space = first.observation_space
         self.action_space = batch_space(first.action_space, num_envs)
         self.observation_space = batch_space(first.observation_space, num_envs)
-        self.metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP,
-                         "render_fps": first.metadata["render_fps"]}
+        self.metadata = {
+            "autoreset_mode": AutoresetMode.NEXT_STEP,
+            "render_fps": first.metadata["render_fps"],
+        }
         self.render_mode = None
         self._flat = first.spec_options.observation == "flat"
         self._periods = first.periods
@@ -55,16 +60,21 @@ class Heli3DOFVectorEnv(VectorEnv):
         self._ended = np.zeros(num_envs, dtype=np.bool_)
         self._any_ended = False
 
-    def reset(self, *, seed: int | list[int | None] | None = None,
-              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed if isinstance(seed, int) else None)
-        seeds = (list(seed) if isinstance(seed, list | tuple)
-                 else [None if seed is None else seed + i for i in range(self.num_envs)])
+        seeds = (
+            list(seed)
+            if isinstance(seed, list | tuple)
+            else [None if seed is None else seed + i for i in range(self.num_envs)]
+        )
         if len(seeds) != self.num_envs:
             from heli_mj.settings import ConfigError
 
-            raise ConfigError(f"environment options: seed: {len(seeds)} seeds for "
-                              f"{self.num_envs} environments")
+            raise ConfigError(
+                f"environment options: seed: {len(seeds)} seeds for {self.num_envs} environments"
+            )
         for env, s in zip(self.envs, seeds, strict=True):
             env.reset(seed=s, options=options)
         self._list = typed_list([env._tuple for env in self.envs])
@@ -76,13 +86,21 @@ class Heli3DOFVectorEnv(VectorEnv):
     def _flat_now(self) -> np.ndarray:
         n = self.num_envs
         flat = np.empty((n, core.FLAT_SIZE), dtype=np.float32)
-        held_steps(self._list, np.zeros((n, 2)), self._scale, 0, np.zeros(n, dtype=np.bool_),
-                   self._out, flat, np.empty(n), np.empty(n, dtype=np.bool_),
-                   np.empty(n, dtype=np.bool_))
+        held_steps(
+            self._list,
+            np.zeros((n, 2)),
+            self._scale,
+            0,
+            np.zeros(n, dtype=np.bool_),
+            self._out,
+            flat,
+            np.empty(n),
+            np.empty(n, dtype=np.bool_),
+            np.empty(n, dtype=np.bool_),
+        )
         return flat
 
-    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray,
-                                           dict[str, Any]]:
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._list is None:
             raise RuntimeError("call reset() before step()")
         u = actions
@@ -100,23 +118,36 @@ class Heli3DOFVectorEnv(VectorEnv):
         rewards = np.empty(n)
         terminated = np.empty(n, dtype=np.bool_)
         truncated = np.empty(n, dtype=np.bool_)
-        self._any_ended = held_steps(self._list, u, self._scale, self._periods, ended,
-                                     self._out, flat, rewards, terminated, truncated)
+        self._any_ended = held_steps(
+            self._list,
+            u,
+            self._scale,
+            self._periods,
+            ended,
+            self._out,
+            flat,
+            rewards,
+            terminated,
+            truncated,
+        )
         info: dict[str, Any] = {}
         if self._any_ended and terminated.any():
             from heli_mj.plants.base import divergence_reason
 
             info["diverged_reason"] = np.array(
-                [divergence_reason(int(c)) for c in self._out[:, O_CODE]], dtype=object)
+                [divergence_reason(int(c)) for c in self._out[:, O_CODE]], dtype=object
+            )
             info["_diverged_reason"] = terminated
         return self._observations(flat), rewards, terminated, truncated, info
 
     def _observations(self, flat: np.ndarray) -> Any:
         if self._flat:
             return flat
-        return {"y": np.array([e._episode.y for e in self.envs]),
-                "r": np.array([e._episode.r for e in self.envs]),
-                "t": np.array([[float(e._kk[0]) * e._episode.Ts] for e in self.envs])}
+        return {
+            "y": np.array([e._episode.y for e in self.envs]),
+            "r": np.array([e._episode.r for e in self.envs]),
+            "t": np.array([[float(e._kk[0]) * e._episode.Ts] for e in self.envs]),
+        }
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:

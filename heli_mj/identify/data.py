@@ -45,8 +45,14 @@ ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 VOLTAGE_UNITS = {"V": 1.0, "mV": 1e-3}
 KINDS = {"time": TIME_UNITS, "voltage": VOLTAGE_UNITS, "angle": ANGLE_UNITS}
 #: The quantity kind of each column of an experiment.
-EXPERIMENT_COLUMNS = {"t": "time", "v_front": "voltage", "v_back": "voltage",
-                      "elevation": "angle", "pitch": "angle", "travel": "angle"}
+EXPERIMENT_COLUMNS = {
+    "t": "time",
+    "v_front": "voltage",
+    "v_back": "voltage",
+    "elevation": "angle",
+    "pitch": "angle",
+    "travel": "angle",
+}
 REQUIRED = ("t", "v_front", "v_back", "elevation", "pitch")
 ANGLES = ("elevation", "pitch", "travel")
 
@@ -118,12 +124,16 @@ def _table(path: Path, what: str) -> tuple[list[str], np.ndarray, dict[str, str]
                     kind, sep, unit = item.partition("=")
                     kind, unit = kind.strip(), unit.strip()
                     if not sep or kind not in KINDS:
-                        raise IdentifyError(f"{path}: line {lineno}: '# units:' expects "
-                                            f"{', '.join(k + '=UNIT' for k in KINDS)}, got "
-                                            f"{item.strip()!r}")
+                        raise IdentifyError(
+                            f"{path}: line {lineno}: '# units:' expects "
+                            f"{', '.join(k + '=UNIT' for k in KINDS)}, got "
+                            f"{item.strip()!r}"
+                        )
                     if unit not in KINDS[kind]:
-                        raise IdentifyError(f"{path}: line {lineno}: unknown {kind} unit "
-                                            f"{unit!r} (known: {', '.join(KINDS[kind])})")
+                        raise IdentifyError(
+                            f"{path}: line {lineno}: unknown {kind} unit "
+                            f"{unit!r} (known: {', '.join(KINDS[kind])})"
+                        )
                     declared[kind] = unit
             continue
         cells = [c.strip() for c in s.split(",")]
@@ -131,8 +141,9 @@ def _table(path: Path, what: str) -> tuple[list[str], np.ndarray, dict[str, str]
             header = cells
             continue
         if len(cells) != len(header):
-            raise IdentifyError(f"{path}: line {lineno}: {len(cells)} values, the header has "
-                                f"{len(header)} columns")
+            raise IdentifyError(
+                f"{path}: line {lineno}: {len(cells)} values, the header has {len(header)} columns"
+            )
         try:
             row = [float(c) for c in cells]
         except ValueError:
@@ -140,8 +151,9 @@ def _table(path: Path, what: str) -> tuple[list[str], np.ndarray, dict[str, str]
             raise IdentifyError(f"{path}: line {lineno}: {bad!r} is not a number") from None
         for name, value in zip(header, row, strict=True):
             if not math.isfinite(value):
-                raise IdentifyError(f"{path}: line {lineno}: {name} is {value} (not a finite "
-                                    "number)")
+                raise IdentifyError(
+                    f"{path}: line {lineno}: {name} is {value} (not a finite number)"
+                )
         rows.append(row)
     if header is None:
         raise IdentifyError(f"{path}: no header row naming the columns (docs/identify.md)")
@@ -156,8 +168,13 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def _columns(path: Path, header: list[str], names: dict[str, str], declared: dict[str, str],
-             given: dict[str, str | None]) -> dict[str, tuple[int, float]]:
+def _columns(
+    path: Path,
+    header: list[str],
+    names: dict[str, str],
+    declared: dict[str, str],
+    given: dict[str, str | None],
+) -> dict[str, tuple[int, float]]:
     """Column index and SI factor of each known name found in ``header``."""
     out: dict[str, tuple[int, float]] = {}
     for i, raw in enumerate(header):
@@ -172,41 +189,57 @@ def _columns(path: Path, header: list[str], names: dict[str, str], declared: dic
             raise IdentifyError(f"{path}: column {base} given twice")
         kind = names[base]
         if unit is not None:
-            for where, other in (("'# units:' line", declared.get(kind)),
-                                 ("options", given.get(kind))):
+            for where, other in (
+                ("'# units:' line", declared.get(kind)),
+                ("options", given.get(kind)),
+            ):
                 if other is not None and other != unit:
-                    raise IdentifyError(f"{path}: column {raw} says {kind} in {unit}, the "
-                                        f"{where} {other}")
+                    raise IdentifyError(
+                        f"{path}: column {raw} says {kind} in {unit}, the {where} {other}"
+                    )
         if unit is None:
             unit = declared.get(kind) or given.get(kind)
             if declared.get(kind) and given.get(kind) and declared[kind] != given[kind]:
-                raise IdentifyError(f"{path}: the file declares {kind}={declared[kind]}, the "
-                                    f"options {kind}={given[kind]}")
+                raise IdentifyError(
+                    f"{path}: the file declares {kind}={declared[kind]}, the "
+                    f"options {kind}={given[kind]}"
+                )
             if unit is None:
-                raise IdentifyError(f"{path}: the unit of column {raw!r} is not declared (name "
-                                    f"it {raw}_<unit>, add '# units: {kind}=...' or give the "
-                                    f"{kind} unit as an option; {kind} units: "
-                                    f"{', '.join(KINDS[kind])})")
+                raise IdentifyError(
+                    f"{path}: the unit of column {raw!r} is not declared (name "
+                    f"it {raw}_<unit>, add '# units: {kind}=...' or give the "
+                    f"{kind} unit as an option; {kind} units: "
+                    f"{', '.join(KINDS[kind])})"
+                )
         out[base] = (i, KINDS[kind][unit])
     return out
 
 
-def load_csv(path: str | Path, *, time_unit: str | None = None,
-             angle_unit: str | None = None) -> ExperimentData:
+def load_csv(
+    path: str | Path, *, time_unit: str | None = None, angle_unit: str | None = None
+) -> ExperimentData:
     """An experiment from a CSV file (module docstring)."""
     path = Path(path)
     for kind, unit in (("time", time_unit), ("angle", angle_unit)):
         if unit is not None and unit not in KINDS[kind]:
-            raise IdentifyError(f"{path}: unknown {kind} unit {unit!r} (known: "
-                                f"{', '.join(KINDS[kind])})")
+            raise IdentifyError(
+                f"{path}: unknown {kind} unit {unit!r} (known: {', '.join(KINDS[kind])})"
+            )
     header, table, declared = _table(path, "experiment")
-    cols = _columns(path, header, EXPERIMENT_COLUMNS, declared,
-                    {"time": time_unit, "angle": angle_unit, "voltage": None})
+    cols = _columns(
+        path,
+        header,
+        EXPERIMENT_COLUMNS,
+        declared,
+        {"time": time_unit, "angle": angle_unit, "voltage": None},
+    )
     missing = [c for c in REQUIRED if c not in cols]
     if missing:
-        raise IdentifyError(f"{path}: missing column{'s' if len(missing) > 1 else ''} "
-                            f"{', '.join(missing)} (the header has {', '.join(header)}; "
-                            f"needed: {', '.join(REQUIRED)}, optionally travel)")
+        raise IdentifyError(
+            f"{path}: missing column{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(missing)} (the header has {', '.join(header)}; "
+            f"needed: {', '.join(REQUIRED)}, optionally travel)"
+        )
 
     def col(name: str) -> np.ndarray:
         i, factor = cols[name]
@@ -215,8 +248,11 @@ def load_csv(path: str | Path, *, time_unit: str | None = None,
     n = table.shape[0]
     travel = col("travel") if "travel" in cols else np.full(n, np.nan)
     angles = np.column_stack([col("elevation"), col("pitch"), travel])
-    return checked(ExperimentData(str(path), col("t"), np.column_stack([col("v_front"),
-                                                                        col("v_back")]), angles))
+    return checked(
+        ExperimentData(
+            str(path), col("t"), np.column_stack([col("v_front"), col("v_back")]), angles
+        )
+    )
 
 
 def checked(exp: ExperimentData) -> ExperimentData:
@@ -228,23 +264,27 @@ def checked(exp: ExperimentData) -> ExperimentData:
     finite &= np.isfinite(t)
     if not finite.all():
         k = int(np.argmin(finite))
-        raise IdentifyError(f"{src}: sample {k + 1} (t = {t[k]:g} s) has a NaN or infinite "
-                            "value")
+        raise IdentifyError(f"{src}: sample {k + 1} (t = {t[k]:g} s) has a NaN or infinite value")
     steps = np.diff(t)
     if not (steps > 0).all():
         k = int(np.argmin(steps > 0))
-        raise IdentifyError(f"{src}: time is not increasing at sample {k + 2} (t = "
-                            f"{t[k]:g} then {t[k + 1]:g} s)")
+        raise IdentifyError(
+            f"{src}: time is not increasing at sample {k + 2} (t = {t[k]:g} then {t[k + 1]:g} s)"
+        )
     span = float(t[-1] - t[0])
     if span < MIN_SPAN_S:
         raise IdentifyError(f"{src}: too short: {span:g} s (at least {MIN_SPAN_S:g} s)")
     dt = span / (t.shape[0] - 1)
     if np.abs(steps - dt).max() > UNIFORM_TOL * dt:
-        raise IdentifyError(f"{src}: time is not uniformly sampled (steps from "
-                            f"{steps.min():.6g} to {steps.max():.6g} s); resample it at one rate")
+        raise IdentifyError(
+            f"{src}: time is not uniformly sampled (steps from "
+            f"{steps.min():.6g} to {steps.max():.6g} s); resample it at one rate"
+        )
     if np.abs(exp.angles[:, :2]).max() > math.pi:
-        raise IdentifyError(f"{src}: an elevation or pitch beyond 180 deg: are the angles in "
-                            "degrees? (declare the unit)")
+        raise IdentifyError(
+            f"{src}: an elevation or pitch beyond 180 deg: are the angles in "
+            "degrees? (declare the unit)"
+        )
     return ExperimentData(src, t - t[0], exp.v, exp.angles)
 
 
@@ -261,32 +301,38 @@ def load_mcap(path: str | Path) -> ExperimentData:
         if not found:
             raise IdentifyError(f"{path}: no run.mcap or run.mcap.partial in this run folder")
         path = found[0]
-    fields = {TOPIC_STATE: ("elevation_rad", "pitch_rad", "travel_rad"),
-              TOPIC_COMMAND: ("applied_front", "applied_back")}
+    fields = {
+        TOPIC_STATE: ("elevation_rad", "pitch_rad", "travel_rad"),
+        TOPIC_COMMAND: ("applied_front", "applied_back"),
+    }
     rows: dict[str, dict[int, list[float]]] = {topic: {} for topic in fields}
     try:
         messages, _closed = read_messages(path, fields)
     except (ValueError, OSError) as exc:
-        raise IdentifyError(f"{path}: cannot read it as a heli-mj MCAP log "
-                            f"({' '.join(str(exc).split())[:160]})") from None
+        raise IdentifyError(
+            f"{path}: cannot read it as a heli-mj MCAP log ({' '.join(str(exc).split())[:160]})"
+        ) from None
     try:
         for topic, ns, msg in messages:
             rows[topic][ns] = [float(getattr(msg, k)) for k in fields[topic]]
     except AttributeError as exc:
-        raise IdentifyError(f"{path}: its {topic} messages lack a field ({exc}): not a heli-mj "
-                            "run log?") from None
+        raise IdentifyError(
+            f"{path}: its {topic} messages lack a field ({exc}): not a heli-mj run log?"
+        ) from None
     stamps = sorted(set(rows[TOPIC_STATE]) & set(rows[TOPIC_COMMAND]))
     if not stamps:
-        raise IdentifyError(f"{path}: no /heli/state and /heli/command messages (not a heli-mj "
-                            "run log?)")
+        raise IdentifyError(
+            f"{path}: no /heli/state and /heli/command messages (not a heli-mj run log?)"
+        )
     t = np.array(stamps, dtype=np.float64) * 1e-9
     angles = np.array([rows[TOPIC_STATE][s] for s in stamps])
     v = np.array([rows[TOPIC_COMMAND][s] for s in stamps])
     return checked(ExperimentData(str(path), t, v, angles))
 
 
-def load_experiment(path: str | Path, *, time_unit: str | None = None,
-                    angle_unit: str | None = None) -> ExperimentData:
+def load_experiment(
+    path: str | Path, *, time_unit: str | None = None, angle_unit: str | None = None
+) -> ExperimentData:
     """A CSV file, an MCAP log or a run folder (by what the path is)."""
     path = Path(path)
     if path.is_dir() or path.suffix in (".mcap", ".partial"):
@@ -306,19 +352,25 @@ def load_steady(path: str | Path, *, angle_unit: str | None = None) -> SteadyPoi
     """Steady-state (total voltage, elevation) points (module docstring)."""
     path = Path(path)
     header, table, declared = _table(path, "steady-state")
-    cols = _columns(path, header, STEADY_COLUMNS, declared,
-                    {"angle": angle_unit, "voltage": "V", "time": None})
+    cols = _columns(
+        path, header, STEADY_COLUMNS, declared, {"angle": angle_unit, "voltage": "V", "time": None}
+    )
     v = next((cols[k] for k in ("vs", "v_s") if k in cols), None)
     e = next((cols[k] for k in ("eps_ss", "elevation") if k in cols), None)
     if v is None or e is None:
-        raise IdentifyError(f"{path}: missing column {'vs_V' if v is None else 'eps_ss_rad'} "
-                            f"(the header has {', '.join(header)}; needed: the total voltage "
-                            "vs_V and the steady elevation eps_ss_rad or eps_ss_deg)")
+        raise IdentifyError(
+            f"{path}: missing column {'vs_V' if v is None else 'eps_ss_rad'} "
+            f"(the header has {', '.join(header)}; needed: the total voltage "
+            "vs_V and the steady elevation eps_ss_rad or eps_ss_deg)"
+        )
     v_s, eps = table[:, v[0]] * v[1], table[:, e[0]] * e[1]
     if v_s.shape[0] < 4:
-        raise IdentifyError(f"{path}: too short: {v_s.shape[0]} points (at least 4: two per "
-                            "side of the map)")
+        raise IdentifyError(
+            f"{path}: too short: {v_s.shape[0]} points (at least 4: two per side of the map)"
+        )
     if np.abs(eps).max() >= math.pi / 2:
-        raise IdentifyError(f"{path}: a steady elevation beyond 90 deg: are the angles in "
-                            "degrees? (declare the unit)")
+        raise IdentifyError(
+            f"{path}: a steady elevation beyond 90 deg: are the angles in "
+            "degrees? (declare the unit)"
+        )
     return SteadyPoints(str(path), v_s, eps)

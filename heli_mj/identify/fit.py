@@ -59,10 +59,17 @@ class FitResult:
 class Objective:
     """Residuals of candidates, with the best point so far (module docstring)."""
 
-    def __init__(self, spec: ModelSpec, pset: ParameterSet, experiments: Sequence[ExperimentData],
-                 dofs: Sequence[int], *, executor: Any = None,
-                 stop_requested: Callable[[], bool] | None = None,
-                 progress: Callable[[str, int, int], None] | None = None) -> None:
+    def __init__(
+        self,
+        spec: ModelSpec,
+        pset: ParameterSet,
+        experiments: Sequence[ExperimentData],
+        dofs: Sequence[int],
+        *,
+        executor: Any = None,
+        stop_requested: Callable[[], bool] | None = None,
+        progress: Callable[[str, int, int], None] | None = None,
+    ) -> None:
         self.spec, self.pset, self.experiments = spec, pset, list(experiments)
         self.dofs = [tuple(d for d in dofs if d in e.dofs) for e in self.experiments]
         self.executor = executor
@@ -75,8 +82,10 @@ class Objective:
         self.stage = "start"
 
     def _residual(self, sims: list[np.ndarray]) -> np.ndarray:
-        parts = [(sim[:, list(d)] - exp.angles[:, list(d)]).ravel()
-                 for sim, exp, d in zip(sims, self.experiments, self.dofs, strict=True)]
+        parts = [
+            (sim[:, list(d)] - exp.angles[:, list(d)]).ravel()
+            for sim, exp, d in zip(sims, self.experiments, self.dofs, strict=True)
+        ]
         return np.concatenate(parts)
 
     def simulate(self, zs: Sequence[np.ndarray]) -> list[list[np.ndarray]]:
@@ -86,14 +95,20 @@ class Objective:
         cands = [self.pset.settings(self.pset.values(np.clip(z, 0.0, 1.0))) for z in zs]
         ex = self.executor
         if ex is None or getattr(ex, "workers", 1) <= 1 or len(cands) < 2:
-            out = rollout_batch({"spec": self.spec, "candidates": cands,
-                                 "experiments": self.experiments})
+            out = rollout_batch(
+                {"spec": self.spec, "candidates": cands, "experiments": self.experiments}
+            )
         else:
             from heli_mj.jobs.study.executors import submit_call
 
-            futs = [submit_call(ex, rollout_batch, {"spec": self.spec, "candidates": [c],
-                                                    "experiments": self.experiments})
-                    for c in cands]
+            futs = [
+                submit_call(
+                    ex,
+                    rollout_batch,
+                    {"spec": self.spec, "candidates": [c], "experiments": self.experiments},
+                )
+                for c in cands
+            ]
             out = []
             for f in futs:
                 while not ex.done({f}, 0.2):
@@ -133,25 +148,33 @@ class Objective:
         return jacobian(self, np.asarray(z, dtype=float), r0, DIFF_STEP)
 
 
-def run_cma(obj: Objective, z0: np.ndarray, budget: int, seed: int,
-            popsize: int | None = None) -> None:
+def run_cma(
+    obj: Objective, z0: np.ndarray, budget: int, seed: int, popsize: int | None = None
+) -> None:
     """CMA-ES in the unit box for at most ``budget`` evaluations (best kept by ``obj``)."""
     try:
         import cma
     except ImportError:
         from heli_mj.identify.errors import IdentifyError
 
-        raise IdentifyError("--global-budget needs CMA-ES: pip install 'heli-mj[identify]'"
-                            ) from None
-    opts = {"bounds": [0.0, 1.0], "maxfevals": budget, "seed": int(seed) + 1,
-            "verbose": -9, "tolfun": 1e-12, "tolx": 1e-6}
+        raise IdentifyError(
+            "--global-budget needs CMA-ES: pip install 'heli-mj[identify]'"
+        ) from None
+    opts = {
+        "bounds": [0.0, 1.0],
+        "maxfevals": budget,
+        "seed": int(seed) + 1,
+        "verbose": -9,
+        "tolfun": 1e-12,
+        "tolx": 1e-6,
+    }
     if popsize:
         opts["popsize"] = popsize
     es = cma.CMAEvolutionStrategy(list(np.clip(z0, 0.0, 1.0)), 0.25, opts)
     spent = 0
     while not es.stop() and spent < budget:
         zs = [np.asarray(z) for z in es.ask()]
-        zs = zs[:max(1, budget - spent)] if budget - spent < len(zs) else zs
+        zs = zs[: max(1, budget - spent)] if budget - spent < len(zs) else zs
         rs = obj.residuals(zs)
         spent += len(zs)
         if len(zs) < es.popsize:
@@ -159,17 +182,33 @@ def run_cma(obj: Objective, z0: np.ndarray, budget: int, seed: int,
         es.tell([list(z) for z in zs], [float(r @ r) for r in rs])
 
 
-def fit(spec: ModelSpec, pset: ParameterSet, experiments: Sequence[ExperimentData],
-        dofs: Sequence[int], *, global_budget: int = 0, max_evaluations: int = 200,
-        seed: int = 0, popsize: int | None = None, executor: Any = None,
-        stop_requested: Callable[[], bool] | None = None,
-        progress: Callable[[str, int, int], None] | None = None) -> FitResult:
+def fit(
+    spec: ModelSpec,
+    pset: ParameterSet,
+    experiments: Sequence[ExperimentData],
+    dofs: Sequence[int],
+    *,
+    global_budget: int = 0,
+    max_evaluations: int = 200,
+    seed: int = 0,
+    popsize: int | None = None,
+    executor: Any = None,
+    stop_requested: Callable[[], bool] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> FitResult:
     """The output-error fit of ``pset`` to ``experiments`` (module docstring)."""
     from scipy.optimize import least_squares
 
     t0 = time.perf_counter()
-    obj = Objective(spec, pset, experiments, dofs, executor=executor,
-                    stop_requested=stop_requested, progress=progress)
+    obj = Objective(
+        spec,
+        pset,
+        experiments,
+        dofs,
+        executor=executor,
+        stop_requested=stop_requested,
+        progress=progress,
+    )
     z0 = pset.start()
     interrupted = False
     try:
@@ -178,12 +217,29 @@ def fit(spec: ModelSpec, pset: ParameterSet, experiments: Sequence[ExperimentDat
             obj.stage = "cma"
             run_cma(obj, z0, global_budget, seed, popsize)
         obj.stage = "least_squares"
-        least_squares(obj, obj.best_z, jac=obj.jac, bounds=(0.0, 1.0), method="trf",
-                      x_scale=1.0, max_nfev=max_evaluations, xtol=1e-8, ftol=1e-8,
-                      gtol=1e-8)
+        least_squares(
+            obj,
+            obj.best_z,
+            jac=obj.jac,
+            bounds=(0.0, 1.0),
+            method="trf",
+            x_scale=1.0,
+            max_nfev=max_evaluations,
+            xtol=1e-8,
+            ftol=1e-8,
+            gtol=1e-8,
+        )
     except FitStopped:
         interrupted = True
     if obj.best_z is None:  # stopped before the first rollout finished
         obj.best_z, obj.best_cost = np.clip(z0, 0.0, 1.0), math.nan
-    return FitResult(obj.best_z, pset.values(obj.best_z), obj.best_cost, obj.evaluations,
-                     interrupted, obj.stage, time.perf_counter() - t0, obj.history)
+    return FitResult(
+        obj.best_z,
+        pset.values(obj.best_z),
+        obj.best_cost,
+        obj.evaluations,
+        interrupted,
+        obj.stage,
+        time.perf_counter() - t0,
+        obj.history,
+    )

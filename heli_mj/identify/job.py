@@ -97,14 +97,19 @@ def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise IdentifyError(f"{out}: exists and is not a folder")
     if out.is_dir() and any(out.iterdir()):
-        raise IdentifyError(f"{out}: the output folder holds files already; give a new or "
-                            "empty one")
+        raise IdentifyError(
+            f"{out}: the output folder holds files already; give a new or empty one"
+        )
 
 
-def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None = None,
-             progress: Callable[[str, int, int], None] | None = None,
-             worker_init: Callable[[], None] | None = None,
-             prepare: Callable[[], None] | None = None) -> IdentifyResult:
+def identify(
+    req: IdentifyRequest,
+    *,
+    stop_requested: Callable[[], bool] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    worker_init: Callable[[], None] | None = None,
+    prepare: Callable[[], None] | None = None,
+) -> IdentifyResult:
     """The job of the module docstring; ``prepare`` (the CLI's announced compile or load of
     the compiled plant code) is called once the inputs are checked, before the first
     rollout."""
@@ -113,11 +118,13 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
         raise IdentifyError(f"--plant {req.plant}: expected analytic or mujoco")
     unknown = [d for d in req.dofs if d not in DOF_NAMES]
     if unknown or not req.dofs:
-        raise IdentifyError(f"--dofs {','.join(req.dofs)}: expected names of "
-                            f"{', '.join(DOF_NAMES)}")
+        raise IdentifyError(
+            f"--dofs {','.join(req.dofs)}: expected names of {', '.join(DOF_NAMES)}"
+        )
     if not req.fit and req.steady is None:
-        raise IdentifyError("nothing to identify: give --fit NAMES with experiments, or "
-                            "--steady FILE")
+        raise IdentifyError(
+            "nothing to identify: give --fit NAMES with experiments, or --steady FILE"
+        )
     if req.fit and not req.identification:
         raise IdentifyError("--fit needs at least one identification experiment")
     if req.identification and not req.fit:
@@ -125,18 +132,32 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
     _check_out(req.out)
     ident, valid = _load(req, req.identification), _load(req, req.validation)
     steady = load_steady(req.steady, angle_unit=req.angle_unit) if req.steady else None
-    pset = P.build(list(req.fit), dict(req.bounds), rig=req.rig, fixed=dict(req.fixed),
-                   plant=req.plant) if req.fit else None
+    pset = (
+        P.build(
+            list(req.fit), dict(req.bounds), rig=req.rig, fixed=dict(req.fixed), plant=req.plant
+        )
+        if req.fit
+        else None
+    )
     dofs = tuple(DOF_NAMES.index(d) for d in req.dofs)
     sources = [e.source for e in ident]
     spec = ModelSpec(req.plant, req.rig)
     info: dict[str, Any] = {
-        "name": req.name, "base": req.rig, "plant": req.plant,
-        "identification": sources, "validation": [e.source for e in valid],
-        "dofs": [DOF_NAMES[d] for d in dofs], "interrupted": False, "stage": "",
-        "evaluations": 0, "wall_s": 0.0,
-        "search": (f"CMA-ES ({req.global_budget} rollouts), then least squares (trf)"
-                   if req.global_budget else "least squares (trf) from the start values"),
+        "name": req.name,
+        "base": req.rig,
+        "plant": req.plant,
+        "identification": sources,
+        "validation": [e.source for e in valid],
+        "dofs": [DOF_NAMES[d] for d in dofs],
+        "interrupted": False,
+        "stage": "",
+        "evaluations": 0,
+        "wall_s": 0.0,
+        "search": (
+            f"CMA-ES ({req.global_budget} rollouts), then least squares (trf)"
+            if req.global_budget
+            else "least squares (trf) from the start values"
+        ),
     }
     files: dict[str, Path] = {}
     result: FitResult | None = None
@@ -149,8 +170,9 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
                 from heli_mj.jobs.study.executors import _make_executor
 
                 executor = _make_executor(req.jobs, None, worker_init)
-            obj = Objective(spec, pset, ident, dofs, executor=executor, stop_requested=stop,
-                            progress=progress)
+            obj = Objective(
+                spec, pset, ident, dofs, executor=executor, stop_requested=stop, progress=progress
+            )
             check_buildable(spec, pset.settings(pset.values(pset.start())), ident[0].dt)
             try:
                 z0 = pset.start()
@@ -159,9 +181,18 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
             except FitStopped:  # stopped before the fit began: nothing to keep
                 info["interrupted"] = True
                 return IdentifyResult({}, True, info)
-            result = fit(spec, pset, ident, dofs, global_budget=req.global_budget,
-                         max_evaluations=req.max_evaluations, seed=req.seed,
-                         executor=executor, stop_requested=stop, progress=progress)
+            result = fit(
+                spec,
+                pset,
+                ident,
+                dofs,
+                global_budget=req.global_budget,
+                max_evaluations=req.max_evaluations,
+                seed=req.seed,
+                executor=executor,
+                stop_requested=stop,
+                progress=progress,
+            )
             info["interrupted"] = result.interrupted
             info["stage"], info["evaluations"] = result.stage, result.evaluations + obj.evaluations
             info["wall_s"] = result.wall_s
@@ -183,9 +214,16 @@ def identify(req: IdentifyRequest, *, stop_requested: Callable[[], bool] | None 
     return IdentifyResult(files, bool(info["interrupted"]), info)
 
 
-def _fitted(info: dict[str, Any], spec: ModelSpec, pset: P.ParameterSet,
-            ident: list[ExperimentData], valid: list[ExperimentData], dofs: tuple[int, ...],
-            result: FitResult, sources: list[str]) -> None:
+def _fitted(
+    info: dict[str, Any],
+    spec: ModelSpec,
+    pset: P.ParameterSet,
+    ident: list[ExperimentData],
+    valid: list[ExperimentData],
+    dofs: tuple[int, ...],
+    result: FitResult,
+    sources: list[str],
+) -> None:
     """Intervals, RMS rows, overlay data and warnings of the fitted point into ``info``."""
     values = result.values
     names = pset.names
@@ -206,16 +244,35 @@ def _fitted(info: dict[str, Any], spec: ModelSpec, pset: P.ParameterSet,
         for p in pset.parameters:
             lo, hi = intervals[p.name]
             if math.isfinite(lo) and (hi - lo) / 2 > 0.5 * abs(values[p.name]) > 0:
-                warnings.append(f"{p.name} is poorly determined by the data: its 95 % "
-                                f"interval is +-{(hi - lo) / 2:.3g} {p.unit} about "
-                                f"{values[p.name]:.4g}")
-            if min(abs(result.z[pset.names.index(p.name)]),
-                   abs(1 - result.z[pset.names.index(p.name)])) < 1e-6:
-                warnings.append(f"{p.name} ended on a bound ({values[p.name]:.5g}); widen "
-                                "--bounds if the rig may lie beyond it")
-    info["parameters"] = [{"name": p.name, "kind": p.kind, "start": p.start,
-                           "value": values[p.name], "interval": intervals[p.name],
-                           "unit": p.unit, "lo": p.lo, "hi": p.hi} for p in pset.parameters]
+                warnings.append(
+                    f"{p.name} is poorly determined by the data: its 95 % "
+                    f"interval is +-{(hi - lo) / 2:.3g} {p.unit} about "
+                    f"{values[p.name]:.4g}"
+                )
+            if (
+                min(
+                    abs(result.z[pset.names.index(p.name)]),
+                    abs(1 - result.z[pset.names.index(p.name)]),
+                )
+                < 1e-6
+            ):
+                warnings.append(
+                    f"{p.name} ended on a bound ({values[p.name]:.5g}); widen "
+                    "--bounds if the rig may lie beyond it"
+                )
+    info["parameters"] = [
+        {
+            "name": p.name,
+            "kind": p.kind,
+            "start": p.start,
+            "value": values[p.name],
+            "interval": intervals[p.name],
+            "unit": p.unit,
+            "lo": p.lo,
+            "hi": p.hi,
+        }
+        for p in pset.parameters
+    ]
     info["warnings"] = warnings
     settings = pset.settings(values)
     rows, overlay, floors = [], [], []
@@ -231,21 +288,40 @@ def _fitted(info: dict[str, Any], spec: ModelSpec, pset: P.ParameterSet,
     info["settings"] = settings
 
 
-def _rig_text(req: IdentifyRequest, info: dict[str, Any], pset: P.ParameterSet,
-              result: FitResult) -> str:
+def _rig_text(
+    req: IdentifyRequest, info: dict[str, Any], pset: P.ParameterSet, result: FitResult
+) -> str:
     today = _dt.date.today().isoformat()
     data = ", ".join(Path(s).name for s in info["identification"])
-    desc = (f"identified by heli-mj identify from {data} on {today} ({req.plant} plant"
-            + ("; INTERRUPTED: best fit so far" if result.interrupted else "") + ")")
+    desc = (
+        f"identified by heli-mj identify from {data} on {today} ({req.plant} plant"
+        + ("; INTERRUPTED: best fit so far" if result.interrupted else "")
+        + ")"
+    )
     fixed = {**req.fixed.get(P.PLANT, {}), **req.fixed.get(P.MISMATCH, {})}
     values = {**fixed, **result.values}
-    intervals = {p["name"]: tuple(p["interval"]) for p in info["parameters"]
-                 if all(math.isfinite(x) for x in p["interval"])}
+    intervals = {
+        p["name"]: tuple(p["interval"])
+        for p in info["parameters"]
+        if all(math.isfinite(x) for x in p["interval"])
+    }
     units = {p.name: p.unit for p in pset.parameters}
-    notes = [f"validation RMS (deg, elevation/pitch/travel): {r[0]:.3f} / {r[1]:.3f} / "
-             f"{r[2]:.3f} ({exp})" for s, exp, r in info["rms_rows"] if s == "validation"]
-    return rig_file_text(req.name, desc, req.rig, values, intervals, units,
-                         interrupted=result.interrupted, notes=notes)
+    notes = [
+        f"validation RMS (deg, elevation/pitch/travel): {r[0]:.3f} / {r[1]:.3f} / "
+        f"{r[2]:.3f} ({exp})"
+        for s, exp, r in info["rms_rows"]
+        if s == "validation"
+    ]
+    return rig_file_text(
+        req.name,
+        desc,
+        req.rig,
+        values,
+        intervals,
+        units,
+        interrupted=result.interrupted,
+        notes=notes,
+    )
 
 
 def _write(path: Path, text: str) -> Path:

@@ -43,9 +43,11 @@ def kind_of(name: str) -> str:
         if name in {f.name for f in dataclasses.fields(cls)}:
             return kind
     names = {k: [f.name for f in dataclasses.fields(c)] for k, c in classes.items()}
-    raise IdentifyError(f"--fit {name}: unknown name; plant parameters: "
-                        f"{', '.join(names[PLANT])}; MuJoCo mismatch options: "
-                        f"{', '.join(names[MISMATCH])} (heli-mj run --list-settings)")
+    raise IdentifyError(
+        f"--fit {name}: unknown name; plant parameters: "
+        f"{', '.join(names[PLANT])}; MuJoCo mismatch options: "
+        f"{', '.join(names[MISMATCH])} (heli-mj run --list-settings)"
+    )
 
 
 def field_bounds(name: str) -> tuple[float, float, bool, bool]:
@@ -151,8 +153,14 @@ def parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
-def build(names: list[str], bounds: dict[str, tuple[float, float]], *, rig: str,
-          fixed: dict[str, dict[str, float]], plant: str) -> ParameterSet:
+def build(
+    names: list[str],
+    bounds: dict[str, tuple[float, float]],
+    *,
+    rig: str,
+    fixed: dict[str, dict[str, float]],
+    plant: str,
+) -> ParameterSet:
     """The :class:`ParameterSet` of ``names`` on rig preset ``rig`` (module docstring)."""
     from heli_mj.plants.presets import get_preset
     from heli_mj.plants.rig import Mismatch
@@ -162,8 +170,10 @@ def build(names: list[str], bounds: dict[str, tuple[float, float]], *, rig: str,
     if extra:
         raise IdentifyError(f"--bounds {', '.join(extra)}: not a fitted parameter (--fit)")
     if fixed.get(MISMATCH) and plant != "mujoco":
-        raise IdentifyError(f"--set {', '.join(fixed[MISMATCH])}: a MuJoCo mismatch option; "
-                            "the analytic plant has none (--plant mujoco)")
+        raise IdentifyError(
+            f"--set {', '.join(fixed[MISMATCH])}: a MuJoCo mismatch option; "
+            "the analytic plant has none (--plant mujoco)"
+        )
     try:
         base_params = preset.plant_params(dict(fixed.get(PLANT, {})))
         base_mismatch = Mismatch.from_dict(fixed.get(MISMATCH, {}))
@@ -173,11 +183,15 @@ def build(names: list[str], bounds: dict[str, tuple[float, float]], *, rig: str,
     for name in names:
         kind = kind_of(name)
         if kind == MISMATCH and plant != "mujoco":
-            raise IdentifyError(f"--fit {name}: a MuJoCo mismatch option; the analytic plant "
-                                "has none (fit it with --plant mujoco)")
+            raise IdentifyError(
+                f"--fit {name}: a MuJoCo mismatch option; the analytic plant "
+                "has none (fit it with --plant mujoco)"
+            )
         if kind == PLANT and name in preset.fixed:
-            raise IdentifyError(f"--fit {name}: the {rig} rig's value follows from its masses; "
-                                f"it takes {', '.join(preset.free)}")
+            raise IdentifyError(
+                f"--fit {name}: the {rig} rig's value follows from its masses; "
+                f"it takes {', '.join(preset.free)}"
+            )
         if name in fixed.get(kind, {}):
             raise IdentifyError(f"--fit {name}: also given as a fixed --set value")
         start = float(getattr(base_params if kind == PLANT else base_mismatch, name))
@@ -193,12 +207,15 @@ def build(names: list[str], bounds: dict[str, tuple[float, float]], *, rig: str,
         lo = max(lo, flo + (eps if lo_open else 0.0))
         hi = min(hi, fhi - (eps if hi_open else 0.0))
         if name in bounds and (bounds[name][0] < lo or bounds[name][1] > hi):
-            raise IdentifyError(f"--bounds {name}: {bounds[name][0]:g}:{bounds[name][1]:g} "
-                                f"leaves the field's range "
-                                f"{'(' if lo_open else '['}{flo:g}, {fhi:g}{')' if hi_open else ']'}")
+            raise IdentifyError(
+                f"--bounds {name}: {bounds[name][0]:g}:{bounds[name][1]:g} "
+                f"leaves the field's range "
+                f"{'(' if lo_open else '['}{flo:g}, {fhi:g}{')' if hi_open else ']'}"
+            )
         if not lo < hi:
             raise IdentifyError(f"--fit {name}: no room between its bounds {lo:g} and {hi:g}")
         start = min(max(start, lo), hi)
         out.append(Parameter(name, kind, start, lo, hi, field_unit(name)))
-    return ParameterSet(tuple(out), {PLANT: dict(fixed.get(PLANT, {})),
-                                     MISMATCH: dict(fixed.get(MISMATCH, {}))})
+    return ParameterSet(
+        tuple(out), {PLANT: dict(fixed.get(PLANT, {})), MISMATCH: dict(fixed.get(MISMATCH, {}))}
+    )

@@ -83,11 +83,17 @@ def run_config(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float
     from heli_mj.settings import RunConfig
 
     return RunConfig.from_dict(
-        {"plant": spec.plant, "rig": spec.rig, "dt_control": dt,
-         "dt_plant": plant_step(spec.plant, dt), "disturbance_scale": 0.0,
-         "plant_params": settings.get("plant_params", {}),
-         "mismatch": settings.get("mismatch", {}) if spec.plant == "mujoco" else {}},
-        "identify")
+        {
+            "plant": spec.plant,
+            "rig": spec.rig,
+            "dt_control": dt,
+            "dt_plant": plant_step(spec.plant, dt),
+            "disturbance_scale": 0.0,
+            "plant_params": settings.get("plant_params", {}),
+            "mismatch": settings.get("mismatch", {}) if spec.plant == "mujoco" else {},
+        },
+        "identify",
+    )
 
 
 def check_buildable(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float) -> None:
@@ -103,8 +109,9 @@ def check_buildable(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: 
         raise IdentifyError(f"the start of the fit: {exc}") from None
 
 
-def simulate(spec: ModelSpec, settings: dict[str, dict[str, float]],
-             exp: ExperimentData) -> np.ndarray:
+def simulate(
+    spec: ModelSpec, settings: dict[str, dict[str, float]], exp: ExperimentData
+) -> np.ndarray:
     """The plant's [elevation, pitch, travel] at each sample of ``exp``, rad, (n, 3)."""
     from heli_mj.jobs.experiment import make_plant
     from heli_mj.settings import ConfigError
@@ -116,9 +123,16 @@ def simulate(spec: ModelSpec, settings: dict[str, dict[str, float]],
         return np.full((exp.n, 3), math.pi)
     start = start_angles(exp)
     lim = cfg.plant_heli_params()
-    x0 = np.array([min(max(start[0], -lim.elev_limit), lim.elev_limit),
-                   min(max(start[1], -lim.pitch_limit), lim.pitch_limit), 0.0, 0.0,
-                   0.0 if not np.isfinite(start[2]) else start[2], 0.0])
+    x0 = np.array(
+        [
+            min(max(start[0], -lim.elev_limit), lim.elev_limit),
+            min(max(start[1], -lim.pitch_limit), lim.pitch_limit),
+            0.0,
+            0.0,
+            0.0 if not np.isfinite(start[2]) else start[2],
+            0.0,
+        ]
+    )
     plant.reset(x0)
     out = np.full((exp.n, 3), math.pi)
     v = np.ascontiguousarray(exp.v, dtype=np.float64)
@@ -128,8 +142,9 @@ def simulate(spec: ModelSpec, settings: dict[str, dict[str, float]],
     if kern.is_mujoco:
         arrays, warn, ix = kern.mj
         qpos, qvel, ctrl, qfrc, sdata, actf = arrays
-        done = replay_mujoco(t, v, x, *kern.addresses, qpos, qvel, ctrl, qfrc, sdata, actf,
-                             warn, ix, kern.pf, out)
+        done = replay_mujoco(
+            t, v, x, *kern.addresses, qpos, qvel, ctrl, qfrc, sdata, actf, warn, ix, kern.pf, out
+        )
     else:
         done = replay_analytic(t, v, x, kern.pf, kern.stops, out)
     out[done:] = math.pi
@@ -137,15 +152,21 @@ def simulate(spec: ModelSpec, settings: dict[str, dict[str, float]],
 
 
 def _sane(x: np.ndarray) -> bool:
-    return (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[4])
-            and abs(x[2]) < RATE_LIMIT and abs(x[3]) < RATE_LIMIT)
+    return (
+        math.isfinite(x[0])
+        and math.isfinite(x[1])
+        and math.isfinite(x[4])
+        and abs(x[2]) < RATE_LIMIT
+        and abs(x[3]) < RATE_LIMIT
+    )
 
 
 _sane = stage(_sane)
 
 
-def replay_analytic(t: np.ndarray, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stops: bool,
-                    out: np.ndarray) -> int:
+def replay_analytic(
+    t: np.ndarray, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stops: bool, out: np.ndarray
+) -> int:
     """Angles of the analytic plant from ``x`` with ``v[k]`` held over ``[t_k, t_k+1)`` into
     ``out`` (n, 3); returns the samples written (fewer: the plant diverged there)."""
     x_next = np.empty(6)
@@ -168,10 +189,24 @@ def replay_analytic(t: np.ndarray, v: np.ndarray, x: np.ndarray, pf: np.ndarray,
 replay_analytic = stage(replay_analytic)
 
 
-def replay_mujoco(t: np.ndarray, v: np.ndarray, x: np.ndarray, step: int, m_addr: int,
-                  d_addr: int, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray,
-                  qfrc: np.ndarray, sdata: np.ndarray, actf: np.ndarray, warn: np.ndarray,
-                  ix: np.ndarray, pf: np.ndarray, out: np.ndarray) -> int:
+def replay_mujoco(
+    t: np.ndarray,
+    v: np.ndarray,
+    x: np.ndarray,
+    step: int,
+    m_addr: int,
+    d_addr: int,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    ctrl: np.ndarray,
+    qfrc: np.ndarray,
+    sdata: np.ndarray,
+    actf: np.ndarray,
+    warn: np.ndarray,
+    ix: np.ndarray,
+    pf: np.ndarray,
+    out: np.ndarray,
+) -> int:
     """:func:`replay_analytic` on the MuJoCo rig (its MjData already reset to ``x``); a
     MuJoCo warning ends it like a divergence."""
     x_next = np.empty(6)
@@ -186,8 +221,26 @@ def replay_mujoco(t: np.ndarray, v: np.ndarray, x: np.ndarray, step: int, m_addr
         out[k, 1] = x[1]
         out[k, 2] = x[4]
         if k + 1 < n:
-            code = mujoco_period(t[k], v[k], step, m_addr, d_addr, qpos, qvel, ctrl, qfrc,
-                                 sdata, actf, warn, ix, pf, x_next, u, contact, extra)
+            code = mujoco_period(
+                t[k],
+                v[k],
+                step,
+                m_addr,
+                d_addr,
+                qpos,
+                qvel,
+                ctrl,
+                qfrc,
+                sdata,
+                actf,
+                warn,
+                ix,
+                pf,
+                x_next,
+                u,
+                contact,
+                extra,
+            )
             for i in range(6):
                 x[i] = x_next[i]
             if code != 0:
@@ -202,5 +255,7 @@ def rollout_batch(task: dict[str, Any]) -> list[list[np.ndarray]]:
     """Worker entry point: every candidate of ``task["candidates"]`` (settings tables) on
     every experiment of ``task["experiments"]``: ``[[angles per experiment] per candidate]``."""
     spec = task["spec"]
-    return [[simulate(spec, settings, exp) for exp in task["experiments"]]
-            for settings in task["candidates"]]
+    return [
+        [simulate(spec, settings, exp) for exp in task["experiments"]]
+        for settings in task["candidates"]
+    ]

@@ -50,12 +50,17 @@ class StaticFit:
         return self.map.normalised(V_REF)
 
     def to_dict(self) -> dict[str, object]:
-        return {"source": self.source, "fitted": self.map.to_dict(),
-                "normalised_at_10V": self.normalised.to_dict(),
-                "motor_settings": self.map.motor_settings(),
-                "map_at_10V": self.normalisation, "rms_sin": self.rms_sin,
-                "rms_deg": self.rms_deg, "points": self.n_points,
-                "v_range_V": list(self.v_range)}
+        return {
+            "source": self.source,
+            "fitted": self.map.to_dict(),
+            "normalised_at_10V": self.normalised.to_dict(),
+            "motor_settings": self.map.motor_settings(),
+            "map_at_10V": self.normalisation,
+            "rms_sin": self.rms_sin,
+            "rms_deg": self.rms_deg,
+            "points": self.n_points,
+            "v_range_V": list(self.v_range),
+        }
 
 
 def _side(v: np.ndarray, y: np.ndarray, sign: float) -> tuple[float, float]:
@@ -73,10 +78,14 @@ def _side(v: np.ndarray, y: np.ndarray, sign: float) -> tuple[float, float]:
             best = (sse, p1, float(vt))
     _, p1, vt = best
     lo_t, hi_t = (vmax / 1000.0, vmax) if sign > 0 else (-vmax, -vmax / 1000.0)
-    res = least_squares(lambda z: z[0] * branch(v, z[1]) - y, [p1, min(max(vt, lo_t), hi_t)],
-                        bounds=([-np.inf, lo_t], [np.inf, hi_t]), method="trf",
-                        x_scale=[abs(p1) or 1.0, vmax])
-    if 0.5 * float((res.fun ** 2).sum()) <= 0.5 * best[0]:
+    res = least_squares(
+        lambda z: z[0] * branch(v, z[1]) - y,
+        [p1, min(max(vt, lo_t), hi_t)],
+        bounds=([-np.inf, lo_t], [np.inf, hi_t]),
+        method="trf",
+        x_scale=[abs(p1) or 1.0, vmax],
+    )
+    if 0.5 * float((res.fun**2).sum()) <= 0.5 * best[0]:
         return float(res.x[0]), float(res.x[1])
     return p1, vt
 
@@ -88,13 +97,16 @@ def fit_static(points: SteadyPoints) -> StaticFit:
     pos, neg = v > 0, v < 0
     for name, mask in (("positive", pos), ("negative", neg)):
         if mask.sum() < 2:
-            raise IdentifyError(f"{points.source}: fewer than 2 points of {name} total voltage: "
-                                f"the {name} side of the thrust map is not identifiable")
+            raise IdentifyError(
+                f"{points.source}: fewer than 2 points of {name} total voltage: "
+                f"the {name} side of the thrust map is not identifiable"
+            )
     p1p, vsp = _side(v[pos], y[pos], +1.0)
     p1n, vsn = _side(v[neg], y[neg], -1.0)
     m = PiecewiseThrustMap(p1_neg=p1n, v_sn=vsn, p1_pos=p1p, v_sp=vsp)
     f = m(v)
     rms_sin = float(np.sqrt(np.mean((f - y) ** 2)))
     rms_deg = float(np.degrees(np.sqrt(np.mean((np.arcsin(np.clip(f, -1, 1)) - eps) ** 2))))
-    return StaticFit(points.source, m, rms_sin, rms_deg, int(v.shape[0]),
-                     (float(v.min()), float(v.max())))
+    return StaticFit(
+        points.source, m, rms_sin, rms_deg, int(v.shape[0]), (float(v.min()), float(v.max()))
+    )

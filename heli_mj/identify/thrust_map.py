@@ -63,8 +63,7 @@ class PiecewiseThrustMap:
 
     def scaled(self, factor: float) -> PiecewiseThrustMap:
         """The same shape times ``factor`` (thresholds unchanged)."""
-        return PiecewiseThrustMap(self.p1_neg * factor, self.v_sn, self.p1_pos * factor,
-                                  self.v_sp)
+        return PiecewiseThrustMap(self.p1_neg * factor, self.v_sn, self.p1_pos * factor, self.v_sp)
 
     def normalised(self, v_ref: float = 10.0) -> PiecewiseThrustMap:
         """Scaled so that the map is 1 at ``v_ref`` (the benchmark's normalisation)."""
@@ -78,14 +77,24 @@ class PiecewiseThrustMap:
         of half the total voltage."""
         from heli_mj.actuation.thrust_map import benchmark_map
 
-        _, knee, knee_reverse, ratio = benchmark_map(self.p2_pos, self.v_sp, self.p2_neg,
-                                                     self.v_sn)
-        return {"thrust_knee_V": knee, "thrust_knee_reverse_V": knee_reverse,
-                "thrust_reverse_ratio": ratio}
+        _, knee, knee_reverse, ratio = benchmark_map(self.p2_pos, self.v_sp, self.p2_neg, self.v_sn)
+        return {
+            "thrust_knee_V": knee,
+            "thrust_knee_reverse_V": knee_reverse,
+            "thrust_reverse_ratio": ratio,
+        }
 
     def to_dict(self) -> dict[str, float]:
-        return {"p1-": self.p1_neg, "v_sn": self.v_sn, "p1+": self.p1_pos, "v_sp": self.v_sp,
-                "p2-": self.p2_neg, "p3-": self.p3_neg, "p2+": self.p2_pos, "p3+": self.p3_pos}
+        return {
+            "p1-": self.p1_neg,
+            "v_sn": self.v_sn,
+            "p1+": self.p1_pos,
+            "v_sp": self.v_sp,
+            "p2-": self.p2_neg,
+            "p3-": self.p3_neg,
+            "p2+": self.p2_pos,
+            "p3+": self.p3_pos,
+        }
 
 
 #: Table I of the benchmark (normalised: 1 at 10 V).
@@ -103,8 +112,9 @@ def branch(v: np.ndarray, v_t: float) -> np.ndarray:
     return np.where(inner, v * v, 2.0 * v_t * v - v_t * v_t)
 
 
-def scaled_thrust(v_s: np.ndarray | float, p1_neg: float, v_sn: float, p1_pos: float,
-                  v_sp: float) -> np.ndarray:
+def scaled_thrust(
+    v_s: np.ndarray | float, p1_neg: float, v_sn: float, p1_pos: float, v_sp: float
+) -> np.ndarray:
     """:math:`\\tilde f_s(v_s)` of the module docstring (any shape; 0 at 0)."""
     v = np.asarray(v_s, dtype=np.float64)
     return np.where(v >= 0.0, p1_pos * branch(v, v_sp), p1_neg * branch(v, v_sn))

@@ -46,8 +46,10 @@ class Uncertainty:
     """None, or the line saying which parameter the data cannot fix."""
 
     def interval(self, values: dict[str, float]) -> dict[str, tuple[float, float]]:
-        return {n: (values[n] - Z95 * s, values[n] + Z95 * s)
-                for n, s in zip(self.names, self.std, strict=True)}
+        return {
+            n: (values[n] - Z95 * s, values[n] + Z95 * s)
+            for n, s in zip(self.names, self.std, strict=True)
+        }
 
 
 def jacobian(obj, z: np.ndarray, r0: np.ndarray, step: float) -> np.ndarray:
@@ -68,8 +70,10 @@ def identifiability(J: np.ndarray, names: Sequence[str]) -> tuple[float, str | N
     top = float(norms.max()) if norms.size else 0.0
     for name, nrm in zip(names, norms, strict=True):
         if not nrm > ZERO_COLUMN_TOL * max(top, 1e-300) or top == 0.0:
-            return math.inf, (f"{name} is not identifiable from the data: the simulated "
-                              "angles do not depend on it (a zero Jacobian column)")
+            return math.inf, (
+                f"{name} is not identifiable from the data: the simulated "
+                "angles do not depend on it (a zero Jacobian column)"
+            )
     Jn = J / norms
     _, sv, vt = np.linalg.svd(Jn, full_matrices=False)
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
@@ -77,14 +81,17 @@ def identifiability(J: np.ndarray, names: Sequence[str]) -> tuple[float, str | N
         share = np.abs(vt[-1])
         order = np.argsort(share)[::-1]
         involved = [names[i] for i in order if share[i] > 0.2 * share[order[0]]]
-        return cond, (f"{involved[0]} is not identifiable from the data: it trades off "
-                      f"against {', '.join(involved[1:]) or 'the others'} (the Jacobian is "
-                      f"near singular, condition number {cond:.3g})")
+        return cond, (
+            f"{involved[0]} is not identifiable from the data: it trades off "
+            f"against {', '.join(involved[1:]) or 'the others'} (the Jacobian is "
+            f"near singular, condition number {cond:.3g})"
+        )
     return cond, None
 
 
-def uncertainty(J: np.ndarray, r: np.ndarray, names: Sequence[str],
-                widths: np.ndarray) -> Uncertainty:
+def uncertainty(
+    J: np.ndarray, r: np.ndarray, names: Sequence[str], widths: np.ndarray
+) -> Uncertainty:
     """Standard deviations in the parameters' units from ``J`` (in the scaled box)."""
     m, d = J.shape
     s2 = float(r @ r) / max(m - d, 1)
@@ -103,5 +110,7 @@ def require_identifiable(J: np.ndarray, names: Sequence[str], sources: Sequence[
     """:class:`NotIdentifiable` (one line naming the parameter and the data) if one is not."""
     _, problem = identifiability(J, names)
     if problem is not None:
-        raise NotIdentifiable(f"{', '.join(sources)}: {problem}; drop it from --fit or record "
-                              "an experiment that excites it")
+        raise NotIdentifiable(
+            f"{', '.join(sources)}: {problem}; drop it from --fit or record "
+            "an experiment that excites it"
+        )

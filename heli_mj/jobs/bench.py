@@ -85,10 +85,15 @@ def bare_mj_step(duration: float, repeat: int) -> tuple[Row, Row]:
         mujoco.mj_step(m, d, n)
 
     note = f"{n} physics steps of {m.opt.timestep * 1e3:g} ms"
-    return (Row("bare mj_step (rig, Python loop of single steps)", _best(python_loop, repeat),
-                duration, note),
-            Row("bare mj_step (rig, one C call for all steps)", _best(c_loop, repeat),
-                duration, note))
+    return (
+        Row(
+            "bare mj_step (rig, Python loop of single steps)",
+            _best(python_loop, repeat),
+            duration,
+            note,
+        ),
+        Row("bare mj_step (rig, one C call for all steps)", _best(c_loop, repeat), duration, note),
+    )
 
 
 def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[list[Row], Any]:
@@ -111,20 +116,29 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     rows.append(nolog)
 
     def logged() -> None:
-        with RunLogger(tmp / "bench.mcap", metadata=default_metadata(), attachments={},
-                       model=plant.model) as log:
+        with RunLogger(
+            tmp / "bench.mcap", metadata=default_metadata(), attachments={}, model=plant.model
+        ) as log:
             simulate(plant, ctrl, sc.faults, x0, duration, on_block=log.write, **kw)
 
-    row = Row("MuJoCo closed loop, full-rate MCAP logging", _best(logged, repeat), duration,
-              f"{(tmp / 'bench.mcap').stat().st_size / 1e6:.1f} MB")
+    row = Row(
+        "MuJoCo closed loop, full-rate MCAP logging",
+        _best(logged, repeat),
+        duration,
+        f"{(tmp / 'bench.mcap').stat().st_size / 1e6:.1f} MB",
+    )
     row.ratio, row.target = bare.wall_s / row.wall_s, (">=", 0.70)
     rows.append(row)
 
     def plain_builtin() -> None:
         simulate(plant, ctrl, sc.faults, x0, duration, loop="plain", **kw)
 
-    row = Row("MuJoCo closed loop, plain loop, built-in design", _best(plain_builtin, 1),
-              duration, "the loop of Python controllers, with the built-in one in it")
+    row = Row(
+        "MuJoCo closed loop, plain loop, built-in design",
+        _best(plain_builtin, 1),
+        duration,
+        "the loop of Python controllers, with the built-in one in it",
+    )
     row.ratio = bare.wall_s / row.wall_s
     rows.append(row)
 
@@ -137,27 +151,34 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
         def step(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
             return np.zeros(2)
 
-    row = Row("MuJoCo plain loop, a Python controller doing nothing",
-              _best(lambda: simulate(plant, Zero(), sc.faults, x0, duration, **kw), 1),
-              duration, "the plain loop's own cost per period")
+    row = Row(
+        "MuJoCo plain loop, a Python controller doing nothing",
+        _best(lambda: simulate(plant, Zero(), sc.faults, x0, duration, **kw), 1),
+        duration,
+        "the plain loop's own cost per period",
+    )
     row.ratio = bare.wall_s / row.wall_s
     rows.append(row)
 
     user = _user_controller(cfg)
     if user is not None:
         simulate(plant, user, sc.faults, x0, 0.1, **kw)  # warm: first calls, caches
-        row = Row("Python controller (LQR example) in the plain loop / bare mj_step",
-                  _best(lambda: simulate(plant, user, sc.faults, x0, duration, **kw),
-                        max(repeat, 2)),
-                  duration, "examples/controllers/lqr.py: its own code plus the loop")
+        row = Row(
+            "Python controller (LQR example) in the plain loop / bare mj_step",
+            _best(lambda: simulate(plant, user, sc.faults, x0, duration, **kw), max(repeat, 2)),
+            duration,
+            "examples/controllers/lqr.py: its own code plus the loop",
+        )
         row.ratio, row.target = bare.wall_s / row.wall_s, (">=", 0.6)
         rows.append(row)
 
     _, aplant, actrl, asc = _case3("analytic", duration)
     simulate(aplant, actrl, asc.faults, x0, 0.1, **kw)
-    arow = Row("analytic closed loop (compiled)",
-               _best(lambda: simulate(aplant, actrl, asc.faults, x0, duration, **kw),
-                     max(repeat, 5)), duration)
+    arow = Row(
+        "analytic closed loop (compiled)",
+        _best(lambda: simulate(aplant, actrl, asc.faults, x0, duration, **kw), max(repeat, 5)),
+        duration,
+    )
     per20 = arow.wall_s * 20.0 / duration
     # an absolute time, not a ratio: a figure to read, never a target (machines differ)
     arow.note = f"{1e3 * per20:.1f} ms per 20 s run"
@@ -185,14 +206,20 @@ def environments(duration: float, bare: Row) -> list[Row]:
     rows = []
     g = speed.gymnasium_overhead(500 if quick else 4000, 3 if quick else 5)
     ovh = {k: (g[f"{k}_step"] - g[f"{k}_bare"]) * 1e6 for k in ("pendulum", "rig")}
-    row = Row("Gymnasium env: step cost beyond physics vs InvertedPendulum-v5",
-              0.0, note=f"{ovh['rig']:.1f} us vs {ovh['pendulum']:.1f} us a step (RL options, "
-              "1 ms); ratio = rig / pendulum")
+    row = Row(
+        "Gymnasium env: step cost beyond physics vs InvertedPendulum-v5",
+        0.0,
+        note=f"{ovh['rig']:.1f} us vs {ovh['pendulum']:.1f} us a step (RL options, "
+        "1 ms); ratio = rig / pendulum",
+    )
     row.ratio, row.target = ovh["rig"] / ovh["pendulum"], ("<=", 2.0)
     rows.append(row)
-    row = Row("Gymnasium env at a 10 ms action period (share of bare)", 0.0,
-              note=f"{g['rig10_step'] * 1e6:.0f} us a step of {g['rig10_physics_steps']:.0f} "
-              "physics steps")
+    row = Row(
+        "Gymnasium env at a 10 ms action period (share of bare)",
+        0.0,
+        note=f"{g['rig10_step'] * 1e6:.0f} us a step of {g['rig10_physics_steps']:.0f} "
+        "physics steps",
+    )
     row.ratio, row.target = g["rig10_bare"] / g["rig10_step"], (">=", 0.85)
     rows.append(row)
     try:
@@ -200,18 +227,27 @@ def environments(duration: float, bare: Row) -> list[Row]:
     except ImportError:
         d = None
     if d is not None:
-        row = Row("dm_control env step vs dm_control's own cartpole", 0.0,
-                  note=f"{d['rig'] * 1e6:.1f} us vs {d['cartpole'] * 1e6:.1f} us a step; "
-                  "ratio = cartpole / rig")
+        row = Row(
+            "dm_control env step vs dm_control's own cartpole",
+            0.0,
+            note=f"{d['rig'] * 1e6:.1f} us vs {d['cartpole'] * 1e6:.1f} us a step; "
+            "ratio = cartpole / rig",
+        )
         row.ratio, row.target = d["cartpole"] / d["rig"], (">=", 1.0)
         rows.append(row)
     v = speed.vector_rates(16, 100 if quick else 1000, 3 if quick else 5)
-    row = Row("native vector env, 16 rigs: physics steps/s per core vs bare", 0.0,
-              note=f"{v['vector']:.0f} vs bare {v['bare']:.0f} steps/s")
+    row = Row(
+        "native vector env, 16 rigs: physics steps/s per core vs bare",
+        0.0,
+        note=f"{v['vector']:.0f} vs bare {v['bare']:.0f} steps/s",
+    )
     row.ratio, row.target = v["vector"] / v["bare"], (">=", 0.8)
     rows.append(row)
-    row = Row("native vector env, 16 rigs: speed-up over SyncVectorEnv", 0.0,
-              note=f"SyncVectorEnv {v['sync']:.0f} physics steps/s")
+    row = Row(
+        "native vector env, 16 rigs: speed-up over SyncVectorEnv",
+        0.0,
+        note=f"SyncVectorEnv {v['sync']:.0f} physics steps/s",
+    )
     row.ratio = v["vector"] / v["sync"]
     rows.append(row)
     return rows
@@ -248,8 +284,10 @@ def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
         r.ratio = bare.wall_s / wall
         rows.append(r)
 
-    row("MuJoCo plain loop, the example law in Python (examples/fmu/pid.py)",
-        fmu_pid.PID(cfg.dt_control))
+    row(
+        "MuJoCo plain loop, the example law in Python (examples/fmu/pid.py)",
+        fmu_pid.PID(cfg.dt_control),
+    )
     try:
         from heli_mj.loop.fmu_controller import FmuController
 
@@ -260,16 +298,31 @@ def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
     from heli_mj.loop.lockstep import LockstepController
 
     exe = tmp / "pid_server"
-    subprocess.run(["gcc", "-O2", "-ffp-contract=off", f"-I{examples / 'fmu'}", "-o", str(exe),
-                    str(examples / "lockstep" / "pid_server.c")], check=True)
-    for what, cmd in (("Python", [sys.executable, str(examples / "lockstep" / "pid_server.py")]),
-                      ("C", [str(exe)])):
-        proc = subprocess.Popen([*cmd, "0"], stdout=subprocess.PIPE, text=True,
-                                start_new_session=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-O2",
+            "-ffp-contract=off",
+            f"-I{examples / 'fmu'}",
+            "-o",
+            str(exe),
+            str(examples / "lockstep" / "pid_server.c"),
+        ],
+        check=True,
+    )
+    for what, cmd in (
+        ("Python", [sys.executable, str(examples / "lockstep" / "pid_server.py")]),
+        ("C", [str(exe)]),
+    ):
+        proc = subprocess.Popen(
+            [*cmd, "0"], stdout=subprocess.PIPE, text=True, start_new_session=True
+        )
         try:
             port = int(proc.stdout.readline().split()[-1])  # type: ignore[union-attr]
-            row(f"MuJoCo plain loop, the same law in lockstep over TCP ({what} process)",
-                LockstepController(f"tcp://127.0.0.1:{port}", cfg.dt_control))
+            row(
+                f"MuJoCo plain loop, the same law in lockstep over TCP ({what} process)",
+                LockstepController(f"tcp://127.0.0.1:{port}", cfg.dt_control),
+            )
         finally:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
@@ -285,8 +338,12 @@ def video(model: Any, traj: Any, tmp: Path) -> Row:
     info = render_video(scene, traj, tmp / "bench.mp4")
     wall = time.perf_counter() - t0
     sim = traj.n * traj.dt
-    row = Row("video render + H.264 encode (640x480, 30 fps)", wall, sim,
-              f"{info.frames} frames of the rig in its scene, {info.workers} render process(es)")
+    row = Row(
+        "video render + H.264 encode (640x480, 30 fps)",
+        wall,
+        sim,
+        f"{info.frames} frames of the rig in its scene, {info.workers} render process(es)",
+    )
     row.ratio, row.target = wall / sim, ("<=", 0.30)
     return row
 
@@ -299,21 +356,45 @@ def main_job(duration: float, tmp: Path) -> Row:
     def command(name: str, *extra: str) -> tuple[float, Any]:
         out = tmp / name
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "heli_mj.cli", "run", "--no-video",
-                               "--duration", f"{duration:g}", *extra, "--out", str(out)],
-                              capture_output=True, text=True, env={**os.environ}, timeout=600)
-        return time.perf_counter() - t0, (proc if proc.returncode != 0 else
-                                          json.loads((out / "metrics.json").read_text()))
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "heli_mj.cli",
+                "run",
+                "--no-video",
+                "--duration",
+                f"{duration:g}",
+                *extra,
+                "--out",
+                str(out),
+            ],
+            capture_output=True,
+            text=True,
+            env={**os.environ},
+            timeout=600,
+        )
+        return time.perf_counter() - t0, (
+            proc if proc.returncode != 0 else json.loads((out / "metrics.json").read_text())
+        )
 
     wall, metrics = command("job")
     if not isinstance(metrics, dict):
-        return Row("heli-mj run --no-video (whole command)", wall, duration,
-                   f"failed: {metrics.stderr.strip()[-200:]}")
+        return Row(
+            "heli-mj run --no-video (whole command)",
+            wall,
+            duration,
+            f"failed: {metrics.stderr.strip()[-200:]}",
+        )
     bare, _ = command("job-bare", "--no-plots", "--no-overlay-run", "--no-mcap")
     sim_wall = metrics["wall_s"]
-    row = Row("heli-mj run --no-video (whole command)", wall, duration,
-              f"simulation {sim_wall:.2f} s of it; without plots, overlay and MCAP the "
-              f"command takes {bare:.2f} s (start-up, loading the compiled loop, outputs)")
+    row = Row(
+        "heli-mj run --no-video (whole command)",
+        wall,
+        duration,
+        f"simulation {sim_wall:.2f} s of it; without plots, overlay and MCAP the "
+        f"command takes {bare:.2f} s (start-up, loading the compiled loop, outputs)",
+    )
     row.ratio, row.target = wall / sim_wall, ("<=", 2.0)
     return row
 
@@ -333,9 +414,12 @@ def studies(n_analytic: int, n_mujoco: int, duration: float, tmp: Path) -> list[
         single = serial["wall_s"] / serial["runs"]
         res = bench_study(plant, n, duration, tmp / f"study-{plant}", jobs=jobs)
         rate = res["runs"] / res["wall_s"]
-        row = Row(f"{plant} study, {n} runs of {duration:g} s, {jobs} workers", res["wall_s"],
-                  n * duration, f"{rate:.1f} runs/s; its first {k} runs one by one here: "
-                                f"{1e3 * single:.0f} ms each")
+        row = Row(
+            f"{plant} study, {n} runs of {duration:g} s, {jobs} workers",
+            res["wall_s"],
+            n * duration,
+            f"{rate:.1f} runs/s; its first {k} runs one by one here: {1e3 * single:.0f} ms each",
+        )
         row.ratio = rate / (jobs / single)
         if plant == "mujoco":
             row.target = (">=", 0.80)
@@ -365,16 +449,23 @@ def identification(duration: float, repeat: int) -> list[Row]:
         cfg = RunConfig(plant=plant, duration=duration)
         run_experiment(cfg)
         t_run = _best(lambda cfg=cfg: run_experiment(cfg), repeat)
-        row = Row(f"identify rollout, {plant}, {duration:g} s", t_roll, duration,
-                  f"{1 / t_roll:.1f} rollouts/s; one study run of the same length here: "
-                  f"{1e3 * t_run:.0f} ms ({1 / t_run:.1f} runs/s)")
+        row = Row(
+            f"identify rollout, {plant}, {duration:g} s",
+            t_roll,
+            duration,
+            f"{1 / t_roll:.1f} rollouts/s; one study run of the same length here: "
+            f"{1e3 * t_run:.0f} ms ({1 / t_run:.1f} runs/s)",
+        )
         row.ratio = t_run / t_roll
         rows.append(row)
     return rows
 
 
-def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None,
-              stop_requested: Callable[[], bool] | None = None) -> str:
+def run_bench(
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+    stop_requested: Callable[[], bool] | None = None,
+) -> str:
     """Measure every row and return the table (``quick``: shorter runs, a smoke test)."""
     say = progress or (lambda text: None)
     stop = stop_requested or (lambda: False)
@@ -410,27 +501,35 @@ def run_bench(quick: bool = False, progress: Callable[[str], None] | None = None
         if not stop():
             say("bench: identification rollouts")
             rows += identification(duration, repeat)
-    return render(rows, quick) + ("\nidentify rollouts: ratio = one study run's wall / one "
-                                  "rollout's wall (rollouts/s against the study's runs/s)")
+    return render(rows, quick) + (
+        "\nidentify rollouts: ratio = one study run's wall / one "
+        "rollout's wall (rollouts/s against the study's runs/s)"
+    )
 
 
 def render(rows: list[Row], quick: bool) -> str:
-    lines = [f"heli-mj bench ({'quick, ' if quick else ''}{os.cpu_count()} cores, MuJoCo "
-             f"{mujoco.__version__}); best of several where repeated; ratios are measured "
-             "in this run"]
-    lines.append(f"{'what':<60} {'wall s':>8} {'x real time':>11} {'ratio':>7} "
-                 f"{'target':>8}  {'':>7}  note")
+    lines = [
+        f"heli-mj bench ({'quick, ' if quick else ''}{os.cpu_count()} cores, MuJoCo "
+        f"{mujoco.__version__}); best of several where repeated; ratios are measured "
+        "in this run"
+    ]
+    lines.append(
+        f"{'what':<60} {'wall s':>8} {'x real time':>11} {'ratio':>7} {'target':>8}  {'':>7}  note"
+    )
     for r in rows:
         ratio = f"{r.ratio:.2f}" if r.ratio is not None else "-"
         target = f"{r.target[0]} {r.target[1]:g}" if r.target else ""
         met = {True: "met", False: "NOT met", None: ""}[r.met]
         rtf = f"{r.rtf:.1f}" if r.rtf == r.rtf else "-"
-        lines.append(f"{r.name:<60} {r.wall_s:>8.3f} {rtf:>11} {ratio:>7} {target:>8}  "
-                     f"{met:>7}  {r.note}")
-    lines.append("ratios: loops and environments = bare mj_step (Python loop) wall / row wall "
-                 "(1 = as fast as the bare physics); video = wall / simulated time; the command = "
-                 "its wall / its simulation wall; studies = runs/s / (workers x one-run rate); "
-                 "the analytic loop has no bare counterpart: its row gives its time only")
+        lines.append(
+            f"{r.name:<60} {r.wall_s:>8.3f} {rtf:>11} {ratio:>7} {target:>8}  {met:>7}  {r.note}"
+        )
+    lines.append(
+        "ratios: loops and environments = bare mj_step (Python loop) wall / row wall "
+        "(1 = as fast as the bare physics); video = wall / simulated time; the command = "
+        "its wall / its simulation wall; studies = runs/s / (workers x one-run rate); "
+        "the analytic loop has no bare counterpart: its row gives its time only"
+    )
     if quick:
         lines.append("(quick mode: 2 s runs, one repeat; use 'heli-mj bench' for the real numbers)")
     return "\n".join(lines)

@@ -58,29 +58,46 @@ SAT_LIMIT_FRACTION = 0.01  #: saturation threshold: "suffers" above, "avoids" at
 PRACTICAL_REL = 0.05  #: a difference below this fraction of the larger mean is no difference
 #: Smallest difference that matters, per metric (units of the metric): below the
 #: resolution a reader of the paper's figures could see.
-PRACTICAL_ABS = {"settling_censored_s": 0.1, "overshoot_deg": 0.1, "iae5_deg_s": 0.5,
-                 "fe_rms_V": 0.005, "rms_elev_last10_deg": 0.05, "rms_pitch_last10_deg": 0.05,
-                 "effort_rms_V": 0.05, "sat_fraction": SAT_LIMIT_FRACTION}
+PRACTICAL_ABS = {
+    "settling_censored_s": 0.1,
+    "overshoot_deg": 0.1,
+    "iae5_deg_s": 0.5,
+    "fe_rms_V": 0.005,
+    "rms_elev_last10_deg": 0.05,
+    "rms_pitch_last10_deg": 0.05,
+    "effort_rms_V": 0.05,
+    "sat_fraction": SAT_LIMIT_FRACTION,
+}
 ONSET_SHIFT_S = (0.0, 1.0)  #: fault onset delay of a seed other than the first, s (uniform)
 POSE_SPREAD_DEG = 1.5  #: initial elevation and pitch: the paper's 30 / 18 deg +- this (uniform)
 #: Half a unit of the last digit Table 2 prints, per parameter (the plant's values are
 #: uniform within +- this; the controller keeps the nominal design).
-TABLE2_TOLERANCE = {"J_eps": 0.005, "J_p": 0.00005, "K_f": 0.05, "m_h": 0.005, "L_a": 0.005,
-                    "L_h": 0.0005}
+TABLE2_TOLERANCE = {
+    "J_eps": 0.005,
+    "J_p": 0.00005,
+    "K_f": 0.05,
+    "m_h": 0.005,
+    "L_a": 0.005,
+    "L_h": 0.0005,
+}
 SEED_STREAM = 0x5EED  #: first word of each seed's SeedSequence for the varied settings
 SEED_VARIATION = (
     "the first seed is the paper's setting; every other seed draws its own sensor noise, a "
     f"fault onset delay uniform in [{ONSET_SHIFT_S[0]:g}, {ONSET_SHIFT_S[1]:g}] s, an initial "
     f"pose of 30 and 18 deg +- {POSE_SPREAD_DEG:g} deg (uniform), and plant parameters uniform "
-    "within half a unit of the last digit Table 2 prints (" + ", ".join(
-        f"{k} +- {v:g}" for k, v in TABLE2_TOLERANCE.items()) + "; the controllers keep the "
-    "nominal design)")
+    "within half a unit of the last digit Table 2 prints ("
+    + ", ".join(f"{k} +- {v:g}" for k, v in TABLE2_TOLERANCE.items())
+    + "; the controllers keep the "
+    "nominal design)"
+)
 
 SIMILAR_FACTOR = 1.25  #: "similar efforts": largest mean within this factor of the smallest
 IAE_WINDOW_S = 5.0  #: window of the transient integral, s
 TRANSIENT = ("settling_censored_s", "overshoot_deg", "iae5_deg_s")
-TRANSIENT_TEXT = ("settling time (never settling counts as the run's duration), overshoot "
-                  "past zero, and the integral of |elevation| + |pitch| over the first 5 s")
+TRANSIENT_TEXT = (
+    "settling time (never settling counts as the run's duration), overshoot "
+    "past zero, and the integral of |elevation| + |pitch| over the first 5 s"
+)
 
 REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
@@ -88,22 +105,47 @@ NOT_DISTINGUISHABLE = "not distinguishable"
 PARTLY = "partly"
 NOT_APPLICABLE = "n/a"
 NO_DIFFERENCE = "no practical difference"
-OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICABLE,
-            NO_DIFFERENCE)
+OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICABLE, NO_DIFFERENCE)
 
 SOURCES = ("paper", "corrected")
 DESIGNS = ("nominal", "separated", "integrated")
 CASES = ("case1", "case2", "case3")
-SAMPLE_KEYS = ("seed", "varied", "rms_elev_last10_deg", "rms_pitch_last10_deg", "settling_time_s",
-               "settling_censored_s", "overshoot_deg", "iae5_deg_s", "effort_rms_V",
-               "sat_fraction", "stop_hit", "stop_time_s", "fe_rms_V", "diverged")
-UNITS = {"rms_elev_last10_deg": "deg", "rms_pitch_last10_deg": "deg", "settling_censored_s": "s",
-         "overshoot_deg": "deg", "iae5_deg_s": "deg s", "effort_rms_V": "V", "fe_rms_V": "V",
-         "sat_fraction": ""}
-LABELS = {"rms_elev_last10_deg": "RMS elevation", "rms_pitch_last10_deg": "RMS pitch",
-          "settling_censored_s": "settling", "overshoot_deg": "overshoot",
-          "iae5_deg_s": "IAE 0-5 s", "effort_rms_V": "RMS input", "fe_rms_V": "FE RMS",
-          "sat_fraction": "saturated periods"}
+SAMPLE_KEYS = (
+    "seed",
+    "varied",
+    "rms_elev_last10_deg",
+    "rms_pitch_last10_deg",
+    "settling_time_s",
+    "settling_censored_s",
+    "overshoot_deg",
+    "iae5_deg_s",
+    "effort_rms_V",
+    "sat_fraction",
+    "stop_hit",
+    "stop_time_s",
+    "fe_rms_V",
+    "diverged",
+)
+UNITS = {
+    "rms_elev_last10_deg": "deg",
+    "rms_pitch_last10_deg": "deg",
+    "settling_censored_s": "s",
+    "overshoot_deg": "deg",
+    "iae5_deg_s": "deg s",
+    "effort_rms_V": "V",
+    "fe_rms_V": "V",
+    "sat_fraction": "",
+}
+LABELS = {
+    "rms_elev_last10_deg": "RMS elevation",
+    "rms_pitch_last10_deg": "RMS pitch",
+    "settling_censored_s": "settling",
+    "overshoot_deg": "overshoot",
+    "iae5_deg_s": "IAE 0-5 s",
+    "effort_rms_V": "RMS input",
+    "fe_rms_V": "FE RMS",
+    "sat_fraction": "saturated periods",
+}
 
 
 # ---------------------------------------------------------------------------
@@ -139,14 +181,24 @@ def seed_settings(seed: int, first_seed: int) -> dict[str, Any]:
     shift = float(rng.uniform(*ONSET_SHIFT_S))
     pose = np.degrees(np.asarray(initial_state(), dtype=float)[:2])
     pose = pose + rng.uniform(-POSE_SPREAD_DEG, POSE_SPREAD_DEG, 2)
-    params = {k: float(getattr(NOMINAL, k) + rng.uniform(-tol, tol))
-              for k, tol in TABLE2_TOLERANCE.items()}
-    return {"fault_shift_s": shift, "x0_deg": [float(pose[0]), float(pose[1]), 0.0, 0.0],
-            "plant_params": params}
+    params = {
+        k: float(getattr(NOMINAL, k) + rng.uniform(-tol, tol))
+        for k, tol in TABLE2_TOLERANCE.items()
+    }
+    return {
+        "fault_shift_s": shift,
+        "x0_deg": [float(pose[0]), float(pose[1]), 0.0, 0.0],
+        "plant_params": params,
+    }
 
 
-def sample(metrics: Mapping[str, Any], traj: Trajectory, duration: float, seed: int,
-           varied: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def sample(
+    metrics: Mapping[str, Any],
+    traj: Trajectory,
+    duration: float,
+    seed: int,
+    varied: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """The per-seed record the claims read (:data:`SAMPLE_KEYS`); ``varied``: the settings
     the seed varied (:func:`seed_settings`), kept with it."""
     settle = metrics.get("settling_time_s")
@@ -182,17 +234,20 @@ def stats(values: Sequence[float | None]) -> Stats:
         return Stats(0, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, missing)
     mean = float(np.mean(finite))
     sd = float(np.std(finite, ddof=1)) if n > 1 else 0.0
-    half = float(_scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sd / math.sqrt(n) if n > 1 \
-        else 0.0
-    return Stats(n, mean, sd, mean - half, mean + half, float(finite.min()), float(finite.max()),
-                 missing)
+    half = (
+        float(_scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sd / math.sqrt(n) if n > 1 else 0.0
+    )
+    return Stats(
+        n, mean, sd, mean - half, mean + half, float(finite.min()), float(finite.max()), missing
+    )
 
 
 def practical_threshold(key: str, a: Stats, b: Stats) -> float:
     """The smallest difference of means that counts on ``key`` (units of the metric):
     :data:`PRACTICAL_REL` of the larger |mean|, at least ``PRACTICAL_ABS[key]``."""
-    larger = max(abs(a.mean), abs(b.mean)) if math.isfinite(a.mean) and math.isfinite(b.mean) \
-        else 0.0
+    larger = (
+        max(abs(a.mean), abs(b.mean)) if math.isfinite(a.mean) and math.isfinite(b.mean) else 0.0
+    )
     return max(PRACTICAL_ABS.get(key, 0.0), PRACTICAL_REL * larger)
 
 
@@ -278,8 +333,9 @@ class _Context:
         self.stats.setdefault(f"{case}/{design}", {})[key] = asdict(s)
         return s
 
-    def count(self, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
-              ) -> tuple[int, int]:
+    def count(
+        self, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
+    ) -> tuple[int, int]:
         runs = self.runs(case, design) or ()
         k, n = sum(1 for r in runs if pred(r)), len(runs)
         self.counts[f"{case}/{design}/{what}"] = [k, n]
@@ -292,8 +348,7 @@ def stabilised(r: Mapping[str, Any]) -> bool:
 
 
 def _angle_ok(key: str) -> Callable[[Mapping], bool]:
-    return lambda r: (not r.get("diverged") and r.get(key) is not None
-                      and r[key] < STABLE_DEG)
+    return lambda r: not r.get("diverged") and r.get(key) is not None and r[key] < STABLE_DEG
 
 
 def _angle_oscillates(r: Mapping[str, Any]) -> bool:
@@ -319,13 +374,17 @@ def _compare(ctx: _Context, case: str, a: str, b: str, key: str) -> str:
 
 
 def _stat_text(ctx: _Context, case: str, designs: Sequence[str], key: str) -> str:
-    parts = [f"{d} {fmt_stats(ctx.stat(case, d, key), UNITS.get(key, ''))}"
-             for d in designs if ctx.has(case, d)]
+    parts = [
+        f"{d} {fmt_stats(ctx.stat(case, d, key), UNITS.get(key, ''))}"
+        for d in designs
+        if ctx.has(case, d)
+    ]
     return f"{LABELS.get(key, key)}: " + "; ".join(parts)
 
 
-def _best(ctx: _Context, case: str, target: str, others: Sequence[str], keys: Sequence[str]
-          ) -> tuple[str, str, str]:
+def _best(
+    ctx: _Context, case: str, target: str, others: Sequence[str], keys: Sequence[str]
+) -> tuple[str, str, str]:
     """Is ``target`` lower than every one of ``others`` on every key, with disjoint intervals?
 
     Returns (outcome, reason, numbers).
@@ -349,13 +408,20 @@ def _best(ctx: _Context, case: str, target: str, others: Sequence[str], keys: Se
             else:
                 better += 1
     if any(ctx.has(case, o) for o in others):
-        numbers.append("practical thresholds: " + ", ".join(
-            f"{LABELS.get(k, k)} {_fmt(_threshold_of(ctx, case, target, others, k))}"
-            f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}" for k in keys))
+        numbers.append(
+            "practical thresholds: "
+            + ", ".join(
+                f"{LABELS.get(k, k)} {_fmt(_threshold_of(ctx, case, target, others, k))}"
+                f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}"
+                for k in keys
+            )
+        )
     if worse:
-        lowest = [LABELS.get(k, k) for k in keys
-                  if all(_compare(ctx, case, target, o, k) == "lower"
-                         for o in others if ctx.has(case, o))]
+        lowest = [
+            LABELS.get(k, k)
+            for k in keys
+            if all(_compare(ctx, case, target, o, k) == "lower" for o in others if ctx.has(case, o))
+        ]
         if lowest and len(keys) > 1:
             worse.append(f"{target} lowest on {', '.join(lowest)}")
         return NOT_REPRODUCED, "; ".join(worse), "\n".join(numbers)
@@ -373,12 +439,13 @@ def _best(ctx: _Context, case: str, target: str, others: Sequence[str], keys: Se
     return REPRODUCED, "", "\n".join(numbers)
 
 
-def _threshold_of(ctx: _Context, case: str, target: str, others: Sequence[str], key: str
-                  ) -> float:
+def _threshold_of(ctx: _Context, case: str, target: str, others: Sequence[str], key: str) -> float:
     """The largest practical threshold of ``key`` between target and any of others."""
     a = ctx.stat(case, target, key)
-    return max((practical_threshold(key, a, ctx.stat(case, o, key))
-                for o in others if ctx.has(case, o)), default=math.nan)
+    return max(
+        (practical_threshold(key, a, ctx.stat(case, o, key)) for o in others if ctx.has(case, o)),
+        default=math.nan,
+    )
 
 
 def _combine(outcomes: Sequence[str]) -> str:
@@ -411,16 +478,18 @@ def _parts(held: Sequence[tuple[str, bool | None]]) -> tuple[str, str]:
     return PARTLY, "; ".join([*ok, *(f"not: {t}" for t in bad)])
 
 
-def _all_seeds(ctx: _Context, case: str, design: str, what: str,
-               pred: Callable[[Mapping], bool]) -> tuple[bool | None, str]:
+def _all_seeds(
+    ctx: _Context, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
+) -> tuple[bool | None, str]:
     if not ctx.has(case, design):
         return None, f"{design} not run"
     k, n = ctx.count(case, design, what, pred)
     return k == n, f"{design} {what} in {k}/{n} seeds"
 
 
-def _no_seed(ctx: _Context, case: str, design: str, what: str,
-             pred: Callable[[Mapping], bool]) -> tuple[bool | None, str]:
+def _no_seed(
+    ctx: _Context, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
+) -> tuple[bool | None, str]:
     if not ctx.has(case, design):
         return None, f"{design} not run"
     k, n = ctx.count(case, design, what, pred)
@@ -428,9 +497,14 @@ def _no_seed(ctx: _Context, case: str, design: str, what: str,
 
 
 def _verdict(outcome: str, reason: str) -> str:
-    head = {REPRODUCED: "reproduced", NOT_REPRODUCED: "**not reproduced**",
-            NOT_DISTINGUISHABLE: "not distinguishable", PARTLY: "partly",
-            NOT_APPLICABLE: "n/a", NO_DIFFERENCE: "no practical difference"}[outcome]
+    head = {
+        REPRODUCED: "reproduced",
+        NOT_REPRODUCED: "**not reproduced**",
+        NOT_DISTINGUISHABLE: "not distinguishable",
+        PARTLY: "partly",
+        NOT_APPLICABLE: "n/a",
+        NO_DIFFERENCE: "no practical difference",
+    }[outcome]
     return f"{head}: {reason}" if reason else head
 
 
@@ -465,13 +539,16 @@ def _c_similar_effort(ctx: _Context) -> tuple[str, str, str]:
 def _best_transient(case: str) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
         return _best(ctx, case, "integrated", ["nominal", "separated"], TRANSIENT)
+
     return f
 
 
-def _better(case: str, others: Sequence[str], keys: Sequence[str]
-            ) -> Callable[[_Context], tuple[str, str, str]]:
+def _better(
+    case: str, others: Sequence[str], keys: Sequence[str]
+) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
         return _best(ctx, case, "integrated", others, keys)
+
     return f
 
 
@@ -490,6 +567,7 @@ def _only_integrated(case: str) -> Callable[[_Context], tuple[str, str, str]]:
         if i is None or n is None or s is None:
             return NOT_APPLICABLE, "separated not run", numbers
         return REPRODUCED, "", numbers
+
     return f
 
 
@@ -497,8 +575,9 @@ def _separated_pitch(case: str, elevation: bool) -> Callable[[_Context], tuple[s
     def f(ctx: _Context) -> tuple[str, str, str]:
         parts, texts = [], []
         if elevation:
-            v, t = _all_seeds(ctx, case, "separated", "elevation RMS < 1 deg",
-                              _angle_ok("rms_elev_last10_deg"))
+            v, t = _all_seeds(
+                ctx, case, "separated", "elevation RMS < 1 deg", _angle_ok("rms_elev_last10_deg")
+            )
             parts.append(("elevation stabilised in every seed", v))
             texts.append(t)
         v, t = _all_seeds(ctx, case, "separated", "pitch RMS >= 1 deg", _angle_oscillates)
@@ -507,33 +586,44 @@ def _separated_pitch(case: str, elevation: bool) -> Callable[[_Context], tuple[s
         outcome, reason = _parts(parts)
         numbers = "; ".join(texts)
         if ctx.has(case, "separated"):
-            numbers += "\n" + _stat_text(ctx, case, ["separated", "integrated"],
-                                          "rms_pitch_last10_deg")
+            numbers += "\n" + _stat_text(
+                ctx, case, ["separated", "integrated"], "rms_pitch_last10_deg"
+            )
         return outcome, reason, numbers
+
     return f
 
 
 def _nominal_saturates(case: str) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
         a, ta = _all_seeds(ctx, case, "nominal", "at a stop", lambda r: bool(r.get("stop_hit")))
-        u, tu = _all_seeds(ctx, case, "nominal", f"inputs at +-12 V in > "
-                           f"{SAT_LIMIT_FRACTION:.0%} of periods", _sat)
-        outcome, reason = _parts([("angles at the stops in every seed", a),
-                                  ("inputs at the limits in every seed", u)])
+        u, tu = _all_seeds(
+            ctx, case, "nominal", f"inputs at +-12 V in > {SAT_LIMIT_FRACTION:.0%} of periods", _sat
+        )
+        outcome, reason = _parts(
+            [("angles at the stops in every seed", a), ("inputs at the limits in every seed", u)]
+        )
         numbers = f"{ta}; {tu}\n" + _stat_text(ctx, case, ["nominal"], "sat_fraction")
         return outcome, reason, numbers
+
     return f
 
 
 def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
-        res = [_all_seeds(ctx, c, design, f"at most {SAT_LIMIT_FRACTION:.0%} of periods at "
-                          "+-12 V", _no_sat) for c in cases]
+        res = [
+            _all_seeds(
+                ctx, c, design, f"at most {SAT_LIMIT_FRACTION:.0%} of periods at +-12 V", _no_sat
+            )
+            for c in cases
+        ]
         numbers = "; ".join(f"{c}: {t}" for c, (_, t) in zip(cases, res, strict=True))
         for c in cases:
             if ctx.has(c, design):
-                numbers += (f"\n{c}: {_stat_text(ctx, c, [design], 'sat_fraction')}, max "
-                            f"{_fmt(ctx.stat(c, design, 'sat_fraction').max)}")
+                numbers += (
+                    f"\n{c}: {_stat_text(ctx, c, [design], 'sat_fraction')}, max "
+                    f"{_fmt(ctx.stat(c, design, 'sat_fraction').max)}"
+                )
         vals = [v for v, _ in res]
         if any(v is None for v in vals):
             return NOT_APPLICABLE, f"{design} not run", numbers
@@ -541,19 +631,27 @@ def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tu
         if bad:
             return NOT_REPRODUCED, f"{design} saturates in {', '.join(bad)}", numbers
         return REPRODUCED, "", numbers
+
     return f
 
 
-def _per_case(fn: Callable[[str], Callable[[_Context], tuple[str, str, str]]],
-              cases: Sequence[str]) -> Callable[[_Context], tuple[str, str, str]]:
+def _per_case(
+    fn: Callable[[str], Callable[[_Context], tuple[str, str, str]]], cases: Sequence[str]
+) -> Callable[[_Context], tuple[str, str, str]]:
     def f(ctx: _Context) -> tuple[str, str, str]:
         res = [fn(c)(ctx) for c in cases]
         outcome = _combine([o for o, _, _ in res])
-        reason = "; ".join(f"{c}: {o}" + (f" ({r})" if r else "")
-                           for c, (o, r, _) in zip(cases, res, strict=True))
-        numbers = "\n".join(f"{c}: {line}" for c, (_, _, n) in zip(cases, res, strict=True)
-                             for line in n.split("\n") if line)
+        reason = "; ".join(
+            f"{c}: {o}" + (f" ({r})" if r else "") for c, (o, r, _) in zip(cases, res, strict=True)
+        )
+        numbers = "\n".join(
+            f"{c}: {line}"
+            for c, (_, _, n) in zip(cases, res, strict=True)
+            for line in n.split("\n")
+            if line
+        )
         return outcome, reason, numbers
+
     return f
 
 
@@ -561,31 +659,42 @@ def _summary_transient(ctx: _Context) -> tuple[str, str, str]:
     stab = [_all_seeds(ctx, c, "integrated", "stabilised", stabilised) for c in CASES]
     best, best_reason, best_numbers = _per_case(_best_transient, CASES)(ctx)
     failing = [c for c, (v, _) in zip(CASES, stab, strict=True) if v is False]
-    stab_outcome = (NOT_REPRODUCED if failing else
-                    NOT_APPLICABLE if any(v is None for v, _ in stab) else REPRODUCED)
+    stab_outcome = (
+        NOT_REPRODUCED
+        if failing
+        else NOT_APPLICABLE
+        if any(v is None for v, _ in stab)
+        else REPRODUCED
+    )
     outcome = _combine([stab_outcome, best])
-    reason = (f"not stabilised in {', '.join(failing)}; " if failing else
-              "stabilises in every case and seed; ") + f"transients: {best_reason}"
+    reason = (
+        f"not stabilised in {', '.join(failing)}; "
+        if failing
+        else "stabilises in every case and seed; "
+    ) + f"transients: {best_reason}"
     numbers = "; ".join(f"{c}: {t}" for c, (_, t) in zip(CASES, stab, strict=True))
     return outcome, reason, numbers + "\n" + best_numbers
 
 
 def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
     """Section 5.1: three properties of the separated design against the integrated one."""
-    words = (("slow transient", "iae5_deg_s"), ("large overshoot", "overshoot_deg"),
-             ("long settling time", "settling_censored_s"))
+    words = (
+        ("slow transient", "iae5_deg_s"),
+        ("large overshoot", "overshoot_deg"),
+        ("long settling time", "settling_censored_s"),
+    )
     if not all(ctx.has(c, d) for c in CASES for d in ("separated", "integrated")):
         return NOT_APPLICABLE, "separated not run", ""
     held, undecided, numbers = [], [], []
     for word, key in words:
         rel = [_compare(ctx, c, "separated", "integrated", key) for c in CASES]
-        numbers += [f"{c}: {_stat_text(ctx, c, ['separated', 'integrated'], key)}"
-                    for c in CASES]
+        numbers += [f"{c}: {_stat_text(ctx, c, ['separated', 'integrated'], key)}" for c in CASES]
         if "lower" in rel or "same" in rel:
             same = [c for c, r in zip(CASES, rel, strict=True) if r == "same"]
             note = f"; no practical difference in {', '.join(same)}" if same else ""
-            held.append((f"{word} ({LABELS[key]} higher than integrated in every case{note})",
-                         False))
+            held.append(
+                (f"{word} ({LABELS[key]} higher than integrated in every case{note})", False)
+            )
         elif all(r == "higher" for r in rel):
             held.append((f"{word} ({LABELS[key]} higher than integrated in every case)", True))
         else:
@@ -599,100 +708,151 @@ def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
 
 
 CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str]]], ...] = (
-    ("5.1-separated-slow", "5.1",
-     "Without taking the estimation error into account [the separated design] will have slow "
-     "transient performance with large overshoot and long settling time",
-     "three properties, each checked in every case against integrated (higher by at least the practical threshold, with disjoint intervals): "
-     "slow transient = higher integral of |elevation| + |pitch| over the first 5 s; large "
-     "overshoot = higher overshoot past zero; long settling = higher settling time (never "
-     "settling counts as the run's duration)",
-     _separated_slow),
-    ("6.1-all-stabilise", "6.1",
-     "Case 1: all of the three control approaches can stabilise the elevation and pitch angles",
-     f"nominal, separated and integrated each have RMS of both angles over the last 10 s "
-     f"< {STABLE_DEG:g} deg (and no divergence) in every seed",
-     _c_all_stabilise),
-    ("6.1-similar-effort", "6.1",
-     "Case 1: ... with similar control efforts",
-     f"the mean RMS applied input (both motors, whole run) of the three designs within a "
-     f"factor {SIMILAR_FACTOR:g} of each other (heli-mj's threshold for 'similar')",
-     _c_similar_effort),
-    ("6.1-best-transient", "6.1",
-     "Case 1: the proposed integrated design has the best transient angle responses",
-     f"integrated lower than nominal and than separated, by at least the practical threshold, with disjoint intervals, on each of "
-     f"{TRANSIENT_TEXT}",
-     _best_transient("case1")),
-    ("6.2-better-fe", "6.2",
-     "Case 2: the proposed integrated design has better FE performance than the separated design",
-     "FE RMS (||f0 - f_hat|| over 2-20 s) of integrated lower than separated, by at least the practical threshold, with disjoint intervals",
-     _better("case2", ["separated"], ["fe_rms_V"])),
-    ("6.2-only-integrated", "6.2",
-     "Case 2: only the proposed integrated design can stabilise both the elevation and pitch "
-     "angles",
-     f"integrated stabilises (RMS of both angles < {STABLE_DEG:g} deg) in every seed, nominal "
-     f"and separated in none",
-     _only_integrated("case2")),
-    ("6.2-separated-pitch", "6.2",
-     "Case 2: the separated design stabilises the elevation angle but has oscillatory pitch "
-     "angle response",
-     f"separated: elevation RMS < {STABLE_DEG:g} deg in every seed, and pitch RMS >= "
-     f"{STABLE_DEG:g} deg (not stabilised) in every seed",
-     _separated_pitch("case2", elevation=True)),
-    ("6.2-nominal-saturates", "6.2",
-     "Case 2: the nominal design suffers from saturations in the angles and control inputs",
-     f"nominal: contact with a stop in every seed, and an input at +-12 V in more than "
-     f"{SAT_LIMIT_FRACTION:.0%} of the control periods (the saturation threshold) in every seed",
-     _nominal_saturates("case2")),
-    ("6.3-better-fe", "6.3",
-     "Case 3: compared with the other two approaches, the integrated approach achieves better "
-     "performances of FE ...",
-     "FE RMS of integrated lower than nominal and than separated, by at least the practical threshold, with disjoint intervals",
-     _better("case3", ["nominal", "separated"], ["fe_rms_V"])),
-    ("6.3-better-stabilisation", "6.3",
-     "Case 3: ... and output stabilisation",
-     "RMS elevation and RMS pitch over the last 10 s of integrated each lower than nominal and "
-     "than separated, by at least the practical threshold, with disjoint intervals",
-     _better("case3", ["nominal", "separated"], ["rms_elev_last10_deg", "rms_pitch_last10_deg"])),
-    ("6.3-nominal-saturates", "6.3",
-     "Case 3: the nominal design has saturations in the angles and control inputs",
-     f"as for case 2: stop contact, and inputs at +-12 V in > {SAT_LIMIT_FRACTION:.0%} of "
-     f"periods, in every seed",
-     _nominal_saturates("case3")),
-    ("6.3-separated-pitch", "6.3",
-     "Case 3: the separated design suffers from significant oscillation in the pitch angle "
-     "response",
-     f"separated: pitch RMS over the last 10 s >= {STABLE_DEG:g} deg in every seed",
-     _separated_pitch("case3", elevation=False)),
-    ("6-summary-best-transient", "6 (summary)",
-     "Compared with the nominal and separated designs, the integrated design stabilises the "
-     "elevation and pitch motions with the best transient performance ... no matter if "
-     "actuator faults exist or not",
-     "in each of cases 1-3: integrated stabilises in every seed, and is best on the three "
-     "transient measures as in 6.1",
-     _summary_transient),
-    ("6-summary-integrated-no-saturation", "6 (summary)",
-     "... and meanwhile [the integrated design] avoids actuator saturation, no matter if "
-     "actuator faults exist or not",
-     f"integrated: at most {SAT_LIMIT_FRACTION:.0%} of the control periods with an applied "
-     f"input at +-12 V (the saturation threshold), in every seed of cases 1-3",
-     _no_saturation("integrated", CASES)),
-    ("6-summary-separated-no-saturation", "6 (summary)",
-     "Although the separated design can also avoid actuator saturation in the presence of "
-     "actuator faults",
-     f"separated: at most {SAT_LIMIT_FRACTION:.0%} of the control periods at +-12 V, in every "
-     "seed of cases 2 and 3",
-     _no_saturation("separated", ("case2", "case3"))),
-    ("6-summary-separated-pitch", "6 (summary)",
-     "... it [the separated design] suffers from pitch angle oscillation",
-     f"separated: pitch RMS over the last 10 s >= {STABLE_DEG:g} deg in every seed of cases 2 "
-     f"and 3",
-     _per_case(lambda c: _separated_pitch(c, elevation=False), ("case2", "case3"))),
-    ("6-summary-better-fe", "6 (summary)",
-     "The proposed integrated design approach achieves more accurate fault estimation than the "
-     "separated design",
-     "FE RMS of integrated lower than separated, by at least the practical threshold, with disjoint intervals, in cases 2 and 3 (the "
-     "cases with faults)",
-     _per_case(lambda c: _better(c, ["separated"], ["fe_rms_V"]), ("case2", "case3"))),
+    (
+        "5.1-separated-slow",
+        "5.1",
+        "Without taking the estimation error into account [the separated design] will have slow "
+        "transient performance with large overshoot and long settling time",
+        "three properties, each checked in every case against integrated (higher by at least the practical threshold, with disjoint intervals): "
+        "slow transient = higher integral of |elevation| + |pitch| over the first 5 s; large "
+        "overshoot = higher overshoot past zero; long settling = higher settling time (never "
+        "settling counts as the run's duration)",
+        _separated_slow,
+    ),
+    (
+        "6.1-all-stabilise",
+        "6.1",
+        "Case 1: all of the three control approaches can stabilise the elevation and pitch angles",
+        f"nominal, separated and integrated each have RMS of both angles over the last 10 s "
+        f"< {STABLE_DEG:g} deg (and no divergence) in every seed",
+        _c_all_stabilise,
+    ),
+    (
+        "6.1-similar-effort",
+        "6.1",
+        "Case 1: ... with similar control efforts",
+        f"the mean RMS applied input (both motors, whole run) of the three designs within a "
+        f"factor {SIMILAR_FACTOR:g} of each other (heli-mj's threshold for 'similar')",
+        _c_similar_effort,
+    ),
+    (
+        "6.1-best-transient",
+        "6.1",
+        "Case 1: the proposed integrated design has the best transient angle responses",
+        f"integrated lower than nominal and than separated, by at least the practical threshold, with disjoint intervals, on each of "
+        f"{TRANSIENT_TEXT}",
+        _best_transient("case1"),
+    ),
+    (
+        "6.2-better-fe",
+        "6.2",
+        "Case 2: the proposed integrated design has better FE performance than the separated design",
+        "FE RMS (||f0 - f_hat|| over 2-20 s) of integrated lower than separated, by at least the practical threshold, with disjoint intervals",
+        _better("case2", ["separated"], ["fe_rms_V"]),
+    ),
+    (
+        "6.2-only-integrated",
+        "6.2",
+        "Case 2: only the proposed integrated design can stabilise both the elevation and pitch "
+        "angles",
+        f"integrated stabilises (RMS of both angles < {STABLE_DEG:g} deg) in every seed, nominal "
+        f"and separated in none",
+        _only_integrated("case2"),
+    ),
+    (
+        "6.2-separated-pitch",
+        "6.2",
+        "Case 2: the separated design stabilises the elevation angle but has oscillatory pitch "
+        "angle response",
+        f"separated: elevation RMS < {STABLE_DEG:g} deg in every seed, and pitch RMS >= "
+        f"{STABLE_DEG:g} deg (not stabilised) in every seed",
+        _separated_pitch("case2", elevation=True),
+    ),
+    (
+        "6.2-nominal-saturates",
+        "6.2",
+        "Case 2: the nominal design suffers from saturations in the angles and control inputs",
+        f"nominal: contact with a stop in every seed, and an input at +-12 V in more than "
+        f"{SAT_LIMIT_FRACTION:.0%} of the control periods (the saturation threshold) in every seed",
+        _nominal_saturates("case2"),
+    ),
+    (
+        "6.3-better-fe",
+        "6.3",
+        "Case 3: compared with the other two approaches, the integrated approach achieves better "
+        "performances of FE ...",
+        "FE RMS of integrated lower than nominal and than separated, by at least the practical threshold, with disjoint intervals",
+        _better("case3", ["nominal", "separated"], ["fe_rms_V"]),
+    ),
+    (
+        "6.3-better-stabilisation",
+        "6.3",
+        "Case 3: ... and output stabilisation",
+        "RMS elevation and RMS pitch over the last 10 s of integrated each lower than nominal and "
+        "than separated, by at least the practical threshold, with disjoint intervals",
+        _better("case3", ["nominal", "separated"], ["rms_elev_last10_deg", "rms_pitch_last10_deg"]),
+    ),
+    (
+        "6.3-nominal-saturates",
+        "6.3",
+        "Case 3: the nominal design has saturations in the angles and control inputs",
+        f"as for case 2: stop contact, and inputs at +-12 V in > {SAT_LIMIT_FRACTION:.0%} of "
+        f"periods, in every seed",
+        _nominal_saturates("case3"),
+    ),
+    (
+        "6.3-separated-pitch",
+        "6.3",
+        "Case 3: the separated design suffers from significant oscillation in the pitch angle "
+        "response",
+        f"separated: pitch RMS over the last 10 s >= {STABLE_DEG:g} deg in every seed",
+        _separated_pitch("case3", elevation=False),
+    ),
+    (
+        "6-summary-best-transient",
+        "6 (summary)",
+        "Compared with the nominal and separated designs, the integrated design stabilises the "
+        "elevation and pitch motions with the best transient performance ... no matter if "
+        "actuator faults exist or not",
+        "in each of cases 1-3: integrated stabilises in every seed, and is best on the three "
+        "transient measures as in 6.1",
+        _summary_transient,
+    ),
+    (
+        "6-summary-integrated-no-saturation",
+        "6 (summary)",
+        "... and meanwhile [the integrated design] avoids actuator saturation, no matter if "
+        "actuator faults exist or not",
+        f"integrated: at most {SAT_LIMIT_FRACTION:.0%} of the control periods with an applied "
+        f"input at +-12 V (the saturation threshold), in every seed of cases 1-3",
+        _no_saturation("integrated", CASES),
+    ),
+    (
+        "6-summary-separated-no-saturation",
+        "6 (summary)",
+        "Although the separated design can also avoid actuator saturation in the presence of "
+        "actuator faults",
+        f"separated: at most {SAT_LIMIT_FRACTION:.0%} of the control periods at +-12 V, in every "
+        "seed of cases 2 and 3",
+        _no_saturation("separated", ("case2", "case3")),
+    ),
+    (
+        "6-summary-separated-pitch",
+        "6 (summary)",
+        "... it [the separated design] suffers from pitch angle oscillation",
+        f"separated: pitch RMS over the last 10 s >= {STABLE_DEG:g} deg in every seed of cases 2 "
+        f"and 3",
+        _per_case(lambda c: _separated_pitch(c, elevation=False), ("case2", "case3")),
+    ),
+    (
+        "6-summary-better-fe",
+        "6 (summary)",
+        "The proposed integrated design approach achieves more accurate fault estimation than the "
+        "separated design",
+        "FE RMS of integrated lower than separated, by at least the practical threshold, with disjoint intervals, in cases 2 and 3 (the "
+        "cases with faults)",
+        _per_case(lambda c: _better(c, ["separated"], ["fe_rms_V"]), ("case2", "case3")),
+    ),
 )
 
 
@@ -709,13 +869,27 @@ def evaluate(samples: Samples, sources: Sequence[str] = SOURCES) -> list[Claim]:
         for source in sources:
             ctx = _Context(samples, source)
             outcome, reason, numbers = fn(ctx)
-            out.append(Claim(cid, section, source, text, criterion, numbers, outcome,
-                             _verdict(outcome, reason), ctx.stats, ctx.counts))
+            out.append(
+                Claim(
+                    cid,
+                    section,
+                    source,
+                    text,
+                    criterion,
+                    numbers,
+                    outcome,
+                    _verdict(outcome, reason),
+                    ctx.stats,
+                    ctx.counts,
+                )
+            )
     return out
 
 
 def design_stats(samples: Samples) -> dict[str, dict[str, dict[str, float]]]:
     """``"source/case/design" -> metric -> Stats`` (as dicts) for every sampled metric."""
     keys = [k for k in SAMPLE_KEYS if k in UNITS]
-    return {"/".join(key): {k: asdict(stats([r.get(k) for r in runs])) for k in keys}
-            for key, runs in samples.items()}
+    return {
+        "/".join(key): {k: asdict(stats([r.get(k) for r in runs])) for k in keys}
+        for key, runs in samples.items()
+    }

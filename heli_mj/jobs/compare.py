@@ -43,13 +43,20 @@ def residuals(mj: Trajectory, an: Trajectory) -> list[dict[str, float | str]]:
         a, b = get(mj)[:n], get(an)[:n]
         if not (np.isfinite(a).any() and np.isfinite(b).any()):
             # a controller without a fault estimate records NaN: there is nothing to compare
-            rows.append({"signal": name, "unit": unit, "rms": None, "max": None,
-                         "analytic_rms": None})
+            rows.append(
+                {"signal": name, "unit": unit, "rms": None, "max": None, "analytic_rms": None}
+            )
             continue
         d = a - b
-        rows.append({"signal": name, "unit": unit, "rms": float(np.sqrt(np.mean(d * d))),
-                     "max": float(np.max(np.abs(d))),
-                     "analytic_rms": float(np.sqrt(np.mean(b**2)))})
+        rows.append(
+            {
+                "signal": name,
+                "unit": unit,
+                "rms": float(np.sqrt(np.mean(d * d))),
+                "max": float(np.max(np.abs(d))),
+                "analytic_rms": float(np.sqrt(np.mean(b**2))),
+            }
+        )
     return rows
 
 
@@ -62,8 +69,10 @@ def residual_lines(rows: list[dict[str, float | str | None]]) -> list[str]:
     """The residual table as printed by ``heli-mj compare``."""
     lines = [f"{'signal':<12} {'unit':<4} {'RMS resid':>10} {'max resid':>10} {'RMS analytic':>13}"]
     for r in rows:
-        lines.append(f"{r['signal']:<12} {r['unit']:<4} {_cell(r['rms'], 10)} "
-                     f"{_cell(r['max'], 10)} {_cell(r['analytic_rms'], 13)}")
+        lines.append(
+            f"{r['signal']:<12} {r['unit']:<4} {_cell(r['rms'], 10)} "
+            f"{_cell(r['max'], 10)} {_cell(r['analytic_rms'], 13)}"
+        )
     return lines
 
 
@@ -71,7 +80,7 @@ def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path
     rows = (len(SIGNALS) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(11, 2.5 * rows), sharex=True)
     n = min(mj.n, an.n)
-    for ax in axes.ravel()[len(SIGNALS):]:
+    for ax in axes.ravel()[len(SIGNALS) :]:
         ax.set_visible(False)
     for ax, (name, unit, get) in zip(axes.ravel(), SIGNALS, strict=False):
         ax.plot(an.t[:n], get(an)[:n], color="tab:gray", ls="--", lw=1.2, label="analytic")
@@ -83,7 +92,7 @@ def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path
         ax.set_ylabel(f"{name} ({unit})")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
-    for ax in axes.ravel()[len(SIGNALS) - 2:len(SIGNALS)]:
+    for ax in axes.ravel()[len(SIGNALS) - 2 : len(SIGNALS)]:
         ax.set_xlabel("time (s)")
         ax.xaxis.set_tick_params(labelbottom=True)
     fig.suptitle(title + "\n(red, right axis: MuJoCo - analytic, the model mismatch)", fontsize=10)
@@ -97,9 +106,12 @@ def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path
     return path
 
 
-def compare_plants(cfg: RunConfig, out: Path,
-                   stop_requested: Callable[[], bool] | None = None,
-                   prepare: Callable[[], None] | None = None) -> str | None:
+def compare_plants(
+    cfg: RunConfig,
+    out: Path,
+    stop_requested: Callable[[], bool] | None = None,
+    prepare: Callable[[], None] | None = None,
+) -> str | None:
     """Run ``cfg`` on both plants, write ``compare.json`` and the overlay; return the table.
 
     ``out`` must be new or empty (``records/folders.py``) and is held for the call. A
@@ -130,23 +142,39 @@ def compare_plants(cfg: RunConfig, out: Path,
 
 def _write_comparison(cfg: RunConfig, out: Path, mj: Any, an: Any) -> str:
     rows = residuals(mj.trajectory, an.trajectory)
-    title = (f"{cfg.case}, {cfg.design} design, {cfg.gains} gains"
-             + ("" if cfg.rig == "paper" else f", {cfg.rig} rig")
-             + (f", mismatch {cfg.mismatch}" if cfg.mismatch else ""))
+    title = (
+        f"{cfg.case}, {cfg.design} design, {cfg.gains} gains"
+        + ("" if cfg.rig == "paper" else f", {cfg.rig} rig")
+        + (f", mismatch {cfg.mismatch}" if cfg.mismatch else "")
+    )
     plot = overlay_plot(mj.trajectory, an.trajectory, out / "compare.png", title)
-    atomic_write(out / "compare.json", json.dumps(
-        {"config": cfg.to_dict(), "residuals": rows,
-         "metrics": {"mujoco": mj.metrics, "analytic": an.metrics}}, indent=2) + "\n")
+    atomic_write(
+        out / "compare.json",
+        json.dumps(
+            {
+                "config": cfg.to_dict(),
+                "residuals": rows,
+                "metrics": {"mujoco": mj.metrics, "analytic": an.metrics},
+            },
+            indent=2,
+        )
+        + "\n",
+    )
     lines = [f"heli-mj compare: {title}, {cfg.duration:g} s", *residual_lines(rows)]
     if mj.trajectory.n and an.trajectory.n:
-        lines.append(f"travel ends at {np.degrees(mj.trajectory.x_final[4]):.1f} deg on the rig, "
-                     f"{np.degrees(an.trajectory.x_final[4]):.1f} deg on the analytic model "
-                     "(its travel equation: docs/tracking.md)")
+        lines.append(
+            f"travel ends at {np.degrees(mj.trajectory.x_final[4]):.1f} deg on the rig, "
+            f"{np.degrees(an.trajectory.x_final[4]):.1f} deg on the analytic model "
+            "(its travel equation: docs/tracking.md)"
+        )
     for name, exp in (("mujoco", mj), ("analytic", an)):
         m = exp.metrics
-        lines.append(f"{name:<9} RMS last 10 s elev/pitch {m['rms_elev_last10_deg']:.3g}/"
-                     f"{m['rms_pitch_last10_deg']:.3g} deg, stop {m['stop_hit']}, sat "
-                     f"{m['sat_fraction']:.3g}" if m["rms_elev_last10_deg"] is not None else
-                     f"{name:<9} diverged: {m['diverged_reason']}")
+        lines.append(
+            f"{name:<9} RMS last 10 s elev/pitch {m['rms_elev_last10_deg']:.3g}/"
+            f"{m['rms_pitch_last10_deg']:.3g} deg, stop {m['stop_hit']}, sat "
+            f"{m['sat_fraction']:.3g}"
+            if m["rms_elev_last10_deg"] is not None
+            else f"{name:<9} diverged: {m['diverged_reason']}"
+        )
     lines.append(f"files: {out / 'compare.json'}, {plot}")
     return "\n".join(lines)

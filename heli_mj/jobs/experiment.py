@@ -35,8 +35,19 @@ from heli_mj_controllers.faults import ScenarioError
 from heli_mj_controllers.gains import Gains, GainsError, paper_gains
 from heli_mj_controllers.params import HeliParams
 
-__all__ = ["ConfigError", "Experiment", "GAIN_SOURCES", "PLANTS", "RunConfig", "analytic_step",
-           "make_plant", "resolve_case", "resolve_gains", "run_experiment", "write_outputs"]
+__all__ = [
+    "ConfigError",
+    "Experiment",
+    "GAIN_SOURCES",
+    "PLANTS",
+    "RunConfig",
+    "analytic_step",
+    "make_plant",
+    "resolve_case",
+    "resolve_gains",
+    "run_experiment",
+    "write_outputs",
+]
 
 
 def resolve_gains(source: str, design: str) -> Gains:
@@ -52,13 +63,16 @@ def resolve_gains(source: str, design: str) -> Gains:
     if source in ("corrected", "corrected-quanser", "corrected-trento"):
         from heli_mj_controllers.gains import corrected_gains
 
-        return corrected_gains(design, source.removeprefix("corrected-")
-                               if source != "corrected" else "paper")
+        return corrected_gains(
+            design, source.removeprefix("corrected-") if source != "corrected" else "paper"
+        )
     path = Path(source)
     if path.suffix != ".json":
-        raise ConfigError(f"--gains: expected paper, corrected, corrected-quanser, "
-                          f"corrected-trento or a .json "
-                          f"file, got {source!r}")
+        raise ConfigError(
+            f"--gains: expected paper, corrected, corrected-quanser, "
+            f"corrected-trento or a .json "
+            f"file, got {source!r}"
+        )
     try:
         return Gains.load(path)
     except GainsError as exc:
@@ -94,18 +108,29 @@ def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
         coefficients = preset.travel_inertia(params)
         travel = NOMINAL_TRAVEL if coefficients is None else TravelModel(*coefficients)
         try:
-            return AnalyticPlant(params, dt_control=cfg.dt_control, dt=cfg.dt_plant or 1e-3,
-                                 disturbance_scale=cfg.disturbance_scale, travel=travel,
-                                 arm_moment=preset.arm_moment,
-                                 control_model=None if terms is None else ControlModel(**terms))
+            return AnalyticPlant(
+                params,
+                dt_control=cfg.dt_control,
+                dt=cfg.dt_plant or 1e-3,
+                disturbance_scale=cfg.disturbance_scale,
+                travel=travel,
+                arm_moment=preset.arm_moment,
+                control_model=None if terms is None else ControlModel(**terms),
+            )
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     from heli_mj.plants.mujoco_rig import MujocoPlant
 
     try:
-        return MujocoPlant(params, mismatch=cfg.mismatch, dt_control=cfg.dt_control,
-                           timestep=cfg.dt_plant, disturbance_scale=cfg.disturbance_scale,
-                           model=model, preset=preset)
+        return MujocoPlant(
+            params,
+            mismatch=cfg.mismatch,
+            dt_control=cfg.dt_control,
+            timestep=cfg.dt_plant,
+            disturbance_scale=cfg.disturbance_scale,
+            model=model,
+            preset=preset,
+        )
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 
@@ -119,14 +144,22 @@ def rig_info(cfg: RunConfig) -> Any:
     from heli_mj.plants.presets import get_preset
 
     preset = get_preset(cfg.rig)
-    return describe_rig(preset, preset.params, cfg.dt_control, plant=cfg.plant,
-                        encoder_counts=tuple(cfg.sensor.encoder_counts),
-                        command_limit_V=cfg.command.limit_V)
+    return describe_rig(
+        preset,
+        preset.params,
+        cfg.dt_control,
+        plant=cfg.plant,
+        encoder_counts=tuple(cfg.sensor.encoder_counts),
+        command_limit_V=cfg.command.limit_V,
+    )
 
 
-def make_run_controller(cfg: RunConfig, gains: Gains | None = None,
-                        base: Path | None = None, scenario: RunScenario | None = None
-                        ) -> tuple[Any, Gains | None]:
+def make_run_controller(
+    cfg: RunConfig,
+    gains: Gains | None = None,
+    base: Path | None = None,
+    scenario: RunScenario | None = None,
+) -> tuple[Any, Gains | None]:
     """The controller of ``cfg``: its user controller, else its design with its gains.
 
     A built-in design runs on the model its gains were designed on
@@ -140,14 +173,20 @@ def make_run_controller(cfg: RunConfig, gains: Gains | None = None,
         from heli_mj.loop.factory import load_controller
         from heli_mj.plants.presets import get_preset
 
-        return load_controller(cfg.controller, get_preset(cfg.rig).params, cfg.dt_control,
-                               base, rig=rig_info(cfg),
-                               controller_params=cfg.controller_params), None
+        return load_controller(
+            cfg.controller,
+            get_preset(cfg.rig).params,
+            cfg.dt_control,
+            base,
+            rig=rig_info(cfg),
+            controller_params=cfg.controller_params,
+        ), None
     gains = gains if gains is not None else resolve_gains(cfg.gains, cfg.design)
     scenario = scenario if scenario is not None else resolve_case(cfg.case, cfg)
     travel = scenario.reference is not None and scenario.reference.has_axis("travel")
-    return make_controller(cfg.design, gains, gains.design_params(), cfg.dt_control,
-                           TravelLoop() if travel else None), gains
+    return make_controller(
+        cfg.design, gains, gains.design_params(), cfg.dt_control, TravelLoop() if travel else None
+    ), gains
 
 
 @dataclass
@@ -166,8 +205,14 @@ def design_label(cfg: RunConfig, controller: Any = None) -> str:
     return cfg.design if cfg.controller is None else cfg.controller
 
 
-def run_experiment(cfg: RunConfig, *, gains: Gains | None = None, model: Any = None,
-                   controller: Any = None, **simulate_kw: Any) -> Experiment:
+def run_experiment(
+    cfg: RunConfig,
+    *,
+    gains: Gains | None = None,
+    model: Any = None,
+    controller: Any = None,
+    **simulate_kw: Any,
+) -> Experiment:
     """Build everything ``cfg`` names and run it (see the module docstring).
 
     ``model`` is a prebuilt MuJoCo model for the MuJoCo plant (default: built from
@@ -181,19 +226,33 @@ def run_experiment(cfg: RunConfig, *, gains: Gains | None = None, model: Any = N
     plant = make_plant(cfg, params, model)
     simulate_kw.setdefault("loop", cfg.loop)
     try:
-        traj = simulate(plant, controller, scenario.faults, cfg.x0(), cfg.duration,
-                        sensor=cfg.sensor_chain(), seed=cfg.seed,
-                        command_path=cfg.command_path(),
-                        sensor_fault_table=scenario.sensor_table(),
-                        reference_table=scenario.reference_table(), **simulate_kw)
+        traj = simulate(
+            plant,
+            controller,
+            scenario.faults,
+            cfg.x0(),
+            cfg.duration,
+            sensor=cfg.sensor_chain(),
+            seed=cfg.seed,
+            command_path=cfg.command_path(),
+            sensor_fault_table=scenario.sensor_table(),
+            reference_table=scenario.reference_table(),
+            **simulate_kw,
+        )
     finally:
         close = getattr(controller, "close", None)
         if callable(close):  # optional: a controller that holds an FMU, a socket
             close()
-    metrics = compute_metrics(traj, u_max=params.u_max, plant=cfg.plant, case=scenario.name,
-                              design=design_label(cfg, controller), gains=label(cfg.gains)
-                              if cfg.controller is None else controller_name(controller),
-                              duration=cfg.duration, command_limit=cfg.command.limit_V)
+    metrics = compute_metrics(
+        traj,
+        u_max=params.u_max,
+        plant=cfg.plant,
+        case=scenario.name,
+        design=design_label(cfg, controller),
+        gains=label(cfg.gains) if cfg.controller is None else controller_name(controller),
+        duration=cfg.duration,
+        command_limit=cfg.command.limit_V,
+    )
     if "realtime" in traj.meta:
         metrics.update(traj.meta["realtime"])
     if scenario.reference is not None:
@@ -213,8 +272,11 @@ def trim_metrics(cfg: RunConfig, params: HeliParams, traj: Trajectory) -> dict[s
 
     tail = traj.u[traj.t >= traj.t[-1] - 5.0] if traj.n else traj.u
     mean = [float(v) for v in tail.mean(axis=0)] if len(tail) else None
-    return {"rig": cfg.rig, "trim_V": get_preset(cfg.rig).trim_voltage(0.0, params),
-            "mean_input_last5_V": mean}
+    return {
+        "rig": cfg.rig,
+        "trim_V": get_preset(cfg.rig).trim_voltage(0.0, params),
+        "mean_input_last5_V": mean,
+    }
 
 
 def replay_config(exp: Experiment) -> dict[str, Any]:
@@ -228,8 +290,12 @@ def replay_config(exp: Experiment) -> dict[str, Any]:
     return replay
 
 
-def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = None,
-                  replay: dict[str, Any] | None = None) -> dict[str, Path]:
+def write_outputs(
+    exp: Experiment,
+    out: Path,
+    extra: dict[str, Any] | None = None,
+    replay: dict[str, Any] | None = None,
+) -> dict[str, Path]:
     """metrics.json, gains.json (built-in designs), scenario.toml and config.json in ``out``.
 
     ``config.json`` holds two blocks: ``config``, the run as it was asked for (the case
@@ -239,8 +305,11 @@ def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = Non
     block (a user controller's file copied beside it).
     """
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"metrics": out / "metrics.json", "scenario": out / "scenario.toml",
-             "config": out / "config.json"}
+    paths = {
+        "metrics": out / "metrics.json",
+        "scenario": out / "scenario.toml",
+        "config": out / "config.json",
+    }
     atomic_write(paths["metrics"], json.dumps(exp.metrics, indent=2) + "\n")
     if exp.gains is not None:
         paths["gains"] = out / "gains.json"
@@ -253,10 +322,13 @@ def write_outputs(exp: Experiment, out: Path, extra: dict[str, Any] | None = Non
         rig_file = rig_record(exp.config.rig)
         paths["rig"] = out / "rig.toml"
         atomic_write(paths["rig"], rig_file["flattened"])
-    doc = {"config": exp.config.to_dict(), "replay": {**replay_config(exp), **(replay or {})},
-           "about": "config: the run as asked for; replay: the same run from the files "
-                    "beside this one (heli-mj run --config config.json). x0_deg is "
-                    "[elevation, pitch, elevation rate, pitch rate] in deg and deg/s."}
+    doc = {
+        "config": exp.config.to_dict(),
+        "replay": {**replay_config(exp), **(replay or {})},
+        "about": "config: the run as asked for; replay: the same run from the files "
+        "beside this one (heli-mj run --config config.json). x0_deg is "
+        "[elevation, pitch, elevation rate, pitch rate] in deg and deg/s.",
+    }
     if rig_file is not None:
         doc["rig_file"] = rig_file
     doc.update(extra or {})

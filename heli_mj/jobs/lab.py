@@ -33,18 +33,36 @@ def _scenario(examples: Path, case: str) -> str:
 LAB_X0_DEG = (0.0, 0.0, 0.0, 0.0)
 
 
-def lab_config(plant: str, case: str, design: str, *, duration: float = 60.0, seed: int = 0,
-               examples: Path | None = None) -> RunConfig:
+def lab_config(
+    plant: str,
+    case: str,
+    design: str,
+    *,
+    duration: float = 60.0,
+    seed: int = 0,
+    examples: Path | None = None,
+) -> RunConfig:
     """The run of the grid for ``plant``, ``case`` (case1-3) and ``design``."""
     examples = examples or Path(__file__).resolve().parents[2] / "examples" / "scenarios"
-    return RunConfig(plant=plant, case=_scenario(examples, case), design=design,
-                     duration=duration, seed=seed, x0_deg=list(LAB_X0_DEG))
+    return RunConfig(
+        plant=plant,
+        case=_scenario(examples, case),
+        design=design,
+        duration=duration,
+        seed=seed,
+        x0_deg=list(LAB_X0_DEG),
+    )
 
 
-def lab_report(out: str | Path, *, duration: float = 60.0, seed: int = 0,
-               examples: Path | None = None,
-               progress: Callable[[int, int], None] | None = None,
-               stop_requested: Callable[[], bool] | None = None) -> dict[str, Path]:
+def lab_report(
+    out: str | Path,
+    *,
+    duration: float = 60.0,
+    seed: int = 0,
+    examples: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop_requested: Callable[[], bool] | None = None,
+) -> dict[str, Path]:
     """Run the lab task grid and write the report into ``out`` (see the module docstring).
 
     ``out`` must be new, empty or an earlier ``lab`` folder (``records/folders.py``), held
@@ -58,9 +76,14 @@ def lab_report(out: str | Path, *, duration: float = 60.0, seed: int = 0,
         return _lab_report(out, duration, seed, examples, progress, stop_requested)
 
 
-def _lab_report(out: Path, duration: float, seed: int, examples: Path | None,
-                progress: Callable[[int, int], None] | None,
-                stop_requested: Callable[[], bool] | None) -> dict[str, Path]:
+def _lab_report(
+    out: Path,
+    duration: float,
+    seed: int,
+    examples: Path | None,
+    progress: Callable[[int, int], None] | None,
+    stop_requested: Callable[[], bool] | None,
+) -> dict[str, Path]:
     from heli_mj.records.tracking_plots import lab_figure
 
     examples = examples or Path(__file__).resolve().parents[2] / "examples" / "scenarios"
@@ -73,9 +96,16 @@ def _lab_report(out: Path, duration: float, seed: int, examples: Path | None,
         cfg = lab_config(plant, case, design, duration=duration, seed=seed, examples=examples)
         exp = run_experiment(cfg)
         tm = exp.metrics["tracking"]
-        costs.append({"plant": plant, "case": case, "design": design,
-                      **{k: v for k, v in tm.items() if k != "steps"},
-                      "steps": tm["steps"], "diverged": exp.metrics["diverged"]})
+        costs.append(
+            {
+                "plant": plant,
+                "case": case,
+                "design": design,
+                **{k: v for k, v in tm.items() if k != "steps"},
+                "steps": tm["steps"],
+                "diverged": exp.metrics["diverged"],
+            }
+        )
         if plant == "mujoco" and case == "case3":
             shown[design] = exp.trajectory
         if progress is not None:
@@ -85,39 +115,52 @@ def _lab_report(out: Path, duration: float, seed: int, examples: Path | None,
     paths = {"results": out / "results.json", "report": out / "lab.md"}
     atomic_write(paths["results"], json.dumps(costs, indent=2) + "\n")
     if shown:
-        paths["figure"] = lab_figure(shown, costs, out / "lab.png",
-                                     "lab profile with case 3 faults, MuJoCo rig")
+        paths["figure"] = lab_figure(
+            shown, costs, out / "lab.png", "lab profile with case 3 faults, MuJoCo rig"
+        )
     atomic_write(paths["report"], _markdown(costs, duration))
     return paths
 
 
-def fault_cost(costs: list[dict[str, Any]], metric: str = "rms_err_travel_deg"
-               ) -> dict[tuple[str, str, str], float]:
+def fault_cost(
+    costs: list[dict[str, Any]], metric: str = "rms_err_travel_deg"
+) -> dict[tuple[str, str, str], float]:
     """``metric`` of each (plant, design, faulty case) over its fault-free value."""
     base = {(c["plant"], c["design"]): c[metric] for c in costs if c["case"] == "case1"}
-    return {(c["plant"], c["design"], c["case"]): c[metric] / base[(c["plant"], c["design"])]
-            for c in costs if c["case"] != "case1" and (c["plant"], c["design"]) in base
-            and base[(c["plant"], c["design"])]}
+    return {
+        (c["plant"], c["design"], c["case"]): c[metric] / base[(c["plant"], c["design"])]
+        for c in costs
+        if c["case"] != "case1"
+        and (c["plant"], c["design"]) in base
+        and base[(c["plant"], c["design"])]
+    }
 
 
 def _markdown(costs: list[dict[str, Any]], duration: float) -> str:
     def f(v: Any) -> str:
         return "-" if v is None else f"{v:.3g}"
 
-    lines = ["# The lab task with the paper's fault cases", "",
-             f"The `lab` profile ({duration:g} s, from rest and level; docs/tracking.md) on "
-             "both plants, for the three designs with the corrected gains, with the faults "
-             "of case 1 (none), 2 and 3 in the first 20 s. Generated by `heli-mj lab`.", "",
-             "| plant | case | design | RMS elev err (deg) | RMS travel err (deg) | max travel "
-             "err (deg) | RMS pitch err (deg) | step up: settling (s) / overshoot (%) | "
-             "effort RMS (V) |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# The lab task with the paper's fault cases",
+        "",
+        f"The `lab` profile ({duration:g} s, from rest and level; docs/tracking.md) on "
+        "both plants, for the three designs with the corrected gains, with the faults "
+        "of case 1 (none), 2 and 3 in the first 20 s. Generated by `heli-mj lab`.",
+        "",
+        "| plant | case | design | RMS elev err (deg) | RMS travel err (deg) | max travel "
+        "err (deg) | RMS pitch err (deg) | step up: settling (s) / overshoot (%) | "
+        "effort RMS (V) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in costs:
         up = next((s for s in c["steps"] if s["axis"] == "elevation" and s["to_deg"] > 0), None)
         step = f"{f(up['settling_s'])} / {f(up['overshoot_pct'])}" if up else "-"
-        lines.append(f"| {c['plant']} | {c['case']} | {c['design']} | "
-                     f"{f(c['rms_err_elevation_deg'])} | {f(c['rms_err_travel_deg'])} | "
-                     f"{f(c['max_abs_err_travel_deg'])} | {f(c['rms_err_pitch_deg'])} | {step} | "
-                     f"{f(c['effort_rms_V'])} |")
+        lines.append(
+            f"| {c['plant']} | {c['case']} | {c['design']} | "
+            f"{f(c['rms_err_elevation_deg'])} | {f(c['rms_err_travel_deg'])} | "
+            f"{f(c['max_abs_err_travel_deg'])} | {f(c['rms_err_pitch_deg'])} | {step} | "
+            f"{f(c['effort_rms_V'])} |"
+        )
     ratio = fault_cost(costs)
     if ratio:
         lines += ["", "What the fault costs (RMS travel error with the fault / without):", ""]

@@ -30,20 +30,20 @@ from heli_mj.settings import ConfigError
 #: Environment variable that turns the check off.
 OVERRIDE = "HELI_MJ_NO_RESOURCE_CHECK"
 
-BASE_MEMORY_B = 500e6          # B, the process with MuJoCo, numba and matplotlib loaded
-MEMORY_PER_PERIOD_B = 1200.0   # B per control period (trajectory, noise, plots); measured 740
-MCAP_PER_PERIOD_B = 700.0      # B per control period of MCAP; measured 520 (analytic, 20 s)
+BASE_MEMORY_B = 500e6  # B, the process with MuJoCo, numba and matplotlib loaded
+MEMORY_PER_PERIOD_B = 1200.0  # B per control period (trajectory, noise, plots); measured 740
+MCAP_PER_PERIOD_B = 700.0  # B per control period of MCAP; measured 520 (analytic, 20 s)
 # and 530 (MuJoCo, 6 s, camera topic aside)
-SIGNAL_VALUE_MCAP_B = 12.0     # B of MCAP per controller signal value per period; measured
+SIGNAL_VALUE_MCAP_B = 12.0  # B of MCAP per controller signal value per period; measured
 # 9.8 (a 2000-wide signal of random doubles: nothing to compress)
-SIGNAL_VALUE_MEMORY_B = 8.0    # B of trajectory per controller signal value per period
-VIDEO_PER_SECOND_B = 200e3     # B per simulated second of video: the mp4 and the MCAP's
+SIGNAL_VALUE_MEMORY_B = 8.0  # B of trajectory per controller signal value per period
+VIDEO_PER_SECOND_B = 200e3  # B per simulated second of video: the mp4 and the MCAP's
 # camera topic hold the same H.264 stream; measured 68 kB/s each (MuJoCo, 6 s)
-RUN_FILES_B = 100e3            # B of config.json, gains, scenario, layout, MCAP attachments
-PLOT_B = 150e3                 # B per plot (angles, efforts, fault estimates, overlay);
+RUN_FILES_B = 100e3  # B of config.json, gains, scenario, layout, MCAP attachments
+PLOT_B = 150e3  # B per plot (angles, efforts, fault estimates, overlay);
 # measured 52-113 kB
-PLAN_PER_RUN_B = 4e3           # B of parent memory per planned study run (spec, config, row)
-STORE_PER_RUN_B = 2e3          # B of study.sqlite and results.parquet per run; measured ~1 kB
+PLAN_PER_RUN_B = 4e3  # B of parent memory per planned study run (spec, config, row)
+STORE_PER_RUN_B = 2e3  # B of study.sqlite and results.parquet per run; measured ~1 kB
 
 
 class ResourceError(ConfigError):
@@ -60,33 +60,58 @@ class Needs:
     shorten: str  # how to make the job smaller
 
 
-def run_needs(duration_s: float, dt_control_s: float, *, mcap: bool = True,
-              video: bool = False, runs_in_memory: int = 1, plots: int = 0,
-              signal_values: int = 0) -> Needs:
+def run_needs(
+    duration_s: float,
+    dt_control_s: float,
+    *,
+    mcap: bool = True,
+    video: bool = False,
+    runs_in_memory: int = 1,
+    plots: int = 0,
+    signal_values: int = 0,
+) -> Needs:
     """The needs of one run of ``duration_s`` at ``dt_control_s`` (``runs_in_memory``
     runs of it side by side, as the overlay run or a pool of study workers holds), with
     ``plots`` pictures and a controller that logs ``signal_values`` numbers per period
     (the sum of the sizes of its ``signal_shapes``)."""
     periods = math.ceil(duration_s / dt_control_s)
     memory = BASE_MEMORY_B + runs_in_memory * periods * (
-        MEMORY_PER_PERIOD_B + signal_values * SIGNAL_VALUE_MEMORY_B)
-    disk = (periods * (MCAP_PER_PERIOD_B + signal_values * SIGNAL_VALUE_MCAP_B) + RUN_FILES_B
-            if mcap else 0.0) + (duration_s * VIDEO_PER_SECOND_B if video else 0.0) \
+        MEMORY_PER_PERIOD_B + signal_values * SIGNAL_VALUE_MEMORY_B
+    )
+    disk = (
+        (
+            periods * (MCAP_PER_PERIOD_B + signal_values * SIGNAL_VALUE_MCAP_B) + RUN_FILES_B
+            if mcap
+            else 0.0
+        )
+        + (duration_s * VIDEO_PER_SECOND_B if video else 0.0)
         + plots * PLOT_B
-    return Needs(f"a run of {duration_s:g} s at a {dt_control_s * 1e3:g} ms control period "
-                 f"({periods:,} periods)", memory, disk, "shorten --duration")
+    )
+    return Needs(
+        f"a run of {duration_s:g} s at a {dt_control_s * 1e3:g} ms control period "
+        f"({periods:,} periods)",
+        memory,
+        disk,
+        "shorten --duration",
+    )
 
 
-def study_needs(runs: int, duration_s: float, dt_control_s: float, workers: int,
-                log_runs: bool) -> Needs:
+def study_needs(
+    runs: int, duration_s: float, dt_control_s: float, workers: int, log_runs: bool
+) -> Needs:
     """The needs of a study of ``runs`` runs on ``workers`` worker processes."""
     one = run_needs(duration_s, dt_control_s, mcap=log_runs)
     memory = BASE_MEMORY_B + runs * PLAN_PER_RUN_B + workers * one.memory_b
     disk = runs * (STORE_PER_RUN_B + (one.disk_b if log_runs else 0.0))
-    return Needs(f"a study of {runs:,} runs of {duration_s:g} s on {workers} worker(s)"
-                 + (" with every run logged" if log_runs else ""), memory, disk,
-                 "split the study, shorten its runs" + (", drop --log-runs" if log_runs else "")
-                 + " or use fewer --jobs")
+    return Needs(
+        f"a study of {runs:,} runs of {duration_s:g} s on {workers} worker(s)"
+        + (" with every run logged" if log_runs else ""),
+        memory,
+        disk,
+        "split the study, shorten its runs"
+        + (", drop --log-runs" if log_runs else "")
+        + " or use fewer --jobs",
+    )
 
 
 def available_memory_b() -> float | None:
@@ -121,8 +146,9 @@ def _size(b: float) -> str:
     return f"{b / 1e3:.3g} kB"
 
 
-def check(needs: Needs, out: Path, *, memory_b: float | None = None,
-          disk_b: float | None = None) -> None:
+def check(
+    needs: Needs, out: Path, *, memory_b: float | None = None, disk_b: float | None = None
+) -> None:
     """Refuse ``needs`` if it exceeds this machine's available memory or ``out``'s free disk.
 
     Args:
@@ -139,12 +165,24 @@ def check(needs: Needs, out: Path, *, memory_b: float | None = None,
     disk_b = free_disk_b(out) if disk_b is None else disk_b
     tail = f"; {needs.shorten}, or set {OVERRIDE}=1 to try anyway"
     if memory_b is not None and needs.memory_b > memory_b:
-        raise ResourceError(f"{needs.what} needs about {_size(needs.memory_b)} of memory and "
-                            f"{_size(memory_b)} is available{tail}")
+        raise ResourceError(
+            f"{needs.what} needs about {_size(needs.memory_b)} of memory and "
+            f"{_size(memory_b)} is available{tail}"
+        )
     if disk_b is not None and needs.disk_b > disk_b:
-        raise ResourceError(f"{needs.what} writes about {_size(needs.disk_b)} and {out} has "
-                            f"{_size(disk_b)} free{tail}")
+        raise ResourceError(
+            f"{needs.what} writes about {_size(needs.disk_b)} and {out} has "
+            f"{_size(disk_b)} free{tail}"
+        )
 
 
-__all__ = ["OVERRIDE", "Needs", "ResourceError", "available_memory_b", "check", "free_disk_b",
-           "run_needs", "study_needs"]
+__all__ = [
+    "OVERRIDE",
+    "Needs",
+    "ResourceError",
+    "available_memory_b",
+    "check",
+    "free_disk_b",
+    "run_needs",
+    "study_needs",
+]

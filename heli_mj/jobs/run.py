@@ -60,10 +60,24 @@ from heli_mj.records.folders import FolderClaim, FolderError, claim_folder
 
 PHASES = ("setup", "simulate", "outputs", "plots", "overlay", "video")
 #: The files a run writes (what ``replace`` removes, never anything else).
-RUN_FILES = ("run.mcap", "run.mcap.partial", "video.mp4", "metrics.json", "config.json", "rig.toml",
-             "gains.json", "scenario.toml", "angles.png", "efforts.png", "fault_estimates.png",
-             "overlay_mujoco_vs_analytic.png", "foxglove-layout.json", "controller.py",
-             "controller.fmu", "controller.toml")
+RUN_FILES = (
+    "run.mcap",
+    "run.mcap.partial",
+    "video.mp4",
+    "metrics.json",
+    "config.json",
+    "rig.toml",
+    "gains.json",
+    "scenario.toml",
+    "angles.png",
+    "efforts.png",
+    "fault_estimates.png",
+    "overlay_mujoco_vs_analytic.png",
+    "foxglove-layout.json",
+    "controller.py",
+    "controller.fmu",
+    "controller.toml",
+)
 
 Progress = Callable[[str, int, int], None]
 
@@ -116,16 +130,23 @@ def _rig_model(cfg: RunConfig) -> tuple[Any, str | None]:
     from heli_mj.plants.rig import build_spec, effective_mismatch
 
     try:
-        spec = build_spec(cfg.plant_heli_params(), effective_mismatch(cfg.rig, cfg.mismatch),
-                          timestep=cfg.dt_plant, preset=cfg.rig)
+        spec = build_spec(
+            cfg.plant_heli_params(),
+            effective_mismatch(cfg.rig, cfg.mismatch),
+            timestep=cfg.dt_plant,
+            preset=cfg.rig,
+        )
         return spec.compile(), spec.to_xml()
     except ValueError as exc:  # MuJoCo's compiler: "Error: ... Element name 'x', id 6, line 84"
         what = " ".join(str(exc).split()).removeprefix("Error: ")
         if "inertia must satisfy" in what:
-            what = ("the inertias J_eps, J_p, J_lambda do not make a rigid body: each principal "
-                    "moment of a body must be at most the sum of the other two")
-        raise ConfigError(f"plant_params/mismatch: MuJoCo cannot build the rig with these "
-                          f"values ({what})") from None
+            what = (
+                "the inertias J_eps, J_p, J_lambda do not make a rigid body: each principal "
+                "moment of a body must be at most the sum of the other two"
+            )
+        raise ConfigError(
+            f"plant_params/mismatch: MuJoCo cannot build the rig with these values ({what})"
+        ) from None
 
 
 def record_run(cfg: RunConfig, out: str | Path, **options: Any) -> RunResult:
@@ -139,15 +160,24 @@ def record_run(cfg: RunConfig, out: str | Path, **options: Any) -> RunResult:
             claim.release()
 
 
-def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bool = True,
-               overlay: bool = True, plots: bool = True, gains: Any = None,
-               replace: bool = False,
-               progress: Progress | None = None,
-               stop_requested: Callable[[], bool] | None = None,
-               prepare: Callable[[], None] | None = None,
-               worker_init: Callable[[], None] | None = None,
-               realtime: float | None = None, live: Any = None,
-               held: list[FolderClaim] | None = None) -> RunResult:
+def _record_run(
+    cfg: RunConfig,
+    out: str | Path,
+    *,
+    video: bool = True,
+    mcap: bool = True,
+    overlay: bool = True,
+    plots: bool = True,
+    gains: Any = None,
+    replace: bool = False,
+    progress: Progress | None = None,
+    stop_requested: Callable[[], bool] | None = None,
+    prepare: Callable[[], None] | None = None,
+    worker_init: Callable[[], None] | None = None,
+    realtime: float | None = None,
+    live: Any = None,
+    held: list[FolderClaim] | None = None,
+) -> RunResult:
     """Run ``cfg`` and write everything a researcher opens afterwards into ``out``.
 
     Args:
@@ -193,12 +223,18 @@ def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bo
     model, xml = _rig_model(cfg)
     from heli_mj.loop.controller import signal_shapes
 
-    check_resources(run_needs(cfg.duration, cfg.dt_control, mcap=mcap,
-                              video=video and cfg.plant == "mujoco",
-                              runs_in_memory=2 if overlay and cfg.plant == "mujoco" else 1,
-                              plots=(3 + (overlay and cfg.plant == "mujoco")) if plots else 0,
-                              signal_values=sum(math.prod(s) for s in
-                                                signal_shapes(controller).values())), out)
+    check_resources(
+        run_needs(
+            cfg.duration,
+            cfg.dt_control,
+            mcap=mcap,
+            video=video and cfg.plant == "mujoco",
+            runs_in_memory=2 if overlay and cfg.plant == "mujoco" else 1,
+            plots=(3 + (overlay and cfg.plant == "mujoco")) if plots else 0,
+            signal_values=sum(math.prod(s) for s in signal_shapes(controller).values()),
+        ),
+        out,
+    )
     claim = prepare_folder(out, replace)
     if held is not None:
         held.append(claim)
@@ -216,8 +252,9 @@ def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bo
                 (out / "run.mcap.partial").unlink()
             raise _naming(exc, out / "run.mcap.partial") from None
         result.files["mcap"] = out / "run.mcap"
-    live_log = None if live is None else _open_log(cfg, out, gains, model, xml, controller,
-                                                   live=live)
+    live_log = (
+        None if live is None else _open_log(cfg, out, gains, model, xml, controller, live=live)
+    )
     sinks = [log for log in (logger, live_log) if log is not None]
 
     def on_block(traj: Any, start: int, stop_row: int) -> None:
@@ -238,9 +275,16 @@ def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bo
         def on_progress(done: int, total: int) -> None:
             report("simulate", done, total)
 
-        exp = run_experiment(cfg, gains=gains, model=model, controller=controller,
-                             on_block=on_block if sinks else None, progress=on_progress,
-                             stop_requested=stop, pacer=pacer)
+        exp = run_experiment(
+            cfg,
+            gains=gains,
+            model=model,
+            controller=controller,
+            on_block=on_block if sinks else None,
+            progress=on_progress,
+            stop_requested=stop,
+            pacer=pacer,
+        )
         result.experiment = exp
         traj = exp.trajectory
         if traj.interrupted or (stop() and traj.n < n):
@@ -304,8 +348,15 @@ def _record_run(cfg: RunConfig, out: str | Path, *, video: bool = True, mcap: bo
     return result
 
 
-def _open_log(cfg: RunConfig, out: Path, gains: Any, model: Any, xml: str | None,
-              controller: Any, live: Any = None) -> Any:
+def _open_log(
+    cfg: RunConfig,
+    out: Path,
+    gains: Any,
+    model: Any,
+    xml: str | None,
+    controller: Any,
+    live: Any = None,
+) -> Any:
     """The run's MCAP log (``run.mcap.partial``), or with ``live`` its live view."""
     from heli_mj.records.mcap_log import RunLogger, default_metadata
 
@@ -318,11 +369,18 @@ def _open_log(cfg: RunConfig, out: Path, gains: Any, model: Any, xml: str | None
         attachments["scenario.toml"] = resolve_case(cfg.case, cfg).to_toml()
     from heli_mj.loop.controller import signal_shapes
 
-    kwargs = {"metadata": default_metadata(seed=str(cfg.seed), plant=cfg.plant, case=cfg.case,
-                                           design=cfg.controller or cfg.design,
-                                           gains=cfg.gains),
-              "attachments": attachments, "model": model,
-              "signal_shapes": signal_shapes(controller)}
+    kwargs = {
+        "metadata": default_metadata(
+            seed=str(cfg.seed),
+            plant=cfg.plant,
+            case=cfg.case,
+            design=cfg.controller or cfg.design,
+            gains=cfg.gains,
+        ),
+        "attachments": attachments,
+        "model": model,
+        "signal_shapes": signal_shapes(controller),
+    }
     if live is not None:
         return live.logger(**kwargs)
     return RunLogger(out / "run.mcap.partial", **kwargs)
@@ -338,14 +396,19 @@ def _naming(exc: BaseException, path: Path | None) -> BaseException:
 
 def _phase_file(out: Path, phase: str) -> Path | None:
     """The file a phase writes most of (what a full disk there is charged to)."""
-    return {"simulate": out / "run.mcap.partial", "log": out / "run.mcap.partial",
-            "outputs": out / "metrics.json",
-            "plots": out / "angles.png", "overlay": out / "overlay_mujoco_vs_analytic.png",
-            "video": out / "video.mp4"}.get(phase)
+    return {
+        "simulate": out / "run.mcap.partial",
+        "log": out / "run.mcap.partial",
+        "outputs": out / "metrics.json",
+        "plots": out / "angles.png",
+        "overlay": out / "overlay_mujoco_vs_analytic.png",
+        "video": out / "video.mp4",
+    }.get(phase)
 
 
-def _finalise_failed(logger: Any, exp: Experiment | None, cfg: RunConfig,
-                     result: RunResult) -> None:
+def _finalise_failed(
+    logger: Any, exp: Experiment | None, cfg: RunConfig, result: RunResult
+) -> None:
     """After an error in ``result.failed_in``: close or remove the MCAP, then say in
     ``metrics.json`` what failed (best effort: the error itself is what is raised)."""
     partial = result.out / "run.mcap.partial"
@@ -354,13 +417,19 @@ def _finalise_failed(logger: Any, exp: Experiment | None, cfg: RunConfig,
         # a disk that filled while the log was written: the log is not the run's (the
         # run did not finish) and holding its megabytes helps no one; a later phase's
         # failure leaves a whole simulation worth closing, if the disk takes its summary
-        full = isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT) \
+        full = (
+            isinstance(err, OSError)
+            and err.errno in (errno.ENOSPC, errno.EDQUOT)
             and result.failed_in in ("simulate", "log")
+        )
         closed = False
         if not full and not getattr(logger, "_closed", False):
             with contextlib.suppress(Exception):
-                logger.log(float(exp.trajectory.t[-1]) if exp is not None and exp.trajectory.n
-                           else 0.0, "ERROR", f"run failed during {result.failed_in}: {err}")
+                logger.log(
+                    float(exp.trajectory.t[-1]) if exp is not None and exp.trajectory.n else 0.0,
+                    "ERROR",
+                    f"run failed during {result.failed_in}: {err}",
+                )
                 _close_log(logger, exp, result)
                 closed = True
         if not closed:
@@ -379,8 +448,11 @@ def _finalise_failed(logger: Any, exp: Experiment | None, cfg: RunConfig,
         else:  # nothing simulated to describe: what failed, and where
             result.files["metrics"] = atomic_write(
                 result.out / "metrics.json",
-                json.dumps({"failed_in": result.failed_in, "error": error,
-                            "interrupted": False}, indent=2) + "\n")
+                json.dumps(
+                    {"failed_in": result.failed_in, "error": error, "interrupted": False}, indent=2
+                )
+                + "\n",
+            )
 
 
 def _close_log(logger: Any, exp: Experiment | None, result: RunResult) -> None:
@@ -391,8 +463,9 @@ def _close_log(logger: Any, exp: Experiment | None, result: RunResult) -> None:
         os.replace(result.out / "run.mcap.partial", result.out / "run.mcap")
 
 
-def _finish_log(logger: Any, exp: Experiment | None, result: RunResult,
-                layout_file: bool = True) -> None:
+def _finish_log(
+    logger: Any, exp: Experiment | None, result: RunResult, layout_file: bool = True
+) -> None:
     """The layout, the events, the interruption and the metrics at the end of a log
     (``layout_file``: also write the layout beside the run)."""
     if exp is None:
@@ -402,25 +475,30 @@ def _finish_log(logger: Any, exp: Experiment | None, result: RunResult,
 
     traj = exp.trajectory
     cfg = exp.config
-    layout = run_layout({k: v.shape[1:] for k, v in traj.signals.items()},
-                        camera="video" in result.files or cfg.plant == "mujoco")
+    layout = run_layout(
+        {k: v.shape[1:] for k, v in traj.signals.items()},
+        camera="video" in result.files or cfg.plant == "mujoco",
+    )
     if layout_file:
         result.files["layout"] = write_layout(result.out / LAYOUT_FILE, layout)
     logger.attach_layout(layout)
     if traj.n:
-        logger.log_events(run_events(traj, exp.scenario.faults,
-                                     u_max=cfg.plant_heli_params().u_max))
+        logger.log_events(
+            run_events(traj, exp.scenario.faults, u_max=cfg.plant_heli_params().u_max)
+        )
     t_end = float(traj.t[-1]) if traj.n else 0.0
     if result.interrupted:
-        logger.log(t_end, "WARNING", f"run interrupted during {result.interrupted_in} "
-                                     f"at t = {t_end:.3f} s")
+        logger.log(
+            t_end, "WARNING", f"run interrupted during {result.interrupted_in} at t = {t_end:.3f} s"
+        )
     if traj.diverged:
         logger.log(t_end, "ERROR", f"run diverged: {traj.meta['diverged_reason']}")
     logger.log(t_end, "INFO", "metrics " + json.dumps(exp.metrics))
 
 
-def _write_outputs(exp: Experiment, out: Path, cfg: RunConfig, result: RunResult
-                   ) -> dict[str, Path]:
+def _write_outputs(
+    exp: Experiment, out: Path, cfg: RunConfig, result: RunResult
+) -> dict[str, Path]:
     exp.metrics["interrupted"] = bool(result.interrupted or exp.trajectory.interrupted)
     exp.metrics["interrupted_in"] = result.interrupted_in
     extra: dict[str, Any] = {}
@@ -432,8 +510,9 @@ def _write_outputs(exp: Experiment, out: Path, cfg: RunConfig, result: RunResult
         copy = _copy_controller(cfg.controller, out)
         if copy is not None:  # the run replays from its own copy, wherever it is opened
             info["copy"] = copy
-            replay["controller"] = (copy if copy.endswith(".fmu") else
-                                    f"{copy}:{cfg.controller.rpartition(':')[2]}")
+            replay["controller"] = (
+                copy if copy.endswith(".fmu") else f"{copy}:{cfg.controller.rpartition(':')[2]}"
+            )
     files = write_outputs(exp, out, extra, replay)
     if replay:
         files["controller"] = out / replay["controller"].partition(":")[0]
@@ -460,8 +539,9 @@ def _copy_controller(spec: str, out: Path) -> str | None:
         if not (out / FMU_COPY).exists():
             atomic_write(out / FMU_COPY, fmu.read_bytes())
             if sidecar_path(fmu).is_file():
-                atomic_write(out / sidecar_path(Path(FMU_COPY)).name,
-                             sidecar_path(fmu).read_bytes())
+                atomic_write(
+                    out / sidecar_path(Path(FMU_COPY)).name, sidecar_path(fmu).read_bytes()
+                )
         return FMU_COPY
     if not _is_path(split_spec(spec)[0]):
         return None
@@ -473,48 +553,77 @@ def _copy_controller(spec: str, out: Path) -> str | None:
     return CONTROLLER_COPY
 
 
-def _plots(exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[], bool],
-           report: Progress) -> dict[str, Path] | None:
+def _plots(
+    exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[], bool], report: Progress
+) -> dict[str, Path] | None:
     from heli_mj.records.plots import plot_run
 
     cfg = exp.config
     who = cfg.controller or f"{cfg.design} design, {cfg.gains} gains"
-    return plot_run(exp.trajectory, out, cfg.plant,
-                    title=f"{cfg.case}, {who}, {cfg.plant} plant",
-                    scenario=exp.scenario.faults, u_max=cfg.plant_heli_params().u_max)
+    return plot_run(
+        exp.trajectory,
+        out,
+        cfg.plant,
+        title=f"{cfg.case}, {who}, {cfg.plant} plant",
+        scenario=exp.scenario.faults,
+        u_max=cfg.plant_heli_params().u_max,
+    )
 
 
-def _overlay(exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[], bool],
-             report: Progress) -> dict[str, Path] | None:
+def _overlay(
+    exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[], bool], report: Progress
+) -> dict[str, Path] | None:
     from heli_mj.records.plots import plot_angles
 
     ref = run_experiment(exp.config.reference(), gains=gains, stop_requested=stop)
     if ref.trajectory.interrupted:
         return None
-    path = plot_angles({"mujoco": exp.trajectory, "analytic": ref.trajectory},
-                       out / "overlay_mujoco_vs_analytic.png",
-                       title="MuJoCo rig vs analytic model: the difference is model mismatch",
-                       scenario=exp.scenario.faults)
+    path = plot_angles(
+        {"mujoco": exp.trajectory, "analytic": ref.trajectory},
+        out / "overlay_mujoco_vs_analytic.png",
+        title="MuJoCo rig vs analytic model: the difference is model mismatch",
+        scenario=exp.scenario.faults,
+    )
     return {"overlay": path}
 
 
-def _video(exp: Experiment, out: Path, gains: Any, logger: Any, stop: Callable[[], bool],
-           report: Progress, *, xml: str | None = None,
-           worker_init: Callable[[], None] | None = None) -> dict[str, Path] | None:
+def _video(
+    exp: Experiment,
+    out: Path,
+    gains: Any,
+    logger: Any,
+    stop: Callable[[], bool],
+    report: Progress,
+    *,
+    xml: str | None = None,
+    worker_init: Callable[[], None] | None = None,
+) -> dict[str, Path] | None:
     """The video of the run's own rig in the scene; None if a stop request cut it short
     (then no video file exists: render_video writes it under a temporary name)."""
     from heli_mj.records.video import render_video, scene_model
 
     model = scene_model(xml) if xml is not None else exp.plant.model
-    info = render_video(model, exp.trajectory, out / "video.mp4",
-                        u_max=exp.config.plant_heli_params().u_max,
-                        on_frame=logger.write_camera_h264 if logger is not None else None,
-                        stop_requested=stop, worker_init=worker_init,
-                        scenario=exp.scenario.faults)
+    info = render_video(
+        model,
+        exp.trajectory,
+        out / "video.mp4",
+        u_max=exp.config.plant_heli_params().u_max,
+        on_frame=logger.write_camera_h264 if logger is not None else None,
+        stop_requested=stop,
+        worker_init=worker_init,
+        scenario=exp.scenario.faults,
+    )
     if info.interrupted:
         return None
     return {"video": info.path}
 
 
-__all__ = ["PHASES", "RUN_FILES", "RunFolderError", "RunResult", "atomic_write", "prepare_folder",
-           "record_run"]
+__all__ = [
+    "PHASES",
+    "RUN_FILES",
+    "RunFolderError",
+    "RunResult",
+    "atomic_write",
+    "prepare_folder",
+    "record_run",
+]

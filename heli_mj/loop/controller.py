@@ -58,15 +58,17 @@ class ControllerError(ValueError):
     exited: bool = False
 
 
-def user_code_error(name: str, call: str, exc: BaseException,
-                    t: float | None = None) -> ControllerError:
+def user_code_error(
+    name: str, call: str, exc: BaseException, t: float | None = None
+) -> ControllerError:
     """The one line for user code whose ``call`` (``"step()"``) raised ``exc`` (at the
     time ``t``, s); a real signal is re-raised: it is the command's, not the controller's."""
     if is_signal(exc):
         raise exc
     when = "" if t is None else f" at t = {t:.4f} s:"
-    err = ControllerError(f"controller {name}: {call} raised{when} {type(exc).__name__}: "
-                          f"{_one_line(exc)}")
+    err = ControllerError(
+        f"controller {name}: {call} raised{when} {type(exc).__name__}: {_one_line(exc)}"
+    )
     err.exited = isinstance(exc, SystemExit | KeyboardInterrupt)
     return err
 
@@ -84,8 +86,10 @@ def signal_shapes(controller: Any) -> dict[str, tuple[int, ...]]:
     shapes = getattr(controller, "signal_shapes", None) or {}
     name = controller_name(controller)
     if not isinstance(shapes, Mapping):
-        raise ControllerError(f"controller {name}: signal_shapes must be a dict of "
-                              f"name -> shape, got {type(shapes).__name__}")
+        raise ControllerError(
+            f"controller {name}: signal_shapes must be a dict of "
+            f"name -> shape, got {type(shapes).__name__}"
+        )
     out: dict[str, tuple[int, ...]] = {}
     for key, shape in shapes.items():
         if not isinstance(key, str) or not key.isidentifier():
@@ -93,24 +97,31 @@ def signal_shapes(controller: Any) -> dict[str, tuple[int, ...]]:
         try:
             shape = tuple(int(s) for s in shape)
         except TypeError:
-            raise ControllerError(f"controller {name}: signal {key!r}: shape must be a tuple "
-                                  f"of ints, got {shape!r}") from None
+            raise ControllerError(
+                f"controller {name}: signal {key!r}: shape must be a tuple of ints, got {shape!r}"
+            ) from None
         if any(s <= 0 for s in shape) or len(shape) > 2:
-            raise ControllerError(f"controller {name}: signal {key!r}: shape {shape} is not "
-                                  "a scalar (), a vector (n,) or a matrix (n, m)")
+            raise ControllerError(
+                f"controller {name}: signal {key!r}: shape {shape} is not "
+                "a scalar (), a vector (n,) or a matrix (n, m)"
+            )
         out[key] = shape
     total = sum(math.prod(s) for s in out.values())
     if total > MAX_SIGNAL_VALUES:
-        raise ControllerError(f"controller {name}: signal_shapes declare {total} values; at "
-                              f"most {MAX_SIGNAL_VALUES} are logged")
+        raise ControllerError(
+            f"controller {name}: signal_shapes declare {total} values; at "
+            f"most {MAX_SIGNAL_VALUES} are logged"
+        )
     flat: dict[str, str] = {"t": "t"}
     for key, shape in out.items():
         for index in np.ndindex(*shape) if shape else [()]:
             field = key + "".join(f"_{i}" for i in index)
             if field in flat:
-                raise ControllerError(f"controller {name}: signal {key!r} flattens to "
-                                      f"{field!r}, which {flat[field]!r} also gives (or is "
-                                      "the time column t)")
+                raise ControllerError(
+                    f"controller {name}: signal {key!r} flattens to "
+                    f"{field!r}, which {flat[field]!r} also gives (or is "
+                    "the time column t)"
+                )
             flat[field] = key
     if out and not callable(getattr(controller, "signals", None)):
         raise ControllerError(f"controller {name}: declares signal_shapes but has no signals()")
@@ -121,22 +132,26 @@ def check_controller(controller: Any, Ts: float) -> None:
     """Raise :class:`ControllerError` unless ``controller`` has the interface and period ``Ts``."""
     name = controller_name(controller)
     if isinstance(controller, type):
-        raise ControllerError(f"controller {controller.__qualname__}: is the class {controller.__qualname__}, "
-                              "not an instance of it (the factory must return "
-                              f"{controller.__qualname__}(...))")
+        raise ControllerError(
+            f"controller {controller.__qualname__}: is the class {controller.__qualname__}, "
+            "not an instance of it (the factory must return "
+            f"{controller.__qualname__}(...))"
+        )
     for attr in ("reset", "step"):
         if not callable(getattr(controller, attr, None)):
             raise ControllerError(f"controller {name}: has no {attr}() method")
     period = getattr(controller, "Ts", None)
     if isinstance(period, bool) or not isinstance(period, int | float):
-        raise ControllerError(f"controller {name}: Ts must be a number of seconds, got "
-                              f"{period!r}")
+        raise ControllerError(f"controller {name}: Ts must be a number of seconds, got {period!r}")
     if not (math.isfinite(period) and period > 0):
-        raise ControllerError(f"controller {name}: Ts must be a positive, finite number of "
-                              f"seconds, got {period!r}")
+        raise ControllerError(
+            f"controller {name}: Ts must be a positive, finite number of seconds, got {period!r}"
+        )
     if abs(float(period) - Ts) > 1e-12:
-        raise ControllerError(f"controller {name}: its period Ts = {period} s differs from the "
-                              f"plant's control period {Ts} s")
+        raise ControllerError(
+            f"controller {name}: its period Ts = {period} s differs from the "
+            f"plant's control period {Ts} s"
+        )
     signal_shapes(controller)
 
 
@@ -163,24 +178,37 @@ class PythonTick:
         self.width = off
         self._step = controller.step
         self._signals = getattr(controller, "signals", None) if self.fields else None
-        self._fast = (None if any(len(shape) > 1 for shape in self.shapes.values()) else
-                      [(key, size, len(shape) == 1) for key, _, size, shape in self.fields])
+        self._fast = (
+            None
+            if any(len(shape) > 1 for shape in self.shapes.values())
+            else [(key, size, len(shape) == 1) for key, _, size, shape in self.fields]
+        )
         # a reference given as a Python callable (the plain loop only): it replaces the
         # table's r in place, so the record holds it too
-        self._reference = (None if reference is None
-                           else derivatives.as_reference_function(reference))
+        self._reference = (
+            None if reference is None else derivatives.as_reference_function(reference)
+        )
         self._higher = np.zeros(self.width_r - 6)
 
-    def __call__(self, t: float, y: np.ndarray, r: np.ndarray, cc: np.ndarray, cs: np.ndarray,
-                 u_out: np.ndarray, sig: np.ndarray) -> None:
+    def __call__(
+        self,
+        t: float,
+        y: np.ndarray,
+        r: np.ndarray,
+        cc: np.ndarray,
+        cs: np.ndarray,
+        u_out: np.ndarray,
+        sig: np.ndarray,
+    ) -> None:
         try:
             self._sample(t, y, r, u_out, sig)
         except (ControllerError, SignalInterrupt) as exc:
             exc.t = t  # the periods before t are whole
             raise
 
-    def _sample(self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray,
-                sig: np.ndarray) -> None:
+    def _sample(
+        self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray, sig: np.ndarray
+    ) -> None:
         if self._reference is not None:
             self._reference_into(t, r)
         rr = r.copy() if self.order == 1 else np.concatenate((r, self._higher))
@@ -192,9 +220,12 @@ class PythonTick:
         tu = type(u)
         # the common case, copied without a conversion: two real numbers as a float array
         # or a list/tuple of Python floats or ints (never bools, strings or complex)
-        if ((tu is np.ndarray and u.shape == (2,) and u.dtype.kind in "fiu")
-                or ((tu is list or tu is tuple) and len(u) == 2
-                    and type(u[0]) in _REAL_TYPES and type(u[1]) in _REAL_TYPES)):
+        if (tu is np.ndarray and u.shape == (2,) and u.dtype.kind in "fiu") or (
+            (tu is list or tu is tuple)
+            and len(u) == 2
+            and type(u[0]) in _REAL_TYPES
+            and type(u[1]) in _REAL_TYPES
+        ):
             u_out[0] = u[0]
             u_out[1] = u[1]
         else:
@@ -205,19 +236,23 @@ class PythonTick:
     def _reference_into(self, t: float, r: np.ndarray) -> None:
         v = np.asarray(self._reference(t), dtype=np.float64)
         if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
-            raise ValueError(f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got "
-                             f"shape {v.shape}")
+            raise ValueError(
+                f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got shape {v.shape}"
+            )
         r[:] = v[:6]
-        self._higher[:] = v[6:self.width_r] if v.shape[0] > 6 else 0.0
+        self._higher[:] = v[6 : self.width_r] if v.shape[0] > 6 else 0.0
 
     def _convert_output(self, u: Any, u_out: np.ndarray) -> None:
         a = _real_numbers(u)
         if a is None:
-            raise ControllerError(f"controller {self.name}: step() must return 2 real numbers "
-                                  f"(volts), got {_kind(u)}")
+            raise ControllerError(
+                f"controller {self.name}: step() must return 2 real numbers (volts), got {_kind(u)}"
+            )
         if a.shape != (2,):
-            raise ControllerError(f"controller {self.name}: step() returned shape {a.shape}, "
-                                  "expected (2,) (front, back volts)")
+            raise ControllerError(
+                f"controller {self.name}: step() returned shape {a.shape}, "
+                "expected (2,) (front, back volts)"
+            )
         u_out[0] = a[0]
         u_out[1] = a[1]
 
@@ -229,8 +264,10 @@ class PythonTick:
         except BaseException as exc:  # noqa: BLE001
             raise user_code_error(self.name, "signals()", exc, t) from None
         if missing:
-            raise ControllerError(f"controller {self.name}: signals() has no {missing[0]!r} "
-                                  "(declared in signal_shapes)")
+            raise ControllerError(
+                f"controller {self.name}: signals() has no {missing[0]!r} "
+                "(declared in signal_shapes)"
+            )
         if self._fast is not None:
             try:  # the common case: real numbers and float vectors of the declared lengths
                 flat: list = []
@@ -255,12 +292,15 @@ class PythonTick:
         for key, off, size, shape in self.fields:
             v = _real_numbers(values[key])
             if v is None:
-                raise ControllerError(f"controller {self.name}: signal {key!r} is not "
-                                      f"real numbers (got {_kind(values[key])})")
+                raise ControllerError(
+                    f"controller {self.name}: signal {key!r} is not "
+                    f"real numbers (got {_kind(values[key])})"
+                )
             if v.shape != shape:
-                raise ControllerError(f"controller {self.name}: signal {key!r} has shape "
-                                      f"{v.shape}, declared {shape}")
-            sig[off:off + size] = v.ravel()
+                raise ControllerError(
+                    f"controller {self.name}: signal {key!r} has shape {v.shape}, declared {shape}"
+                )
+            sig[off : off + size] = v.ravel()
 
 
 #: what the plain loop copies without a check (bool is not among them: type(True) is bool)
@@ -280,8 +320,9 @@ def _real_numbers(value: Any) -> np.ndarray | None:
     if a.dtype.kind == "O":  # e.g. a list of Fractions or Decimals: each a real number
         import numbers
 
-        if all(isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
-               for v in a.ravel()):
+        if all(
+            isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_) for v in a.ravel()
+        ):
             try:
                 return a.astype(np.float64)
             except (TypeError, ValueError):
@@ -294,8 +335,16 @@ def _kind(value: Any) -> str:
         a = np.asarray(value)
     except (TypeError, ValueError):
         return type(value).__name__
-    kinds = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes",
-             "O": "objects", "M": "datetimes", "m": "timedeltas", "V": "raw data"}
+    kinds = {
+        "b": "booleans",
+        "c": "complex numbers",
+        "U": "strings",
+        "S": "bytes",
+        "O": "objects",
+        "M": "datetimes",
+        "m": "timedeltas",
+        "V": "raw data",
+    }
     return f"{type(value).__name__} of {kinds.get(a.dtype.kind, a.dtype.name)}"
 
 

@@ -59,8 +59,9 @@ def split_spec(spec: str) -> tuple[str, str]:
     """``("path/file.py" or "package.module", "factory")``."""
     target, sep, factory = spec.rpartition(":")
     if not sep or not target or not factory.isidentifier():
-        raise ControllerError(f"controller {spec!r}: expected MODULE:FACTORY or "
-                              "path/to/file.py:FACTORY")
+        raise ControllerError(
+            f"controller {spec!r}: expected MODULE:FACTORY or path/to/file.py:FACTORY"
+        )
     return target, factory
 
 
@@ -97,16 +98,19 @@ def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
             except BaseException as exc:  # noqa: BLE001 - sys.exit() at import too: one line
                 sys.modules.pop(name, None)
                 user_code_error(spec, "", exc)  # re-raises a real signal
-                raise ControllerError(f"controller {spec}: importing {target} failed: "
-                                      f"{type(exc).__name__}: {_short(exc)}") from None
+                raise ControllerError(
+                    f"controller {spec}: importing {target} failed: "
+                    f"{type(exc).__name__}: {_short(exc)}"
+                ) from None
         return module, path
     try:
         with USER_CODE:
             module = importlib.import_module(target)
     except BaseException as exc:  # noqa: BLE001 - user code: one line
         user_code_error(spec, "", exc)  # re-raises a real signal
-        raise ControllerError(f"controller {spec}: cannot import {target}: "
-                              f"{type(exc).__name__}: {_short(exc)}") from None
+        raise ControllerError(
+            f"controller {spec}: cannot import {target}: {type(exc).__name__}: {_short(exc)}"
+        ) from None
     file = getattr(module, "__file__", None)
     return module, Path(file) if file else None
 
@@ -147,8 +151,14 @@ def _fmu_path(spec: str, base: Path | None) -> Path:
     return path.resolve()
 
 
-def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None,
-                    rig: Any = None, controller_params: dict[str, float] | None = None) -> Any:
+def load_controller(
+    spec: str,
+    params: Any,
+    Ts: float,
+    base: Path | None = None,
+    rig: Any = None,
+    controller_params: dict[str, float] | None = None,
+) -> Any:
     """Build the controller of ``spec`` for ``params`` and ``Ts`` (checked, not yet reset).
 
     ``rig``: the :class:`~heli_mj.loop.rig_info.RigInfo` handed to a factory that asks for
@@ -157,8 +167,10 @@ def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None,
     """
     kind = external_kind(spec)
     if controller_params and kind != "fmu":
-        raise ControllerError(f"controller {spec}: controller parameters are for FMU "
-                              "controllers (a Python factory takes its own arguments)")
+        raise ControllerError(
+            f"controller {spec}: controller parameters are for FMU "
+            "controllers (a Python factory takes its own arguments)"
+        )
     if kind == "fmu":
         from heli_mj.loop.fmu_controller import FmuController
 
@@ -192,13 +204,17 @@ def load_controller(spec: str, params: Any, Ts: float, base: Path | None = None,
     except BaseException as exc:  # noqa: BLE001 - user code, sys.exit() too: one line
         user_code_error(spec, "", exc)  # re-raises a real signal
         call = "(params, Ts)" if how is None else "(params, Ts, rig)"
-        raise ControllerError(f"controller {spec}: {factory_name}{call} raised "
-                              f"{type(exc).__name__}: {_short(exc)}") from None
+        raise ControllerError(
+            f"controller {spec}: {factory_name}{call} raised {type(exc).__name__}: {_short(exc)}"
+        ) from None
     try:
         check_controller(controller, Ts)
     except ControllerError as exc:
-        raise ControllerError(f"controller {spec}: {exc}".replace(
-            f"controller {spec}: controller ", f"controller {spec}: ")) from None
+        raise ControllerError(
+            f"controller {spec}: {exc}".replace(
+                f"controller {spec}: controller ", f"controller {spec}: "
+            )
+        ) from None
     if not getattr(controller, "name", None):
         try:
             controller.name = spec

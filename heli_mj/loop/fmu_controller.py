@@ -93,19 +93,25 @@ def read_mapping(fmu: Path, spec: str) -> FmuMapping:
         raise ControllerError(f"controller {spec}: {exc}") from None
     unknown = sorted(set(data) - set(SIDECAR_TABLES))
     if unknown:
-        raise ControllerError(f"controller {spec}: {side.name}: unknown table "
-                              f"{unknown[0]!r}; expected {', '.join(SIDECAR_TABLES)}")
+        raise ControllerError(
+            f"controller {spec}: {side.name}: unknown table "
+            f"{unknown[0]!r}; expected {', '.join(SIDECAR_TABLES)}"
+        )
     for table, names in (("inputs", (*Y_NAMES, *R_NAMES)), ("outputs", U_NAMES)):
         entries = data.get(table, {})
         if not isinstance(entries, dict):
             raise ControllerError(f"controller {spec}: {side.name}: [{table}] must be a table")
         for key, value in entries.items():
             if key not in names:
-                raise ControllerError(f"controller {spec}: {side.name}: [{table}] {key}: not a "
-                                      f"heli-mj signal; expected one of {', '.join(names)}")
+                raise ControllerError(
+                    f"controller {spec}: {side.name}: [{table}] {key}: not a "
+                    f"heli-mj signal; expected one of {', '.join(names)}"
+                )
             if not isinstance(value, str) or not value:
-                raise ControllerError(f"controller {spec}: {side.name}: [{table}] {key}: "
-                                      f"expected an FMU variable name, got {value!r}")
+                raise ControllerError(
+                    f"controller {spec}: {side.name}: [{table}] {key}: "
+                    f"expected an FMU variable name, got {value!r}"
+                )
             getattr(mapping, table)[key] = value
     params = data.get("parameters", {})
     if not isinstance(params, dict):
@@ -117,8 +123,9 @@ def read_mapping(fmu: Path, spec: str) -> FmuMapping:
 
 def _number(spec: str, where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ControllerError(f"controller {spec}: {where}: expected a finite number, "
-                              f"got {value!r}")
+        raise ControllerError(
+            f"controller {spec}: {where}: expected a finite number, got {value!r}"
+        )
     return float(value)
 
 
@@ -137,18 +144,25 @@ def _description(path: Path, spec: str) -> Any:
     try:
         return fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # noqa: BLE001 - a broken FMU is one line
-        raise ControllerError(f"controller {spec}: {path.name}: cannot read its "
-                              f"modelDescription.xml: {' '.join(str(exc).split())[:200]}") from None
+        raise ControllerError(
+            f"controller {spec}: {path.name}: cannot read its "
+            f"modelDescription.xml: {' '.join(str(exc).split())[:200]}"
+        ) from None
 
 
 def fmu_identity(path: Path, spec: str | None = None) -> dict[str, Any]:
     """What ``config.json`` records of an FMU: FMI version, model, GUID/token, sha256."""
     md = _description(path, spec or str(path))
     token = getattr(md, "instantiationToken", None) or getattr(md, "guid", None)
-    return {"spec": spec or str(path), "file": path.name, "kind": "fmu",
-            "fmi_version": md.fmiVersion, "model_name": md.modelName,
-            "guid" if md.fmiVersion.startswith("2") else "instantiation_token": token,
-            "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    return {
+        "spec": spec or str(path),
+        "file": path.name,
+        "kind": "fmu",
+        "fmi_version": md.fmiVersion,
+        "model_name": md.modelName,
+        "guid" if md.fmiVersion.startswith("2") else "instantiation_token": token,
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+    }
 
 
 class FmuController:
@@ -161,8 +175,13 @@ class FmuController:
         spec: how messages name the controller (default: the path).
     """
 
-    def __init__(self, path: str | Path, Ts: float,
-                 parameters: Mapping[str, float] | None = None, spec: str | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        Ts: float,
+        parameters: Mapping[str, float] | None = None,
+        spec: str | None = None,
+    ) -> None:
         self.path = Path(path)
         self.spec = spec or str(path)
         self.name = self.spec
@@ -172,56 +191,75 @@ class FmuController:
         self.md = md = _description(self.path, self.spec)
         version = str(md.fmiVersion)
         if not (version.startswith("2.") or version.startswith("3.")):
-            raise ControllerError(f"controller {self.spec}: FMI {version} is not supported "
-                                  "(FMI 2.0 or 3.0 co-simulation)")
+            raise ControllerError(
+                f"controller {self.spec}: FMI {version} is not supported "
+                "(FMI 2.0 or 3.0 co-simulation)"
+            )
         if md.coSimulation is None:
-            raise ControllerError(f"controller {self.spec}: the FMU has no co-simulation "
-                                  "interface (model exchange only): export it for "
-                                  "co-simulation")
+            raise ControllerError(
+                f"controller {self.spec}: the FMU has no co-simulation "
+                "interface (model exchange only): export it for "
+                "co-simulation"
+            )
         fmpy = _fmpy()
         platforms = fmpy.supported_platforms(str(self.path))
         platform = fmpy.platform  # supported_platforms names FMI 3 folders the FMI 2 way
         if platform not in platforms:
-            raise ControllerError(f"controller {self.spec}: the FMU has no binary for this "
-                                  f"platform ({platform}); it has {', '.join(platforms) or 'none'}")
+            raise ControllerError(
+                f"controller {self.spec}: the FMU has no binary for this "
+                f"platform ({platform}); it has {', '.join(platforms) or 'none'}"
+            )
         self.version = 3 if version.startswith("3.") else 2
         mapping = read_mapping(self.path, self.spec)
-        params = {**mapping.parameters, **{k: _number(self.spec, f"parameter {k}", v)
-                                           for k, v in (parameters or {}).items()}}
+        params = {
+            **mapping.parameters,
+            **{k: _number(self.spec, f"parameter {k}", v) for k, v in (parameters or {}).items()},
+        }
         variables = {v.name: v for v in md.modelVariables}
         real = ("Real",) if self.version == 2 else ("Float64",)
 
         def find(name: str, causalities: tuple[str, ...], what: str) -> Any:
             var = variables.get(name)
             if var is None:
-                raise ControllerError(f"controller {self.spec}: the FMU has no variable "
-                                      f"{name!r} ({what})")
+                raise ControllerError(
+                    f"controller {self.spec}: the FMU has no variable {name!r} ({what})"
+                )
             if var.type not in real:
-                raise ControllerError(f"controller {self.spec}: variable {name!r} ({what}) is "
-                                      f"{var.type}, expected {real[0]}")
+                raise ControllerError(
+                    f"controller {self.spec}: variable {name!r} ({what}) is "
+                    f"{var.type}, expected {real[0]}"
+                )
             if var.causality not in causalities:
-                raise ControllerError(f"controller {self.spec}: variable {name!r} ({what}) has "
-                                      f"causality {var.causality}, expected "
-                                      f"{' or '.join(causalities)}")
+                raise ControllerError(
+                    f"controller {self.spec}: variable {name!r} ({what}) has "
+                    f"causality {var.causality}, expected "
+                    f"{' or '.join(causalities)}"
+                )
             return var
 
         self._u_vr = [find(mapping.outputs[n], ("output",), n).valueReference for n in U_NAMES]
-        by_fmu_name = {fmu_name: i for i, fmu_name in enumerate(
-            [mapping.inputs[n] for n in (*Y_NAMES, *R_NAMES)])}
+        by_fmu_name = {
+            fmu_name: i
+            for i, fmu_name in enumerate([mapping.inputs[n] for n in (*Y_NAMES, *R_NAMES)])
+        }
         used = []
         for var in md.modelVariables:
             if var.causality != "input":
                 continue
             if var.name not in by_fmu_name:
-                raise ControllerError(f"controller {self.spec}: FMU input {var.name!r} is not "
-                                      f"a heli-mj signal; map it in {sidecar_path(self.path).name} "
-                                      "([inputs])")
+                raise ControllerError(
+                    f"controller {self.spec}: FMU input {var.name!r} is not "
+                    f"a heli-mj signal; map it in {sidecar_path(self.path).name} "
+                    "([inputs])"
+                )
             find(var.name, ("input",), "input")
             used.append((by_fmu_name[var.name], var.valueReference))
         for signal, name in mapping.inputs.items():
             if name != signal and name not in variables:
-                raise ControllerError(f"controller {self.spec}: {sidecar_path(self.path).name} "
-                                      f"maps {signal} to {name!r}, which the FMU does not have")
+                raise ControllerError(
+                    f"controller {self.spec}: {sidecar_path(self.path).name} "
+                    f"maps {signal} to {name!r}, which the FMU does not have"
+                )
         self._in_index = np.array([i for i, _ in used], dtype=np.intp)
         self._in_vr = [vr for _, vr in used]
         self._params = []
@@ -238,9 +276,10 @@ class FmuController:
         try:
             return fn(*args, **kwargs)
         except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException and others
-            raise ControllerError(f"controller {self.spec}: {what} failed: "
-                                  f"{' '.join(str(exc).split())[:200] or type(exc).__name__}"
-                                  ) from None
+            raise ControllerError(
+                f"controller {self.spec}: {what} failed: "
+                f"{' '.join(str(exc).split())[:200] or type(exc).__name__}"
+            ) from None
 
     def _free(self) -> None:
         if self._fmu is not None:
@@ -267,8 +306,12 @@ class FmuController:
         if self.version == 2:
             from fmpy.fmi2 import FMU2Slave
 
-            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
-                            modelIdentifier=ident, instanceName="heli_mj")
+            fmu = FMU2Slave(
+                guid=self.md.guid,
+                unzipDirectory=self._unzipped,
+                modelIdentifier=ident,
+                instanceName="heli_mj",
+            )
             self._call("instantiate", fmu.instantiate)
             self._fmu = fmu
             self._call("setupExperiment", fmu.setupExperiment, startTime=0.0)
@@ -277,9 +320,12 @@ class FmuController:
         else:
             from fmpy.fmi3 import FMU3Slave
 
-            fmu = FMU3Slave(guid=self.md.instantiationToken,
-                            unzipDirectory=self._unzipped, modelIdentifier=ident,
-                            instanceName="heli_mj")
+            fmu = FMU3Slave(
+                guid=self.md.instantiationToken,
+                unzipDirectory=self._unzipped,
+                modelIdentifier=ident,
+                instanceName="heli_mj",
+            )
             self._call("instantiate", fmu.instantiate)
             self._fmu = fmu
             self._set = fmu.setFloat64
@@ -299,12 +345,21 @@ class FmuController:
         buf[:6] = y
         buf[6:] = r
         if self._in_vr:
-            self._call(f"setting inputs at t = {t:.4f} s", self._set, self._in_vr,
-                       buf[self._in_index].tolist())
-        self._call(f"doStep at t = {t:.4f} s", self._fmu.doStep,
-                   currentCommunicationPoint=float(t), communicationStepSize=self.Ts)
-        return np.asarray(self._call(f"reading outputs at t = {t:.4f} s", self._get, self._u_vr),
-                          dtype=np.float64)
+            self._call(
+                f"setting inputs at t = {t:.4f} s",
+                self._set,
+                self._in_vr,
+                buf[self._in_index].tolist(),
+            )
+        self._call(
+            f"doStep at t = {t:.4f} s",
+            self._fmu.doStep,
+            currentCommunicationPoint=float(t),
+            communicationStepSize=self.Ts,
+        )
+        return np.asarray(
+            self._call(f"reading outputs at t = {t:.4f} s", self._get, self._u_vr), dtype=np.float64
+        )
 
     def close(self) -> None:
         """Terminate and free the instance (also at garbage collection)."""

@@ -43,9 +43,19 @@ from heli_mj_controllers.faults import apply_fault_table_into
 
 
 @jit
-def observe(k: int, t: float, x: np.ndarray, sc: np.ndarray, ss: np.ndarray,
-            noise: np.ndarray, sfaults: np.ndarray, burst: np.ndarray, ref: np.ndarray,
-            y: np.ndarray, r: np.ndarray) -> None:
+def observe(
+    k: int,
+    t: float,
+    x: np.ndarray,
+    sc: np.ndarray,
+    ss: np.ndarray,
+    noise: np.ndarray,
+    sfaults: np.ndarray,
+    burst: np.ndarray,
+    ref: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+) -> None:
     """The measurement ``y`` and the reference ``r`` of period ``k``."""
     sense(k, t, x, sc, ss, noise, sfaults, burst, y)
     reference_at(t, ref, r)
@@ -59,10 +69,23 @@ V_STEP, V_MODEL, V_DATA, V_SIG, V_EXTRA, V_MUJOCO, V_STOPS, V_TRAVEL, V_LEN = ra
 
 
 @jit
-def actuate(k: int, t: float, ws: np.ndarray, mc: np.ndarray, ms: np.ndarray,
-            faults: np.ndarray, pf: np.ndarray, x: np.ndarray, mj: tuple, warn: np.ndarray,
-            ix: np.ndarray, iv: np.ndarray, cflags: np.ndarray, rec: np.ndarray,
-            contact: np.ndarray) -> int:
+def actuate(
+    k: int,
+    t: float,
+    ws: np.ndarray,
+    mc: np.ndarray,
+    ms: np.ndarray,
+    faults: np.ndarray,
+    pf: np.ndarray,
+    x: np.ndarray,
+    mj: tuple,
+    warn: np.ndarray,
+    ix: np.ndarray,
+    iv: np.ndarray,
+    cflags: np.ndarray,
+    rec: np.ndarray,
+    contact: np.ndarray,
+) -> int:
     """Command path, fault, plant period, divergence check and the record of row ``k``.
 
     Returns 0 or the divergence code; ``x`` holds the state after the period.
@@ -89,9 +112,26 @@ def actuate(k: int, t: float, ws: np.ndarray, mc: np.ndarray, ms: np.ndarray,
             u[i] = math.nan
         plant_code = 0
     elif is_mujoco:
-        plant_code = mujoco_period(t, v, iv[V_STEP], iv[V_MODEL], iv[V_DATA], mj[0], mj[1],
-                                   mj[2], mj[3], mj[4], mj[5], warn, ix, pf, x_next, u, cnow,
-                                   extra)
+        plant_code = mujoco_period(
+            t,
+            v,
+            iv[V_STEP],
+            iv[V_MODEL],
+            iv[V_DATA],
+            mj[0],
+            mj[1],
+            mj[2],
+            mj[3],
+            mj[4],
+            mj[5],
+            warn,
+            ix,
+            pf,
+            x_next,
+            u,
+            cnow,
+            extra,
+        )
     else:
         plant_code = analytic_period(t, v, x, pf, stops, x_next, u, cnow)
     # heli-mj's rules first (the controller's output, then the state), then the plant's own
@@ -122,12 +162,33 @@ def actuate(k: int, t: float, ws: np.ndarray, mc: np.ndarray, ms: np.ndarray,
     return code
 
 
-def run_block(k0: int, k1: int, Ts: float, ctrl: Any, cc: np.ndarray, cs: np.ndarray,
-              sc: np.ndarray, ss: np.ndarray, noise: np.ndarray, sfaults: np.ndarray,
-              burst: np.ndarray, ref: np.ndarray, mc: np.ndarray, ms: np.ndarray,
-              faults: np.ndarray, pf: np.ndarray, x: np.ndarray, ws: np.ndarray, mj: tuple,
-              warn: np.ndarray, ix: np.ndarray, iv: np.ndarray, cflags: np.ndarray,
-              rec: np.ndarray, contact: np.ndarray) -> tuple[int, int]:
+def run_block(
+    k0: int,
+    k1: int,
+    Ts: float,
+    ctrl: Any,
+    cc: np.ndarray,
+    cs: np.ndarray,
+    sc: np.ndarray,
+    ss: np.ndarray,
+    noise: np.ndarray,
+    sfaults: np.ndarray,
+    burst: np.ndarray,
+    ref: np.ndarray,
+    mc: np.ndarray,
+    ms: np.ndarray,
+    faults: np.ndarray,
+    pf: np.ndarray,
+    x: np.ndarray,
+    ws: np.ndarray,
+    mj: tuple,
+    warn: np.ndarray,
+    ix: np.ndarray,
+    iv: np.ndarray,
+    cflags: np.ndarray,
+    rec: np.ndarray,
+    contact: np.ndarray,
+) -> tuple[int, int]:
     """Periods ``k0 .. k1 - 1`` of the loop; returns ``(rows done, divergence code)``.
 
     ``ctrl(t, y, r, cc, cs, u_ctrl, sig)`` is the controller (:func:`tick_signature`);
@@ -195,9 +256,33 @@ def _block_signature() -> Any:
     a, a2 = types.float64[::1], types.float64[:, ::1]
     mj, warn, ix = mujoco_placeholders()
     i8, f8 = types.int64, types.float64
-    args = (i8, i8, f8, types.FunctionType(tick_signature()), a, a,
-            a, a, a2, a2, a2, a2, a, a, a2, a, a, a, numba.typeof(mj), numba.typeof(warn),
-            numba.typeof(ix), types.int64[::1], types.boolean[::1], a2, types.boolean[:, ::1])
+    args = (
+        i8,
+        i8,
+        f8,
+        types.FunctionType(tick_signature()),
+        a,
+        a,
+        a,
+        a,
+        a2,
+        a2,
+        a2,
+        a2,
+        a,
+        a,
+        a2,
+        a,
+        a,
+        a,
+        numba.typeof(mj),
+        numba.typeof(warn),
+        numba.typeof(ix),
+        types.int64[::1],
+        types.boolean[::1],
+        a2,
+        types.boolean[:, ::1],
+    )
     return types.UniTuple(i8, 2)(*args)
 
 

@@ -64,8 +64,9 @@ def parse_address(spec: str) -> tuple[str, int, float]:
     except ValueError:
         port = None
     if parts.scheme != "tcp" or not parts.hostname or port is None or parts.path not in ("", "/"):
-        raise ControllerError(f"controller {spec!r}: expected tcp://HOST:PORT (a lockstep "
-                              "controller listening there)")
+        raise ControllerError(
+            f"controller {spec!r}: expected tcp://HOST:PORT (a lockstep controller listening there)"
+        )
     query = parse_qs(parts.query, keep_blank_values=True)
     unknown = sorted(set(query) - {"timeout"})
     if unknown:
@@ -78,8 +79,9 @@ def parse_address(spec: str) -> tuple[str, int, float]:
         except ValueError:
             timeout = math.nan
         if not (math.isfinite(timeout) and 0.0 < timeout <= 3600.0):
-            raise ControllerError(f"controller {spec}: timeout must be seconds in (0, 3600], "
-                                  f"got {text!r}")
+            raise ControllerError(
+                f"controller {spec}: timeout must be seconds in (0, 3600], got {text!r}"
+            )
     return parts.hostname, port, timeout
 
 
@@ -111,19 +113,23 @@ class LockstepController:
             sock.sendall(self._out)
             data = _recv_exactly(sock, REPLY.size)
         except TimeoutError:
-            raise self._fail(f"no reply within {self.timeout:g} s at t = {t:.4f} s "
-                             "(too slow or stopped)") from None
+            raise self._fail(
+                f"no reply within {self.timeout:g} s at t = {t:.4f} s (too slow or stopped)"
+            ) from None
         except OSError as exc:
-            raise self._fail(f"connection lost at t = {t:.4f} s: "
-                             f"{exc.strerror or type(exc).__name__}") from None
+            raise self._fail(
+                f"connection lost at t = {t:.4f} s: {exc.strerror or type(exc).__name__}"
+            ) from None
         self.wait_s += time.perf_counter() - t0
         if data is None:
             raise self._fail(f"the controller closed the connection at t = {t:.4f} s")
         echo, a, b = REPLY.unpack(data)
         if echo != kind:
-            raise self._fail(f"reply at t = {t:.4f} s is not a heli-mj lockstep reply (its "
-                             f"first number is {echo!r}, expected {kind:g}: the wire format "
-                             "is in docs/controllers.md)")
+            raise self._fail(
+                f"reply at t = {t:.4f} s is not a heli-mj lockstep reply (its "
+                f"first number is {echo!r}, expected {kind:g}: the wire format "
+                "is in docs/controllers.md)"
+            )
         return echo, a, b
 
     def reset(self) -> None:
@@ -132,17 +138,20 @@ class LockstepController:
         try:
             sock = socket.create_connection((self.host, self.port), timeout=CONNECT_TIMEOUT_S)
         except OSError as exc:
-            raise ControllerError(f"controller {self.spec}: cannot connect: "
-                                  f"{exc.strerror or type(exc).__name__} (is the controller "
-                                  "listening?)") from None
+            raise ControllerError(
+                f"controller {self.spec}: cannot connect: "
+                f"{exc.strerror or type(exc).__name__} (is the controller "
+                "listening?)"
+            ) from None
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sock.settimeout(self.timeout)
         self._sock = sock
         self._request[:] = 0.0
         _, version, _ = self._exchange(HELLO, self.Ts)
         if version != PROTOCOL_VERSION:
-            raise self._fail(f"speaks protocol version {version!r}; heli-mj speaks "
-                             f"{PROTOCOL_VERSION}")
+            raise self._fail(
+                f"speaks protocol version {version!r}; heli-mj speaks {PROTOCOL_VERSION}"
+            )
         self.periods = 0
         self.wait_s = 0.0
 
@@ -189,5 +198,11 @@ def lockstep_identity(spec: str) -> dict[str, Any]:
     """What ``config.json`` records of a lockstep controller (its address only: the
     code behind it is not heli-mj's to see)."""
     host, port, timeout = parse_address(spec)
-    return {"spec": spec, "kind": "lockstep", "host": host, "port": port, "timeout_s": timeout,
-            "protocol_version": PROTOCOL_VERSION}
+    return {
+        "spec": spec,
+        "kind": "lockstep",
+        "host": host,
+        "port": port,
+        "timeout_s": timeout,
+        "protocol_version": PROTOCOL_VERSION,
+    }

@@ -34,12 +34,21 @@ class Pacer:
         clock, sleep: the wall clock and the sleep (tests pass fakes).
     """
 
-    def __init__(self, factor: float = 1.0, *, clock: Callable[[], float] = time.perf_counter,
-                 sleep: Callable[[float], Any] = time.sleep) -> None:
-        if isinstance(factor, bool) or not isinstance(factor, int | float) or \
-                not (math.isfinite(factor) and 0.0 < factor <= MAX_FACTOR):
-            raise ValueError(f"realtime factor must be a number in (0, {MAX_FACTOR:g}], "
-                             f"got {factor!r}")
+    def __init__(
+        self,
+        factor: float = 1.0,
+        *,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], Any] = time.sleep,
+    ) -> None:
+        if (
+            isinstance(factor, bool)
+            or not isinstance(factor, int | float)
+            or not (math.isfinite(factor) and 0.0 < factor <= MAX_FACTOR)
+        ):
+            raise ValueError(
+                f"realtime factor must be a number in (0, {MAX_FACTOR:g}], got {factor!r}"
+            )
         self.factor = float(factor)
         self._clock, self._sleep = clock, sleep
         self._t0: float | None = None
@@ -73,5 +82,9 @@ class Pacer:
 
     def metrics(self) -> dict[str, float | int]:
         """The ``metrics.json`` keys of the pacing."""
-        return {"realtime_factor": self.factor, "realtime_blocks": self.blocks,
-                "realtime_overruns": self.overruns, "realtime_max_lag_s": self.max_lag_s}
+        return {
+            "realtime_factor": self.factor,
+            "realtime_blocks": self.blocks,
+            "realtime_overruns": self.overruns,
+            "realtime_max_lag_s": self.max_lag_s,
+        }

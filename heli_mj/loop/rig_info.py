@@ -105,8 +105,9 @@ class RigInfo:
         """Gravity torque on the elevation axis at rest, N m:
         ``-g (m_h L_a sin eps + M_x cos eps)``."""
         p = self.params
-        return -self.gravity_m_s2 * (p.m_h * p.L_a * math.sin(eps)
-                                     + self.arm_moment_kg_m * math.cos(eps))
+        return -self.gravity_m_s2 * (
+            p.m_h * p.L_a * math.sin(eps) + self.arm_moment_kg_m * math.cos(eps)
+        )
 
     def trim_at_V(self, eps: float) -> float:
         """Voltage per motor that holds the rig at elevation ``eps`` (rad), pitch 0, V."""
@@ -115,30 +116,48 @@ class RigInfo:
 
     def encoder_resolution_rad(self) -> tuple[float, float, float]:
         """One count of each encoder of the run, rad (0.0: exact)."""
-        return tuple(0.0 if c == 0 else 2.0 * math.pi / c  # type: ignore[return-value]
-                     for c in self.encoder_counts)
+        return tuple(
+            0.0 if c == 0 else 2.0 * math.pi / c  # type: ignore[return-value]
+            for c in self.encoder_counts
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (``config.json``, logs)."""
-        return {"preset": self.preset, "plant": self.plant, "params": self.params.to_dict(),
-                "Ts_s": self.Ts_s, "trim_voltage_V": self.trim_voltage_V,
-                "arm_moment_kg_m": self.arm_moment_kg_m, "J_eps_kg_m2": self.J_eps_kg_m2,
-                "J_p_kg_m2": self.J_p_kg_m2,
-                "travel_inertia_kg_m2": list(self.travel_inertia_kg_m2),
-                "damping_Nms_per_rad": list(self.damping_Nms_per_rad),
-                "friction_Nm": list(self.friction_Nm), "u_max_V": self.u_max_V,
-                "thrust": {"kind": self.thrust.kind, "K_f_N_per_V": self.thrust.K_f_N_per_V,
-                           "coefficients": self.thrust.coefficients},
-                "encoder_counts": list(self.encoder_counts),
-                "rig_encoder_counts": list(self.rig_encoder_counts),
-                "command_limit_V": self.command_limit_V,
-                "lab_sample_rate_hz": self.lab_sample_rate_hz,
-                "gravity_m_s2": self.gravity_m_s2}
+        return {
+            "preset": self.preset,
+            "plant": self.plant,
+            "params": self.params.to_dict(),
+            "Ts_s": self.Ts_s,
+            "trim_voltage_V": self.trim_voltage_V,
+            "arm_moment_kg_m": self.arm_moment_kg_m,
+            "J_eps_kg_m2": self.J_eps_kg_m2,
+            "J_p_kg_m2": self.J_p_kg_m2,
+            "travel_inertia_kg_m2": list(self.travel_inertia_kg_m2),
+            "damping_Nms_per_rad": list(self.damping_Nms_per_rad),
+            "friction_Nm": list(self.friction_Nm),
+            "u_max_V": self.u_max_V,
+            "thrust": {
+                "kind": self.thrust.kind,
+                "K_f_N_per_V": self.thrust.K_f_N_per_V,
+                "coefficients": self.thrust.coefficients,
+            },
+            "encoder_counts": list(self.encoder_counts),
+            "rig_encoder_counts": list(self.rig_encoder_counts),
+            "command_limit_V": self.command_limit_V,
+            "lab_sample_rate_hz": self.lab_sample_rate_hz,
+            "gravity_m_s2": self.gravity_m_s2,
+        }
 
 
-def describe_rig(preset: Any, params: HeliParams, Ts: float, *, plant: str = "mujoco",
-                 encoder_counts: tuple[int, int, int] = (0, 0, 0),
-                 command_limit_V: float | None = None) -> RigInfo:
+def describe_rig(
+    preset: Any,
+    params: HeliParams,
+    Ts: float,
+    *,
+    plant: str = "mujoco",
+    encoder_counts: tuple[int, int, int] = (0, 0, 0),
+    command_limit_V: float | None = None,
+) -> RigInfo:
     """The :class:`RigInfo` of ``preset`` (a :class:`~heli_mj.plants.presets.RigPreset` or its
     name) with the design parameters ``params``, the control period ``Ts`` and the run's
     hardware settings (the encoders its sensor chain applies, its command limit).
@@ -157,22 +176,38 @@ def describe_rig(preset: Any, params: HeliParams, Ts: float, *, plant: str = "mu
     if travel is None:
         travel = (NOMINAL_TRAVEL.J0, NOMINAL_TRAVEL.Jc, NOMINAL_TRAVEL.Js)
     damping = getattr(preset, "joint_damping", None) or (
-        NO_MISMATCH.elev_damping, NO_MISMATCH.pitch_damping, NO_MISMATCH.travel_damping)
+        NO_MISMATCH.elev_damping,
+        NO_MISMATCH.pitch_damping,
+        NO_MISMATCH.travel_damping,
+    )
     friction = getattr(preset, "joint_friction", None) or (
-        NO_MISMATCH.elev_friction, NO_MISMATCH.pitch_friction, 0.0)
+        NO_MISMATCH.elev_friction,
+        NO_MISMATCH.pitch_friction,
+        0.0,
+    )
     thrust = getattr(preset, "thrust_map", None)
     if not isinstance(thrust, ThrustMap):
         thrust = ThrustMap(K_f_N_per_V=params.K_f)
     return RigInfo(
-        preset=preset.name, plant=plant, params=params, Ts_s=float(Ts),
-        trim_voltage_V=preset.trim_voltage(0.0, params), arm_moment_kg_m=preset.arm_moment,
+        preset=preset.name,
+        plant=plant,
+        params=params,
+        Ts_s=float(Ts),
+        trim_voltage_V=preset.trim_voltage(0.0, params),
+        arm_moment_kg_m=preset.arm_moment,
         J_eps_kg_m2=params.J_eps,
-        J_p_kg_m2=params.J_p, travel_inertia_kg_m2=tuple(float(v) for v in travel),
-        damping_Nms_per_rad=tuple(float(v) for v in damping), u_max_V=params.u_max,
-        thrust=thrust, encoder_counts=tuple(int(c) for c in encoder_counts),
+        J_p_kg_m2=params.J_p,
+        travel_inertia_kg_m2=tuple(float(v) for v in travel),
+        damping_Nms_per_rad=tuple(float(v) for v in damping),
+        u_max_V=params.u_max,
+        thrust=thrust,
+        encoder_counts=tuple(int(c) for c in encoder_counts),
         rig_encoder_counts=tuple(int(c) for c in preset.encoder_counts),
-        command_limit_V=command_limit_V, lab_sample_rate_hz=preset.sample_rate_hz,
-        friction_Nm=tuple(float(v) for v in friction), gravity_m_s2=params.g)
+        command_limit_V=command_limit_V,
+        lab_sample_rate_hz=preset.sample_rate_hz,
+        friction_Nm=tuple(float(v) for v in friction),
+        gravity_m_s2=params.g,
+    )
 
 
 __all__ = ["JOINTS", "RigInfo", "ThrustMap", "describe_rig"]

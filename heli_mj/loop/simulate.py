@@ -74,8 +74,9 @@ def control_periods(Ts: float, plant_dt: float, duration: float) -> int:
     return int(round(duration / Ts))
 
 
-def _controller_stage(controller: Any, loop: str, reference: Any = None
-                      ) -> tuple[Any, np.ndarray, np.ndarray, bool]:
+def _controller_stage(
+    controller: Any, loop: str, reference: Any = None
+) -> tuple[Any, np.ndarray, np.ndarray, bool]:
     """``(tick, constants, state, compiled)`` for ``loop``.
 
     ``reference``: a Python callable reference (runs in the plain loop), or None.
@@ -84,30 +85,45 @@ def _controller_stage(controller: Any, loop: str, reference: Any = None
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
     if reference is not None and loop == "compiled":
-        raise ValueError("loop = 'compiled' cannot call a reference given as a Python "
-                         "callable; it runs in the plain loop (loop = 'auto' or 'plain')")
-    if (loop != "plain" and callable(kernel) and reference is None
-            and getattr(controller, "reference_order", 1) == 1):
+        raise ValueError(
+            "loop = 'compiled' cannot call a reference given as a Python "
+            "callable; it runs in the plain loop (loop = 'auto' or 'plain')"
+        )
+    if (
+        loop != "plain"
+        and callable(kernel)
+        and reference is None
+        and getattr(controller, "reference_order", 1) == 1
+    ):
         try:
             with USER_CODE:
                 made = kernel()
             tick, cc, cs = made
-            return (compiled_tick(tick), np.ascontiguousarray(cc, dtype=np.float64),
-                    np.ascontiguousarray(cs, dtype=np.float64), True)
+            return (
+                compiled_tick(tick),
+                np.ascontiguousarray(cc, dtype=np.float64),
+                np.ascontiguousarray(cs, dtype=np.float64),
+                True,
+            )
         except BaseException as exc:  # noqa: BLE001 - user code: one line
             err = user_code_error(controller_name(controller), "kernel()", exc)
-            raise ControllerError(f"{err}; kernel() must return (tick, constants, state): a "
-                                  "numba function of the tick signature and two float "
-                                  "arrays (heli_mj.loop.kernel.tick_signature)") from None
+            raise ControllerError(
+                f"{err}; kernel() must return (tick, constants, state): a "
+                "numba function of the tick signature and two float "
+                "arrays (heli_mj.loop.kernel.tick_signature)"
+            ) from None
     if loop == "compiled":
-        raise ValueError("loop = 'compiled' needs a controller with kernel() (a compiled "
-                         "tick) and reference_order 1; Python controllers run in the plain "
-                         "loop")
+        raise ValueError(
+            "loop = 'compiled' needs a controller with kernel() (a compiled "
+            "tick) and reference_order 1; Python controllers run in the plain "
+            "loop"
+        )
     return PythonTick(controller, reference), np.zeros(0), np.zeros(0), False
 
 
-def _split_reference(reference: Any, reference_table: np.ndarray | None
-                     ) -> tuple[np.ndarray | None, Any]:
+def _split_reference(
+    reference: Any, reference_table: np.ndarray | None
+) -> tuple[np.ndarray | None, Any]:
     """``(segment table, Python callable)`` of ``simulate``'s ``reference`` argument."""
     if reference is None:
         return reference_table, None
@@ -127,17 +143,28 @@ class Episode:
     agent's action as the controller's output: the same numbers either way.
     """
 
-    def __init__(self, plant: Any, faults: Any, x0: np.ndarray, n: int, *, Ts: float,
-                 sensor: SensorChain = PAPER_SENSOR, seed: int = 0,
-                 command_path: CommandPath = NO_COMMAND_PATH,
-                 sensor_fault_table: np.ndarray | None = None,
-                 reference_table: np.ndarray | None = None,
-                 signal_shapes: dict[str, tuple[int, ...]] | None = None) -> None:
-        sft = (sensor_faults_module.empty_table() if sensor_fault_table is None
-               else sensor_fault_table)
+    def __init__(
+        self,
+        plant: Any,
+        faults: Any,
+        x0: np.ndarray,
+        n: int,
+        *,
+        Ts: float,
+        sensor: SensorChain = PAPER_SENSOR,
+        seed: int = 0,
+        command_path: CommandPath = NO_COMMAND_PATH,
+        sensor_fault_table: np.ndarray | None = None,
+        reference_table: np.ndarray | None = None,
+        signal_shapes: dict[str, tuple[int, ...]] | None = None,
+    ) -> None:
+        sft = (
+            sensor_faults_module.empty_table() if sensor_fault_table is None else sensor_fault_table
+        )
         ref = reference_module.empty_table() if reference_table is None else reference_table
         self.sft = np.ascontiguousarray(sft, dtype=np.float64).reshape(
-            -1, sensor_faults_module.TABLE_COLUMNS)
+            -1, sensor_faults_module.TABLE_COLUMNS
+        )
         self.ref = np.ascontiguousarray(ref, dtype=np.float64).reshape(-1, 5)
         self.Ts = float(Ts)
         self.n = int(n)
@@ -169,19 +196,64 @@ class Episode:
     def stage_args(self) -> tuple:
         """The arguments of :func:`run_block` after the controller's."""
         mj_arrays, warn, ix = self.pk.mj
-        return (self.sc, self.ss, self.noise, self.sft, self.burst, self.ref, self.mc, self.ms,
-                self.table, self.pk.pf, self.pk.x, self.ws, mj_arrays, warn, ix, self.iv,
-                self.cflags, self.rec, self.contact)
+        return (
+            self.sc,
+            self.ss,
+            self.noise,
+            self.sft,
+            self.burst,
+            self.ref,
+            self.mc,
+            self.ms,
+            self.table,
+            self.pk.pf,
+            self.pk.x,
+            self.ws,
+            mj_arrays,
+            warn,
+            ix,
+            self.iv,
+            self.cflags,
+            self.rec,
+            self.contact,
+        )
 
     def plain_block(self) -> Callable[..., tuple[int, int]]:
         """:func:`~heli_mj.loop.kernel.run_block` as Python for these arrays (its stages
         called through their compiled entry points, :func:`~heli_mj.loop.kernel.plain_run_block`)."""
         mj_arrays, warn, ix = self.pk.mj
         return plain_run_block(
-            (0, 0.0, self.pk.x, self.sc, self.ss, self.noise, self.sft, self.burst, self.ref,
-             self.ws[W_Y:W_R], self.ws[W_R:W_XN]),
-            (0, 0.0, self.ws, self.mc, self.ms, self.table, self.pk.pf, self.pk.x, mj_arrays,
-             warn, ix, self.iv, self.cflags, self.rec, self.contact))
+            (
+                0,
+                0.0,
+                self.pk.x,
+                self.sc,
+                self.ss,
+                self.noise,
+                self.sft,
+                self.burst,
+                self.ref,
+                self.ws[W_Y:W_R],
+                self.ws[W_R:W_XN],
+            ),
+            (
+                0,
+                0.0,
+                self.ws,
+                self.mc,
+                self.ms,
+                self.table,
+                self.pk.pf,
+                self.pk.x,
+                mj_arrays,
+                warn,
+                ix,
+                self.iv,
+                self.cflags,
+                self.rec,
+                self.contact,
+            ),
+        )
 
     # -- one period at a time (environments) ---------------------------------------
 
@@ -195,16 +267,41 @@ class Episode:
 
     def observe(self, k: int) -> None:
         """The measurement and reference of period ``k`` into :attr:`y` and :attr:`r`."""
-        observe(k, k * self.Ts, self.pk.x, self.sc, self.ss, self.noise, self.sft, self.burst,
-                self.ref, self.ws[W_Y:W_R], self.ws[W_R:W_XN])
+        observe(
+            k,
+            k * self.Ts,
+            self.pk.x,
+            self.sc,
+            self.ss,
+            self.noise,
+            self.sft,
+            self.burst,
+            self.ref,
+            self.ws[W_Y:W_R],
+            self.ws[W_R:W_XN],
+        )
 
     def actuate(self, k: int, u_ctrl: np.ndarray) -> int:
         """Period ``k`` with the controller's output ``u_ctrl``; returns the divergence code."""
         self.ws[W_UC:W_U0] = u_ctrl
         mj_arrays, warn, ix = self.pk.mj
-        return actuate(k, k * self.Ts, self.ws, self.mc, self.ms, self.table, self.pk.pf,
-                       self.pk.x, mj_arrays, warn, ix, self.iv, self.cflags, self.rec,
-                       self.contact)
+        return actuate(
+            k,
+            k * self.Ts,
+            self.ws,
+            self.mc,
+            self.ms,
+            self.table,
+            self.pk.pf,
+            self.pk.x,
+            mj_arrays,
+            warn,
+            ix,
+            self.iv,
+            self.cflags,
+            self.rec,
+            self.contact,
+        )
 
     def trajectory(self, rows: int) -> Trajectory:
         traj = self.layout.trajectory(self.rec, self.contact, rows, self.Ts)
@@ -297,9 +394,19 @@ def simulate(
     except BaseException as exc:  # noqa: BLE001 - user code: one line
         raise user_code_error(controller_name(controller), "reset()", exc) from None
     tick, cc, cs, compiled = _controller_stage(controller, loop, reference_fn)
-    ep = Episode(plant, faults, x0, n, Ts=Ts, sensor=sensor, seed=seed,
-                 command_path=command_path, sensor_fault_table=sensor_fault_table,
-                 reference_table=reference_table, signal_shapes=signal_shapes(controller))
+    ep = Episode(
+        plant,
+        faults,
+        x0,
+        n,
+        Ts=Ts,
+        sensor=sensor,
+        seed=seed,
+        command_path=command_path,
+        sensor_fault_table=sensor_fault_table,
+        reference_table=reference_table,
+        signal_shapes=signal_shapes(controller),
+    )
     # a travel runaway is a divergence unless the controller leaves travel free (the
     # paper's designs in the paper's task) and no reference asks for travel
     steered = reference_fn is not None or bool(np.any(ep.ref[:, 0] == 2))
@@ -340,9 +447,13 @@ def simulate(
             if pacer is not None:
                 pacer.wait(done)
             stop_now = stop_requested is not None and stop_requested()
-            rows, code = (ahead.result() if ahead is not None
-                          else (0, 0) if stop_now
-                          else block(done, min(done + block_size, n), *args))
+            rows, code = (
+                ahead.result()
+                if ahead is not None
+                else (0, 0)
+                if stop_now
+                else block(done, min(done + block_size, n), *args)
+            )
             if stop_now:
                 done += rows  # a block already computed ahead is kept: its rows are whole
                 interrupted = done < n  # unless it finished the run
@@ -371,14 +482,16 @@ def simulate(
     traj.x_final = pk.x.copy()
     traj.interrupted = interrupted
     traj.diverged = code != 0 or failed is not None
-    traj.meta.update({
-        "diverged_reason": failed or divergence_reason(code),
-        "controller_failed": failed,
-        "wall_s": time.perf_counter() - wall0,
-        "dt_control": Ts,
-        "duration_requested": float(duration),
-        "loop": "compiled" if compiled else "plain",
-    })
+    traj.meta.update(
+        {
+            "diverged_reason": failed or divergence_reason(code),
+            "controller_failed": failed,
+            "wall_s": time.perf_counter() - wall0,
+            "dt_control": Ts,
+            "duration_requested": float(duration),
+            "loop": "compiled" if compiled else "plain",
+        }
+    )
     if pacer is not None:
         traj.meta["realtime"] = pacer.metrics()
     if on_block is not None and flushed < traj.n:

@@ -59,9 +59,41 @@ from heli_mj_controllers.params import NOMINAL, HeliParams
 # Offsets of the packed float parameters of analytic_period.
 # P_CM and after: the reduced control model of a rig that has one (0: eq. (1) with travel;
 # heli_mj.plants.control_model): its nine coefficients and its thrust map.
-(P_JEPS, P_JP, P_KF, P_MH, P_LA, P_LH, P_G, P_UMAX, P_ELIM, P_PLIM, P_DS, P_H, P_SUB, P_J0,
- P_JC, P_JS, P_BL, P_MX, P_CM, P_CL, P_BLAM, P_AE1, P_AE2, P_CE, P_BE, P_AT, P_CT, P_BT,
- P_FSLOPE, P_KNEE, P_KNEE_R, P_RATIO, P_LEN) = range(33)
+(
+    P_JEPS,
+    P_JP,
+    P_KF,
+    P_MH,
+    P_LA,
+    P_LH,
+    P_G,
+    P_UMAX,
+    P_ELIM,
+    P_PLIM,
+    P_DS,
+    P_H,
+    P_SUB,
+    P_J0,
+    P_JC,
+    P_JS,
+    P_BL,
+    P_MX,
+    P_CM,
+    P_CL,
+    P_BLAM,
+    P_AE1,
+    P_AE2,
+    P_CE,
+    P_BE,
+    P_AT,
+    P_CT,
+    P_BT,
+    P_FSLOPE,
+    P_KNEE,
+    P_KNEE_R,
+    P_RATIO,
+    P_LEN,
+) = range(33)
 
 
 @dataclass(frozen=True)
@@ -136,8 +168,16 @@ def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[b
 apply_stops = jit(apply_stops)
 
 
-def accelerations(eps: float, p: float, eps_rate: float, lam_rate: float, u0: float, u1: float,
-                  t: float, pf: np.ndarray) -> tuple[float, float, float]:
+def accelerations(
+    eps: float,
+    p: float,
+    eps_rate: float,
+    lam_rate: float,
+    u0: float,
+    u1: float,
+    t: float,
+    pf: np.ndarray,
+) -> tuple[float, float, float]:
     """``(eps'', p'', lambda'')`` of the model above, with the paper's disturbance.
 
     ``eps_rate`` enters travel alone (the ``J_lambda'(eps) eps' lambda'`` term); elevation
@@ -148,14 +188,21 @@ def accelerations(eps: float, p: float, eps_rate: float, lam_rate: float, u0: fl
     w1 = ds * 0.01 * math.sin(5.0 * t)
     K_f, L_a = pf[P_KF], pf[P_LA]
     # M_x = 0 (the paper's rig) subtracts an exact 0.0: the same numbers bit for bit.
-    a_eps = (K_f * L_a * math.cos(p) * (u0 + u1) - pf[P_MH] * pf[P_G] * L_a * math.sin(eps)
-             - pf[P_MX] * pf[P_G] * math.cos(eps) + w0) / pf[P_JEPS]
+    a_eps = (
+        K_f * L_a * math.cos(p) * (u0 + u1)
+        - pf[P_MH] * pf[P_G] * L_a * math.sin(eps)
+        - pf[P_MX] * pf[P_G] * math.cos(eps)
+        + w0
+    ) / pf[P_JEPS]
     a_p = (K_f * pf[P_LH] * (u0 - u1) + w1) / pf[P_JP]
     c2, s2 = math.cos(2.0 * eps), math.sin(2.0 * eps)
     J_lam = pf[P_J0] + pf[P_JC] * c2 + pf[P_JS] * s2
     dJ_lam = 2.0 * (pf[P_JS] * c2 - pf[P_JC] * s2)  # d J_lambda / d eps
-    torque = (-K_f * L_a * math.cos(eps) * math.sin(p) * (u0 + u1)
-              + K_f * pf[P_LH] * math.sin(eps) * (u0 - u1) - pf[P_BL] * lam_rate)
+    torque = (
+        -K_f * L_a * math.cos(eps) * math.sin(p) * (u0 + u1)
+        + K_f * pf[P_LH] * math.sin(eps) * (u0 - u1)
+        - pf[P_BL] * lam_rate
+    )
     a_lam = (torque - dJ_lam * eps_rate * lam_rate) / J_lam
     return a_eps, a_p, a_lam
 
@@ -163,17 +210,30 @@ def accelerations(eps: float, p: float, eps_rate: float, lam_rate: float, u0: fl
 accelerations = jit(accelerations)
 
 
-def control_model_accelerations(eps: float, p: float, eps_rate: float, p_rate: float,
-                                lam_rate: float, fs: float, fd: float, t: float,
-                                pf: np.ndarray) -> tuple[float, float, float]:
+def control_model_accelerations(
+    eps: float,
+    p: float,
+    eps_rate: float,
+    p_rate: float,
+    lam_rate: float,
+    fs: float,
+    fd: float,
+    t: float,
+    pf: np.ndarray,
+) -> tuple[float, float, float]:
     """``(eps'', p'', lambda'')`` of the benchmark's reduced control model (Brentari et al.
     2018, eq. 5) with the scaled forces ``fs = f~1 + f~2``, ``fd = f~1 - f~2`` and the
     paper's disturbance torques over the rig's inertias."""
     ds = pf[P_DS]
     w0 = ds * 0.01 * math.sin(10.0 * t) / pf[P_JEPS]
     w1 = ds * 0.01 * math.sin(5.0 * t) / pf[P_JP]
-    a_eps = (-pf[P_AE1] * math.sin(eps) - pf[P_AE2] * math.sin(eps) * math.cos(p)
-             - pf[P_CE] * eps_rate + pf[P_BE] * math.cos(p) * fs + w0)
+    a_eps = (
+        -pf[P_AE1] * math.sin(eps)
+        - pf[P_AE2] * math.sin(eps) * math.cos(p)
+        - pf[P_CE] * eps_rate
+        + pf[P_BE] * math.cos(p) * fs
+        + w0
+    )
     a_p = -pf[P_AT] * math.cos(eps) * math.sin(p) - pf[P_CT] * p_rate + pf[P_BT] * fd + w1
     a_lam = -pf[P_CL] * lam_rate - pf[P_BLAM] * math.cos(eps) * math.sin(p) * fs
     return a_eps, a_p, a_lam
@@ -182,9 +242,19 @@ def control_model_accelerations(eps: float, p: float, eps_rate: float, p_rate: f
 control_model_accelerations = jit(control_model_accelerations)
 
 
-def _accelerations(eps: float, p: float, eps_rate: float, p_rate: float, lam_rate: float,
-                   ua: float, ub: float, fs: float, fd: float, t: float,
-                   pf: np.ndarray) -> tuple[float, float, float]:
+def _accelerations(
+    eps: float,
+    p: float,
+    eps_rate: float,
+    p_rate: float,
+    lam_rate: float,
+    ua: float,
+    ub: float,
+    fs: float,
+    fd: float,
+    t: float,
+    pf: np.ndarray,
+) -> tuple[float, float, float]:
     """The model of ``pf``: eq. (1) with travel, or a rig's reduced control model."""
     if pf[P_CM] != 0.0:
         return control_model_accelerations(eps, p, eps_rate, p_rate, lam_rate, fs, fd, t, pf)
@@ -194,8 +264,16 @@ def _accelerations(eps: float, p: float, eps_rate: float, p_rate: float, lam_rat
 _accelerations = jit(_accelerations)
 
 
-def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stops: bool,
-                    x_next: np.ndarray, u_out: np.ndarray, contact: np.ndarray) -> int:
+def analytic_period(
+    t: float,
+    v: np.ndarray,
+    x: np.ndarray,
+    pf: np.ndarray,
+    stops: bool,
+    x_next: np.ndarray,
+    u_out: np.ndarray,
+    contact: np.ndarray,
+) -> int:
     """One control period from ``x`` with ``v`` held: RK4 substeps, stops, saturation.
 
     Writes the state at the end of the period into ``x_next``, the saturated input into
@@ -224,14 +302,17 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
         e0, e1, e2, e3, e4, e5 = x_next[0], x_next[1], x_next[2], x_next[3], x_next[4], x_next[5]
         a2, a3, a5 = _accelerations(e0, e1, e2, e3, e5, ua, ub, fs, fd, ts, pf)
         k20, k21, k25 = e2 + 0.5 * h * a2, e3 + 0.5 * h * a3, e5 + 0.5 * h * a5
-        b2, b3, b5 = _accelerations(e0 + 0.5 * h * e2, e1 + 0.5 * h * e3, k20, k21, k25, ua,
-                                    ub, fs, fd, ts + 0.5 * h, pf)
+        b2, b3, b5 = _accelerations(
+            e0 + 0.5 * h * e2, e1 + 0.5 * h * e3, k20, k21, k25, ua, ub, fs, fd, ts + 0.5 * h, pf
+        )
         k30, k31, k35 = e2 + 0.5 * h * b2, e3 + 0.5 * h * b3, e5 + 0.5 * h * b5
-        c2, c3, c5 = _accelerations(e0 + 0.5 * h * k20, e1 + 0.5 * h * k21, k30, k31, k35, ua,
-                                    ub, fs, fd, ts + 0.5 * h, pf)
+        c2, c3, c5 = _accelerations(
+            e0 + 0.5 * h * k20, e1 + 0.5 * h * k21, k30, k31, k35, ua, ub, fs, fd, ts + 0.5 * h, pf
+        )
         k40, k41, k45 = e2 + h * c2, e3 + h * c3, e5 + h * c5
-        d2, d3, d5 = _accelerations(e0 + h * k30, e1 + h * k31, k40, k41, k45, ua, ub, fs, fd,
-                                    ts + h, pf)
+        d2, d3, d5 = _accelerations(
+            e0 + h * k30, e1 + h * k31, k40, k41, k45, ua, ub, fs, fd, ts + h, pf
+        )
         x_next[0] = e0 + (h / 6.0) * (e2 + 2.0 * k20 + 2.0 * k30 + k40)
         x_next[1] = e1 + (h / 6.0) * (e3 + 2.0 * k21 + 2.0 * k31 + k41)
         x_next[2] = e2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
@@ -250,12 +331,25 @@ def analytic_period(t: float, v: np.ndarray, x: np.ndarray, pf: np.ndarray, stop
 analytic_period = jit(analytic_period)
 
 
-def pack_params(params: HeliParams, travel: TravelModel, dt: float, substeps: int,
-                disturbance_scale: float, arm_moment: float = 0.0,
-                control_model: ControlModel | None = None) -> np.ndarray:
+def pack_params(
+    params: HeliParams,
+    travel: TravelModel,
+    dt: float,
+    substeps: int,
+    disturbance_scale: float,
+    arm_moment: float = 0.0,
+    control_model: ControlModel | None = None,
+) -> np.ndarray:
     pf = np.zeros(P_LEN)
     pf[[P_JEPS, P_JP, P_KF, P_MH, P_LA, P_LH, P_G]] = (
-        params.J_eps, params.J_p, params.K_f, params.m_h, params.L_a, params.L_h, params.g)
+        params.J_eps,
+        params.J_p,
+        params.K_f,
+        params.m_h,
+        params.L_a,
+        params.L_h,
+        params.g,
+    )
     pf[P_UMAX], pf[P_ELIM], pf[P_PLIM] = params.u_max, params.elev_limit, params.pitch_limit
     pf[P_DS], pf[P_H], pf[P_SUB] = disturbance_scale, dt, substeps
     pf[P_J0], pf[P_JC], pf[P_JS], pf[P_BL] = travel.J0, travel.Jc, travel.Js, travel.damping
@@ -264,9 +358,22 @@ def pack_params(params: HeliParams, travel: TravelModel, dt: float, substeps: in
         cm = control_model
         pf[P_CM] = 1.0
         pf[[P_CL, P_BLAM, P_AE1, P_AE2, P_CE, P_BE, P_AT, P_CT, P_BT]] = (
-            cm.c_l, cm.b_l, cm.a_e1, cm.a_e2, cm.c_e, cm.b_e, cm.a_t, cm.c_t, cm.b_t)
-        pf[[P_FSLOPE, P_KNEE, P_KNEE_R, P_RATIO]] = (cm.force_slope, cm.knee, cm.knee_reverse,
-                                                    cm.reverse_ratio)
+            cm.c_l,
+            cm.b_l,
+            cm.a_e1,
+            cm.a_e2,
+            cm.c_e,
+            cm.b_e,
+            cm.a_t,
+            cm.c_t,
+            cm.b_t,
+        )
+        pf[[P_FSLOPE, P_KNEE, P_KNEE_R, P_RATIO]] = (
+            cm.force_slope,
+            cm.knee,
+            cm.knee_reverse,
+            cm.reverse_ratio,
+        )
     return pf
 
 
@@ -283,10 +390,17 @@ class AnalyticPlant:
     name = "analytic"
     extra_signals: dict[str, tuple[int, ...]] = {}
 
-    def __init__(self, params: HeliParams = NOMINAL, dt_control: float = 1e-3,
-                 dt: float = 1e-3, disturbance_scale: float = 1.0, stops: bool = True,
-                 travel: TravelModel = NOMINAL_TRAVEL, arm_moment: float = 0.0,
-                 control_model: ControlModel | None = None) -> None:
+    def __init__(
+        self,
+        params: HeliParams = NOMINAL,
+        dt_control: float = 1e-3,
+        dt: float = 1e-3,
+        disturbance_scale: float = 1.0,
+        stops: bool = True,
+        travel: TravelModel = NOMINAL_TRAVEL,
+        arm_moment: float = 0.0,
+        control_model: ControlModel | None = None,
+    ) -> None:
         substeps = dt_control / dt if dt > 0 else 0.0  # dt <= 0 (or NaN): refused below
         if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise ValueError(
@@ -301,8 +415,15 @@ class AnalyticPlant:
         self.stops = stops
         self.arm_moment = float(arm_moment)
         self.control_model = control_model
-        self.pf = pack_params(params, travel, self.dt, self.substeps, self.disturbance_scale,
-                              self.arm_moment, control_model)
+        self.pf = pack_params(
+            params,
+            travel,
+            self.dt,
+            self.substeps,
+            self.disturbance_scale,
+            self.arm_moment,
+            control_model,
+        )
         self.x = np.zeros(6)
         self._x_next = np.zeros(6)
         self._u = np.zeros(2)
@@ -327,8 +448,16 @@ class AnalyticPlant:
 
     def step(self, t: float, v: np.ndarray) -> None:
         """Advance one control period with ``v`` held (the loop's own period function)."""
-        analytic_period(float(t), np.ascontiguousarray(v, dtype=np.float64), self.x, self.pf,
-                        self.stops, self._x_next, self._u, self._contact)
+        analytic_period(
+            float(t),
+            np.ascontiguousarray(v, dtype=np.float64),
+            self.x,
+            self.pf,
+            self.stops,
+            self._x_next,
+            self._u,
+            self._contact,
+        )
         self.x, self._x_next = self._x_next, self.x
 
     def applied(self) -> np.ndarray:

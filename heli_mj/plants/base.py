@@ -56,15 +56,14 @@ def divergence_reason(code: int) -> str | None:
         ANGLE_RUNAWAY: "runaway: an angle exceeded pi",
         CONTROL_NOT_FINITE: "controller output is not finite",
         TRAVEL_RUNAWAY: f"runaway: travel rate exceeded {TRAVEL_RATE_LIMIT:.4g} rad/s "
-                        f"({TRAVEL_RATE_LIMIT / (2 * math.pi):g} turns/s)",
+        f"({TRAVEL_RATE_LIMIT / (2 * math.pi):g} turns/s)",
         TRAVEL_TURNS: f"runaway: travel exceeded {TRAVEL_TURNS_LIMIT:g} turns "
-                      f"({360 * TRAVEL_TURNS_LIMIT:g} deg)",
+        f"({360 * TRAVEL_TURNS_LIMIT:g} deg)",
     }.get(code, f"diverged (code {code})")
 
 
 @jit
-def divergence_code(x: np.ndarray, u0a: float, u0b: float, stops: bool,
-                    travel: bool = True) -> int:
+def divergence_code(x: np.ndarray, u0a: float, u0b: float, stops: bool, travel: bool = True) -> int:
     """0 while the run is sane, else a divergence code (see :func:`divergence_reason`).
 
     ``x`` is the state (4 or 6 entries); without stops, an angle beyond pi is a runaway
@@ -133,5 +132,6 @@ def full_state(x0: np.ndarray) -> np.ndarray:
         return np.concatenate([x0, np.zeros(2)])
     if x0.shape == (6,):
         return x0.copy()
-    raise ValueError(f"x0: expected 4 or 6 values [eps, p, eps', p'(, lambda, lambda')], "
-                     f"found {x0.shape[0]}")
+    raise ValueError(
+        f"x0: expected 4 or 6 values [eps, p, eps', p'(, lambda, lambda')], found {x0.shape[0]}"
+    )

@@ -43,8 +43,21 @@ from heli_mj_controllers.params import NOMINAL, HeliParams
 # Offsets of the float parameters of mujoco_period.
 # Q_MAP: 1 when the thrust map is not linear (heli_mj.actuation.thrust_map), its knees
 # and reverse slope ratio after it.
-(Q_DS, Q_SUB, Q_LO0, Q_HI0, Q_LO1, Q_HI1, Q_GAIN0, Q_GAIN1, Q_MAP, Q_KNEE, Q_KNEE_R, Q_RATIO,
- Q_LEN) = range(13)
+(
+    Q_DS,
+    Q_SUB,
+    Q_LO0,
+    Q_HI0,
+    Q_LO1,
+    Q_HI1,
+    Q_GAIN0,
+    Q_GAIN1,
+    Q_MAP,
+    Q_KNEE,
+    Q_KNEE_R,
+    Q_RATIO,
+    Q_LEN,
+) = range(13)
 # Integer indices: qpos elevation, pitch, travel; qvel elevation, pitch, travel;
 # actuator front, back; sensordata elevation limit, pitch limit.
 I_QE, I_QP, I_QT, I_VE, I_VP, I_VT, I_AF, I_AB, I_LE, I_LP, I_LEN = range(11)
@@ -99,8 +112,15 @@ def mujoco_placeholders() -> tuple:
     return arrays, np.zeros(16, dtype=np.int32)[::2], np.zeros(I_LEN, dtype=np.int64)
 
 
-def mujoco_before(t: float, v: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray, ix: np.ndarray,
-                  pf: np.ndarray, u_out: np.ndarray) -> None:
+def mujoco_before(
+    t: float,
+    v: np.ndarray,
+    ctrl: np.ndarray,
+    qfrc: np.ndarray,
+    ix: np.ndarray,
+    pf: np.ndarray,
+    u_out: np.ndarray,
+) -> None:
     """What a period sets before MuJoCo steps: ``ctrl = v``, the disturbance torques, and
     the applied (clamped) input into ``u_out``."""
     u_out[0] = min(max(v[0], pf[Q_LO0]), pf[Q_HI0])
@@ -119,9 +139,18 @@ def mujoco_before(t: float, v: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray, i
 mujoco_before = jit(mujoco_before)
 
 
-def mujoco_after(qpos: np.ndarray, qvel: np.ndarray, sdata: np.ndarray, actf: np.ndarray,
-                 warn: np.ndarray, ix: np.ndarray, pf: np.ndarray, x_next: np.ndarray,
-                 contact: np.ndarray, extra: np.ndarray) -> int:
+def mujoco_after(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    sdata: np.ndarray,
+    actf: np.ndarray,
+    warn: np.ndarray,
+    ix: np.ndarray,
+    pf: np.ndarray,
+    x_next: np.ndarray,
+    contact: np.ndarray,
+    extra: np.ndarray,
+) -> int:
     """What a period reads after MuJoCo stepped: the state, the stops, the rig's signals.
 
     Returns 0, or ``MUJOCO_WARNING + i`` when MuJoCo raised warning ``i``.
@@ -149,11 +178,26 @@ def mujoco_after(qpos: np.ndarray, qvel: np.ndarray, sdata: np.ndarray, actf: np
 mujoco_after = jit(mujoco_after)
 
 
-def mujoco_period(t: float, v: np.ndarray, step: int, m_addr: int, d_addr: int,
-                  qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray,
-                  sdata: np.ndarray, actf: np.ndarray, warn: np.ndarray, ix: np.ndarray,
-                  pf: np.ndarray, x_next: np.ndarray, u_out: np.ndarray, contact: np.ndarray,
-                  extra: np.ndarray) -> int:
+def mujoco_period(
+    t: float,
+    v: np.ndarray,
+    step: int,
+    m_addr: int,
+    d_addr: int,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    ctrl: np.ndarray,
+    qfrc: np.ndarray,
+    sdata: np.ndarray,
+    actf: np.ndarray,
+    warn: np.ndarray,
+    ix: np.ndarray,
+    pf: np.ndarray,
+    x_next: np.ndarray,
+    u_out: np.ndarray,
+    contact: np.ndarray,
+    extra: np.ndarray,
+) -> int:
     """One control period of the rig with ``v`` held (see the module docstring):
     :func:`mujoco_before`, MuJoCo's ``mj_step`` once per physics step, :func:`mujoco_after`.
     """
@@ -172,10 +216,17 @@ class MujocoPlant:
     name = "mujoco"
     extra_signals = EXTRA_SIGNALS
 
-    def __init__(self, params: HeliParams = NOMINAL, *, mismatch: Any = None,
-                 dt_control: float = 1e-3, timestep: float | None = None,
-                 disturbance_scale: float = 1.0, model: mujoco.MjModel | None = None,
-                 preset: Any = "paper") -> None:
+    def __init__(
+        self,
+        params: HeliParams = NOMINAL,
+        *,
+        mismatch: Any = None,
+        dt_control: float = 1e-3,
+        timestep: float | None = None,
+        disturbance_scale: float = 1.0,
+        model: mujoco.MjModel | None = None,
+        preset: Any = "paper",
+    ) -> None:
         from heli_mj.plants.rig import build_model, effective_mismatch
 
         mm = effective_mismatch(preset, mismatch)
@@ -187,8 +238,9 @@ class MujocoPlant:
         h = float(model.opt.timestep)
         substeps = dt_control / h
         if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
-            raise ValueError(f"control period {dt_control} s must be a whole number of physics "
-                             f"steps of {h} s")
+            raise ValueError(
+                f"control period {dt_control} s must be a whole number of physics steps of {h} s"
+            )
         self.dt_control = float(dt_control)
         self.h = h
         self.substeps = int(round(substeps))
@@ -198,13 +250,25 @@ class MujocoPlant:
         self.vadr = {name: int(jt.dofadr[0]) for name, jt in j.items()}
         self.act = np.array([model.actuator("front").id, model.actuator("back").id])
         self.ctrlrange = model.actuator_ctrlrange[self.act].copy()
-        self.limit_sensors = [self._sensor_slice(f"{name}_limit_force") for name in
-                              ("elevation", "pitch")]
+        self.limit_sensors = [
+            self._sensor_slice(f"{name}_limit_force") for name in ("elevation", "pitch")
+        ]
         self.thrust_gain = model.actuator_gear[self.act, 2].copy()  # N per unit actuator force
-        self.ix = np.array([self.qadr["elevation"], self.qadr["pitch"], self.qadr["travel"],
-                            self.vadr["elevation"], self.vadr["pitch"], self.vadr["travel"],
-                            self.act[0], self.act[1], self.limit_sensors[0],
-                            self.limit_sensors[1]], dtype=np.int64)
+        self.ix = np.array(
+            [
+                self.qadr["elevation"],
+                self.qadr["pitch"],
+                self.qadr["travel"],
+                self.vadr["elevation"],
+                self.vadr["pitch"],
+                self.vadr["travel"],
+                self.act[0],
+                self.act[1],
+                self.limit_sensors[0],
+                self.limit_sensors[1],
+            ],
+            dtype=np.int64,
+        )
         pf = np.zeros(Q_LEN)
         pf[Q_DS], pf[Q_SUB] = self.disturbance_scale, self.substeps
         pf[Q_LO0], pf[Q_HI0] = self.ctrlrange[0]
@@ -233,10 +297,16 @@ class MujocoPlant:
         m, d = self.model, self.data
         x0 = full_state(x0)
         mujoco.mj_resetData(m, d)
-        for i, (name, arr, adr) in enumerate((
-                ("elevation", d.qpos, self.qadr), ("pitch", d.qpos, self.qadr),
-                ("elevation", d.qvel, self.vadr), ("pitch", d.qvel, self.vadr),
-                ("travel", d.qpos, self.qadr), ("travel", d.qvel, self.vadr))):
+        for i, (name, arr, adr) in enumerate(
+            (
+                ("elevation", d.qpos, self.qadr),
+                ("pitch", d.qpos, self.qadr),
+                ("elevation", d.qvel, self.vadr),
+                ("pitch", d.qvel, self.vadr),
+                ("travel", d.qpos, self.qadr),
+                ("travel", d.qvel, self.vadr),
+            )
+        ):
             arr[adr[name]] = x0[i]
         mujoco.mj_forward(m, d)
         self.x[:] = x0
@@ -254,17 +324,38 @@ class MujocoPlant:
     def kernel(self) -> PlantKernel:
         d = self.data
         arrays = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.actuator_force)
-        return PlantKernel(True, self.pf, self.x, True, (arrays, d.warning.number, self.ix),
-                           (mj_step_c(), self.model._address, d._address))
+        return PlantKernel(
+            True,
+            self.pf,
+            self.x,
+            True,
+            (arrays, d.warning.number, self.ix),
+            (mj_step_c(), self.model._address, d._address),
+        )
 
     def step(self, t: float, v: np.ndarray) -> None:
         """Advance one control period with ``v`` held (the loop's own period function)."""
         d = self.data
-        self._code = mujoco_period(float(t), np.ascontiguousarray(v, dtype=np.float64),
-                                   mj_step_c(), self.model._address, d._address, d.qpos, d.qvel,
-                                   d.ctrl, d.qfrc_applied, d.sensordata, d.actuator_force,
-                                   d.warning.number, self.ix, self.pf, self._x_next, self._u,
-                                   self._contact, self._extra)
+        self._code = mujoco_period(
+            float(t),
+            np.ascontiguousarray(v, dtype=np.float64),
+            mj_step_c(),
+            self.model._address,
+            d._address,
+            d.qpos,
+            d.qvel,
+            d.ctrl,
+            d.qfrc_applied,
+            d.sensordata,
+            d.actuator_force,
+            d.warning.number,
+            self.ix,
+            self.pf,
+            self._x_next,
+            self._u,
+            self._contact,
+            self._extra,
+        )
         self.x[:] = self._x_next
 
     def applied(self) -> np.ndarray:

@@ -106,8 +106,10 @@ def fit_arm(m_heli: float, L_a: float, L_w: float, J_eps: float, M_x: float) -> 
     needs a negative arm mass or a counterweight of no mass.
     """
     if not all(math.isfinite(v) for v in (m_heli, L_a, L_w, J_eps, M_x)):
-        raise PresetError(f"fit_arm: expected finite numbers, got m_heli={m_heli}, L_a={L_a}, "
-                          f"L_w={L_w}, J_eps={J_eps}, M_x={M_x}")
+        raise PresetError(
+            f"fit_arm: expected finite numbers, got m_heli={m_heli}, L_a={L_a}, "
+            f"L_w={L_w}, J_eps={J_eps}, M_x={M_x}"
+        )
     if L_a <= 0.0 or L_w <= 0.0:
         raise PresetError(f"fit_arm: L_a={L_a} m and L_w={L_w} m must be positive")
     front = (J_eps + M_x * L_w) / (L_a * (L_a + L_w))  # kg at L_a
@@ -116,7 +118,8 @@ def fit_arm(m_heli: float, L_a: float, L_w: float, J_eps: float, M_x: float) -> 
         raise PresetError(
             f"fit_arm: J_eps={J_eps} kg m^2 and M_x={M_x} kg m need {front:.6g} kg at L_a "
             f"(helicopter {m_heli} kg) and {m_cw:.6g} kg at L_w: no layout with a "
-            f"non-negative arm mass and a counterweight")
+            f"non-negative arm mass and a counterweight"
+        )
     return ArmLayout(m_heli=m_heli, m_cw=m_cw, L_w=L_w, m_arm=front - m_heli)
 
 
@@ -144,16 +147,20 @@ class LumpedLayout:
 
     def elevation_inertia(self) -> float:
         """About the elevation axis at pitch 0, kg m^2."""
-        return (self.m1 * (self.l1**2 + self.d1**2) + self.m2 * self.l2**2
-                + self.m3 * (self.l2**2 + self.d2**2))
+        return (
+            self.m1 * (self.l1**2 + self.d1**2)
+            + self.m2 * self.l2**2
+            + self.m3 * (self.l2**2 + self.d2**2)
+        )
 
     def pitch_inertia(self) -> float:
         """About the pitch axis, kg m^2: ``m3 (l3^2 + d2^2)``."""
         return self.m3 * (self.l3**2 + self.d2**2)
 
 
-def balanced_lumped(m2: float, m3: float, l1: float, l2: float, l3: float, d1: float,
-                    d2: float) -> LumpedLayout:
+def balanced_lumped(
+    m2: float, m3: float, l1: float, l2: float, l3: float, d1: float, d2: float
+) -> LumpedLayout:
     """The layout with ``m1 = (l2 / l1)(m2 + m3)`` (level at rest without thrust)."""
     return LumpedLayout(m1=l2 / l1 * (m2 + m3), m2=m2, m3=m3, l1=l1, l2=l2, l3=l3, d1=d1, d2=d2)
 
@@ -197,10 +204,13 @@ class RigPreset:
         if not self.control_model:
             return None
         e = self.mismatch_defaults()
-        return {**dict(self.control_model), "force_slope": self.params.K_f / self.force_scale,
-                "knee": e.get("thrust_knee_V", 0.0),
-                "knee_reverse": e.get("thrust_knee_reverse_V", 0.0),
-                "reverse_ratio": e.get("thrust_reverse_ratio", 1.0)}
+        return {
+            **dict(self.control_model),
+            "force_slope": self.params.K_f / self.force_scale,
+            "knee": e.get("thrust_knee_V", 0.0),
+            "knee_reverse": e.get("thrust_knee_reverse_V", 0.0),
+            "reverse_ratio": e.get("thrust_reverse_ratio", 1.0),
+        }
 
     # -- the model -------------------------------------------------------------
 
@@ -212,7 +222,8 @@ class RigPreset:
             raise PresetError(
                 f"{', '.join(fixed)}: the {self.name} rig's "
                 f"{'inertia and geometry follow' if len(fixed) > 1 else 'value follows'} from "
-                f"its masses (assets/README.md); it takes {', '.join(self.free)}")
+                f"its masses (assets/README.md); it takes {', '.join(self.free)}"
+            )
         return self.params.replace(**overrides) if overrides else self.params
 
     @property
@@ -251,17 +262,20 @@ class RigPreset:
             return {"J_eps": p.J_eps, "J_p": p.J_p}
         if isinstance(self.layout, LumpedLayout):
             lay = self.layout
-            J_travel = (YOKE_IZZ + lay.m1 * lay.l1**2 + (lay.m2 + lay.m3) * lay.l2**2
-                        + lay.m3 * lay.l3**2)
-            return {"J_eps": lay.elevation_inertia(), "J_p": lay.pitch_inertia(),
-                    "J_travel": J_travel}
+            J_travel = (
+                YOKE_IZZ + lay.m1 * lay.l1**2 + (lay.m2 + lay.m3) * lay.l2**2 + lay.m3 * lay.l3**2
+            )
+            return {
+                "J_eps": lay.elevation_inertia(),
+                "J_p": lay.pitch_inertia(),
+                "J_travel": J_travel,
+            }
         lay = self.layout
         J_eps = lay.point_inertia(p.L_a)
         J_p = lay.m_heli * p.L_h**2
         return {"J_eps": J_eps, "J_p": J_p, "J_travel": J_eps + J_p}
 
-    def travel_inertia(self, params: HeliParams | None = None
-                       ) -> tuple[float, float, float] | None:
+    def travel_inertia(self, params: HeliParams | None = None) -> tuple[float, float, float] | None:
         """``(J0, Jc, Js)`` of the travel inertia ``J0 + Jc cos 2eps + Js sin 2eps`` at pitch
         0, kg m^2, for :class:`heli_mj.plants.analytic.TravelModel`; ``None``: the paper
         rig's (the analytic plant's default, fitted to ``assets/heli3dof.xml``).
@@ -279,17 +293,22 @@ class RigPreset:
             # Points at x_i, z_i (arm frame, pitch 0): r^2 = (x cos eps - z sin eps)^2 +
             # y^2, so J0 = J_yoke + sum (m (x^2 + z^2) / 2 + m y^2), Jc = sum m (x^2 - z^2) / 2,
             # Js = -sum m x z.
-            pts = ((lay.m1, -lay.l1, 0.0, -lay.d1), (lay.m2, lay.l2, 0.0, 0.0),
-                   (lay.m3, lay.l2, lay.l3, -lay.d2))
+            pts = (
+                (lay.m1, -lay.l1, 0.0, -lay.d1),
+                (lay.m2, lay.l2, 0.0, 0.0),
+                (lay.m3, lay.l2, lay.l3, -lay.d2),
+            )
             J0 = YOKE_IZZ + sum(m * (x * x + z * z) / 2.0 + m * y * y for m, x, y, z in pts)
             Jc = sum(m * (x * x - z * z) / 2.0 for m, x, y, z in pts)
             Js = -sum(m * x * z for m, x, y, z in pts)
             return (J0, Jc, Js)
         # (m x^2, Ixx, Izz) of the helicopter (ixx = izz = J_p: motors at +-y), the arm's
         # point mass and the counterweight (a cylinder with its axis vertical).
-        parts = ((lay.m_heli * p.L_a**2, p.J_p, p.J_p),
-                 (lay.m_arm * p.L_a**2, 0.0, 0.0),
-                 (lay.m_cw * lay.L_w**2, lay.m_cw * CW_K2_LATERAL, lay.m_cw * CW_K2_AXIAL))
+        parts = (
+            (lay.m_heli * p.L_a**2, p.J_p, p.J_p),
+            (lay.m_arm * p.L_a**2, 0.0, 0.0),
+            (lay.m_cw * lay.L_w**2, lay.m_cw * CW_K2_LATERAL, lay.m_cw * CW_K2_AXIAL),
+        )
         J0 = YOKE_IZZ + sum(mx2 + ixx + izz for mx2, ixx, izz in parts) / 2.0
         Jc = sum(mx2 + izz - ixx for mx2, ixx, izz in parts) / 2.0
         return (J0, Jc, 0.0)
@@ -305,13 +324,18 @@ class RigPreset:
         return {"limit_V": self.command_limit_V}
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "params": self.params.to_dict(),
-                "layout": None if self.layout is None else vars(self.layout).copy(),
-                **({"effects": dict(self.effects)} if self.effects else {}),
-                "arm_moment_kg_m": self.arm_moment, "trim_voltage_V": self.trim_voltage(),
-                "encoder_counts": list(self.encoder_counts),
-                "command_limit_V": self.command_limit_V, "sample_rate_hz": self.sample_rate_hz,
-                "about": self.about}
+        return {
+            "name": self.name,
+            "params": self.params.to_dict(),
+            "layout": None if self.layout is None else vars(self.layout).copy(),
+            **({"effects": dict(self.effects)} if self.effects else {}),
+            "arm_moment_kg_m": self.arm_moment,
+            "trim_voltage_V": self.trim_voltage(),
+            "encoder_counts": list(self.encoder_counts),
+            "command_limit_V": self.command_limit_V,
+            "sample_rate_hz": self.sample_rate_hz,
+            "about": self.about,
+        }
 
 
 # ---------------------------------------------------------------------------
@@ -344,8 +368,9 @@ QUANSER_ARM_MOMENT = abs(QUANSER_M_HELI * QUANSER_L_A - QUANSER_M_CW * QUANSER_L
 
 #: The helicopter as published (1.15 kg at L_a), an arm mass at L_a (0.150 kg) and the
 #: counterweight (1.573 kg at L_w) that keep Quanser's J_e and give +|M_x|.
-QUANSER_LAYOUT = fit_arm(QUANSER_M_HELI, QUANSER_L_A, QUANSER_L_W, QUANSER_J_EPS,
-                         QUANSER_ARM_MOMENT)
+QUANSER_LAYOUT = fit_arm(
+    QUANSER_M_HELI, QUANSER_L_A, QUANSER_L_W, QUANSER_J_EPS, QUANSER_ARM_MOMENT
+)
 
 
 def _quanser_params() -> HeliParams:
@@ -372,9 +397,9 @@ QUANSER = RigPreset(
     sample_rate_hz=500.0,
     fixed=("J_eps", "m_h", "L_a"),
     about="Quanser's published 3-DOF helicopter: configuration file (helicopter mass, arms, "
-          "K_f, encoders, J_e), compiled model (trim +7.46 V: nose heavy; arm and "
-          "counterweight masses fitted to it), lab set-up file (amplifier, rate), product "
-          "sheet (ranges)",
+    "K_f, encoders, J_e), compiled model (trim +7.46 V: nose heavy; arm and "
+    "counterweight masses fitted to it), lab set-up file (amplifier, rate), product "
+    "sheet (ranges)",
 )
 
 # -- trento: the identified benchmark rig (Brentari, Bosetti, Queinnec, Zaccarian 2018,
@@ -382,8 +407,9 @@ QUANSER = RigPreset(
 #    numbers of its parameters.mat, docs/rigs.md) ---------------------------------------
 
 #: Table II / parameters.mat: lengths m, masses kg.
-TRENTO_LAYOUT = balanced_lumped(m2=1.00337277, m3=0.77109008, l1=0.52, l2=0.65, l3=0.18,
-                                d1=0.192, d2=0.00285)
+TRENTO_LAYOUT = balanced_lumped(
+    m2=1.00337277, m3=0.77109008, l1=0.52, l2=0.65, l3=0.18, d1=0.192, d2=0.00285
+)
 #: Input scale c: N of thrust per scaled unit (parameters.mat ``input``). The benchmark's
 #: scaled force is 1 at 10 V total; c f~ in N (not f~ / c) is what makes its mechanical
 #: and control models agree statically (b~_e = l2 c / J_eps to 2 %, docs/rigs.md).
@@ -396,9 +422,17 @@ TRENTO_P2_NEG, TRENTO_V_SN = 0.0241083, -1.0
 TRENTO_R_LAMBDA, TRENTO_R_EPS, TRENTO_R_THETA = 0.25, 0.05, 0.0031
 TRENTO_K_GF = -0.0676
 #: Table I: the reduced control model's lumped coefficients (eq. 5).
-TRENTO_CONTROL_MODEL = (("c_l", 0.27372405), ("b_l", 0.25748517), ("a_e1", 2.35558829),
-                        ("a_e2", 0.79899417), ("c_e", 0.05373498), ("b_e", 0.56496232),
-                        ("a_t", 0.85866291), ("c_t", 0.04816904), ("b_t", 7.33999296))
+TRENTO_CONTROL_MODEL = (
+    ("c_l", 0.27372405),
+    ("b_l", 0.25748517),
+    ("a_e1", 2.35558829),
+    ("a_e2", 0.79899417),
+    ("c_e", 0.05373498),
+    ("b_e", 0.56496232),
+    ("a_t", 0.85866291),
+    ("c_t", 0.04816904),
+    ("b_t", 7.33999296),
+)
 
 
 def _trento_map() -> tuple[float, float, float, float]:
@@ -429,10 +463,16 @@ def _trento_params() -> HeliParams:
 
 def _trento_effects() -> tuple[tuple[str, float], ...]:
     _, knee, knee_rev, ratio = _trento_map()
-    return (("travel_damping", TRENTO_R_LAMBDA), ("elev_damping", TRENTO_R_EPS),
-            ("pitch_damping", TRENTO_R_THETA), ("drag_torque_front", TRENTO_K_GF),
-            ("drag_torque_back", TRENTO_K_GF), ("thrust_knee_V", knee),
-            ("thrust_knee_reverse_V", knee_rev), ("thrust_reverse_ratio", ratio))
+    return (
+        ("travel_damping", TRENTO_R_LAMBDA),
+        ("elev_damping", TRENTO_R_EPS),
+        ("pitch_damping", TRENTO_R_THETA),
+        ("drag_torque_front", TRENTO_K_GF),
+        ("drag_torque_back", TRENTO_K_GF),
+        ("thrust_knee_V", knee),
+        ("thrust_knee_reverse_V", knee_rev),
+        ("thrust_reverse_ratio", ratio),
+    )
 
 
 TRENTO = RigPreset(
@@ -444,8 +484,8 @@ TRENTO = RigPreset(
     sample_rate_hz=1000.0,
     fixed=("J_eps", "J_p", "m_h", "L_a", "L_h"),
     about="The Trento/LAAS benchmark rig identified from a real Quanser 3-DOF helicopter "
-          "(Brentari, Bosetti, Queinnec, Zaccarian 2018, LAAS report 18040): point masses, "
-          "viscous friction, same-handed drag torque, C1 thrust map",
+    "(Brentari, Bosetti, Queinnec, Zaccarian 2018, LAAS report 18040): point masses, "
+    "viscous friction, same-handed drag torque, C1 thrust map",
     effects=_trento_effects(),
     control_model=TRENTO_CONTROL_MODEL,
     force_scale=TRENTO_FORCE_SCALE,
@@ -473,8 +513,9 @@ def get_preset(name: str | RigPreset) -> RigPreset:
     try:
         return PRESETS[name]
     except (KeyError, TypeError):
-        raise PresetError(f"unknown rig {name!r}; expected one of {', '.join(RIGS)} or a rig "
-                          "file (.toml)") from None
+        raise PresetError(
+            f"unknown rig {name!r}; expected one of {', '.join(RIGS)} or a rig file (.toml)"
+        ) from None
 
 
 _RIG_FILES: dict[tuple[str, int, int], RigPreset] = {}
@@ -496,5 +537,17 @@ def _rig_file_preset(name: str, mtime_ns: int, size: int, load: Any) -> RigPrese
     return _RIG_FILES[key]
 
 
-__all__ = ["ArmLayout", "LumpedLayout", "PAPER", "TRENTO", "balanced_lumped", "PRESETS", "PresetError", "QUANSER", "RIGS", "RigPreset",
-           "fit_arm", "get_preset"]
+__all__ = [
+    "ArmLayout",
+    "LumpedLayout",
+    "PAPER",
+    "TRENTO",
+    "balanced_lumped",
+    "PRESETS",
+    "PresetError",
+    "QUANSER",
+    "RIGS",
+    "RigPreset",
+    "fit_arm",
+    "get_preset",
+]

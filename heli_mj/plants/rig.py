@@ -70,6 +70,7 @@ SCENE_XML: Path = ASSETS / "scene.xml"
 JOINTS = ("travel", "elevation", "pitch")
 ACTUATORS = ("front", "back")
 
+
 @one_line_errors(ValueError)
 @dataclass(frozen=True, config=STRICT_DATACLASS)
 class Mismatch:
@@ -122,8 +123,11 @@ class Mismatch:
     @property
     def thrust_map_linear(self) -> bool:
         """The map is ``q(v) = v`` (the motor path stays as it was before the map existed)."""
-        return (self.thrust_knee_V == 0.0 and self.thrust_knee_reverse_V == 0.0
-                and self.thrust_reverse_ratio == 1.0)
+        return (
+            self.thrust_knee_V == 0.0
+            and self.thrust_knee_reverse_V == 0.0
+            and self.thrust_reverse_ratio == 1.0
+        )
 
     @classmethod
     def fields(cls) -> tuple[str, ...]:
@@ -190,8 +194,10 @@ def _mass_layout(spec: mujoco.MjSpec, params: HeliParams, mismatch: Mismatch) ->
     * the inertia about the elevation axis is J_eps.
     """
     if params.m_h == 0.0:
-        raise ValueError("HeliParams.m_h=0: the paper rig's helicopter is its pendulum and "
-                         "needs a mass (a rig with no pendulum term: --rig quanser)")
+        raise ValueError(
+            "HeliParams.m_h=0: the paper rig's helicopter is its pendulum and "
+            "needs a mass (a rig with no pendulum term: --rig quanser)"
+        )
     arm = spec.body("arm")
     heli = spec.body("helicopter")
     cw = spec.body("counterweight")
@@ -246,8 +252,9 @@ def _mass_layout(spec: mujoco.MjSpec, params: HeliParams, mismatch: Mismatch) ->
     link.fromto = [0.0, 0.0, 0.0, 0.0, 0.0, d_cw]
 
 
-def _arm_line_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
-                     mismatch: Mismatch) -> None:
+def _arm_line_layout(
+    spec: mujoco.MjSpec, params: HeliParams, layout: Any, mismatch: Mismatch
+) -> None:
     """Masses on the arm line (assets/README.md, "The quanser preset"): the helicopter at
     (L_a, 0, 0), the arm's own mass as a point at (L_a, 0, 0) on the arm body (it
     elevates and travels but does not pitch; on the pitch axis it would add nothing to
@@ -260,8 +267,10 @@ def _arm_line_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
     counterweight towards the pivot (+: more nose heavy), as on the paper rig.
     """
     if params.m_h != 0.0:
-        raise ValueError(f"HeliParams.m_h={params.m_h}: a rig with its masses on the arm line "
-                         "has no pendulum term (m_h = 0)")
+        raise ValueError(
+            f"HeliParams.m_h={params.m_h}: a rig with its masses on the arm line "
+            "has no pendulum term (m_h = 0)"
+        )
     arm = spec.body("arm")
     heli = spec.body("helicopter")
     cw = spec.body("counterweight")
@@ -282,8 +291,9 @@ def _arm_line_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
     spec.geom("arm_tube").fromto = [-layout.L_w - radius, 0.0, 0.0, params.L_a - 0.06, 0.0, 0.0]
 
 
-def _lumped_layout(spec: mujoco.MjSpec, params: HeliParams, layout: Any,
-                   mismatch: Mismatch) -> None:
+def _lumped_layout(
+    spec: mujoco.MjSpec, params: HeliParams, layout: Any, mismatch: Mismatch
+) -> None:
     """The point masses of the Trento/LAAS benchmark (Brentari et al. 2018, Section II;
     :class:`heli_mj.plants.presets.LumpedLayout`): ``m1`` at (-l1, 0, -d1) and ``m2`` at
     (l2, 0, 0) in the arm frame, ``m3`` in two halves at (0, +-l3, -d2) in the helicopter
@@ -391,8 +401,10 @@ def build_spec(
     # and the drag torque per N of thrust: rotor_torque_ratio (+front / -back, a
     # counter-rotating pair) plus each propeller's own drag torque (its handedness).
     gain = params.K_f * mismatch.thrust_scale
-    for name, sign, drag in (("front", 1.0, mismatch.drag_torque_front),
-                             ("back", -1.0, mismatch.drag_torque_back)):
+    for name, sign, drag in (
+        ("front", 1.0, mismatch.drag_torque_front),
+        ("back", -1.0, mismatch.drag_torque_back),
+    ):
         act = spec.actuator(name)
         act.ctrlrange = [-params.u_max, params.u_max]
         act.gear = [0.0, 0.0, gain, 0.0, 0.0, (sign * mismatch.rotor_torque_ratio + drag) * gain]

@@ -106,8 +106,10 @@ def _chain(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, dict[str, floa
     params, options = _names()
     unknown = [k for k in model.set if k not in params and k not in options]
     if unknown:
-        raise RigFileError(f"{path}: set.{unknown[0]}: unknown name; expected a plant parameter "
-                           "or a MuJoCo option of heli-mj run --list-settings")
+        raise RigFileError(
+            f"{path}: set.{unknown[0]}: unknown name; expected a plant parameter "
+            "or a MuJoCo option of heli-mj run --list-settings"
+        )
     if is_rig_file(model.base):
         base = Path(model.base)
         base = base if base.is_absolute() else path.parent / base
@@ -115,8 +117,10 @@ def _chain(path: Path, seen: tuple[Path, ...] = ()) -> tuple[str, dict[str, floa
     elif model.base in PRESETS:
         root, merged = model.base, {}
     else:
-        raise RigFileError(f"{path}: base: unknown rig {model.base!r}; expected one of "
-                           f"{', '.join(PRESETS)} or a rig file (.toml)")
+        raise RigFileError(
+            f"{path}: base: unknown rig {model.base!r}; expected one of "
+            f"{', '.join(PRESETS)} or a rig file (.toml)"
+        )
     return root, {**merged, **model.set}, model
 
 
@@ -132,8 +136,10 @@ def load_preset(path: str | Path) -> RigPreset:
     base = PRESETS[root]
     params_names, _ = _names()
     overrides = {k: v for k, v in values.items() if k in params_names}
-    effects = {**base.mismatch_defaults(),
-               **{k: v for k, v in values.items() if k not in params_names}}
+    effects = {
+        **base.mismatch_defaults(),
+        **{k: v for k, v in values.items() if k not in params_names},
+    }
     try:
         params = base.plant_params(overrides)
     except ValueError as exc:
@@ -145,9 +151,13 @@ def load_preset(path: str | Path) -> RigPreset:
             Mismatch.from_dict(effects)
         except ValueError as exc:
             raise RigFileError(f"{path}: set: {exc}") from None
-    return dataclasses.replace(base, name=str(path), params=params,
-                               effects=tuple(effects.items()),
-                               about=model.description or f"{model.name} (based on {root})")
+    return dataclasses.replace(
+        base,
+        name=str(path),
+        params=params,
+        effects=tuple(effects.items()),
+        about=model.description or f"{model.name} (based on {root})",
+    )
 
 
 def _toml_value(v: float) -> str:
@@ -189,11 +199,23 @@ def rig_record(path: str | Path) -> dict[str, Any]:
     from heli_mj_controllers.tomlfile import read_text
 
     text = read_text(path, "rig", RigFileError)
-    return {"path": str(path), "sha256": hashlib.sha256(text.encode()).hexdigest(),
-            "content": text, "flattened": flattened_text(path)}
+    return {
+        "path": str(path),
+        "sha256": hashlib.sha256(text.encode()).hexdigest(),
+        "content": text,
+        "flattened": flattened_text(path),
+    }
 
 
 register_rig_file_loader(load_preset)
 
-__all__ = ["RigFileError", "RigFileModel", "flattened_text", "is_rig_file", "load_preset",
-           "preset_text", "resolve", "rig_record"]
+__all__ = [
+    "RigFileError",
+    "RigFileModel",
+    "flattened_text",
+    "is_rig_file",
+    "load_preset",
+    "preset_text",
+    "resolve",
+    "rig_record",
+]

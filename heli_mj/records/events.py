@@ -50,9 +50,16 @@ def episodes(flag: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), stops.tolist(), strict=True))
 
 
-def _episode_events(t: np.ndarray, flag: np.ndarray, start_text: str, end_text: str,
-                    start_level: str, end_level: str, what: str, max_episodes: int
-                    ) -> list[tuple[float, str, str]]:
+def _episode_events(
+    t: np.ndarray,
+    flag: np.ndarray,
+    start_text: str,
+    end_text: str,
+    start_level: str,
+    end_level: str,
+    what: str,
+    max_episodes: int,
+) -> list[tuple[float, str, str]]:
     n = len(t)
     eps = episodes(flag)
     out: list[tuple[float, str, str]] = []
@@ -64,9 +71,14 @@ def _episode_events(t: np.ndarray, flag: np.ndarray, start_text: str, end_text: 
     if len(eps) > max_episodes:
         share = np.count_nonzero(flag) / n
         first = eps[max_episodes][0]
-        out.append((float(t[first]), "info",
-                    f"{what}: {len(eps)} episodes in all ({100 * share:.1f} % of the run); "
-                    f"only the first {max_episodes} are listed"))
+        out.append(
+            (
+                float(t[first]),
+                "info",
+                f"{what}: {len(eps)} episodes in all ({100 * share:.1f} % of the run); "
+                f"only the first {max_episodes} are listed",
+            )
+        )
     return out
 
 
@@ -75,8 +87,10 @@ def _fault_text(component: Any) -> str:
     if kind == "drift":
         detail = "coeffs " + ", ".join(f"{c:g}" for c in component.coeffs)
     elif kind == "oscillation":
-        detail = (f"amplitude {component.amplitude:g} V, omega {component.omega:g} rad/s, "
-                  f"offset {component.offset:g} V")
+        detail = (
+            f"amplitude {component.amplitude:g} V, omega {component.omega:g} rad/s, "
+            f"offset {component.offset:g} V"
+        )
     elif kind == "stuck":
         detail = f"stuck at {component.value:g} V"
     else:
@@ -84,8 +98,9 @@ def _fault_text(component: Any) -> str:
     return f"{kind} ({detail})"
 
 
-def run_events(traj: Trajectory, scenario: Any = None, u_max: float | None = None, *,
-               max_episodes: int = 20) -> list[tuple[float, str, str]]:
+def run_events(
+    traj: Trajectory, scenario: Any = None, u_max: float | None = None, *, max_episodes: int = 20
+) -> list[tuple[float, str, str]]:
     """The run's events (module docstring), sorted by time.
 
     Args:
@@ -107,32 +122,50 @@ def run_events(traj: Trajectory, scenario: Any = None, u_max: float | None = Non
     for c in getattr(scenario, "components", ()) or ():
         motor = MOTORS[int(c.motor)]
         if c.onset <= t_end:
-            events.append((float(c.onset), "warning",
-                           f"fault on: {motor} motor, {_fault_text(c)}"))
+            events.append((float(c.onset), "warning", f"fault on: {motor} motor, {_fault_text(c)}"))
         if math.isfinite(c.end) and c.end <= t_end:
             events.append((float(c.end), "info", f"fault off: {motor} motor, {c.kind}"))
     contact = np.asarray(traj.contact, dtype=bool).reshape(n, 2)
     for i, axis in enumerate(AXES):
-        events += _episode_events(t, contact[:, i], f"{axis} at its stop",
-                                  f"{axis} off its stop", "warning", "info",
-                                  f"{axis} stop contact", max_episodes)
+        events += _episode_events(
+            t,
+            contact[:, i],
+            f"{axis} at its stop",
+            f"{axis} off its stop",
+            "warning",
+            "info",
+            f"{axis} stop contact",
+            max_episodes,
+        )
     if u_max is not None:
         u = np.asarray(traj.u, dtype=float).reshape(n, 2)
         with np.errstate(invalid="ignore"):
             at_limit = np.abs(u) >= u_max - _SAT_TOL
         for i, motor in enumerate(MOTORS):
-            events += _episode_events(t, at_limit[:, i],
-                                      f"{motor} motor saturated (|u| = {u_max:g} V)",
-                                      f"{motor} motor out of saturation", "warning", "info",
-                                      f"{motor} motor saturation", max_episodes)
+            events += _episode_events(
+                t,
+                at_limit[:, i],
+                f"{motor} motor saturated (|u| = {u_max:g} V)",
+                f"{motor} motor out of saturation",
+                "warning",
+                "info",
+                f"{motor} motor saturation",
+                max_episodes,
+            )
     u_ctrl = np.asarray(traj.u_ctrl, dtype=float).reshape(n, 2)
     u0 = np.asarray(traj.u0, dtype=float).reshape(n, 2)
     with np.errstate(invalid="ignore"):
         limited = np.abs(u_ctrl - u0) > _COMMAND_TOL  # NaN (no record) is not a change
     for i, motor in enumerate(MOTORS):
-        events += _episode_events(t, limited[:, i],
-                                  f"{motor} command changed by the command path",
-                                  f"{motor} command passed unchanged again", "info", "info",
-                                  f"{motor} command limited", max_episodes)
+        events += _episode_events(
+            t,
+            limited[:, i],
+            f"{motor} command changed by the command path",
+            f"{motor} command passed unchanged again",
+            "info",
+            "info",
+            f"{motor} command limited",
+            max_episodes,
+        )
     # stable sort: at equal times, faults first, then stops, saturation, command path
     return sorted(events, key=lambda e: e[0])

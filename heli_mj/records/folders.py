@@ -88,9 +88,15 @@ def marker_command(folder: Path) -> str | None:
     return command if isinstance(command, str) else None
 
 
-def claim_folder(out: str | Path, command: str, *, resumable: bool = False,
-                 replace: Iterable[str] | None = None, legacy: Iterable[str] = (),
-                 option: str = "--out") -> FolderClaim:
+def claim_folder(
+    out: str | Path,
+    command: str,
+    *,
+    resumable: bool = False,
+    replace: Iterable[str] | None = None,
+    legacy: Iterable[str] = (),
+    option: str = "--out",
+) -> FolderClaim:
     """Claim ``out`` for ``command`` (see the module docstring); returns the held claim.
 
     Args:
@@ -122,8 +128,7 @@ def claim_folder(out: str | Path, command: str, *, resumable: bool = False,
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise FolderError(f"{option} {out}: cannot write there "
-                          f"({exc.strerror or exc})") from None
+        raise FolderError(f"{option} {out}: cannot write there ({exc.strerror or exc})") from None
     lock_path = out / LOCK
     created = not lock_path.exists()
     try:
@@ -136,16 +141,20 @@ def claim_folder(out: str | Path, command: str, *, resumable: bool = False,
         except BlockingIOError:
             held = marker_command(out) or "command"
             created = False  # the other process's lock file
-            raise FolderError(f"{option} {out}: another heli-mj {held} is writing in this "
-                              "folder right now; wait for it or choose another folder") from None
+            raise FolderError(
+                f"{option} {out}: another heli-mj {held} is writing in this "
+                "folder right now; wait for it or choose another folder"
+            ) from None
         try:  # the lock file may have been removed by a claim released meanwhile
             same = os.fstat(lock.fileno()).st_ino == os.stat(lock_path).st_ino
         except FileNotFoundError:
             same = False
         if not same:
             created = False
-            raise FolderError(f"{option} {out}: another heli-mj command claimed this folder "
-                              "at the same moment; choose another folder")
+            raise FolderError(
+                f"{option} {out}: another heli-mj command claimed this folder "
+                "at the same moment; choose another folder"
+            )
         _check_contents(out, command, resumable, replace, legacy, option)
         if marker_command(out) != command:
             atomic_write(out / MARKER, json.dumps({"command": command}) + "\n")
@@ -158,8 +167,14 @@ def claim_folder(out: str | Path, command: str, *, resumable: bool = False,
     return FolderClaim(out, command, lock, made)
 
 
-def _check_contents(out: Path, command: str, resumable: bool, replace: Iterable[str] | None,
-                    legacy: Iterable[str], option: str) -> None:
+def _check_contents(
+    out: Path,
+    command: str,
+    resumable: bool,
+    replace: Iterable[str] | None,
+    legacy: Iterable[str],
+    option: str,
+) -> None:
     names = sorted(p.name for p in out.iterdir() if p.name != LOCK)
     owner = marker_command(out)
     if not names or (names == [MARKER] and owner == command):
@@ -167,15 +182,21 @@ def _check_contents(out: Path, command: str, resumable: bool, replace: Iterable[
     if owner is None and MARKER not in names and set(legacy) & set(names):
         owner = command  # made by this command before markers existed
     if owner is not None and owner != command:
-        what = ("the runs of a search (falsify, boundary or sensitivity)" if owner == "search"
-                else f"the output of 'heli-mj {owner}'")
+        what = (
+            "the runs of a search (falsify, boundary or sensitivity)"
+            if owner == "search"
+            else f"the output of 'heli-mj {owner}'"
+        )
         raise FolderError(f"{option} {out}: holds {what}; choose a new folder")
     if owner == command and resumable:
         return
     if replace is not None and (owner == command or MARKER not in names):
         allowed = set(replace) | {MARKER, LEGACY_LOCK}
-        foreign = [n for n in names if n not in allowed
-                   and not (n.startswith(".") and n.endswith(".partial"))]
+        foreign = [
+            n
+            for n in names
+            if n not in allowed and not (n.startswith(".") and n.endswith(".partial"))
+        ]
         if not foreign:
             for n in names:
                 if n in (MARKER, LEGACY_LOCK):
@@ -187,12 +208,16 @@ def _check_contents(out: Path, command: str, resumable: bool, replace: Iterable[
                     p.unlink()
             return
     if owner == command:
-        raise FolderError(f"{option} {out}: exists and is not empty (it holds an earlier "
-                          f"'heli-mj {command}' output, which is never overwritten); choose a "
-                          "new folder")
+        raise FolderError(
+            f"{option} {out}: exists and is not empty (it holds an earlier "
+            f"'heli-mj {command}' output, which is never overwritten); choose a "
+            "new folder"
+        )
     shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
-    raise FolderError(f"{option} {out}: exists and is not empty (it holds {shown}); heli-mj "
-                      "never writes into a folder it did not make (choose a new one)")
+    raise FolderError(
+        f"{option} {out}: exists and is not empty (it holds {shown}); heli-mj "
+        "never writes into a folder it did not make (choose a new one)"
+    )
 
 
 __all__ = ["LOCK", "MARKER", "FolderClaim", "FolderError", "claim_folder", "marker_command"]

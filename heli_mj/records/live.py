@@ -60,20 +60,30 @@ class LiveSink:
         self._schemas[sid] = self._fox.Schema(name=name, encoding=encoding, data=bytes(data))
         return sid
 
-    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
-                         metadata: Mapping[str, str] | None = None) -> int:
+    def register_channel(
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: Mapping[str, str] | None = None,
+    ) -> int:
         channel = self._by_topic.get(topic)
         if channel is None:  # one channel per topic for the whole session (runs reuse it)
-            channel = self._fox.Channel(topic, schema=self._schemas[schema_id],
-                                        message_encoding=message_encoding,
-                                        context=self._context, metadata=dict(metadata or {}))
+            channel = self._fox.Channel(
+                topic,
+                schema=self._schemas[schema_id],
+                message_encoding=message_encoding,
+                context=self._context,
+                metadata=dict(metadata or {}),
+            )
             self._by_topic[topic] = channel
         cid = len(self._channels) + 1
         self._channels[cid] = channel
         return cid
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int = 0,
-                    sequence: int = 0) -> None:
+    def add_message(
+        self, channel_id: int, log_time: int, data: bytes, publish_time: int = 0, sequence: int = 0
+    ) -> None:
         self._channels[channel_id].log(bytes(data), log_time=int(log_time))
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
@@ -101,11 +111,13 @@ class LiveView:
         fox = _foxglove()
         self._context = fox.Context()
         try:
-            self._server = fox.start_server(name="heli-mj", host=host, port=port,
-                                            context=self._context)
+            self._server = fox.start_server(
+                name="heli-mj", host=host, port=port, context=self._context
+            )
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own errors
-            raise LiveViewError(f"--live: cannot serve on {host}:{port}: "
-                                f"{' '.join(str(exc).split())[:200]}") from None
+            raise LiveViewError(
+                f"--live: cannot serve on {host}:{port}: {' '.join(str(exc).split())[:200]}"
+            ) from None
         self.host = host
         self.port = int(self._server.port)
         self._sink = LiveSink(self._context)

@@ -39,8 +39,15 @@ from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
 
-__all__ = ["HEADER", "PATHS", "PRIVATE_MEMBERS", "TESTED_MCAP", "BlockAppender",
-           "chunk_path_available", "mcap_version"]
+__all__ = [
+    "HEADER",
+    "PATHS",
+    "PRIVATE_MEMBERS",
+    "TESTED_MCAP",
+    "BlockAppender",
+    "chunk_path_available",
+    "mcap_version",
+]
 
 PATHS = ("auto", "chunk", "public")
 
@@ -51,13 +58,13 @@ Keep it equal to the ``mcap`` pin in ``pyproject.toml`` (a test checks). 1.5 is 
 release with a public ``Writer.flush()``, and 1.5.0 and 1.6.0 have the same writer.
 """
 
-PRIVATE_MEMBERS = ("_Writer__chunk_builder", "_Writer__statistics",
-                   "_Writer__maybe_finalize_chunk")
+PRIVATE_MEMBERS = ("_Writer__chunk_builder", "_Writer__statistics", "_Writer__maybe_finalize_chunk")
 """The private members of ``mcap.writer.Writer`` that the chunk path uses."""
 
 HEADER = 31  # opcode 1 + length 8 + channel 2 + sequence 4 + log time 8 + publish time 8
-_RECORD = np.dtype([("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("seq", "<u4"),
-                    ("log", "<u8"), ("pub", "<u8")])
+_RECORD = np.dtype(
+    [("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8")]
+)
 _warned = False
 
 
@@ -81,14 +88,24 @@ def chunk_path_available(writer: Writer) -> bool:
     if builder is None or stats is None or not callable(finalize):
         return False
     record_writer = getattr(builder, "record_writer", None)
-    return (all(hasattr(builder, a) for a in ("message_indices", "num_messages",
-                                               "message_start_time", "message_end_time"))
-            and callable(getattr(record_writer, "write", None))
-            and hasattr(record_writer, "count")
-            and isinstance(builder.message_indices, dict)
-            and all(hasattr(stats, a) for a in ("message_count", "message_start_time",
-                                                 "message_end_time",
-                                                 "channel_message_counts")))
+    return (
+        all(
+            hasattr(builder, a)
+            for a in ("message_indices", "num_messages", "message_start_time", "message_end_time")
+        )
+        and callable(getattr(record_writer, "write", None))
+        and hasattr(record_writer, "count")
+        and isinstance(builder.message_indices, dict)
+        and all(
+            hasattr(stats, a)
+            for a in (
+                "message_count",
+                "message_start_time",
+                "message_end_time",
+                "channel_message_counts",
+            )
+        )
+    )
 
 
 class _IndexRecords:
@@ -133,8 +150,11 @@ class _BlockIndex(MessageIndex):
     """A MessageIndex written from numpy: the same bytes as ``MessageIndex.write``."""
 
     def write(self, stream: Any) -> None:
-        packed = self.records.array() if isinstance(self.records, _IndexRecords) else (
-            np.asarray(self.records, dtype="<u8").reshape(-1, 2))
+        packed = (
+            self.records.array()
+            if isinstance(self.records, _IndexRecords)
+            else (np.asarray(self.records, dtype="<u8").reshape(-1, 2))
+        )
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
         stream.write4(packed.nbytes)
@@ -142,8 +162,13 @@ class _BlockIndex(MessageIndex):
         stream.finish_record()
 
 
-def _headers(channel_id: int, seq0: int, log_ns: np.ndarray, sizes: np.ndarray | int,
-             out: np.ndarray | None = None) -> np.ndarray:
+def _headers(
+    channel_id: int,
+    seq0: int,
+    log_ns: np.ndarray,
+    sizes: np.ndarray | int,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """The 31-byte heads of MCAP Message records (opcode 0x05), ``(n, 31)`` uint8.
 
     Written into ``out`` (an ``(n, >= 31)`` uint8 array, columns ``:31``) if given.
@@ -185,16 +210,21 @@ class BlockAppender:
         available = chunk_path_available(writer)
         if path == "chunk" and not available:
             low, high = TESTED_MCAP
-            raise ValueError(f"the chunk path needs mcap >= {low[0]}.{low[1]}, "
-                             f"< {high[0]}.{high[1]} with its private members "
-                             f"{', '.join(PRIVATE_MEMBERS)}; this is mcap "
-                             f"{'.'.join(map(str, mcap_version()))}")
+            raise ValueError(
+                f"the chunk path needs mcap >= {low[0]}.{low[1]}, "
+                f"< {high[0]}.{high[1]} with its private members "
+                f"{', '.join(PRIVATE_MEMBERS)}; this is mcap "
+                f"{'.'.join(map(str, mcap_version()))}"
+            )
         if path == "auto" and not available and not _warned:
             _warned = True
-            warnings.warn(f"mcap {'.'.join(map(str, mcap_version()))} is outside the range "
-                          "heli-mj's fast MCAP path was tested with (or lacks its private "
-                          "members); writing message by message, which is much slower",
-                          RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"mcap {'.'.join(map(str, mcap_version()))} is outside the range "
+                "heli-mj's fast MCAP path was tested with (or lacks its private "
+                "members); writing message by message, which is much slower",
+                RuntimeWarning,
+                stacklevel=3,
+            )
         self.path = "chunk" if path != "public" and available else "public"
 
     @staticmethod
@@ -202,8 +232,7 @@ class BlockAppender:
         """Room for ``n`` records of ``size``-byte messages (fill columns ``HEADER:``)."""
         return np.empty((n, HEADER + size), dtype=np.uint8)
 
-    def add_fixed(self, channel_id: int, seq0: int, log_ns: np.ndarray,
-                  block: np.ndarray) -> None:
+    def add_fixed(self, channel_id: int, seq0: int, log_ns: np.ndarray, block: np.ndarray) -> None:
         """Add the ``n`` messages in ``block[:, HEADER:]`` (see :meth:`new_block`).
 
         Args:
@@ -219,16 +248,17 @@ class BlockAppender:
         size = width - HEADER
         if self.path == "public":
             flat = block[:, HEADER:].tobytes()
-            self._add_public(channel_id, seq0, log_ns,
-                             [flat[i * size:(i + 1) * size] for i in range(n)])
+            self._add_public(
+                channel_id, seq0, log_ns, [flat[i * size : (i + 1) * size] for i in range(n)]
+            )
             return
         _headers(channel_id, seq0, log_ns, size, out=block)
         offsets = np.arange(n, dtype=np.int64) * width
-        self._append(channel_id, log_ns, memoryview(np.ascontiguousarray(block)).cast("B"),
-                     offsets)
+        self._append(channel_id, log_ns, memoryview(np.ascontiguousarray(block)).cast("B"), offsets)
 
-    def add_masked(self, channel_id: int, seq0: int, log_ns: np.ndarray, payload: np.ndarray,
-                   mask: np.ndarray) -> None:
+    def add_masked(
+        self, channel_id: int, seq0: int, log_ns: np.ndarray, payload: np.ndarray, mask: np.ndarray
+    ) -> None:
         """Add ``n`` messages of different sizes: message ``i`` is ``payload[i][mask[i]]``."""
         log_ns = np.asarray(log_ns, dtype=np.int64)
         n = len(log_ns)
@@ -238,8 +268,12 @@ class BlockAppender:
         if self.path == "public":
             flat = payload[mask].tobytes()
             ends = np.cumsum(sizes).tolist()
-            self._add_public(channel_id, seq0, log_ns,
-                             [flat[b:e] for b, e in zip([0, *ends[:-1]], ends, strict=True)])
+            self._add_public(
+                channel_id,
+                seq0,
+                log_ns,
+                [flat[b:e] for b, e in zip([0, *ends[:-1]], ends, strict=True)],
+            )
             return
         data = np.concatenate([_headers(channel_id, seq0, log_ns, sizes), payload], axis=1)
         keep = np.concatenate([np.ones((n, HEADER), dtype=bool), mask], axis=1)
@@ -247,8 +281,9 @@ class BlockAppender:
         np.cumsum(HEADER + sizes[:-1], out=offsets[1:])
         self._append(channel_id, log_ns, memoryview(data[keep]), offsets)
 
-    def _append(self, channel_id: int, log_ns: np.ndarray, records: bytes | memoryview,
-                offsets: np.ndarray) -> None:
+    def _append(
+        self, channel_id: int, log_ns: np.ndarray, records: bytes | memoryview, offsets: np.ndarray
+    ) -> None:
         """The chunk path: what ``add_message`` does for each message, for all at once."""
         w = self.writer
         builder = w._Writer__chunk_builder  # type: ignore[attr-defined]
@@ -257,28 +292,37 @@ class BlockAppender:
         first, last = int(log_ns.min()), int(log_ns.max())
         # ChunkBuilder.add_message: chunk times, message index, count, the record
         start = builder.record_writer.count
-        builder.message_start_time = (first if builder.num_messages == 0
-                                      else min(builder.message_start_time, first))
+        builder.message_start_time = (
+            first if builder.num_messages == 0 else min(builder.message_start_time, first)
+        )
         builder.message_end_time = max(builder.message_end_time, last)
         index = builder.message_indices.get(channel_id)
         if not isinstance(index, _BlockIndex):
             old = list(index.records) if index is not None else []
             index = builder.message_indices[channel_id] = _BlockIndex(
-                channel_id=channel_id, records=_IndexRecords(old))  # type: ignore[arg-type]
+                channel_id=channel_id, records=_IndexRecords(old)
+            )  # type: ignore[arg-type]
         index.records.extend_array(np.column_stack([log_ns, start + offsets]))
         builder.num_messages += n
         builder.record_writer.write(records)
         # Writer.add_message: the statistics, then "finish the chunk if it is full"
-        stats.message_start_time = (first if stats.message_count == 0
-                                    else min(stats.message_start_time, first))
+        stats.message_start_time = (
+            first if stats.message_count == 0 else min(stats.message_start_time, first)
+        )
         stats.message_end_time = max(stats.message_end_time, last)
         stats.channel_message_counts[channel_id] += n
         stats.message_count += n
         w._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]
 
-    def _add_public(self, channel_id: int, seq0: int, log_ns: np.ndarray,
-                    payloads: list[bytes]) -> None:
+    def _add_public(
+        self, channel_id: int, seq0: int, log_ns: np.ndarray, payloads: list[bytes]
+    ) -> None:
         add = self.writer.add_message
         for i, (stamp, data) in enumerate(zip(log_ns.tolist(), payloads, strict=True)):
-            add(channel_id, log_time=stamp, data=data, publish_time=stamp,
-                sequence=(seq0 + i) & 0xFFFFFFFF)
+            add(
+                channel_id,
+                log_time=stamp,
+                data=data,
+                publish_time=stamp,
+                sequence=(seq0 + i) & 0xFFFFFFFF,
+            )

@@ -174,8 +174,11 @@ METADATA_NAME = "heli-mj"
 CHUNK_SIZE = 1024 * 1024
 LAYOUT_ATTACHMENT = LAYOUT_FILE
 WRITE_PATHS = ("auto", "chunk", "public", "protobuf")
-COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
+COMPRESSIONS = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
 
 TOPIC_STATE = "/heli/state"
 TOPIC_REFERENCE = "/heli/reference"
@@ -187,8 +190,18 @@ TOPIC_TF = "/tf"
 TOPIC_SCENE = "/scene"
 TOPIC_CAMERA = "/camera"
 TOPIC_LOG = "/log"
-TOPICS = (TOPIC_STATE, TOPIC_REFERENCE, TOPIC_COMMAND, TOPIC_ESTIMATE, TOPIC_FAULT,
-          TOPIC_CONTROLLER, TOPIC_TF, TOPIC_SCENE, TOPIC_CAMERA, TOPIC_LOG)
+TOPICS = (
+    TOPIC_STATE,
+    TOPIC_REFERENCE,
+    TOPIC_COMMAND,
+    TOPIC_ESTIMATE,
+    TOPIC_FAULT,
+    TOPIC_CONTROLLER,
+    TOPIC_TF,
+    TOPIC_SCENE,
+    TOPIC_CAMERA,
+    TOPIC_LOG,
+)
 
 # (frame, parent frame) of the /tf chain; the joints that move them are travel,
 # elevation and pitch.
@@ -218,14 +231,22 @@ _VIDEO_FORMATS = {"h264", "h265", "vp9", "av1"}
 _IMAGE_FORMATS = {"jpeg", "png", "webp", "avif"}
 # leading bytes of formats that are cheap to recognise (H.264/H.265: Annex B start code)
 _MAGIC: dict[str, tuple[bytes, ...]] = {
-    "jpeg": (b"\xff\xd8",), "png": (b"\x89PNG",), "webp": (b"RIFF",),
+    "jpeg": (b"\xff\xd8",),
+    "png": (b"\x89PNG",),
+    "webp": (b"RIFF",),
     "h264": (b"\x00\x00\x01", b"\x00\x00\x00\x01"),
     "h265": (b"\x00\x00\x01", b"\x00\x00\x00\x01"),
 }
-_MEDIA_TYPES = {".xml": "application/xml", ".json": "application/json",
-                ".yaml": "application/yaml", ".yml": "application/yaml",
-                ".toml": "application/toml",
-                ".txt": "text/plain", ".csv": "text/csv", ".npz": "application/octet-stream"}
+_MEDIA_TYPES = {
+    ".xml": "application/xml",
+    ".json": "application/json",
+    ".yaml": "application/yaml",
+    ".yml": "application/yaml",
+    ".toml": "application/toml",
+    ".txt": "text/plain",
+    ".csv": "text/csv",
+    ".npz": "application/octet-stream",
+}
 
 
 # --------------------------------------------------------------------------- metadata
@@ -245,17 +266,28 @@ def _package_version() -> str:
 def _git_revision() -> str:
     """``git rev-parse HEAD`` of the checkout holding this package, else ``"unknown"``."""
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=5, check=True)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     rev = out.stdout.strip()
     if not re.fullmatch(r"[0-9a-f]{40}", rev):
         return "unknown"
     try:  # a run from a modified checkout says so
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=Path(__file__).resolve().parent, capture_output=True,
-                               text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         dirty = ""
     return rev + ("-dirty" if dirty else "")
@@ -326,9 +358,13 @@ def _right_matrix(q: np.ndarray) -> np.ndarray:
 def _rot_matrix(q: np.ndarray) -> np.ndarray:
     """3x3 rotation matrix of a unit quaternion (w, x, y, z)."""
     w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _quat_conj(q: np.ndarray) -> np.ndarray:
@@ -395,8 +431,9 @@ class RigGeometry:
         """``(frame, parent)`` of each transform (no camera: there is no model)."""
         return FRAMES
 
-    def transforms(self, travel: np.ndarray, elevation: np.ndarray,
-                   pitch: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    def transforms(
+        self, travel: np.ndarray, elevation: np.ndarray, pitch: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per-row ``(translation (n, 3), quaternion (n, 4) w-x-y-z)`` for each of :data:`FRAMES`."""
         n = len(travel)
         zero = np.zeros((n, 3))
@@ -419,17 +456,42 @@ class RigGeometry:
         rotor = (0.2, 0.2, 0.01)
         return [
             Primitive("base", "cube", (0.0, 0.0, 0.01), ident, (0.3, 0.3, 0.02), dark),
-            Primitive("base", "cylinder", (0.0, 0.0, 0.5 * self.post_height), ident,
-                      (0.04, 0.04, self.post_height), grey),
+            Primitive(
+                "base",
+                "cylinder",
+                (0.0, 0.0, 0.5 * self.post_height),
+                ident,
+                (0.04, 0.04, self.post_height),
+                grey,
+            ),
             Primitive("arm", "cube", (centre, 0.0, 0.0), ident, (length, 0.025, 0.025), grey),
-            Primitive("arm", "sphere", (-self.counterweight_length, 0.0, 0.0), ident,
-                      (0.1, 0.1, 0.1), dark),
-            Primitive("heli", "cube", (0.0, 0.0, 0.0), ident,
-                      (0.06, 2.0 * self.motor_offset, 0.04), blue),
-            Primitive("heli", "cylinder", (0.0, self.motor_offset, 0.04), ident, rotor,
-                      (0.9, 0.3, 0.2, 0.8)),
-            Primitive("heli", "cylinder", (0.0, -self.motor_offset, 0.04), ident, rotor,
-                      (0.3, 0.8, 0.3, 0.8)),
+            Primitive(
+                "arm",
+                "sphere",
+                (-self.counterweight_length, 0.0, 0.0),
+                ident,
+                (0.1, 0.1, 0.1),
+                dark,
+            ),
+            Primitive(
+                "heli", "cube", (0.0, 0.0, 0.0), ident, (0.06, 2.0 * self.motor_offset, 0.04), blue
+            ),
+            Primitive(
+                "heli",
+                "cylinder",
+                (0.0, self.motor_offset, 0.04),
+                ident,
+                rotor,
+                (0.9, 0.3, 0.2, 0.8),
+            ),
+            Primitive(
+                "heli",
+                "cylinder",
+                (0.0, -self.motor_offset, 0.04),
+                ident,
+                rotor,
+                (0.3, 0.8, 0.3, 0.8),
+            ),
         ]
 
 
@@ -456,8 +518,13 @@ class _Chain:
         if self.hinge is None:
             return (p0 + _quat_rotate(q0, p1), _quat_mul(q0, q1))
         _, anchor, axis, _ = self.hinge
-        return (np.cross(axis, anchor), np.cross(axis, np.cross(axis, anchor)),
-                _rot_matrix(q0).T, _left_matrix(q0).T, _right_matrix(q1).T)
+        return (
+            np.cross(axis, anchor),
+            np.cross(axis, np.cross(axis, anchor)),
+            _rot_matrix(q0).T,
+            _left_matrix(q0).T,
+            _right_matrix(q1).T,
+        )
 
     def evaluate(self, q: Mapping[str, np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
         """``(translation (n, 3), quaternion (n, 4))`` for the joint angles ``q``."""
@@ -513,9 +580,10 @@ class _ModelKinematics:
         j_travel, j_elev, j_pitch = joint("travel"), joint("elevation"), joint("pitch")
         if j_elev < 0 or j_pitch < 0:
             raise ValueError("model has no 'elevation' and 'pitch' joints; cannot build /tf")
-        self.qadr = {name: (int(model.jnt_qposadr[j]) if j >= 0 else -1)
-                     for name, j in (("travel", j_travel), ("elevation", j_elev),
-                                     ("pitch", j_pitch))}
+        self.qadr = {
+            name: (int(model.jnt_qposadr[j]) if j >= 0 else -1)
+            for name, j in (("travel", j_travel), ("elevation", j_elev), ("pitch", j_pitch))
+        }
         arm = int(model.jnt_bodyid[j_elev])
         heli = int(model.jnt_bodyid[j_pitch])
         travel = int(model.jnt_bodyid[j_travel]) if j_travel >= 0 else -1
@@ -527,11 +595,11 @@ class _ModelKinematics:
         self.bodies = {"world": 0, "base": base, "travel": travel, "arm": arm, "heli": heli}
         self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA)
         self.frames: tuple[tuple[str, str], ...] = (
-            FRAMES + (CAMERA_FRAME,) if self.camera >= 0 else FRAMES)
+            FRAMES + (CAMERA_FRAME,) if self.camera >= 0 else FRAMES
+        )
         # Vectorised kinematics where the model allows it (see _chain); None: per row.
         chains = [self._chain(self.bodies[parent], self.bodies[child]) for child, parent in FRAMES]
-        self._chains: list[_Chain] | None = (
-            None if any(c is None for c in chains) else chains)  # type: ignore[assignment]
+        self._chains: list[_Chain] | None = None if any(c is None for c in chains) else chains  # type: ignore[assignment]
         self._camera_pose = self._constant_camera() if self.camera >= 0 else None
 
     def _chain(self, top: int, bottom: int) -> _Chain | None:
@@ -544,7 +612,9 @@ class _ModelKinematics:
         """
         mj, m = self._mj, self.model
         named = {adr: name for name, adr in self.qadr.items() if adr >= 0}
-        steps: list[tuple[np.ndarray, np.ndarray, tuple[str, np.ndarray, np.ndarray, float] | None]] = []
+        steps: list[
+            tuple[np.ndarray, np.ndarray, tuple[str, np.ndarray, np.ndarray, float] | None]
+        ] = []
         b = bottom
         while b != top:
             if b == 0:
@@ -559,8 +629,12 @@ class _ModelKinematics:
                     return None
                 adr = int(m.jnt_qposadr[j])
                 if adr in named:
-                    hinge = (named[adr], np.array(m.jnt_pos[j]), np.array(m.jnt_axis[j]),
-                             float(m.qpos0[adr]))
+                    hinge = (
+                        named[adr],
+                        np.array(m.jnt_pos[j]),
+                        np.array(m.jnt_axis[j]),
+                        float(m.qpos0[adr]),
+                    )
             steps.append((np.array(m.body_pos[b]), np.array(m.body_quat[b]), hinge))
             b = int(m.body_parentid[b])
         steps.reverse()
@@ -622,14 +696,16 @@ class _ModelKinematics:
                 out[i, -1, 3:] = quat
         return out
 
-    def _camera_per_row(self, travel: np.ndarray, elevation: np.ndarray,
-                        pitch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _camera_per_row(
+        self, travel: np.ndarray, elevation: np.ndarray, pitch: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The camera's optical-frame pose in ``travel`` per row, from MuJoCo itself."""
         poses = self.transforms_per_row(travel, elevation, pitch)
         return poses[self.frames.index(CAMERA_FRAME)]
 
-    def transforms(self, travel: np.ndarray, elevation: np.ndarray,
-                   pitch: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    def transforms(
+        self, travel: np.ndarray, elevation: np.ndarray, pitch: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per-row ``(translation, quaternion)`` of each of :attr:`frames` in its parent.
 
         Vectorised over the rows where the model allows it, else with
@@ -648,12 +724,19 @@ class _ModelKinematics:
                 out.append(self._camera_per_row(travel, elevation, pitch))
         return out
 
-    def transforms_per_row(self, travel: np.ndarray, elevation: np.ndarray,
-                           pitch: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    def transforms_per_row(
+        self, travel: np.ndarray, elevation: np.ndarray, pitch: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
         """:meth:`transforms` with ``mj_kinematics`` for every row (any model)."""
-        rows = [{"travel": a, "elevation": b, "pitch": c}
-                for a, b, c in zip(np.asarray(travel).tolist(), np.asarray(elevation).tolist(),
-                                   np.asarray(pitch).tolist(), strict=True)]
+        rows = [
+            {"travel": a, "elevation": b, "pitch": c}
+            for a, b, c in zip(
+                np.asarray(travel).tolist(),
+                np.asarray(elevation).tolist(),
+                np.asarray(pitch).tolist(),
+                strict=True,
+            )
+        ]
         poses = self._poses(rows)
         index = {"world": 0, "base": 1, "travel": 2, "arm": 3, "heli": 4, "camera": 5}
         out = []
@@ -692,8 +775,9 @@ class _ModelKinematics:
             elif gtype == mj.mjtGeom.mjGEOM_ELLIPSOID:
                 kind, extent = "sphere", 2.0 * size
             elif gtype in (mj.mjtGeom.mjGEOM_CYLINDER, mj.mjtGeom.mjGEOM_CAPSULE):
-                length = 2.0 * size[1] + (2.0 * size[0] if gtype == mj.mjtGeom.mjGEOM_CAPSULE
-                                          else 0.0)
+                length = 2.0 * size[1] + (
+                    2.0 * size[0] if gtype == mj.mjtGeom.mjGEOM_CAPSULE else 0.0
+                )
                 kind, extent = "cylinder", np.array([2.0 * size[0], 2.0 * size[0], length])
             elif gtype == mj.mjtGeom.mjGEOM_MESH:
                 aabb = np.asarray(m.geom_aabb[g], dtype=float)  # centre (3), half sizes (3)
@@ -712,15 +796,27 @@ class _ModelKinematics:
             inv = _quat_conj(np.asarray(fquat))
             pos = _quat_rotate(inv, gpos - fpos)
             quat = _quat_mul(inv, gquat)
-            out.append(Primitive(frame, kind, tuple(map(float, pos)), tuple(map(float, quat)),
-                                 tuple(map(float, extent)), tuple(map(float, rgba))))
+            out.append(
+                Primitive(
+                    frame,
+                    kind,
+                    tuple(map(float, pos)),
+                    tuple(map(float, quat)),
+                    tuple(map(float, extent)),
+                    tuple(map(float, rgba)),
+                )
+            )
         return out
 
 
 # --------------------------------------------------------------------------- scalar topics
 
-_UNIT_SUFFIX = (("_rate_rad_s", "rad/s"), ("_rate_deg_s", "deg/s"), ("_rad", "rad"),
-                ("_deg", "deg"))
+_UNIT_SUFFIX = (
+    ("_rate_rad_s", "rad/s"),
+    ("_rate_deg_s", "deg/s"),
+    ("_rad", "rad"),
+    ("_deg", "deg"),
+)
 
 
 def _angle_field(name: str) -> Field:
@@ -738,32 +834,69 @@ def _joint_fields(prefix: str) -> tuple[str, ...]:
 
 
 _T = Field("t", unit="s")
-_STATE_ANGLES = ("elevation_rad", "pitch_rad", "travel_rad",
-                 "elevation_rate_rad_s", "pitch_rate_rad_s", "travel_rate_rad_s",
-                 "elevation_deg", "pitch_deg", "travel_deg",
-                 "elevation_rate_deg_s", "pitch_rate_deg_s", "travel_rate_deg_s")
+_STATE_ANGLES = (
+    "elevation_rad",
+    "pitch_rad",
+    "travel_rad",
+    "elevation_rate_rad_s",
+    "pitch_rate_rad_s",
+    "travel_rate_rad_s",
+    "elevation_deg",
+    "pitch_deg",
+    "travel_deg",
+    "elevation_rate_deg_s",
+    "pitch_rate_deg_s",
+    "travel_rate_deg_s",
+)
 _SIDES = ("front", "back")
 
-_STATE = FlatMessage("heli_mj.State", (
-    _T, *map(_angle_field, _STATE_ANGLES),
-    Field("stop_elevation", "bool"), Field("stop_pitch", "bool")))
+_STATE = FlatMessage(
+    "heli_mj.State",
+    (
+        _T,
+        *map(_angle_field, _STATE_ANGLES),
+        Field("stop_elevation", "bool"),
+        Field("stop_pitch", "bool"),
+    ),
+)
 _REFERENCE = FlatMessage("heli_mj.Reference", (_T, *map(_angle_field, _STATE_ANGLES)))
-_COMMAND = FlatMessage("heli_mj.Command", (
-    _T,
-    *(Field(f"{kind}_{side}", unit="V") for kind in ("u_ctrl", "u0", "ctrl", "applied")
-      for side in _SIDES),
-    *(Field(f"force_{side}", unit="N") for side in _SIDES),
-    *(Field(f"saturated_{side}", "bool") for side in _SIDES)))
-_ESTIMATE = FlatMessage("heli_mj.Estimate", (
-    _T, *map(_angle_field, _joint_fields("xhat_") + _joint_fields("y_")),
-    Field("fhat_front", unit="V"), Field("fhat_back", unit="V"),
-    Field("s_1"), Field("s_2"), Field("eta_hat")))
-_FAULT = FlatMessage("heli_mj.Fault", (
-    _T, *(Field(f"{kind}_{side}", unit="V") for kind in ("fa", "f0") for side in _SIDES)))
+_COMMAND = FlatMessage(
+    "heli_mj.Command",
+    (
+        _T,
+        *(
+            Field(f"{kind}_{side}", unit="V")
+            for kind in ("u_ctrl", "u0", "ctrl", "applied")
+            for side in _SIDES
+        ),
+        *(Field(f"force_{side}", unit="N") for side in _SIDES),
+        *(Field(f"saturated_{side}", "bool") for side in _SIDES),
+    ),
+)
+_ESTIMATE = FlatMessage(
+    "heli_mj.Estimate",
+    (
+        _T,
+        *map(_angle_field, _joint_fields("xhat_") + _joint_fields("y_")),
+        Field("fhat_front", unit="V"),
+        Field("fhat_back", unit="V"),
+        Field("s_1"),
+        Field("s_2"),
+        Field("eta_hat"),
+    ),
+)
+_FAULT = FlatMessage(
+    "heli_mj.Fault",
+    (_T, *(Field(f"{kind}_{side}", unit="V") for kind in ("fa", "f0") for side in _SIDES)),
+)
 
 _FIXED_TOPICS: tuple[tuple[str, FlatMessage], ...] = (
-    (TOPIC_STATE, _STATE), (TOPIC_REFERENCE, _REFERENCE), (TOPIC_COMMAND, _COMMAND),
-    (TOPIC_ESTIMATE, _ESTIMATE), (TOPIC_FAULT, _FAULT))
+    (TOPIC_STATE, _STATE),
+    (TOPIC_REFERENCE, _REFERENCE),
+    (TOPIC_COMMAND, _COMMAND),
+    (TOPIC_ESTIMATE, _ESTIMATE),
+    (TOPIC_FAULT, _FAULT),
+)
 
 # topic -> its message (and field names, in field-number order; ``t`` is field 1);
 # /controller depends on the controller (:func:`controller_message`)
@@ -797,8 +930,9 @@ def controller_message(signal_shapes: Mapping[str, tuple[int, ...]]) -> FlatMess
             fields.append(Field(name, unit=""))
             continue
         for k, index in enumerate(np.ndindex(*shape)):
-            fields.append(Field(name + "".join(f"_{i}" for i in index),
-                                unit=units[k] if units else ""))
+            fields.append(
+                Field(name + "".join(f"_{i}" for i in index), unit=units[k] if units else "")
+            )
     if len(fields) == 1:
         return None
     return FlatMessage("heli_mj.Controller", tuple(fields))
@@ -897,20 +1031,30 @@ class RunLogger:
             same topics and schemas this way. Messages go one by one (``"protobuf"``).
     """
 
-    def __init__(self, path: str | Path, *, metadata: Mapping[str, str] | None = None,
-                 attachments: Mapping[str, bytes | str] | None = None,
-                 model: mujoco.MjModel | None = None, k_f: float | None = None,
-                 tf_rate_hz: float | None = 100.0, scene: bool = True,
-                 chunk_size: int = CHUNK_SIZE,
-                 signal_shapes: Mapping[str, tuple[int, ...]] | None = None,
-                 compression: str = "zstd", write_path: str = "auto",
-                 writer: Any = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        metadata: Mapping[str, str] | None = None,
+        attachments: Mapping[str, bytes | str] | None = None,
+        model: mujoco.MjModel | None = None,
+        k_f: float | None = None,
+        tf_rate_hz: float | None = 100.0,
+        scene: bool = True,
+        chunk_size: int = CHUNK_SIZE,
+        signal_shapes: Mapping[str, tuple[int, ...]] | None = None,
+        compression: str = "zstd",
+        write_path: str = "auto",
+        writer: Any = None,
+    ) -> None:
         if write_path not in WRITE_PATHS:
-            raise ValueError(f"write_path must be one of {', '.join(WRITE_PATHS)}, "
-                             f"got {write_path!r}")
+            raise ValueError(
+                f"write_path must be one of {', '.join(WRITE_PATHS)}, got {write_path!r}"
+            )
         if compression not in COMPRESSIONS:
-            raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}, "
-                             f"got {compression!r}")
+            raise ValueError(
+                f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+            )
         self.path = Path(path)
         metadata = {str(k): str(v) for k, v in (metadata or {}).items()}
         if k_f is None:
@@ -918,7 +1062,8 @@ class RunLogger:
         self.k_f = float(k_f)
         self.tf_rate_hz = tf_rate_hz
         self._kin: RigGeometry | _ModelKinematics = (
-            _ModelKinematics(model) if model is not None else DEFAULT_GEOMETRY)
+            _ModelKinematics(model) if model is not None else DEFAULT_GEOMETRY
+        )
         self._scene = SceneUpdate(entities=self._entities()) if scene else None
         self._rows_written = 0
         self._closed = False
@@ -935,16 +1080,19 @@ class RunLogger:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
             try:
-                self._writer = Writer(self._file, chunk_size=chunk_size,
-                                      compression=COMPRESSIONS[compression])
+                self._writer = Writer(
+                    self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression]
+                )
                 self._writer.start(profile="", library=f"heli-mj/{_package_version()}")
                 self._blocks = BlockAppender(
-                    self._writer, "public" if write_path == "protobuf" else write_path)
+                    self._writer, "public" if write_path == "protobuf" else write_path
+                )
             except BaseException:
                 self._file.close()
                 raise
-        self.write_path = ("protobuf" if write_path == "protobuf" or self._blocks is None
-                           else self._blocks.path)
+        self.write_path = (
+            "protobuf" if write_path == "protobuf" or self._blocks is None else self._blocks.path
+        )
         self._channels: dict[str, int] = {}
         self._scalar: list[tuple[str, FlatMessage]] = []
         for topic, spec in _FIXED_TOPICS:
@@ -963,10 +1111,12 @@ class RunLogger:
     # -- setup helpers
 
     def _register_flat(self, topic: str, spec: FlatMessage) -> None:
-        sid = self._writer.register_schema(spec.full_name, SchemaEncoding.Protobuf,
-                                           spec.descriptor_set())
+        sid = self._writer.register_schema(
+            spec.full_name, SchemaEncoding.Protobuf, spec.descriptor_set()
+        )
         self._channels[topic] = self._writer.register_channel(
-            topic, MessageEncoding.Protobuf, sid, metadata=_channel_metadata(spec.units))
+            topic, MessageEncoding.Protobuf, sid, metadata=_channel_metadata(spec.units)
+        )
         self._scalar.append((topic, spec))
 
     def _set_signals(self, shapes: Mapping[str, tuple[int, ...]]) -> None:
@@ -975,34 +1125,38 @@ class RunLogger:
         if spec is not None:
             self._register_flat(TOPIC_CONTROLLER, spec)
 
-    def _register_proto(self, topic: str, cls: Any,
-                        units: Mapping[str, str] | None = None) -> None:
-        sid = self._writer.register_schema(cls.DESCRIPTOR.full_name, SchemaEncoding.Protobuf,
-                                           _file_descriptor_set(cls))
+    def _register_proto(self, topic: str, cls: Any, units: Mapping[str, str] | None = None) -> None:
+        sid = self._writer.register_schema(
+            cls.DESCRIPTOR.full_name, SchemaEncoding.Protobuf, _file_descriptor_set(cls)
+        )
         self._channels[topic] = self._writer.register_channel(
-            topic, MessageEncoding.Protobuf, sid, metadata=_channel_metadata(units or {}))
+            topic, MessageEncoding.Protobuf, sid, metadata=_channel_metadata(units or {})
+        )
 
     def _entities(self) -> list[SceneEntity]:
         by_frame: dict[str, SceneEntity] = {}
         for p in self._kin.primitives():
             ent = by_frame.get(p.frame)
             if ent is None:
-                ent = by_frame[p.frame] = SceneEntity(frame_id=p.frame, id=f"rig/{p.frame}",
-                                                      frame_locked=True)
+                ent = by_frame[p.frame] = SceneEntity(
+                    frame_id=p.frame, id=f"rig/{p.frame}", frame_locked=True
+                )
             w, x, y, z = p.quat
             pose = Pose()
             pose.position.x, pose.position.y, pose.position.z = p.position
             pose.orientation.x, pose.orientation.y, pose.orientation.z = x, y, z
             pose.orientation.w = w
             color = Color(r=p.rgba[0], g=p.rgba[1], b=p.rgba[2], a=p.rgba[3])
-            cls = {"cube": CubePrimitive, "cylinder": CylinderPrimitive,
-                   "sphere": SpherePrimitive}[p.kind]
+            cls = {"cube": CubePrimitive, "cylinder": CylinderPrimitive, "sphere": SpherePrimitive}[
+                p.kind
+            ]
             prim = cls(pose=pose, color=color)
             prim.size.x, prim.size.y, prim.size.z = p.size
             if p.kind == "cylinder":
                 prim.bottom_scale = prim.top_scale = 1.0
-            getattr(ent, {"cube": "cubes", "cylinder": "cylinders", "sphere": "spheres"}[p.kind]
-                    ).append(prim)
+            getattr(
+                ent, {"cube": "cubes", "cylinder": "cylinders", "sphere": "spheres"}[p.kind]
+            ).append(prim)
         return [by_frame[f] for f, _ in FRAMES if f in by_frame]
 
     def _next_seq(self, topic: str, n: int) -> int:
@@ -1012,8 +1166,13 @@ class RunLogger:
 
     def _add(self, topic: str, ns: int, data: bytes) -> None:
         seq = self._next_seq(topic, 1)
-        self._writer.add_message(self._channels[topic], log_time=ns, data=data, publish_time=ns,
-                                 sequence=seq & 0xFFFFFFFF)
+        self._writer.add_message(
+            self._channels[topic],
+            log_time=ns,
+            data=data,
+            publish_time=ns,
+            sequence=seq & 0xFFFFFFFF,
+        )
 
     def _check_open(self) -> None:
         if self._closed:
@@ -1042,13 +1201,15 @@ class RunLogger:
         self._check_open()
         data = content.encode() if isinstance(content, str) else bytes(content)
         if media_type is None:
-            media_type = _MEDIA_TYPES.get(Path(name).suffix.lower(),
-                                          "text/plain" if isinstance(content, str)
-                                          else "application/octet-stream")
+            media_type = _MEDIA_TYPES.get(
+                Path(name).suffix.lower(),
+                "text/plain" if isinstance(content, str) else "application/octet-stream",
+            )
         # create/log time 0: attachments are not tied to the simulation clock, and a
         # fixed value keeps files reproducible.
-        self._writer.add_attachment(create_time=0, log_time=0, name=name,
-                                    media_type=media_type, data=data)
+        self._writer.add_attachment(
+            create_time=0, log_time=0, name=name, media_type=media_type, data=data
+        )
 
     def attach_layout(self, layout: Mapping[str, Any]) -> None:
         """Attach a Foxglove layout as :data:`LAYOUT_ATTACHMENT` (``application/json``).
@@ -1098,23 +1259,36 @@ class RunLogger:
         self.flush()
         return stop - start
 
-    def _write_flat(self, topic: str, spec: FlatMessage, ns: np.ndarray, doubles: np.ndarray,
-                    bools: np.ndarray | None) -> None:
+    def _write_flat(
+        self,
+        topic: str,
+        spec: FlatMessage,
+        ns: np.ndarray,
+        doubles: np.ndarray,
+        bools: np.ndarray | None,
+    ) -> None:
         n = len(ns)
         seq0 = self._next_seq(topic, n)
         cid = self._channels[topic]
         if self.write_path == "protobuf":
-            for i, (stamp, data) in enumerate(zip(ns.tolist(), spec.reference(doubles, bools),
-                                                  strict=True)):
-                self._writer.add_message(cid, log_time=stamp, data=data, publish_time=stamp,
-                                         sequence=(seq0 + i) & 0xFFFFFFFF)
+            for i, (stamp, data) in enumerate(
+                zip(ns.tolist(), spec.reference(doubles, bools), strict=True)
+            ):
+                self._writer.add_message(
+                    cid,
+                    log_time=stamp,
+                    data=data,
+                    publish_time=stamp,
+                    sequence=(seq0 + i) & 0xFFFFFFFF,
+                )
             return
         block = self._blocks.new_block(n, spec.size)
-        spec.encode_into(block[:, self._blocks.header:], doubles, bools)
+        spec.encode_into(block[:, self._blocks.header :], doubles, bools)
         self._blocks.add_fixed(cid, seq0, ns, block)
 
-    def _columns(self, traj: Trajectory, sl: slice, t: np.ndarray
-                 ) -> dict[str, tuple[np.ndarray, np.ndarray | None]]:
+    def _columns(
+        self, traj: Trajectory, sl: slice, t: np.ndarray
+    ) -> dict[str, tuple[np.ndarray, np.ndarray | None]]:
         """Per topic the ``(doubles, bools)`` columns of rows ``sl``, in field order."""
         n = len(t)
         x = np.asarray(traj.x[sl], dtype=float)
@@ -1123,8 +1297,9 @@ class RunLogger:
         v = np.asarray(traj.v[sl], dtype=float)
         u = np.asarray(traj.u[sl], dtype=float)
         force = traj.extra.get("actuator_force")
-        force = (np.asarray(force[sl], dtype=float).reshape(n, 2) if force is not None
-                 else self.k_f * u)
+        force = (
+            np.asarray(force[sl], dtype=float).reshape(n, 2) if force is not None else self.k_f * u
+        )
         with np.errstate(invalid="ignore"):
             saturated = np.abs(v - u) > 1e-12
 
@@ -1136,18 +1311,32 @@ class RunLogger:
             return np.asarray(value[sl], dtype=float).reshape(n, size)
 
         out: dict[str, tuple[np.ndarray, np.ndarray | None]] = {
-            TOPIC_STATE: (np.column_stack([t, _angle_columns(x)]),
-                          np.asarray(traj.contact[sl], dtype=bool).reshape(n, 2)),
+            TOPIC_STATE: (
+                np.column_stack([t, _angle_columns(x)]),
+                np.asarray(traj.contact[sl], dtype=bool).reshape(n, 2),
+            ),
             TOPIC_REFERENCE: (np.column_stack([t, _angle_columns(traj.r[sl])]), None),
             TOPIC_COMMAND: (np.column_stack([t, u_ctrl, u0, v, u, force]), saturated),
-            TOPIC_ESTIMATE: (np.column_stack([
-                t, _joint_columns(signal("xhat", (4,))), _joint_columns(traj.y[sl]),
-                signal("fhat", (2,)), signal("s", (2,)), signal("eta_hat", ())]), None),
+            TOPIC_ESTIMATE: (
+                np.column_stack(
+                    [
+                        t,
+                        _joint_columns(signal("xhat", (4,))),
+                        _joint_columns(traj.y[sl]),
+                        signal("fhat", (2,)),
+                        signal("s", (2,)),
+                        signal("eta_hat", ()),
+                    ]
+                ),
+                None,
+            ),
             TOPIC_FAULT: (np.column_stack([t, v - u0, u - u0]), None),
         }
         if self._signals:
-            out[TOPIC_CONTROLLER] = (np.column_stack(
-                [t, *(signal(k, s) for k, s in self._signals.items())]), None)
+            out[TOPIC_CONTROLLER] = (
+                np.column_stack([t, *(signal(k, s) for k, s in self._signals.items())]),
+                None,
+            )
         return out
 
     def _write_tf(self, traj: Trajectory, start: int, stop: int, ns: np.ndarray) -> None:
@@ -1160,20 +1349,25 @@ class RunLogger:
         if pick.size == 0:
             return
         x = np.asarray(traj.x[pick], dtype=float)
-        tfs = self._kin.transforms(np.nan_to_num(x[:, 4]), np.nan_to_num(x[:, 0]),
-                                   np.nan_to_num(x[:, 1]))
+        tfs = self._kin.transforms(
+            np.nan_to_num(x[:, 4]), np.nan_to_num(x[:, 0]), np.nan_to_num(x[:, 1])
+        )
         trans = np.stack([tr for tr, _ in tfs], axis=1)
         quats = np.stack([q for _, q in tfs], axis=1)
         stamps = ns[pick - start]
         frames = self._kin.frames
         if self.write_path == "protobuf":
             for i, stamp in enumerate(stamps.tolist()):
-                self._add(TOPIC_TF, stamp, frame_transforms_message(
-                    stamp, frames, trans[i], quats[i]).SerializeToString())
+                self._add(
+                    TOPIC_TF,
+                    stamp,
+                    frame_transforms_message(stamp, frames, trans[i], quats[i]).SerializeToString(),
+                )
         else:
             data, mask = frame_transforms_rows(stamps, frames, trans, quats)
-            self._blocks.add_masked(self._channels[TOPIC_TF], self._next_seq(TOPIC_TF, len(pick)),
-                                    stamps, data, mask)
+            self._blocks.add_masked(
+                self._channels[TOPIC_TF], self._next_seq(TOPIC_TF, len(pick)), stamps, data, mask
+            )
         if self._scene is None:
             return
         scene_stride = max(1, int(round(1.0 / dt))) if math.isfinite(dt) and dt > 0 else 0
@@ -1204,8 +1398,9 @@ class RunLogger:
         _stamp(msg, ns)
         self._add(TOPIC_LOG, ns, msg.SerializeToString())
 
-    def log_events(self, events: Iterable[tuple[float, str, str]],
-                   name: str = "heli-mj/events") -> int:
+    def log_events(
+        self, events: Iterable[tuple[float, str, str]], name: str = "heli-mj/events"
+    ) -> int:
         """Write ``(t, level, text)`` events on ``/log`` at their times; returns how many.
 
         ``events`` is typically :func:`heli_mj.records.events.run_events`.
@@ -1216,8 +1411,9 @@ class RunLogger:
             count += 1
         return count
 
-    def write_camera(self, t: float, data: bytes, format: str = "h264",
-                     frame_id: str = CAMERA_FRAME[0]) -> None:
+    def write_camera(
+        self, t: float, data: bytes, format: str = "h264", frame_id: str = CAMERA_FRAME[0]
+    ) -> None:
         """Write one camera frame on ``/camera``.
 
         ``h264``/``h265``/``vp9``/``av1`` go out as ``foxglove.CompressedVideo`` (H.264:
@@ -1247,9 +1443,11 @@ class RunLogger:
             raise ValueError(f"unknown camera format {format!r}")
         magic = _MAGIC.get(fmt)
         if magic is not None and not bytes(data[:8]).startswith(magic):
-            raise ValueError(f"camera data does not look like {fmt} (starts {bytes(data[:4])!r})"
-                             "; pass the format the data is in (render_video gives h264 "
-                             "unless frame_format='jpeg')")
+            raise ValueError(
+                f"camera data does not look like {fmt} (starts {bytes(data[:4])!r})"
+                "; pass the format the data is in (render_video gives h264 "
+                "unless frame_format='jpeg')"
+            )
         if self._camera_kind is None:
             self._camera_kind = kind
             self._register_proto(TOPIC_CAMERA, cls)
@@ -1284,8 +1482,12 @@ class RunLogger:
     def __enter__(self) -> RunLogger:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
 
@@ -1345,8 +1547,11 @@ def read_summary(path: str | Path) -> dict[str, Any]:
     units: dict[str, dict[str, str]] = {}
     for cid, ch in sorted(summary.channels.items()):
         schema = summary.schemas.get(ch.schema_id)
-        topics[ch.topic] = (schema.name if schema else "", ch.message_encoding,
-                            int(counts.get(cid, 0)))
+        topics[ch.topic] = (
+            schema.name if schema else "",
+            ch.message_encoding,
+            int(counts.get(cid, 0)),
+        )
         units[ch.topic] = _units(ch.metadata)
     return {
         "topics": topics,
@@ -1380,22 +1585,24 @@ def check_crcs(path: str | Path) -> list[str]:
                 break
             except CRCValidationError:
                 if not problems:  # a damaged chunk spoils the section's CRC as well
-                    problems.append("the data section fails its CRC (damage outside the "
-                                    "chunks)")
+                    problems.append("the data section fails its CRC (damage outside the chunks)")
                 break
             except _READ_ERRORS as exc:
-                problems.append(f"a record after chunk {chunks} cannot be read "
-                                f"({_one_line_error(exc)})")
+                problems.append(
+                    f"a record after chunk {chunks} cannot be read ({_one_line_error(exc)})"
+                )
                 break
             if isinstance(rec, Chunk):
                 chunks += 1
                 try:
                     breakup_chunk(rec, validate_crc=True)
                 except Exception as exc:  # noqa: BLE001 - any decoding failure is damage
-                    problems.append(f"chunk {chunks} (messages at t = "
-                                    f"{rec.message_start_time / 1e9:.3f} .. "
-                                    f"{rec.message_end_time / 1e9:.3f} s) is damaged "
-                                    f"({_one_line_error(exc)})")
+                    problems.append(
+                        f"chunk {chunks} (messages at t = "
+                        f"{rec.message_start_time / 1e9:.3f} .. "
+                        f"{rec.message_end_time / 1e9:.3f} s) is damaged "
+                        f"({_one_line_error(exc)})"
+                    )
     return problems
 
 
@@ -1455,12 +1662,13 @@ def _recover(path: Path) -> dict[str, Any]:
     topics = {}
     units = {}
     for cid, ch in sorted(channels.items()):
-        topics[ch.topic] = (schemas.get(ch.schema_id, ""), ch.message_encoding,
-                            counts.get(cid, 0))
+        topics[ch.topic] = (schemas.get(ch.schema_id, ""), ch.message_encoding, counts.get(cid, 0))
         units[ch.topic] = _units(ch.metadata)
     if total:
-        note = (f"file was not closed; read {total} messages up to t = {end / 1e9:.3f} s "
-                "(the last complete chunk)")
+        note = (
+            f"file was not closed; read {total} messages up to t = {end / 1e9:.3f} s "
+            "(the last complete chunk)"
+        )
     else:
         note = "file was not closed; it has no complete chunk (0 messages)"
     if closed:  # the footer is there, but the file's end is cut or damaged
@@ -1478,8 +1686,9 @@ def _recover(path: Path) -> dict[str, Any]:
     }
 
 
-def read_messages(path: str | Path, topics: Iterable[str]) -> tuple[list[tuple[str, int, Any]],
-                                                                     bool]:
+def read_messages(
+    path: str | Path, topics: Iterable[str]
+) -> tuple[list[tuple[str, int, Any]], bool]:
     """The decoded messages of ``topics``, ``(topic, log_time ns, message)`` in file order,
     from every whole chunk: a file whose writer was killed is read up to its last complete
     chunk, as :func:`read_summary` recovers it. Returns the messages and whether the file
@@ -1503,8 +1712,10 @@ def read_messages(path: str | Path, topics: Iterable[str]) -> tuple[list[tuple[s
                 if isinstance(r, Schema):
                     schemas[r.id] = r
                 elif isinstance(r, Channel) and r.topic in wanted:
-                    decoders[r.id] = (r.topic, factory.decoder_for(r.message_encoding,
-                                                                   schemas.get(r.schema_id)))
+                    decoders[r.id] = (
+                        r.topic,
+                        factory.decoder_for(r.message_encoding, schemas.get(r.schema_id)),
+                    )
                 elif isinstance(r, Message) and r.channel_id in decoders:
                     topic, decode = decoders[r.channel_id]
                     if decode is not None:

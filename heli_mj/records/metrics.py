@@ -41,15 +41,35 @@ from heli_mj.records.trajectory import Trajectory
 
 SETTLE_DEG = 1.0
 METRIC_KEYS = (
-    "plant", "case", "design", "gains",
-    "max_abs_elev_after5_deg", "max_abs_pitch_after5_deg",
-    "rms_elev_last10_deg", "rms_pitch_last10_deg",
-    "settling_time_s", "sat_fraction", "stop_hit", "stop_time_s",
-    "stop_time_elev_s", "stop_time_pitch_s", "first_stop_s",
-    "fe_rms_V", "final_eta_hat", "diverged", "diverged_reason", "interrupted", "wall_s",
+    "plant",
+    "case",
+    "design",
+    "gains",
+    "max_abs_elev_after5_deg",
+    "max_abs_pitch_after5_deg",
+    "rms_elev_last10_deg",
+    "rms_pitch_last10_deg",
+    "settling_time_s",
+    "sat_fraction",
+    "stop_hit",
+    "stop_time_s",
+    "stop_time_elev_s",
+    "stop_time_pitch_s",
+    "first_stop_s",
+    "fe_rms_V",
+    "final_eta_hat",
+    "diverged",
+    "diverged_reason",
+    "interrupted",
+    "wall_s",
 )
-MUJOCO_KEYS = ("travel_final_deg", "travel_max_abs_deg", "max_actuator_force_N",
-               "rms_actuator_force_N", "max_limit_torque_Nm")
+MUJOCO_KEYS = (
+    "travel_final_deg",
+    "travel_max_abs_deg",
+    "max_actuator_force_N",
+    "rms_actuator_force_N",
+    "max_limit_torque_Nm",
+)
 
 
 def _num(value: float) -> float | None:
@@ -65,9 +85,17 @@ def _rms(a: np.ndarray) -> float | None:
     return _num(np.sqrt(np.mean(a * a))) if a.size else None
 
 
-def compute_metrics(traj: Trajectory, *, u_max: float, plant: str, case: str, design: str,
-                    gains: str, duration: float | None = None,
-                    command_limit: float | None = None) -> dict[str, Any]:
+def compute_metrics(
+    traj: Trajectory,
+    *,
+    u_max: float,
+    plant: str,
+    case: str,
+    design: str,
+    gains: str,
+    duration: float | None = None,
+    command_limit: float | None = None,
+) -> dict[str, Any]:
     """The metrics of one run (see the module docstring)."""
     t = traj.t
     duration = float(duration if duration is not None else traj.meta.get("duration_requested", 0.0))
@@ -121,18 +149,25 @@ def compute_metrics(traj: Trajectory, *, u_max: float, plant: str, case: str, de
         travel = np.degrees(np.append(traj.x[1:, 4], traj.x_final[4]))
         force = traj.extra["actuator_force"]
         limit = traj.extra["limit_force"]
-        out.update({
-            "travel_final_deg": _num(travel[-1]),
-            "travel_max_abs_deg": _max_abs(travel),
-            "max_actuator_force_N": [_max_abs(force[:, i]) for i in range(2)],
-            "rms_actuator_force_N": [_rms(force[:, i]) for i in range(2)],
-            "max_limit_torque_Nm": [_max_abs(limit[:, i]) for i in range(2)],
-        })
+        out.update(
+            {
+                "travel_final_deg": _num(travel[-1]),
+                "travel_max_abs_deg": _max_abs(travel),
+                "max_actuator_force_N": [_max_abs(force[:, i]) for i in range(2)],
+                "rms_actuator_force_N": [_rms(force[:, i]) for i in range(2)],
+                "max_limit_torque_Nm": [_max_abs(limit[:, i]) for i in range(2)],
+            }
+        )
     return out
 
 
 def success(metrics: dict[str, Any], threshold_deg: float = 1.0) -> bool:
     """Both RMS over the last 10 s below ``threshold_deg`` and no divergence."""
     re, rp = metrics.get("rms_elev_last10_deg"), metrics.get("rms_pitch_last10_deg")
-    return (not metrics.get("diverged") and re is not None and rp is not None
-            and re < threshold_deg and rp < threshold_deg)
+    return (
+        not metrics.get("diverged")
+        and re is not None
+        and rp is not None
+        and re < threshold_deg
+        and rp < threshold_deg
+    )

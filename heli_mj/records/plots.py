@@ -50,8 +50,17 @@ from heli_mj.records.files import atomic_file  # noqa: E402
 from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
 from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
 
-__all__ = ["FaultMarker", "envelope", "fault_episodes", "fault_markers", "markers_from_faults",
-           "plot_angles", "plot_efforts", "plot_fault_estimates", "plot_run"]
+__all__ = [
+    "FaultMarker",
+    "envelope",
+    "fault_episodes",
+    "fault_markers",
+    "markers_from_faults",
+    "plot_angles",
+    "plot_efforts",
+    "plot_fault_estimates",
+    "plot_run",
+]
 
 STYLES = {
     "nominal": dict(color="tab:gray", ls=":"),
@@ -148,9 +157,10 @@ def _group(events: list[tuple[float, str, int]]) -> list[FaultMarker]:
     for t, kind, motor in events:
         grouped.setdefault((round(t, 9), kind), set()).add(motor)
     order = {"end": 0, "switch": 1, "onset": 2}
-    return [FaultMarker(t, kind, tuple(MOTORS[m] for m in sorted(motors)))
-            for (t, kind), motors in sorted(grouped.items(), key=lambda kv: (kv[0][0],
-                                                                              order[kv[0][1]]))]
+    return [
+        FaultMarker(t, kind, tuple(MOTORS[m] for m in sorted(motors)))
+        for (t, kind), motors in sorted(grouped.items(), key=lambda kv: (kv[0][0], order[kv[0][1]]))
+    ]
 
 
 def fault_markers(scenario: Any, t_end: float = math.inf) -> list[FaultMarker]:
@@ -180,8 +190,9 @@ def fault_markers(scenario: Any, t_end: float = math.inf) -> list[FaultMarker]:
     return _group(events)
 
 
-def markers_from_faults(t: np.ndarray, fa: np.ndarray, tol: float = 1e-9,
-                        min_gap_s: float = 0.1) -> list[FaultMarker]:
+def markers_from_faults(
+    t: np.ndarray, fa: np.ndarray, tol: float = 1e-9, min_gap_s: float = 0.1
+) -> list[FaultMarker]:
     """Onsets and ends of a recorded actuator fault ``fa`` (n, 2): where ``|fa| > tol``
     starts and stops.
 
@@ -223,8 +234,9 @@ def _line(ax: Axes, t: np.ndarray, y: np.ndarray, **kw: Any) -> Line2D:
     return ax.plot(td, yd, **kw)[0]
 
 
-def _draw_markers(axes: Sequence[Axes], markers: list[FaultMarker],
-                  t_from: float = -math.inf) -> list[Line2D]:
+def _draw_markers(
+    axes: Sequence[Axes], markers: list[FaultMarker], t_from: float = -math.inf
+) -> list[Line2D]:
     """Vertical lines for the markers on every axis; one legend entry per kind, with the
     times and motors (``fault onset: 0 s front, back``)."""
     lines: dict[str, Line2D] = {}
@@ -241,10 +253,14 @@ def _draw_markers(axes: Sequence[Axes], markers: list[FaultMarker],
     return [lines[k] for k in ("onset", "switch", "end") if k in lines]
 
 
-def _figure(rows: int, *, width: float = 10.0, height: float = 6.0,
-            height_ratios: Sequence[float] | None = None,
-            side: Sequence[tuple[int, int]] = (),
-            ) -> tuple[Figure, list[Axes], list[Axes]]:
+def _figure(
+    rows: int,
+    *,
+    width: float = 10.0,
+    height: float = 6.0,
+    height_ratios: Sequence[float] | None = None,
+    side: Sequence[tuple[int, int]] = (),
+) -> tuple[Figure, list[Axes], list[Axes]]:
     """A figure with fixed margins and a column on the right for the legend.
 
     ``rows`` panels on the left share their time axis; ``side`` adds a narrower
@@ -254,10 +270,18 @@ def _figure(rows: int, *, width: float = 10.0, height: float = 6.0,
         The figure, the left panels and the side panels.
     """
     fig = plt.figure(figsize=(width, height), dpi=DPI)
-    grid = fig.add_gridspec(rows, 2 if side else 1, left=0.08, right=0.76, top=0.91,
-                            bottom=0.085, hspace=0.32, wspace=0.22,
-                            height_ratios=height_ratios,
-                            width_ratios=[2.3, 1.0] if side else None)
+    grid = fig.add_gridspec(
+        rows,
+        2 if side else 1,
+        left=0.08,
+        right=0.76,
+        top=0.91,
+        bottom=0.085,
+        hspace=0.32,
+        wspace=0.22,
+        height_ratios=height_ratios,
+        width_ratios=[2.3, 1.0] if side else None,
+    )
     columns: list[list[Axes]] = []
     for col, spans in enumerate(([(r, r + 1) for r in range(rows)], list(side))):
         panels: list[Axes] = []
@@ -284,8 +308,17 @@ def _legend(fig: Figure, handles: list[Any], title: str | None = None) -> None:
         label = h.get_label()
         if label and not label.startswith("_"):
             seen.setdefault(label, h)
-    fig.legend(list(seen.values()), list(seen), loc="upper left", bbox_to_anchor=(0.775, 0.91),
-               fontsize=8, frameon=False, title=title, title_fontsize=8, alignment="left")
+    fig.legend(
+        list(seen.values()),
+        list(seen),
+        loc="upper left",
+        bbox_to_anchor=(0.775, 0.91),
+        fontsize=8,
+        frameon=False,
+        title=title,
+        title_fontsize=8,
+        alignment="left",
+    )
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -301,8 +334,9 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def _padded(values: list[np.ndarray], pad: float = 0.15, floor: float = 1e-6
-            ) -> tuple[float, float] | None:
+def _padded(
+    values: list[np.ndarray], pad: float = 0.15, floor: float = 1e-6
+) -> tuple[float, float] | None:
     finite = [v[np.isfinite(v)] for v in values if v.size]
     finite = [v for v in finite if v.size]
     if not finite:
@@ -338,10 +372,17 @@ def _default_zoom(traj: Trajectory) -> float:
     return ZOOM_FROM_S if duration >= 1.5 * ZOOM_FROM_S else float(traj.t[0]) + duration / 2
 
 
-def plot_angles(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
-                params: HeliParams = NOMINAL, *, scenario: Any | None = None,
-                markers: bool = True, zoom_from: float | str | None = "auto",
-                residual: str | bool | None = None) -> Path:
+def plot_angles(
+    trajs: Mapping[str, Trajectory],
+    path: Path,
+    title: str = "",
+    params: HeliParams = NOMINAL,
+    *,
+    scenario: Any | None = None,
+    markers: bool = True,
+    zoom_from: float | str | None = "auto",
+    residual: str | bool | None = None,
+) -> Path:
     """Elevation and pitch (deg) with the mechanical stops (Figs. 4a, 6a, 8a).
 
     Args:
@@ -369,20 +410,34 @@ def plot_angles(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
         zoom_from = float(zoom_from)
     names = ("elevation", "pitch")
     if ref_label:  # the angles, then their differences; zoomed: the differences
-        fig, left, side = _figure(3, height=7.5, height_ratios=[3.0, 3.0, 2.2],
-                                  side=[(0, 3)] if zoom_from is not None else [])
+        fig, left, side = _figure(
+            3,
+            height=7.5,
+            height_ratios=[3.0, 3.0, 2.2],
+            side=[(0, 3)] if zoom_from is not None else [],
+        )
     else:
         fig, left, side = _figure(2, side=[(0, 1), (1, 2)] if zoom_from is not None else [])
     limits = (params.elev_limit_deg, params.pitch_limit_deg)
     handles: list[Any] = []
-    marks = (_markers(first, scenario) if markers else [])
+    marks = _markers(first, scenario) if markers else []
     for idx, (name, lim, ax) in enumerate(zip(names, limits, left, strict=False)):
         for i, (label, tr) in enumerate(trajs.items()):
-            handles.append(_line(ax, tr.t, np.degrees(tr.x[:, idx]), label=label, lw=1.3,
-                                 **_style(label, i)))
+            handles.append(
+                _line(ax, tr.t, np.degrees(tr.x[:, idx]), label=label, lw=1.3, **_style(label, i))
+            )
             if np.any(tr.r[:, idx] != 0.0):
-                handles.append(_line(ax, tr.t, np.degrees(tr.r[:, idx]), color="k", lw=0.9,
-                                     ls=(0, (4, 2)), label="reference"))
+                handles.append(
+                    _line(
+                        ax,
+                        tr.t,
+                        np.degrees(tr.r[:, idx]),
+                        color="k",
+                        lw=0.9,
+                        ls=(0, (4, 2)),
+                        label="reference",
+                    )
+                )
         for sign in (-1, 1):
             stop = ax.axhline(sign * lim, **_STOP_STYLE)
         stop.set_label(f"mechanical stops\n(elevation ±{limits[0]:g}°, pitch ±{limits[1]:g}°)")
@@ -407,8 +462,10 @@ def plot_angles(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
             _zoom(side[0], series, zoom_from, marks, "difference")
     elif side:
         for idx, name in enumerate(names):
-            rows = [(label, _style(label, i), tr.t, np.degrees(tr.x[:, idx]))
-                    for i, (label, tr) in enumerate(trajs.items())]
+            rows = [
+                (label, _style(label, i), tr.t, np.degrees(tr.x[:, idx]))
+                for i, (label, tr) in enumerate(trajs.items())
+            ]
             _zoom(side[idx], rows, zoom_from, marks, name)
     if marks:
         handles += _draw_markers(left, marks)
@@ -420,8 +477,13 @@ def plot_angles(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
 _ANGLE_COLOURS = ("tab:blue", "tab:orange")
 
 
-def _zoom(ax: Axes, series: list[tuple[str, dict, np.ndarray, np.ndarray]],
-          t_from: float, marks: list[FaultMarker], caption: str) -> None:
+def _zoom(
+    ax: Axes,
+    series: list[tuple[str, dict, np.ndarray, np.ndarray]],
+    t_from: float,
+    marks: list[FaultMarker],
+    caption: str,
+) -> None:
     """The part ``t >= t_from`` of each series ``(label, style, t, deg)`` on its own scale.
 
     Values under 0.01 deg are drawn in millidegrees, under 0.001 deg in microdegrees,
@@ -434,10 +496,8 @@ def _zoom(ax: Axes, series: list[tuple[str, dict, np.ndarray, np.ndarray]],
         if keep.any():
             parts.append((label, style, t[keep], y[keep]))
     values = [y for *_, y in parts]
-    peak = max((float(np.nanmax(np.abs(y))) for y in values if np.isfinite(y).any()),
-               default=0.0)
-    scale, unit = (1.0, "deg") if peak >= 0.01 else (1e3, "mdeg") if peak >= 1e-3 \
-        else (1e6, "µdeg")
+    peak = max((float(np.nanmax(np.abs(y))) for y in values if np.isfinite(y).any()), default=0.0)
+    scale, unit = (1.0, "deg") if peak >= 0.01 else (1e3, "mdeg") if peak >= 1e-3 else (1e6, "µdeg")
     for label, style, t, y in parts:
         _line(ax, t, y * scale, lw=1.1, label=label, **style)
     ax.axhline(0.0, color="k", lw=0.4, alpha=0.4)
@@ -450,14 +510,28 @@ def _zoom(ax: Axes, series: list[tuple[str, dict, np.ndarray, np.ndarray]],
     ax.tick_params(labelsize=8)
     ax.set_ylabel(f"({unit})", fontsize=8, labelpad=2)
     # A text, not set_title: a title's placement measures the axis (0.08 s a panel).
-    ax.text(0.5, 1.02, f"{caption}, t ≥ {t_from:g} s (own scale)", transform=ax.transAxes,
-            ha="center", va="bottom", fontsize=9)
+    ax.text(
+        0.5,
+        1.02,
+        f"{caption}, t ≥ {t_from:g} s (own scale)",
+        transform=ax.transAxes,
+        ha="center",
+        va="bottom",
+        fontsize=9,
+    )
 
 
-def plot_efforts(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
-                 params: HeliParams = NOMINAL, *, scenario: Any | None = None,
-                 markers: bool = True, u_max: float | None = None,
-                 detail: bool | None = None) -> Path:
+def plot_efforts(
+    trajs: Mapping[str, Trajectory],
+    path: Path,
+    title: str = "",
+    params: HeliParams = NOMINAL,
+    *,
+    scenario: Any | None = None,
+    markers: bool = True,
+    u_max: float | None = None,
+    detail: bool | None = None,
+) -> Path:
     """Control effort per motor (V) with the saturation limits (Figs. 4b, 6b, 8b).
 
     With one trajectory (``detail``, the default then) each motor's panel shows the
@@ -487,20 +561,65 @@ def plot_efforts(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
             suffix = "" if len(trajs) == 1 else f" ({label})"
             cmd = tr.u_ctrl[:, idx]
             if detail:
-                handles.append(_line(ax, tr.t, tr.v[:, idx], color="tab:gray", lw=2.4, alpha=0.45,
-                                     label="actuator input v = u0 + fa\n(before saturation)" + suffix))
-                handles.append(_line(ax, tr.t, cmd, color="tab:blue", lw=1.2,
-                                     label="controller command u_ctrl" + suffix))
+                handles.append(
+                    _line(
+                        ax,
+                        tr.t,
+                        tr.v[:, idx],
+                        color="tab:gray",
+                        lw=2.4,
+                        alpha=0.45,
+                        label="actuator input v = u0 + fa\n(before saturation)" + suffix,
+                    )
+                )
+                handles.append(
+                    _line(
+                        ax,
+                        tr.t,
+                        cmd,
+                        color="tab:blue",
+                        lw=1.2,
+                        label="controller command u_ctrl" + suffix,
+                    )
+                )
                 if not np.allclose(tr.u0[:, idx], cmd, equal_nan=True):
-                    handles.append(_line(ax, tr.t, tr.u0[:, idx], color="tab:cyan", lw=1.0,
-                                         ls="--", label="command after command path u0" + suffix))
-                handles.append(_line(ax, tr.t, tr.u[:, idx], color="k", lw=0.9,
-                                     label="applied input u = sat(v)" + suffix))
+                    handles.append(
+                        _line(
+                            ax,
+                            tr.t,
+                            tr.u0[:, idx],
+                            color="tab:cyan",
+                            lw=1.0,
+                            ls="--",
+                            label="command after command path u0" + suffix,
+                        )
+                    )
+                handles.append(
+                    _line(
+                        ax,
+                        tr.t,
+                        tr.u[:, idx],
+                        color="k",
+                        lw=0.9,
+                        label="applied input u = sat(v)" + suffix,
+                    )
+                )
             else:
-                handles.append(_line(ax, tr.t, tr.u[:, idx], lw=1.1, label=f"applied u ({label})",
-                                     **style))
-                handles.append(_line(ax, tr.t, cmd, lw=0.6, alpha=0.6, color=style["color"],
-                                     ls=":", label=f"command u_ctrl ({label})"))
+                handles.append(
+                    _line(ax, tr.t, tr.u[:, idx], lw=1.1, label=f"applied u ({label})", **style)
+                )
+                handles.append(
+                    _line(
+                        ax,
+                        tr.t,
+                        cmd,
+                        lw=0.6,
+                        alpha=0.6,
+                        color=style["color"],
+                        ls=":",
+                        label=f"command u_ctrl ({label})",
+                    )
+                )
             finite = cmd[np.isfinite(cmd)]
             peak = max(peak, float(np.abs(finite).max()) if finite.size else 0.0)
         for sign in (-1, 1):
@@ -513,9 +632,16 @@ def plot_efforts(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
     for ax in axes:
         ax.set_ylim(-top, top)
     if peak > top:
-        axes[0].text(0.99, 0.03, f"command reaches {peak:.3g} V (off scale)",
-                     transform=axes[0].transAxes, ha="right", va="bottom", fontsize=7,
-                     color="0.35")
+        axes[0].text(
+            0.99,
+            0.03,
+            f"command reaches {peak:.3g} V (off scale)",
+            transform=axes[0].transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.35",
+        )
     if markers:
         handles += _draw_markers(axes, _markers(first, scenario))
     fig.suptitle(title or "Control effort: command and applied input", fontsize=11)
@@ -523,8 +649,14 @@ def plot_efforts(trajs: Mapping[str, Trajectory], path: Path, title: str = "",
     return _save(fig, path)
 
 
-def plot_fault_estimates(trajs: Mapping[str, Trajectory], path: Path, title: str = "", *,
-                         scenario: Any | None = None, markers: bool = True) -> Path:
+def plot_fault_estimates(
+    trajs: Mapping[str, Trajectory],
+    path: Path,
+    title: str = "",
+    *,
+    scenario: Any | None = None,
+    markers: bool = True,
+) -> Path:
     """Composite fault ``f0 = u - u0`` and its estimate ``f_hat`` per motor (Figs. 5, 7).
 
     Args:
@@ -538,20 +670,42 @@ def plot_fault_estimates(trajs: Mapping[str, Trajectory], path: Path, title: str
     fig, axes, _ = _figure(2)
     handles: list[Any] = []
     for idx, (ax, name) in enumerate(zip(axes, MOTORS, strict=True)):
-        handles.append(_line(ax, first.t, first.fa[:, idx], color="k", lw=0.8, ls=":",
-                             label="actuator fault fa = v - u0"))
+        handles.append(
+            _line(
+                ax,
+                first.t,
+                first.fa[:, idx],
+                color="k",
+                lw=0.8,
+                ls=":",
+                label="actuator fault fa = v - u0",
+            )
+        )
         for i, (label, tr) in enumerate(trajs.items()):
             style = _style(label, i)
             suffix = "" if len(trajs) == 1 else f" ({label})"
-            handles.append(_line(ax, tr.t, tr.f0[:, idx], color=style["color"], lw=2.2,
-                                 alpha=0.35,
-                                 label="composite fault f0 = u - u0\n(fault + saturation)" + suffix))
-            handles.append(_line(ax, tr.t, tr.fhat[:, idx], lw=1.1,
-                                 label="estimate f_hat" + suffix, **style))
+            handles.append(
+                _line(
+                    ax,
+                    tr.t,
+                    tr.f0[:, idx],
+                    color=style["color"],
+                    lw=2.2,
+                    alpha=0.35,
+                    label="composite fault f0 = u - u0\n(fault + saturation)" + suffix,
+                )
+            )
+            handles.append(
+                _line(ax, tr.t, tr.fhat[:, idx], lw=1.1, label="estimate f_hat" + suffix, **style)
+            )
         ax.set_ylabel(f"{name} motor (V)")
-        _focus(ax, [first.fa[:, idx]] + [tr.f0[:, idx] for tr in trajs.values()]
-               + [tr.fhat[:, idx] for tr in trajs.values()],
-               [first.t] + [tr.t for tr in trajs.values()] * 2)
+        _focus(
+            ax,
+            [first.fa[:, idx]]
+            + [tr.f0[:, idx] for tr in trajs.values()]
+            + [tr.fhat[:, idx] for tr in trajs.values()],
+            [first.t] + [tr.t for tr in trajs.values()] * 2,
+        )
     if markers:
         handles += _draw_markers(axes, _markers(first, scenario))
     fig.suptitle(title or "Fault estimation: composite fault f0 and estimate f_hat", fontsize=11)
@@ -559,8 +713,14 @@ def plot_fault_estimates(trajs: Mapping[str, Trajectory], path: Path, title: str
     return _save(fig, path)
 
 
-def plot_travel(trajs: Mapping[str, Trajectory], path: Path, title: str = "", *,
-                scenario: Any | None = None, markers: bool = True) -> Path:
+def plot_travel(
+    trajs: Mapping[str, Trajectory],
+    path: Path,
+    title: str = "",
+    *,
+    scenario: Any | None = None,
+    markers: bool = True,
+) -> Path:
     """Travel and its reference (deg), and the travel error ``travel - reference``.
 
     Args:
@@ -572,12 +732,20 @@ def plot_travel(trajs: Mapping[str, Trajectory], path: Path, title: str = "", *,
     """
     first = next(iter(trajs.values()))
     fig, axes, _ = _figure(2, height_ratios=[3.0, 2.0])
-    handles: list[Any] = [_line(axes[0], first.t, np.degrees(first.r[:, 4]), color="k",
-                                lw=0.9, ls=(0, (4, 2)), label="travel reference")]
+    handles: list[Any] = [
+        _line(
+            axes[0],
+            first.t,
+            np.degrees(first.r[:, 4]),
+            color="k",
+            lw=0.9,
+            ls=(0, (4, 2)),
+            label="travel reference",
+        )
+    ]
     for i, (label, tr) in enumerate(trajs.items()):
         style = _style(label, i)
-        handles.append(_line(axes[0], tr.t, np.degrees(tr.x[:, 4]), lw=1.3, label=label,
-                             **style))
+        handles.append(_line(axes[0], tr.t, np.degrees(tr.x[:, 4]), lw=1.3, label=label, **style))
         _line(axes[1], tr.t, np.degrees(tr.x[:, 4] - tr.r[:, 4]), lw=1.0, **style)
     axes[0].set_ylabel("travel (deg)")
     axes[1].axhline(0.0, color="k", lw=0.4, alpha=0.4)
@@ -607,13 +775,29 @@ def _focus(ax: Axes, series: list[np.ndarray], times: list[np.ndarray], after: f
     pad = max(0.5, 0.15 * (hi - lo))
     if full_lo < lo - pad or full_hi > hi + pad:
         ax.set_ylim(lo - pad, hi + pad)
-        ax.text(0.99, 0.03, f"t < {after:g} s transient off scale", transform=ax.transAxes,
-                ha="right", va="bottom", fontsize=7, color="0.4")
+        ax.text(
+            0.99,
+            0.03,
+            f"t < {after:g} s transient off scale",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.4",
+        )
 
 
-def plot_run(traj: Trajectory, out: Path, label: str, title: str = "", *,
-             scenario: Any | None = None, u_max: float | None = None,
-             params: HeliParams = NOMINAL, zoom_from: float | None = None) -> dict[str, Path]:
+def plot_run(
+    traj: Trajectory,
+    out: Path,
+    label: str,
+    title: str = "",
+    *,
+    scenario: Any | None = None,
+    u_max: float | None = None,
+    params: HeliParams = NOMINAL,
+    zoom_from: float | None = None,
+) -> dict[str, Path]:
     """The standard figures of one run: ``angles.png``, ``efforts.png``, for a
     controller with a fault estimate ``fault_estimates.png``, and for a run with a
     travel reference ``travel.png``.
@@ -637,16 +821,32 @@ def plot_run(traj: Trajectory, out: Path, label: str, title: str = "", *,
     one = {label: traj}
     zoom_from = _default_zoom(traj) if zoom_from is None else zoom_from
     files = {
-        "angles": plot_angles(one, out / "angles.png", title and f"{title}: angles", params,
-                              scenario=scenario, zoom_from=zoom_from),
-        "efforts": plot_efforts(one, out / "efforts.png", title and f"{title}: control effort",
-                                params, scenario=scenario, u_max=u_max),
+        "angles": plot_angles(
+            one,
+            out / "angles.png",
+            title and f"{title}: angles",
+            params,
+            scenario=scenario,
+            zoom_from=zoom_from,
+        ),
+        "efforts": plot_efforts(
+            one,
+            out / "efforts.png",
+            title and f"{title}: control effort",
+            params,
+            scenario=scenario,
+            u_max=u_max,
+        ),
     }
     if np.isfinite(traj.fhat).any():
         files["fault_estimates"] = plot_fault_estimates(
-            one, out / "fault_estimates.png", title and f"{title}: fault estimation",
-            scenario=scenario)
+            one,
+            out / "fault_estimates.png",
+            title and f"{title}: fault estimation",
+            scenario=scenario,
+        )
     if np.any(traj.r[:, 4] != 0.0):
-        files["travel"] = plot_travel(one, out / "travel.png", title and f"{title}: travel",
-                                      scenario=scenario)
+        files["travel"] = plot_travel(
+            one, out / "travel.png", title and f"{title}: travel", scenario=scenario
+        )
     return files

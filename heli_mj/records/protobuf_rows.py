@@ -35,8 +35,7 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import Message
 
-__all__ = ["Field", "FlatMessage", "frame_transforms_message", "frame_transforms_rows",
-           "varint"]
+__all__ = ["Field", "FlatMessage", "frame_transforms_message", "frame_transforms_rows", "varint"]
 
 _DOUBLE, _BOOL = "double", "bool"
 _WIRE_I64, _WIRE_VARINT, _WIRE_LEN = 1, 0, 2
@@ -73,8 +72,9 @@ class Field:
         if not _IDENT.fullmatch(self.name):
             raise ValueError(f"field name {self.name!r} is not a protobuf identifier")
         if self.kind not in (_DOUBLE, _BOOL):
-            raise ValueError(f"field {self.name}: kind must be 'double' or 'bool', "
-                             f"got {self.kind!r}")
+            raise ValueError(
+                f"field {self.name}: kind must be 'double' or 'bool', got {self.kind!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -92,8 +92,12 @@ class _Run:
 
     @property
     def dtype(self) -> np.dtype:
-        return np.dtype([("tag", "u1" if self.tag_len == 1 else f"<u{self.tag_len}"),
-                         ("value", "u1" if self.kind == _BOOL else "<f8")])
+        return np.dtype(
+            [
+                ("tag", "u1" if self.tag_len == 1 else f"<u{self.tag_len}"),
+                ("value", "u1" if self.kind == _BOOL else "<f8"),
+            ]
+        )
 
 
 @dataclass(frozen=True)
@@ -120,7 +124,7 @@ class FlatMessage:
         if dup:
             raise ValueError(f"{self.full_name}: duplicate field names {dup}")
         kinds = [f.kind for f in self.fields]
-        if _BOOL in kinds and _DOUBLE in kinds[kinds.index(_BOOL):]:
+        if _BOOL in kinds and _DOUBLE in kinds[kinds.index(_BOOL) :]:
             raise ValueError(f"{self.full_name}: double fields must come before bool fields")
 
     # -- schema
@@ -147,15 +151,20 @@ class FlatMessage:
         """The ``.proto`` file that defines this message, as a descriptor."""
         package, name = self.full_name.rsplit(".", 1)
         fdp = descriptor_pb2.FileDescriptorProto(
-            name=f"{package.replace('.', '/')}/{name}.proto", package=package,
-            syntax="proto2")
+            name=f"{package.replace('.', '/')}/{name}.proto", package=package, syntax="proto2"
+        )
         msg = fdp.message_type.add(name=name)
         for number, f in enumerate(self.fields, start=1):
             msg.field.add(
-                name=f.name, number=number,
-                type=(descriptor_pb2.FieldDescriptorProto.TYPE_BOOL if f.kind == _BOOL
-                      else descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE),
-                label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
+                name=f.name,
+                number=number,
+                type=(
+                    descriptor_pb2.FieldDescriptorProto.TYPE_BOOL
+                    if f.kind == _BOOL
+                    else descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE
+                ),
+                label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL,
+            )
         return fdp
 
     def descriptor_set(self) -> bytes:
@@ -176,12 +185,17 @@ class FlatMessage:
         cls = self.message_class
         dnames, bnames = self.double_names, self.bool_names
         doubles = np.asarray(doubles, dtype=float).reshape(-1, len(dnames))
-        brows = (np.asarray(bools, dtype=bool).reshape(len(doubles), len(bnames)).tolist()
-                 if bnames else [[]] * len(doubles))
+        brows = (
+            np.asarray(bools, dtype=bool).reshape(len(doubles), len(bnames)).tolist()
+            if bnames
+            else [[]] * len(doubles)
+        )
         out = []
         for drow, brow in zip(doubles.tolist(), brows, strict=True):
-            msg = cls(**dict(zip(dnames, drow, strict=True)),
-                      **dict(zip(bnames, map(bool, brow), strict=True)))
+            msg = cls(
+                **dict(zip(dnames, drow, strict=True)),
+                **dict(zip(bnames, map(bool, brow), strict=True)),
+            )
             out.append(msg.SerializeToString())
         return out
 
@@ -199,13 +213,33 @@ class FlatMessage:
             width = 1 if f.kind == _BOOL else 8
             tag_int = int.from_bytes(tag, "little")
             last = runs[-1] if runs else None
-            if (last is not None and last.kind == f.kind and last.tag_len == len(tag)
-                    and last.start + last.count * last.stride == len(template)):
-                runs[-1] = _Run(last.start, last.count + 1, last.stride, last.tag_len,
-                                last.kind, last.first, (*last.tags, tag_int))
+            if (
+                last is not None
+                and last.kind == f.kind
+                and last.tag_len == len(tag)
+                and last.start + last.count * last.stride == len(template)
+            ):
+                runs[-1] = _Run(
+                    last.start,
+                    last.count + 1,
+                    last.stride,
+                    last.tag_len,
+                    last.kind,
+                    last.first,
+                    (*last.tags, tag_int),
+                )
             else:
-                runs.append(_Run(len(template), 1, len(tag) + width, len(tag), f.kind,
-                                 seen[f.kind], (tag_int,)))
+                runs.append(
+                    _Run(
+                        len(template),
+                        1,
+                        len(tag) + width,
+                        len(tag),
+                        f.kind,
+                        seen[f.kind],
+                        (tag_int,),
+                    )
+                )
             seen[f.kind] += 1
             template += tag + bytes(width)
         return np.frombuffer(bytes(template), dtype=np.uint8), tuple(runs)
@@ -215,8 +249,9 @@ class FlatMessage:
         """Bytes of every encoded message."""
         return len(self._plan[0])
 
-    def encode_into(self, out: np.ndarray, doubles: np.ndarray,
-                    bools: np.ndarray | None = None) -> None:
+    def encode_into(
+        self, out: np.ndarray, doubles: np.ndarray, bools: np.ndarray | None = None
+    ) -> None:
         """Write the encoded messages of ``n`` rows into ``out`` (``(n, size)`` uint8).
 
         ``out`` may be a column slice of a wider array (the MCAP record around each
@@ -225,28 +260,35 @@ class FlatMessage:
         template, runs = self._plan
         n = out.shape[0]
         if out.shape != (n, len(template)) or out.dtype != np.uint8 or out.strides[1] != 1:
-            raise ValueError(f"{self.full_name}: out must be (n, {len(template)}) uint8 "
-                             f"with contiguous rows, got {out.shape} {out.dtype}")
+            raise ValueError(
+                f"{self.full_name}: out must be (n, {len(template)}) uint8 "
+                f"with contiguous rows, got {out.shape} {out.dtype}"
+            )
         dvals = np.asarray(doubles, dtype="<f8").reshape(n, -1)
         if dvals.shape[1] != len(self.double_names):
-            raise ValueError(f"{self.full_name}: expected {len(self.double_names)} double "
-                             f"columns, found {dvals.shape[1]}")
+            raise ValueError(
+                f"{self.full_name}: expected {len(self.double_names)} double "
+                f"columns, found {dvals.shape[1]}"
+            )
         if self.bool_names:
             if bools is None:
                 raise ValueError(f"{self.full_name}: bool columns missing")
             bvals = np.asarray(bools, dtype=bool).reshape(n, -1).view(np.uint8)
             if bvals.shape[1] != len(self.bool_names):
-                raise ValueError(f"{self.full_name}: expected {len(self.bool_names)} bool "
-                                 f"columns, found {bvals.shape[1]}")
+                raise ValueError(
+                    f"{self.full_name}: expected {len(self.bool_names)} bool "
+                    f"columns, found {bvals.shape[1]}"
+                )
         for run in runs:
             # the run's bytes as (n, count) packed (tag, value) pairs: typed copies
-            pairs = out[:, run.start:run.start + run.count * run.stride].view(run.dtype)
+            pairs = out[:, run.start : run.start + run.count * run.stride].view(run.dtype)
             pairs["tag"] = np.asarray(run.tags, dtype=pairs.dtype["tag"])
             cols = slice(run.first, run.first + run.count)
             pairs["value"] = dvals[:, cols] if run.kind == _DOUBLE else bvals[:, cols]
 
-    def encode_block(self, doubles: np.ndarray,
-                     bools: np.ndarray | None = None) -> tuple[bytes, int]:
+    def encode_block(
+        self, doubles: np.ndarray, bools: np.ndarray | None = None
+    ) -> tuple[bytes, int]:
         """The encoded messages of all rows back to back, and their common size."""
         n = np.asarray(doubles).shape[0]
         out = np.empty((n, self.size), dtype=np.uint8)
@@ -257,9 +299,12 @@ class FlatMessage:
 # --------------------------------------------------------------------------- /tf
 
 
-def frame_transforms_message(stamp_ns: int, frames: Sequence[tuple[str, str]],
-                             translation: np.ndarray, rotation_wxyz: np.ndarray
-                             ) -> FrameTransforms:
+def frame_transforms_message(
+    stamp_ns: int,
+    frames: Sequence[tuple[str, str]],
+    translation: np.ndarray,
+    rotation_wxyz: np.ndarray,
+) -> FrameTransforms:
     """One ``foxglove.FrameTransforms`` built with the protobuf library.
 
     Args:
@@ -270,8 +315,9 @@ def frame_transforms_message(stamp_ns: int, frames: Sequence[tuple[str, str]],
     """
     msg = FrameTransforms()
     seconds, nanos = divmod(int(stamp_ns), 1_000_000_000)
-    for (child, parent), tr, q in zip(frames, np.asarray(translation).tolist(),
-                                      np.asarray(rotation_wxyz).tolist(), strict=True):
+    for (child, parent), tr, q in zip(
+        frames, np.asarray(translation).tolist(), np.asarray(rotation_wxyz).tolist(), strict=True
+    ):
         tf = FrameTransform(parent_frame_id=parent, child_frame_id=child)
         tf.timestamp.seconds, tf.timestamp.nanos = seconds, nanos
         tf.translation.x, tf.translation.y, tf.translation.z = tr
@@ -339,9 +385,12 @@ def _string_field(number: int, text: str) -> bytes:
     return bytes([_tag(number, _WIRE_LEN)]) + varint(len(raw)) + raw if raw else b""
 
 
-def frame_transforms_rows(stamps_ns: np.ndarray, frames: Sequence[tuple[str, str]],
-                          translation: np.ndarray, rotation_wxyz: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray]:
+def frame_transforms_rows(
+    stamps_ns: np.ndarray,
+    frames: Sequence[tuple[str, str]],
+    translation: np.ndarray,
+    rotation_wxyz: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """``foxglove.FrameTransforms`` for ``n`` rows as a padded byte array and its mask.
 
     Every transform of every row is laid out alike (``(n, F, W)``): tag and length of
@@ -368,14 +417,16 @@ def frame_transforms_rows(stamps_ns: np.ndarray, frames: Sequence[tuple[str, str
     quat = np.asarray(rotation_wxyz, dtype=float).reshape(n, nf, 4)[:, :, [1, 2, 3, 0]]
 
     # names: constant per frame, padded to the longest
-    names = [_string_field(num["parent_frame_id"], p) + _string_field(num["child_frame_id"], c)
-             for c, p in frames]
+    names = [
+        _string_field(num["parent_frame_id"], p) + _string_field(num["child_frame_id"], c)
+        for c, p in frames
+    ]
     wn = max(map(len, names), default=0)
     name_bytes = np.zeros((nf, wn), dtype=np.uint8)
     name_mask = np.zeros((nf, wn), dtype=bool)
     for j, raw in enumerate(names):
-        name_bytes[j, :len(raw)] = np.frombuffer(raw, dtype=np.uint8)
-        name_mask[j, :len(raw)] = True
+        name_bytes[j, : len(raw)] = np.frombuffer(raw, dtype=np.uint8)
+        name_mask[j, : len(raw)] = True
 
     # timestamp: tag, length, then seconds and nanos varints (zero ones are left off)
     seconds, nanos = np.divmod(stamps, 1_000_000_000)
@@ -400,13 +451,28 @@ def frame_transforms_rows(stamps_ns: np.ndarray, frames: Sequence[tuple[str, str
     rhead[:, :, 0] = _tag(num["rotation"], _WIRE_LEN)
     rhead[:, :, 1] = rot_m.sum(axis=2)
 
-    body = np.concatenate([np.broadcast_to(ts[:, None, :], (n, nf, 19)),
-                           np.broadcast_to(name_bytes, (n, nf, wn)), head, tr, rhead, rot],
-                          axis=2)
-    body_m = np.concatenate([np.broadcast_to(ts_m[:, None, :], (n, nf, 19)),
-                             np.broadcast_to(name_mask, (n, nf, wn)),
-                             np.ones((n, nf, 2), dtype=bool), tr_m,
-                             np.ones((n, nf, 2), dtype=bool), rot_m], axis=2)
+    body = np.concatenate(
+        [
+            np.broadcast_to(ts[:, None, :], (n, nf, 19)),
+            np.broadcast_to(name_bytes, (n, nf, wn)),
+            head,
+            tr,
+            rhead,
+            rot,
+        ],
+        axis=2,
+    )
+    body_m = np.concatenate(
+        [
+            np.broadcast_to(ts_m[:, None, :], (n, nf, 19)),
+            np.broadcast_to(name_mask, (n, nf, wn)),
+            np.ones((n, nf, 2), dtype=bool),
+            tr_m,
+            np.ones((n, nf, 2), dtype=bool),
+            rot_m,
+        ],
+        axis=2,
+    )
     length = body_m.sum(axis=2).reshape(-1)
     if (length >= 1 << 14).any():
         raise ValueError("a FrameTransform longer than 16 KiB (frame names too long)")

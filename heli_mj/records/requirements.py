@@ -63,6 +63,7 @@ def _col(attr: str, i: int, scale: float = 1.0) -> Callable[[_Ctx], np.ndarray]:
     def get(c: _Ctx) -> np.ndarray:
         value = getattr(c.traj, attr)[:, i]
         return _held(value * scale if scale != 1.0 else value, c.n).astype(np.float64)
+
     return get
 
 
@@ -79,6 +80,7 @@ def _contact(i: int | None) -> Callable[[_Ctx], np.ndarray]:
         k = c.traj.contact
         hit = np.any(k, axis=1) if i is None else k[:, i]
         return _held(hit.astype(np.float64), c.n)
+
     return get
 
 
@@ -86,6 +88,7 @@ def _stop_margin(i: int) -> Callable[[_Ctx], np.ndarray]:
     def get(c: _Ctx) -> np.ndarray:
         limit = c.elev_limit_deg if i == 0 else c.pitch_limit_deg
         return _held(limit - np.abs(c.traj.x[:, i]) * _DEG, c.n)
+
     return get
 
 
@@ -102,8 +105,7 @@ SIGNALS: dict[str, tuple[str, str, Callable[[_Ctx], np.ndarray]]] = {
     "pitch_ref_deg": ("deg", "pitch reference", _col("r", 1, _DEG)),
     "elev_err_deg": ("deg", "elevation minus its reference", _err(0)),
     "pitch_err_deg": ("deg", "pitch minus its reference", _err(1)),
-    "elev_meas_deg": ("deg", "elevation as measured (what the controller saw)",
-                      _col("y", 0, _DEG)),
+    "elev_meas_deg": ("deg", "elevation as measured (what the controller saw)", _col("y", 0, _DEG)),
     "pitch_meas_deg": ("deg", "pitch as measured", _col("y", 1, _DEG)),
     "u_cmd_front": ("V", "controller output, front motor (u_ctrl)", _col("u_ctrl", 0)),
     "u_cmd_back": ("V", "controller output, back motor", _col("u_ctrl", 1)),
@@ -123,12 +125,14 @@ SIGNALS: dict[str, tuple[str, str, Callable[[_Ctx], np.ndarray]]] = {
     "at_stop": ("1", "1 while either axis is at a mechanical stop, else 0", _contact(None)),
     "at_stop_elev": ("1", "1 while the elevation axis is at a stop", _contact(0)),
     "at_stop_pitch": ("1", "1 while the pitch axis is at a stop", _contact(1)),
-    "elev_stop_margin_deg": ("deg", "elevation stop limit minus abs(elevation)",
-                             _stop_margin(0)),
+    "elev_stop_margin_deg": ("deg", "elevation stop limit minus abs(elevation)", _stop_margin(0)),
     "pitch_stop_margin_deg": ("deg", "pitch stop limit minus abs(pitch)", _stop_margin(1)),
-    "since_fault_s": ("s", "time since the first actuator-fault onset (negative before "
-                           "it; -inf in a scenario without faults)",
-                      lambda c: np.arange(c.n) * c.dt - c.fault_onset_s),
+    "since_fault_s": (
+        "s",
+        "time since the first actuator-fault onset (negative before "
+        "it; -inf in a scenario without faults)",
+        lambda c: np.arange(c.n) * c.dt - c.fault_onset_s,
+    ),
 }
 SIGNAL_NAMES = frozenset(SIGNALS)
 
@@ -151,8 +155,9 @@ class RunSignals(Mapping[str, np.ndarray]):
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._cache:
             with np.errstate(invalid="ignore"):
-                self._cache[name] = np.ascontiguousarray(SIGNALS[name][2](self._ctx),
-                                                         dtype=np.float64)
+                self._cache[name] = np.ascontiguousarray(
+                    SIGNALS[name][2](self._ctx), dtype=np.float64
+                )
         return self._cache[name]
 
     def __iter__(self) -> Iterator[str]:
@@ -162,14 +167,30 @@ class RunSignals(Mapping[str, np.ndarray]):
         return len(SIGNALS)
 
 
-def run_signals(traj: Any, *, dt: float, duration: float, u_max: float = 12.0,
-                elev_limit_deg: float = 31.75, pitch_limit_deg: float = 32.0,
-                fault_onset_s: float = math.inf) -> RunSignals:
+def run_signals(
+    traj: Any,
+    *,
+    dt: float,
+    duration: float,
+    u_max: float = 12.0,
+    elev_limit_deg: float = 31.75,
+    pitch_limit_deg: float = 32.0,
+    fault_onset_s: float = math.inf,
+) -> RunSignals:
     """The signals of the trajectory ``traj`` (:class:`~heli_mj.records.trajectory.Trajectory`),
     ``round(duration / dt)`` samples each (a short record held at its last row)."""
     n = max(int(round(duration / dt)), 1)
-    return RunSignals(_Ctx(traj, n, float(dt), float(u_max), float(elev_limit_deg),
-                           float(pitch_limit_deg), float(fault_onset_s)))
+    return RunSignals(
+        _Ctx(
+            traj,
+            n,
+            float(dt),
+            float(u_max),
+            float(elev_limit_deg),
+            float(pitch_limit_deg),
+            float(fault_onset_s),
+        )
+    )
 
 
 def experiment_signals(exp: Any) -> RunSignals:
@@ -177,10 +198,15 @@ def experiment_signals(exp: Any) -> RunSignals:
     cfg = exp.config
     params = cfg.plant_heli_params()
     onsets = [c.onset for c in exp.scenario.faults.components]
-    return run_signals(exp.trajectory, dt=cfg.dt_control, duration=cfg.duration,
-                       u_max=params.u_max, elev_limit_deg=params.elev_limit_deg,
-                       pitch_limit_deg=params.pitch_limit_deg,
-                       fault_onset_s=min(onsets) if onsets else math.inf)
+    return run_signals(
+        exp.trajectory,
+        dt=cfg.dt_control,
+        duration=cfg.duration,
+        u_max=params.u_max,
+        elev_limit_deg=params.elev_limit_deg,
+        pitch_limit_deg=params.pitch_limit_deg,
+        fault_onset_s=min(onsets) if onsets else math.inf,
+    )
 
 
 @dataclass(frozen=True)
@@ -197,8 +223,12 @@ class Requirement:
         return stl.robustness(self.node, signals, signals.dt, signals.n)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "text": self.text, "horizon_s": self.horizon_s,
-                "signals": sorted(self.node.signals())}
+        return {
+            "name": self.name,
+            "text": self.text,
+            "horizon_s": self.horizon_s,
+            "signals": sorted(self.node.signals()),
+        }
 
 
 NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_")
@@ -217,13 +247,15 @@ def compile_requirement(name: str, text: str, *, dt: float, duration: float) -> 
     stl.check_sampling(node, dt)
     h = stl.horizon(node, dt)
     if h > duration + 1e-9:
-        raise STLError(f"looks {h:g} s ahead but a run lasts {duration:g} s (duration); "
-                       "shorten its intervals")
+        raise STLError(
+            f"looks {h:g} s ahead but a run lasts {duration:g} s (duration); shorten its intervals"
+        )
     return Requirement(name, text, node, h)
 
 
-def compile_requirements(table: Mapping[str, str], *, dt: float, duration: float
-                         ) -> tuple[Requirement, ...]:
+def compile_requirements(
+    table: Mapping[str, str], *, dt: float, duration: float
+) -> tuple[Requirement, ...]:
     """Every requirement of ``table`` (name -> formula), in order.
 
     Raises:

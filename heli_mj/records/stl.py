@@ -72,25 +72,59 @@ class Node:
 
 # What each operator is: value-valued (arithmetic) or formula-valued, and its arity.
 _VALUE_OPS = {"signal": 0, "const": 0, "abs": 1, "add": 2, "sub": 2, "mul": 2, "div": 2}
-_FORMULA_OPS = {"cmp": 2, "not": 1, "and": 2, "or": 2, "implies": 2, "iff": 2, "xor": 2,
-                "always": 1, "eventually": 1, "historically": 1, "once": 1, "until": 2,
-                "since": 2, "prev": 1, "next": 1, "rise": 1, "fall": 1}
+_FORMULA_OPS = {
+    "cmp": 2,
+    "not": 1,
+    "and": 2,
+    "or": 2,
+    "implies": 2,
+    "iff": 2,
+    "xor": 2,
+    "always": 1,
+    "eventually": 1,
+    "historically": 1,
+    "once": 1,
+    "until": 2,
+    "since": 2,
+    "prev": 1,
+    "next": 1,
+    "rise": 1,
+    "fall": 1,
+}
 _TIMED = frozenset({"always", "eventually", "historically", "once", "until", "since"})
 
 # rtamt node class -> (op, timed)
 _RTAMT_OPS = {
-    "Variable": ("signal", False), "Constant": ("const", False), "Abs": ("abs", False),
-    "Addition": ("add", False), "Subtraction": ("sub", False),
-    "Multiplication": ("mul", False), "Division": ("div", False),
-    "Predicate": ("cmp", False), "Neg": ("not", False), "Conjunction": ("and", False),
-    "Disjunction": ("or", False), "Implies": ("implies", False), "Iff": ("iff", False),
-    "Xor": ("xor", False), "Always": ("always", False), "Eventually": ("eventually", False),
-    "Historically": ("historically", False), "Once": ("once", False),
-    "Until": ("until", False), "Since": ("since", False), "Previous": ("prev", False),
-    "Next": ("next", False), "Rise": ("rise", False), "Fall": ("fall", False),
-    "TimedAlways": ("always", True), "TimedEventually": ("eventually", True),
-    "TimedHistorically": ("historically", True), "TimedOnce": ("once", True),
-    "TimedUntil": ("until", True), "TimedSince": ("since", True),
+    "Variable": ("signal", False),
+    "Constant": ("const", False),
+    "Abs": ("abs", False),
+    "Addition": ("add", False),
+    "Subtraction": ("sub", False),
+    "Multiplication": ("mul", False),
+    "Division": ("div", False),
+    "Predicate": ("cmp", False),
+    "Neg": ("not", False),
+    "Conjunction": ("and", False),
+    "Disjunction": ("or", False),
+    "Implies": ("implies", False),
+    "Iff": ("iff", False),
+    "Xor": ("xor", False),
+    "Always": ("always", False),
+    "Eventually": ("eventually", False),
+    "Historically": ("historically", False),
+    "Once": ("once", False),
+    "Until": ("until", False),
+    "Since": ("since", False),
+    "Previous": ("prev", False),
+    "Next": ("next", False),
+    "Rise": ("rise", False),
+    "Fall": ("fall", False),
+    "TimedAlways": ("always", True),
+    "TimedEventually": ("eventually", True),
+    "TimedHistorically": ("historically", True),
+    "TimedOnce": ("once", True),
+    "TimedUntil": ("until", True),
+    "TimedSince": ("since", True),
 }
 # rtamt's comparison enums (two modules, one numbering): value -> ours; strict and
 # non-strict comparisons have the same robustness
@@ -108,8 +142,7 @@ def _import_rtamt() -> Any:
             warnings.simplefilter("ignore")  # antlr 4.7 and rtamt import typing.io
             import rtamt
     except ImportError:
-        raise STLError(f"requirements need the rtamt monitor library: {INSTALL_HINT}"
-                       ) from None
+        raise STLError(f"requirements need the rtamt monitor library: {INSTALL_HINT}") from None
     return rtamt
 
 
@@ -175,9 +208,11 @@ def _seconds(value: Fraction, unit: str, default: str, scale: Mapping[str, int])
 def _convert(n: Any, unit: str, scale: Mapping[str, int]) -> Node:
     kind = type(n).__name__
     if kind not in _RTAMT_OPS:
-        raise STLError(f"the operator {kind} is not supported; use always, eventually, "
-                       "until, once, historically, since, prev, next, rise, fall, not, "
-                       "and, or, implies, iff, xor, comparisons, + - * / and abs")
+        raise STLError(
+            f"the operator {kind} is not supported; use always, eventually, "
+            "until, once, historically, since, prev, next, rise, fall, not, "
+            "and, or, implies, iff, xor, comparisons, + - * / and abs"
+        )
     op, timed = _RTAMT_OPS[kind]
     if op == "signal":
         if getattr(n, "field", None):
@@ -206,15 +241,18 @@ def _convert(n: Any, unit: str, scale: Mapping[str, int]) -> Node:
 
 
 def _describe(node: Node) -> str:
-    return node.name if node.op == "signal" else (
-        f"{node.value:g}" if node.op == "const" else node.op)
+    return (
+        node.name if node.op == "signal" else (f"{node.value:g}" if node.op == "const" else node.op)
+    )
 
 
 def _check_kind(node: Node, formula: bool) -> None:
     is_formula = node.op in _FORMULA_OPS
     if formula and not is_formula:
-        raise STLError(f"expected a formula where {_describe(node)!r} stands (compare it: "
-                       "e.g. 'elev_deg <= 1')")
+        raise STLError(
+            f"expected a formula where {_describe(node)!r} stands (compare it: "
+            "e.g. 'elev_deg <= 1')"
+        )
     if not formula and is_formula:
         raise STLError(f"expected an arithmetic term where the formula {node.op!r} stands")
     for a in node.args:
@@ -241,8 +279,9 @@ def samples(seconds: float, dt: float) -> int:
     """``seconds`` as a whole number of periods ``dt``; STLError if it is not one."""
     k = seconds / dt
     if abs(k - round(k)) > 1e-6 * max(1.0, abs(k)):
-        raise STLError(f"the bound {seconds:g} s is not a whole number of control periods "
-                       f"({dt:g} s)")
+        raise STLError(
+            f"the bound {seconds:g} s is not a whole number of control periods ({dt:g} s)"
+        )
     return int(round(k))
 
 
@@ -274,22 +313,20 @@ def _forward(x: np.ndarray, w: int, pad: float, acc: Any, red: Any) -> np.ndarra
     blocks = xp.reshape(-1, w)
     pre = acc(blocks, axis=1).ravel()
     suf = acc(blocks[:, ::-1], axis=1)[:, ::-1].ravel()
-    return red(suf[:n], pre[w - 1:w - 1 + n])
+    return red(suf[:n], pre[w - 1 : w - 1 + n])
 
 
-def _future_window(x: np.ndarray, a: int, b: int, pad: float, acc: Any, red: Any
-                   ) -> np.ndarray:
+def _future_window(x: np.ndarray, a: int, b: int, pad: float, acc: Any, red: Any) -> np.ndarray:
     """``out[i] = red(x[i + a .. i + b])`` (padded with ``pad`` past the end)."""
     n = x.shape[0]
     f = _forward(x, b - a + 1, pad, acc, red)
     out = np.full(n, pad)
     if a < n:
-        out[:n - a] = f[a:]
+        out[: n - a] = f[a:]
     return out
 
 
-def _past_window(x: np.ndarray, a: int, b: int, pad: float, acc: Any, red: Any
-                 ) -> np.ndarray:
+def _past_window(x: np.ndarray, a: int, b: int, pad: float, acc: Any, red: Any) -> np.ndarray:
     """``out[i] = red(x[i - b .. i - a])`` (padded with ``pad`` before the start)."""
     n = x.shape[0]
     xp = np.concatenate([np.full(b, pad), x])
@@ -314,8 +351,8 @@ def _until(l: np.ndarray, r: np.ndarray, a: int, b: int | None) -> np.ndarray:
     out = np.full(n, -_INF)
     for m in range(b + 1):
         if m >= a:
-            np.maximum(out, np.minimum(rp[m:m + n], left), out=out)
-        np.minimum(left, lp[m:m + n], out=left)
+            np.maximum(out, np.minimum(rp[m : m + n], left), out=out)
+        np.minimum(left, lp[m : m + n], out=left)
     return out
 
 
@@ -338,8 +375,8 @@ def _since(l: np.ndarray, r: np.ndarray, a: int, b: int | None) -> np.ndarray:
     for m in range(b + 1):
         s = b + 1 - m
         if m >= a:
-            np.maximum(out, np.minimum(rp[s:s + n], left), out=out)
-        np.minimum(left, lp[s:s + n], out=left)
+            np.maximum(out, np.minimum(rp[s : s + n], left), out=out)
+        np.minimum(left, lp[s : s + n], out=left)
     return out
 
 
@@ -347,11 +384,10 @@ def _shift(x: np.ndarray, k: int, pad: float) -> np.ndarray:
     """``x`` moved ``k`` samples (k > 0: the next values, k < 0: the previous)."""
     if k > 0:
         return np.concatenate([x[k:], np.full(min(k, x.shape[0]), pad)])
-    return np.concatenate([np.full(min(-k, x.shape[0]), pad), x[:x.shape[0] + k]])
+    return np.concatenate([np.full(min(-k, x.shape[0]), pad), x[: x.shape[0] + k]])
 
 
-def robustness_signal(node: Node, env: Mapping[str, np.ndarray], dt: float, n: int
-                      ) -> np.ndarray:
+def robustness_signal(node: Node, env: Mapping[str, np.ndarray], dt: float, n: int) -> np.ndarray:
     """The robustness (or, for an arithmetic term, the value) of ``node`` at every sample.
 
     Args:
@@ -377,8 +413,9 @@ def robustness_signal(node: Node, env: Mapping[str, np.ndarray], dt: float, n: i
             return np.abs(ev(0))
         if op in ("add", "sub", "mul", "div"):
             a, b = ev(0), ev(1)
-            return {"add": np.add, "sub": np.subtract, "mul": np.multiply,
-                    "div": np.divide}[op](a, b)
+            return {"add": np.add, "sub": np.subtract, "mul": np.multiply, "div": np.divide}[op](
+                a, b
+            )
         if op == "cmp":
             a, b = ev(0), ev(1)
             if node.name == "<=":
@@ -445,16 +482,20 @@ def robustness(node: Node, env: Mapping[str, np.ndarray], dt: float, n: int) -> 
             if node.hi is None:
                 return float(red(x))
             a, b = samples(node.lo, dt), samples(node.hi, dt)
-            window = x[a:b + 1]
+            window = x[a : b + 1]
             return float(red(window)) if window.size else pad
         if op in ("and", "or", "implies", "iff", "xor", "not"):
             vals = [robustness(a, env, dt, n) for a in node.args]
             if op == "not":
                 return -vals[0]
             a, b = vals
-            return {"and": lambda: _nanmin(a, b), "or": lambda: _nanmax(a, b),
-                    "implies": lambda: _nanmax(-a, b), "iff": lambda: -abs(a - b),
-                    "xor": lambda: abs(a - b)}[op]()
+            return {
+                "and": lambda: _nanmin(a, b),
+                "or": lambda: _nanmax(a, b),
+                "implies": lambda: _nanmax(-a, b),
+                "iff": lambda: -abs(a - b),
+                "xor": lambda: abs(a - b),
+            }[op]()
     return float(robustness_signal(node, env, dt, n)[0])
 
 

@@ -43,13 +43,24 @@ def steps_of(reference: Any, axis: str) -> list[tuple[float, float, float]]:
     return out
 
 
-def step_response(t: np.ndarray, y_deg: np.ndarray, t_step: float, level_from: float,
-                  level_to: float, t_next: float) -> dict[str, Any]:
+def step_response(
+    t: np.ndarray,
+    y_deg: np.ndarray,
+    t_step: float,
+    level_from: float,
+    level_to: float,
+    t_next: float,
+) -> dict[str, Any]:
     """Overshoot and settling of one step of ``y`` (deg) from ``t_step`` to ``t_next``."""
     size = level_to - level_from
     sel = (t >= t_step) & (t < t_next)
-    out: dict[str, Any] = {"t_s": t_step, "from_deg": level_from, "to_deg": level_to,
-                           "overshoot_pct": None, "settling_s": None}
+    out: dict[str, Any] = {
+        "t_s": t_step,
+        "from_deg": level_from,
+        "to_deg": level_to,
+        "overshoot_pct": None,
+        "settling_s": None,
+    }
     if not np.any(sel) or size == 0:
         return out
     y = y_deg[sel]
@@ -78,8 +89,10 @@ def tracking_metrics(traj: Trajectory, reference: Any, duration: float) -> dict[
         "rms_err_pitch_deg": _rms(x[:, 1] - pitch_target),
         "rms_err_travel_deg": _rms(err[:, 4]),
         "max_abs_err_travel_deg": float(np.abs(err[:, 4]).max()) if traj.n else None,
-        "time_at_stops_s": float(np.count_nonzero(np.any(traj.contact, axis=1))
-                                 * float(traj.meta.get("dt_control", traj.dt))),
+        "time_at_stops_s": float(
+            np.count_nonzero(np.any(traj.contact, axis=1))
+            * float(traj.meta.get("dt_control", traj.dt))
+        ),
         "effort_rms_V": _rms(traj.u.ravel()),
         "steps": [],
     }

@@ -14,8 +14,9 @@ from heli_mj.records.trajectory import Trajectory
 COLOURS = {"integrated": "tab:blue", "separated": "tab:orange", "nominal": "tab:red"}
 
 
-def lab_figure(trajs: Mapping[str, Trajectory], costs: Sequence[Mapping[str, Any]],
-               path: Path, title: str) -> Path:
+def lab_figure(
+    trajs: Mapping[str, Trajectory], costs: Sequence[Mapping[str, Any]], path: Path, title: str
+) -> Path:
     """Left: elevation and travel of each design against the reference (one case, one
     plant); right: RMS travel and elevation error per design and fault case, both plants."""
     import matplotlib
@@ -45,8 +46,12 @@ def lab_figure(trajs: Mapping[str, Trajectory], costs: Sequence[Mapping[str, Any
     ax_e.legend(loc="upper right", fontsize=8)
     ax_e.set_title(title + " (shaded: the faults act)", fontsize=10)
 
-    for row, (metric, label) in enumerate((("rms_err_travel_deg", "RMS travel error (deg)"),
-                                           ("rms_err_elevation_deg", "RMS elevation error (deg)"))):
+    for row, (metric, label) in enumerate(
+        (
+            ("rms_err_travel_deg", "RMS travel error (deg)"),
+            ("rms_err_elevation_deg", "RMS elevation error (deg)"),
+        )
+    ):
         ax = fig.add_subplot(grid[row, 1])
         cases = sorted({c["case"] for c in costs})
         designs = [d for d in COLOURS if any(c["design"] == d for c in costs)]
@@ -54,14 +59,31 @@ def lab_figure(trajs: Mapping[str, Trajectory], costs: Sequence[Mapping[str, Any
         width = 0.8 / (len(designs) * len(plants))
         for i, design in enumerate(designs):
             for j, plant in enumerate(plants):
-                vals = [next((c[metric] for c in costs if c["case"] == case and
-                              c["design"] == design and c["plant"] == plant), np.nan)
-                        for case in cases]
-                x = np.arange(len(cases)) + (i * len(plants) + j - (len(designs) *
-                                                                     len(plants) - 1) / 2) * width
-                ax.bar(x, vals, width, color=COLOURS[design], alpha=1.0 if j else 0.55,
-                       hatch="" if j else "//", edgecolor="white",
-                       label=f"{design}, {plant}")
+                vals = [
+                    next(
+                        (
+                            c[metric]
+                            for c in costs
+                            if c["case"] == case and c["design"] == design and c["plant"] == plant
+                        ),
+                        np.nan,
+                    )
+                    for case in cases
+                ]
+                x = (
+                    np.arange(len(cases))
+                    + (i * len(plants) + j - (len(designs) * len(plants) - 1) / 2) * width
+                )
+                ax.bar(
+                    x,
+                    vals,
+                    width,
+                    color=COLOURS[design],
+                    alpha=1.0 if j else 0.55,
+                    hatch="" if j else "//",
+                    edgecolor="white",
+                    label=f"{design}, {plant}",
+                )
         ax.set_xticks(np.arange(len(cases)), cases)
         ax.set_yscale("log")
         ax.set_ylabel(label)

@@ -62,14 +62,20 @@ class RecordLayout:
     :class:`Trajectory` of a run is made of column views of it (no copies).
     """
 
-    def __init__(self, signals: Mapping[str, tuple[int, ...]] | None = None,
-                 extra: Mapping[str, tuple[int, ...]] | None = None) -> None:
+    def __init__(
+        self,
+        signals: Mapping[str, tuple[int, ...]] | None = None,
+        extra: Mapping[str, tuple[int, ...]] | None = None,
+    ) -> None:
         self.core: dict[str, tuple[int, tuple[int, ...]]] = {}
         self.signals: dict[str, tuple[int, tuple[int, ...]]] = {}
         self.extra: dict[str, tuple[int, tuple[int, ...]]] = {}
         col = 0
-        for group, names in ((self.core, SIGNALS), (self.signals, signals or {}),
-                             (self.extra, extra or {})):
+        for group, names in (
+            (self.core, SIGNALS),
+            (self.signals, signals or {}),
+            (self.extra, extra or {}),
+        ):
             for name, shape in names.items():
                 shape = tuple(int(s) for s in shape)
                 group[name] = (col, shape)
@@ -82,7 +88,7 @@ class RecordLayout:
 
     @staticmethod
     def _view(rec: np.ndarray, start: int, shape: tuple[int, ...]) -> np.ndarray:
-        block = rec[:, start:start + _size(shape)]
+        block = rec[:, start : start + _size(shape)]
         return block.reshape(rec.shape[0], *shape) if shape else block[:, 0]
 
     def trajectory(self, rec: np.ndarray, contact: np.ndarray, n: int, Ts: float) -> Trajectory:
@@ -90,7 +96,9 @@ class RecordLayout:
         rec = rec[:n]
         kw = {name: self._view(rec, start, shape) for name, (start, shape) in self.core.items()}
         return Trajectory(
-            t=np.arange(n) * Ts, contact=contact[:n], **kw,
+            t=np.arange(n) * Ts,
+            contact=contact[:n],
+            **kw,
             signals={k: self._view(rec, s, sh) for k, (s, sh) in self.signals.items()},
             extra={k: self._view(rec, s, sh) for k, (s, sh) in self.extra.items()},
         )
@@ -167,18 +175,28 @@ class Trajectory:
     def truncate(self, n: int) -> Trajectory:
         """The first ``n`` rows (a run that diverged or was interrupted)."""
         kw = {name: getattr(self, name)[:n] for name in SIGNALS}
-        return Trajectory(t=self.t[:n], contact=self.contact[:n], **kw,
-                          signals={k: v[:n] for k, v in self.signals.items()},
-                          extra={k: v[:n] for k, v in self.extra.items()},
-                          x_final=self.x_final.copy(), meta=dict(self.meta),
-                          diverged=self.diverged, interrupted=self.interrupted)
+        return Trajectory(
+            t=self.t[:n],
+            contact=self.contact[:n],
+            **kw,
+            signals={k: v[:n] for k, v in self.signals.items()},
+            extra={k: v[:n] for k, v in self.extra.items()},
+            x_final=self.x_final.copy(),
+            meta=dict(self.meta),
+            diverged=self.diverged,
+            interrupted=self.interrupted,
+        )
 
     @classmethod
-    def empty(cls, n: int, extra: Mapping[str, tuple[int, ...]] | None = None,
-              signals: Mapping[str, tuple[int, ...]] | None = None, Ts: float = 1e-3
-              ) -> Trajectory:
+    def empty(
+        cls,
+        n: int,
+        extra: Mapping[str, tuple[int, ...]] | None = None,
+        signals: Mapping[str, tuple[int, ...]] | None = None,
+        Ts: float = 1e-3,
+    ) -> Trajectory:
         """Preallocated NaN rows (``contact`` False, ``r`` zero), e.g. to build a record by hand."""
         layout = RecordLayout(signals, extra)
         rec = np.full((n, layout.width), np.nan)
-        rec[:, layout.core["r"][0]:layout.core["r"][0] + 6] = 0.0
+        rec[:, layout.core["r"][0] : layout.core["r"][0] + 6] = 0.0
         return layout.trajectory(rec, np.zeros((n, 2), dtype=bool), n, Ts)

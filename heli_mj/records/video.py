@@ -138,7 +138,8 @@ def _gl_error(exc: BaseException) -> RenderError:
     if loaded is not None and loaded != backend:
         return RenderError(
             f"MuJoCo was imported with MUJOCO_GL={loaded}, now {backend}: set MUJOCO_GL "
-            "before the first 'import mujoco' (importing heli_mj first does it)")
+            "before the first 'import mujoco' (importing heli_mj first does it)"
+        )
     what = _WHAT.get(backend, "cannot create an OpenGL context")
     fix = _FIXES.get(backend, "set MUJOCO_GL=egl (or osmesa) for headless rendering")
     return RenderError(f"{what} (MUJOCO_GL={backend}): {fix}")
@@ -162,7 +163,8 @@ def ensure_gl() -> None:
             MUJOCO_GL=osmesa``.
     """
     model = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
+        "<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>"
+    )
     renderer = _renderer(model, 8, 8)
     try:
         renderer.update_scene(mujoco.MjData(model))
@@ -240,8 +242,7 @@ def _frame_qpos(model: mujoco.MjModel, traj: Trajectory, rows: np.ndarray) -> np
     x = traj.x[rows]
     if qadr["travel"] >= 0:
         travel = x[:, 4]
-        qpos[:, qadr["travel"]] = np.where(np.isfinite(travel), travel,
-                                           model.qpos0[qadr["travel"]])
+        qpos[:, qadr["travel"]] = np.where(np.isfinite(travel), travel, model.qpos0[qadr["travel"]])
     qpos[:, qadr["elevation"]] = np.nan_to_num(x[:, 0])
     qpos[:, qadr["pitch"]] = np.nan_to_num(x[:, 1])
     return qpos
@@ -283,8 +284,13 @@ class _Backdrop:
     can be found and filled afterwards for a fraction of that cost.
     """
 
-    def __init__(self, width: int, height: int, top: tuple[int, int, int] = (78, 118, 158),
-                 bottom: tuple[int, int, int] = (18, 28, 40)) -> None:
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        top: tuple[int, int, int] = (78, 118, 158),
+        bottom: tuple[int, int, int] = (18, 28, 40),
+    ) -> None:
         ramp = np.linspace(0.0, 1.0, height)[:, None]
         column = (1.0 - ramp) * np.array(top) + ramp * np.array(bottom)
         image = np.repeat(column[:, None, :], width, axis=1).astype(np.uint8)
@@ -352,10 +358,18 @@ class _Overlay:
         self.width = width
         self.font: ImageFont.ImageFont | ImageFont.FreeTypeFont | None = None
 
-    def lines(self, t: float, u_ctrl: np.ndarray, u: np.ndarray, v: np.ndarray,
-              fa: np.ndarray, x: np.ndarray | None = None,
-              r: np.ndarray | None = None, *,
-              faulty: tuple[bool, ...] | None = None) -> list[Line]:
+    def lines(
+        self,
+        t: float,
+        u_ctrl: np.ndarray,
+        u: np.ndarray,
+        v: np.ndarray,
+        fa: np.ndarray,
+        x: np.ndarray | None = None,
+        r: np.ndarray | None = None,
+        *,
+        faulty: tuple[bool, ...] | None = None,
+    ) -> list[Line]:
         """A small table: time and fault state, then per motor ``u_ctrl``, ``fa``, ``u``.
 
         ``command`` is the controller's output, ``fault`` the actuator fault
@@ -367,23 +381,45 @@ class _Overlay:
             active = bool(np.any(np.isfinite(fa) & (fa != 0.0)))
         else:  # the rule of heli_mj.records.fault_state: the scenario's components
             active = any(faulty)
-        out: list[Line] = [[(f"t = {t:6.2f} s   ", _WHITE),
-                            ("fault active" if active else "no fault", _ALERT if active else _DIM)],
-                           [("       command   fault  applied", _DIM)]]
+        out: list[Line] = [
+            [
+                (f"t = {t:6.2f} s   ", _WHITE),
+                ("fault active" if active else "no fault", _ALERT if active else _DIM),
+            ],
+            [("       command   fault  applied", _DIM)],
+        ]
         for i, (name, colour) in enumerate(MOTOR_COLOURS.items()):
-            clipped = bool(np.isfinite(u[i]) and (
-                abs(u[i]) >= self.u_max - 1e-9 or (np.isfinite(v[i]) and abs(v[i] - u[i]) > 1e-9)))
+            clipped = bool(
+                np.isfinite(u[i])
+                and (
+                    abs(u[i]) >= self.u_max - 1e-9
+                    or (np.isfinite(v[i]) and abs(v[i] - u[i]) > 1e-9)
+                )
+            )
             fault = fa[i] if np.isfinite(fa[i]) else 0.0
-            out.append([(f"{name:<5}", colour), (f"  {_volts(u_ctrl[i])}", _WHITE),
-                        (f" {_volts(fault)}", _ALERT if fault != 0.0 else _DIM),
-                        (f"  {_volts(u[i])} V", _WHITE),
-                        ("  SAT" if clipped else "     ", _ALERT)])  # same width: no jumping box
+            out.append(
+                [
+                    (f"{name:<5}", colour),
+                    (f"  {_volts(u_ctrl[i])}", _WHITE),
+                    (f" {_volts(fault)}", _ALERT if fault != 0.0 else _DIM),
+                    (f"  {_volts(u[i])} V", _WHITE),
+                    ("  SAT" if clipped else "     ", _ALERT),
+                ]
+            )  # same width: no jumping box
         if x is not None and r is not None:  # a tracking run: each axis against its reference
             out.append([("        elev   pitch  travel", _DIM)])
-            out.append([("ref  ", _DIM), (f"{_degrees(r[0])} {_degrees(r[1])} {_degrees(r[4])} deg",
-                                          _WHITE)])
-            out.append([("now  ", _DIM), (f"{_degrees(x[0])} {_degrees(x[1])} {_degrees(x[4])} deg",
-                                          _WHITE)])
+            out.append(
+                [
+                    ("ref  ", _DIM),
+                    (f"{_degrees(r[0])} {_degrees(r[1])} {_degrees(r[4])} deg", _WHITE),
+                ]
+            )
+            out.append(
+                [
+                    ("now  ", _DIM),
+                    (f"{_degrees(x[0])} {_degrees(x[1])} {_degrees(x[4])} deg", _WHITE),
+                ]
+            )
         return out
 
     def draw(self, rgb: np.ndarray, lines: list[Line]) -> None:
@@ -402,11 +438,11 @@ class _Overlay:
         for i, (text, line) in enumerate(zip(texts, lines, strict=True)):
             y0 = 5 + i * glyphs.height
             y1 = min(h, y0 + glyphs.height)
-            mask = glyphs.line(text)[:y1 - y0, :w - pad]
-            alpha[y0:y1, pad:pad + mask.shape[1]] = mask
+            mask = glyphs.line(text)[: y1 - y0, : w - pad]
+            alpha[y0:y1, pad : pad + mask.shape[1]] = mask
             x = pad
             for piece, piece_colour in line:
-                colour[y0:y1, x:x + len(piece) * glyphs.advance] = piece_colour
+                colour[y0:y1, x : x + len(piece) * glyphs.advance] = piece_colour
                 x += len(piece) * glyphs.advance
         box = rgb[:h, :w]
         dark = (box.astype(np.int16) * 102) >> 8  # 40 % of the picture behind the text
@@ -559,8 +595,15 @@ def _die_with_parent() -> None:
         os._exit(1)
 
 
-def _worker_main(job: _Job, index: int, count: int, shared: Any, conn: Connection,
-                 llvmpipe_threads: int, worker_init: Callable[[], None] | None = None) -> None:
+def _worker_main(
+    job: _Job,
+    index: int,
+    count: int,
+    shared: Any,
+    conn: Connection,
+    llvmpipe_threads: int,
+    worker_init: Callable[[], None] | None = None,
+) -> None:
     """A rendering process: draws frames ``index, index + count, ...`` into its slots.
 
     Flow control: it may fill ``_SLOTS`` slots before the parent has read any; each
@@ -578,7 +621,8 @@ def _worker_main(job: _Job, index: int, count: int, shared: Any, conn: Connectio
     painter = None
     try:
         slots = np.frombuffer(shared, dtype=np.uint8).reshape(
-            count, _SLOTS, job.height, job.width, 3)[index]
+            count, _SLOTS, job.height, job.width, 3
+        )[index]
         painter = _Painter(job)
         credits = _SLOTS
         for j, k in enumerate(range(index, job.frames, count)):
@@ -612,13 +656,15 @@ class _WorkerFrames:
     :meth:`release` gives the slot back.
     """
 
-    def __init__(self, job: _Job, workers: int,
-                 worker_init: Callable[[], None] | None = None) -> None:
+    def __init__(
+        self, job: _Job, workers: int, worker_init: Callable[[], None] | None = None
+    ) -> None:
         ctx = multiprocessing.get_context("spawn")
         self.workers = workers
         self.shared = ctx.RawArray(ctypes.c_uint8, workers * _SLOTS * job.height * job.width * 3)
         self.slots = np.frombuffer(self.shared, dtype=np.uint8).reshape(
-            workers, _SLOTS, job.height, job.width, 3)
+            workers, _SLOTS, job.height, job.width, 3
+        )
         cores = _cores()
         threads = cores // workers if cores // workers > 1 else 0
         self.conns: list[Connection] = []
@@ -627,10 +673,12 @@ class _WorkerFrames:
             with _main_not_rerun():
                 for w in range(workers):
                     parent, child = ctx.Pipe()
-                    proc = ctx.Process(target=_worker_main, name=f"heli-mj-render-{w}",
-                                       args=(job, w, workers, self.shared, child, threads,
-                                             worker_init),
-                                       daemon=True)
+                    proc = ctx.Process(
+                        target=_worker_main,
+                        name=f"heli-mj-render-{w}",
+                        args=(job, w, workers, self.shared, child, threads, worker_init),
+                        daemon=True,
+                    )
                     proc.start()
                     child.close()
                     self.conns.append(parent)
@@ -691,8 +739,9 @@ def _main_not_rerun() -> Iterator[None]:
     if main is None:
         yield
         return
-    saved = {name: main.__dict__[name] for name in ("__file__", "__spec__")
-             if name in main.__dict__}
+    saved = {
+        name: main.__dict__[name] for name in ("__file__", "__spec__") if name in main.__dict__
+    }
     try:
         main.__dict__.pop("__file__", None)
         if "__spec__" in saved:
@@ -747,15 +796,29 @@ class _Encoder:
     which exists once the mp4 header is written.
     """
 
-    def __init__(self, path: Path, fps: float, width: int, height: int, *, crf: int,
-                 preset: str, t0: float, on_frame: FrameCallback | None, frame_format: str,
-                 jpeg_quality: int) -> None:
+    def __init__(
+        self,
+        path: Path,
+        fps: float,
+        width: int,
+        height: int,
+        *,
+        crf: int,
+        preset: str,
+        t0: float,
+        on_frame: FrameCallback | None,
+        frame_format: str,
+        jpeg_quality: int,
+    ) -> None:
         self.rate = Fraction(fps).limit_denominator(1001)
         self.container = av.open(str(path), mode="w", format="mp4")
         self.stream = self.container.add_stream("libx264", rate=self.rate)
         self.stream.width, self.stream.height, self.stream.pix_fmt = width, height, "yuv420p"
-        self.stream.options = {"crf": str(crf), "preset": preset,
-                               "x264-params": f"bframes=0:keyint={max(1, round(fps))}:annexb=0"}
+        self.stream.options = {
+            "crf": str(crf),
+            "preset": preset,
+            "x264-params": f"bframes=0:keyint={max(1, round(fps))}:annexb=0",
+        }
         # Frame threads: encode() hands a frame over and returns, where slice threads
         # (PyAV's default) would encode it before returning. A fixed number of them,
         # not one per core: x264's output depends on it, and so the same run gives the
@@ -771,9 +834,14 @@ class _Encoder:
         self.thread = threading.Thread(target=self._run, name="heli-mj-video", daemon=True)
         self.thread.start()
 
-    def put(self, k: int, t: float, frame: av.VideoFrame | np.ndarray,
-            finish: Callable[[np.ndarray], None] | None = None,
-            done: Callable[[], None] | None = None) -> None:
+    def put(
+        self,
+        k: int,
+        t: float,
+        frame: av.VideoFrame | np.ndarray,
+        finish: Callable[[np.ndarray], None] | None = None,
+        done: Callable[[], None] | None = None,
+    ) -> None:
         """Queue frame ``k`` (simulation time ``t``); re-raises an error of the thread.
 
         ``frame`` is an ``av.VideoFrame``, or an RGB array that this thread completes
@@ -872,16 +940,29 @@ class _Aborted(Exception):
 # --------------------------------------------------------------------------- render
 
 
-def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, fps: int = 30,
-                 width: int = 640, height: int = 480, camera: str | int = "track",
-                 overlay: bool = True, on_frame: FrameCallback | None = None,
-                 frame_format: str = "h264", crf: int = 23, preset: str = "veryfast",
-                 u_max: float = NOMINAL.u_max, jpeg_quality: int = 75,
-                 floor_half_size: float | None = 1.5, sky: bool = True,
-                 workers: int | None = None,
-                 stop_requested: StopRequested | None = None,
-                 worker_init: Callable[[], None] | None = None,
-                 scenario: Any | None = None) -> VideoInfo:
+def render_video(
+    model: mujoco.MjModel,
+    traj: Trajectory,
+    path: str | Path,
+    *,
+    fps: int = 30,
+    width: int = 640,
+    height: int = 480,
+    camera: str | int = "track",
+    overlay: bool = True,
+    on_frame: FrameCallback | None = None,
+    frame_format: str = "h264",
+    crf: int = 23,
+    preset: str = "veryfast",
+    u_max: float = NOMINAL.u_max,
+    jpeg_quality: int = 75,
+    floor_half_size: float | None = 1.5,
+    sky: bool = True,
+    workers: int | None = None,
+    stop_requested: StopRequested | None = None,
+    worker_init: Callable[[], None] | None = None,
+    scenario: Any | None = None,
+) -> VideoInfo:
     """Replay ``traj`` on ``model`` and write an H.264 mp4.
 
     Args:
@@ -955,8 +1036,7 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
     model.vis.quality.shadowsize = 0
     _cheap_floor(model, floor_half_size)
     _qpos_addresses(model)  # the rig's joints, before the camera
-    if isinstance(camera, str) and \
-            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+    if isinstance(camera, str) and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         raise ValueError(f"model has no camera named {camera!r}")
     times, rows = _frame_rows(traj, fps)
     lines = None
@@ -966,13 +1046,28 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
         u_ctrl = np.where(np.isfinite(traj.u_ctrl[rows]), traj.u_ctrl[rows], traj.u0[rows])
         tracking = bool(np.any(traj.r != 0.0))  # the reference, only where there is one
         x, r = traj.x[rows], traj.r[rows]
-        lines = [text.lines(float(times[k]), u_ctrl[k], u[k], v[k], fa[k],
-                            *((x[k], r[k]) if tracking else ()),
-                            faulty=None if scenario is None else faulty_at(scenario,
-                                                                           float(times[k])))
-                 for k in range(len(rows))]
-    job = _Job(model=model, width=width, height=height, camera=camera,
-               qpos=_frame_qpos(model, traj, rows), lines=lines, u_max=u_max, sky=sky)
+        lines = [
+            text.lines(
+                float(times[k]),
+                u_ctrl[k],
+                u[k],
+                v[k],
+                fa[k],
+                *((x[k], r[k]) if tracking else ()),
+                faulty=None if scenario is None else faulty_at(scenario, float(times[k])),
+            )
+            for k in range(len(rows))
+        ]
+    job = _Job(
+        model=model,
+        width=width,
+        height=height,
+        camera=camera,
+        qpos=_frame_qpos(model, traj, rows),
+        lines=lines,
+        u_max=u_max,
+        sky=sky,
+    )
     count = workers if workers is not None else _auto_workers(job.frames)
     count = min(count, job.frames)
 
@@ -982,11 +1077,19 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
     encoder = None
     done = 0
     try:
-        frames = (_LocalFrames(job) if count == 1
-                  else _WorkerFrames(job, count, worker_init))
-        encoder = _Encoder(tmp, fps, width, height, crf=crf, preset=preset,
-                           t0=float(traj.t[0]), on_frame=on_frame, frame_format=frame_format,
-                           jpeg_quality=jpeg_quality)
+        frames = _LocalFrames(job) if count == 1 else _WorkerFrames(job, count, worker_init)
+        encoder = _Encoder(
+            tmp,
+            fps,
+            width,
+            height,
+            crf=crf,
+            preset=preset,
+            t0=float(traj.t[0]),
+            on_frame=on_frame,
+            frame_format=frame_format,
+            jpeg_quality=jpeg_quality,
+        )
         for k in range(job.frames):
             if stop_requested is not None and stop_requested():
                 break
@@ -997,8 +1100,13 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
                     break  # a signal to the process group ended a worker as well
                 raise
             if isinstance(frames, _LocalFrames):
-                encoder.put(k, float(times[k]), rgb, functools.partial(frames.finish, k),
-                            functools.partial(frames.release, rgb))
+                encoder.put(
+                    k,
+                    float(times[k]),
+                    rgb,
+                    functools.partial(frames.finish, k),
+                    functools.partial(frames.release, rgb),
+                )
             else:
                 frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")  # a copy: slot freed
                 frames.release(k)
@@ -1015,6 +1123,11 @@ def render_video(model: mujoco.MjModel, traj: Trajectory, path: str | Path, *, f
             frames.close()
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-    return VideoInfo(frames=done, seconds=done / fps, path=path,
-                     wall_s=time.perf_counter() - wall0, interrupted=done < job.frames,
-                     workers=count)
+    return VideoInfo(
+        frames=done,
+        seconds=done / fps,
+        path=path,
+        wall_s=time.perf_counter() - wall0,
+        interrupted=done < job.frames,
+        workers=count,
+    )

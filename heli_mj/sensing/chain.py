@@ -82,7 +82,7 @@ class SensorChain:
         """The packed constants of :func:`sense` at sample time ``Ts``."""
         c = np.zeros(SC_LEN)
         c[SC_A] = filter_coefficient(Ts, self.filter_hz)
-        c[SC_COUNTS:SC_COUNTS + 3] = self.encoder_counts
+        c[SC_COUNTS : SC_COUNTS + 3] = self.encoder_counts
         c[SC_RATE_EST] = 1.0 if self.rate_source == "estimated" else 0.0
         c[SC_B0], c[SC_A1] = differentiator_coefficients(Ts, self.rate_filter_hz)
         c[SC_DELAY] = self.delay_periods
@@ -92,14 +92,16 @@ class SensorChain:
     @property
     def is_paper_like(self) -> bool:
         """Noise and filter on true states only (no quantisation, estimation or delay)."""
-        return (not any(self.encoder_counts) and self.rate_source == "true"
-                and self.delay_periods == 0)
+        return (
+            not any(self.encoder_counts) and self.rate_source == "true" and self.delay_periods == 0
+        )
 
     def state_size(self, n_faults: int) -> int:
         return SS_DELAY + 6 * (self.delay_periods + 1) + 2 * n_faults
 
-    def measure(self, x: np.ndarray, Ts: float, seed: int = 0,
-                fault_table: np.ndarray | None = None) -> np.ndarray:
+    def measure(
+        self, x: np.ndarray, Ts: float, seed: int = 0, fault_table: np.ndarray | None = None
+    ) -> np.ndarray:
         """The chain's output for a sequence of true states ``x`` (n, 6) (or (n, 4)).
 
         The same stage the loop runs, one row at a time (for tests and plots of the
@@ -174,8 +176,17 @@ def lowpass(yf: float, m: float, a: float) -> float:
 
 
 @jit
-def sense(k: int, t: float, x: np.ndarray, c: np.ndarray, st: np.ndarray, noise: np.ndarray,
-          faults: np.ndarray, burst: np.ndarray, y_out: np.ndarray) -> None:
+def sense(
+    k: int,
+    t: float,
+    x: np.ndarray,
+    c: np.ndarray,
+    st: np.ndarray,
+    noise: np.ndarray,
+    faults: np.ndarray,
+    burst: np.ndarray,
+    y_out: np.ndarray,
+) -> None:
     """The measurement of period ``k`` (time ``t``) from the true state ``x``, into ``y_out``.
 
     ``c``: :meth:`SensorChain.constants`; ``st``: the chain's state (zeros before the
@@ -190,8 +201,9 @@ def sense(k: int, t: float, x: np.ndarray, c: np.ndarray, st: np.ndarray, noise:
 
 
 @jit
-def sense_paper(k: int, x: np.ndarray, c: np.ndarray, st: np.ndarray, noise: np.ndarray,
-                y_out: np.ndarray) -> None:
+def sense_paper(
+    k: int, x: np.ndarray, c: np.ndarray, st: np.ndarray, noise: np.ndarray, y_out: np.ndarray
+) -> None:
     """:func:`sense` for the paper's chain (stages 5 and 6 only)."""
     started = st[SS_STARTED] != 0.0
     a = c[SC_A]
@@ -205,9 +217,17 @@ def sense_paper(k: int, x: np.ndarray, c: np.ndarray, st: np.ndarray, noise: np.
 
 
 @jit
-def sense_chain(k: int, t: float, x: np.ndarray, c: np.ndarray, st: np.ndarray,
-                noise: np.ndarray, faults: np.ndarray, burst: np.ndarray,
-                y_out: np.ndarray) -> None:
+def sense_chain(
+    k: int,
+    t: float,
+    x: np.ndarray,
+    c: np.ndarray,
+    st: np.ndarray,
+    noise: np.ndarray,
+    faults: np.ndarray,
+    burst: np.ndarray,
+    y_out: np.ndarray,
+) -> None:
     """:func:`sense` with every stage."""
     started = st[SS_STARTED] != 0.0
     raw = np.empty(6)
@@ -217,7 +237,7 @@ def sense_chain(k: int, t: float, x: np.ndarray, c: np.ndarray, st: np.ndarray,
         ch = 0 if j == 0 else (1 if j == 1 else 4)
         raw[ch] = quantise(x[ch], c[SC_COUNTS + j])
     nf = faults.shape[0]
-    fstate = st[st.shape[0] - 2 * nf:]
+    fstate = st[st.shape[0] - 2 * nf :]
     apply_sensor_faults(faults, t, k, raw, burst, fstate, True)
     if c[SC_RATE_EST] != 0.0:
         for j in range(3):

@@ -37,8 +37,15 @@ TABLE_COLUMNS = 8
 
 
 @jit
-def apply_sensor_faults(table: np.ndarray, t: float, k: int, m: np.ndarray, burst: np.ndarray,
-                        state: np.ndarray, angles: bool) -> None:
+def apply_sensor_faults(
+    table: np.ndarray,
+    t: float,
+    k: int,
+    m: np.ndarray,
+    burst: np.ndarray,
+    state: np.ndarray,
+    angles: bool,
+) -> None:
     """Apply the active faults of ``table`` to the readings ``m`` (6,) in place.
 
     ``angles`` selects the rows on angle channels (0, 1, 4) or on rate channels;
@@ -66,8 +73,9 @@ def apply_sensor_faults(table: np.ndarray, t: float, k: int, m: np.ndarray, burs
         if kind == BIAS:
             m[ch] = m[ch] + table[f, 4]
         elif kind == DRIFT:
-            m[ch] = m[ch] + (((table[f, 7] * tau + table[f, 6]) * tau + table[f, 5]) * tau
-                             + table[f, 4])
+            m[ch] = m[ch] + (
+                ((table[f, 7] * tau + table[f, 6]) * tau + table[f, 5]) * tau + table[f, 4]
+            )
         elif kind == SCALE:
             m[ch] = m[ch] * table[f, 4]
         elif kind == STUCK:

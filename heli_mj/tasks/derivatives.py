@@ -47,8 +47,7 @@ def reference_order(controller: object) -> int:
     """The ``reference_order`` a controller declares (1 if none); ``ValueError`` if bad."""
     order = getattr(controller, "reference_order", 1)
     if isinstance(order, bool) or not isinstance(order, int) or not 1 <= order <= MAX_ORDER:
-        raise ValueError(f"reference_order must be an integer from 1 to {MAX_ORDER}, "
-                         f"got {order!r}")
+        raise ValueError(f"reference_order must be an integer from 1 to {MAX_ORDER}, got {order!r}")
     return order
 
 
@@ -108,8 +107,7 @@ class SmoothProfile:
                     if t0 <= t < t1:
                         T = t1 - t0
                         s = _poly_derivatives((t - t0) / T)
-                        d = (v0 + (v1 - v0) * s[0],
-                             *((v1 - v0) * s[k] / T**k for k in range(1, 5)))
+                        d = (v0 + (v1 - v0) * s[0], *((v1 - v0) * s[k] / T**k for k in range(1, 5)))
                         break
             for k in range(5):
                 r[index(a, k)] = d[k]
@@ -122,14 +120,24 @@ ReferenceFunction = Callable[[float], np.ndarray]
 def as_reference_function(reference: object) -> ReferenceFunction:
     """``reference`` checked as a callable ``f(t) -> (6,) or (15,)`` (``ValueError`` if not)."""
     if not callable(reference):
-        raise ValueError(f"reference: expected a Reference or a callable f(t), got "
-                         f"{type(reference).__name__}")
+        raise ValueError(
+            f"reference: expected a Reference or a callable f(t), got {type(reference).__name__}"
+        )
     probe = np.asarray(reference(0.0), dtype=np.float64)
     if probe.shape not in ((6,), (width(MAX_ORDER),)):
-        raise ValueError(f"reference: f(0) has shape {probe.shape}; expected (6,) or "
-                         f"({width(MAX_ORDER)},) (docs/controllers.md, 'The reference')")
+        raise ValueError(
+            f"reference: f(0) has shape {probe.shape}; expected (6,) or "
+            f"({width(MAX_ORDER)},) (docs/controllers.md, 'The reference')"
+        )
     return reference  # type: ignore[return-value]
 
 
-__all__ = ["MAX_ORDER", "ReferenceFunction", "SmoothProfile", "as_reference_function", "index",
-           "reference_order", "width"]
+__all__ = [
+    "MAX_ORDER",
+    "ReferenceFunction",
+    "SmoothProfile",
+    "as_reference_function",
+    "index",
+    "reference_order",
+    "width",
+]

@@ -65,10 +65,16 @@ class Reference:
     profile: str | None = None
 
     @classmethod
-    def from_degrees(cls, axes: dict[str, list[list[float]]], profile: str | None = None
-                     ) -> Reference:
-        return cls(tuple((axis, tuple((float(t), math.radians(v)) for t, v in knots))
-                         for axis, knots in axes.items()), profile)
+    def from_degrees(
+        cls, axes: dict[str, list[list[float]]], profile: str | None = None
+    ) -> Reference:
+        return cls(
+            tuple(
+                (axis, tuple((float(t), math.radians(v)) for t, v in knots))
+                for axis, knots in axes.items()
+            ),
+            profile,
+        )
 
     def has_axis(self, axis: str) -> bool:
         return any(a == axis for a, _ in self.knots)
@@ -99,8 +105,9 @@ class Reference:
     def to_dict(self) -> dict[str, object]:
         if self.profile is not None:
             return {"profile": self.profile}
-        return {f"{axis}_deg": [[t, math.degrees(v)] for t, v in knots]
-                for axis, knots in self.knots}
+        return {
+            f"{axis}_deg": [[t, math.degrees(v)] for t, v in knots] for axis, knots in self.knots
+        }
 
 
 # The lab profile: what a 3-DOF helicopter lab handout asks of the controller in a minute

@@ -54,8 +54,12 @@ elif PHASE == "paper-run":
     started = []
     hook(paper, "run_experiment", lambda *a, **k: started.append(1) or len(started) == 5)
 else:
-    hook(commands.PhaseBars, "__call__",
-         lambda self, phase, done, total: phase == PHASE
-         and (phase != "simulate" or done >= total // 2))
+    hook(
+        commands.PhaseBars,
+        "__call__",
+        lambda self, phase, done, total: (
+            phase == PHASE and (phase != "simulate" or done >= total // 2)
+        ),
+    )
 
 sys.exit(main(sys.argv[3:]))

@@ -117,14 +117,18 @@ class RaySearch:
             raise ValueError("the nominal point lies outside the box")
         if self.budget < 1:
             raise ValueError("the budget must be >= 1 run")
-        angles = [0.0, math.pi] if dim == 1 else [2 * math.pi * k / self.rays
-                                                  for k in range(self.rays)]
+        angles = (
+            [0.0, math.pi] if dim == 1 else [2 * math.pi * k / self.rays for k in range(self.rays)]
+        )
         for a in angles:
             self._add_ray(a, 0)
 
     def _add_ray(self, angle: float, level: int) -> Ray | None:
-        d = (np.array([math.cos(angle)]) if self.nominal.size == 1 else
-             np.array([math.cos(angle), math.sin(angle)]))
+        d = (
+            np.array([math.cos(angle)])
+            if self.nominal.size == 1
+            else np.array([math.cos(angle), math.sin(angle)])
+        )
         d[np.abs(d) < 1e-12] = 0.0
         t = _edge_distance(self.nominal, d)
         if t < 1e-9:  # nominal on that edge: nothing to trace this way
@@ -157,7 +161,7 @@ class RaySearch:
             self._pending = [("nominal", None, 0.0)]
         elif self.phase == "edges":
             todo = [r for r in self.ray_list if r.edge_passes is None]
-            self._pending = [("edge", r, r.t_edge) for r in todo[:self.remaining]]
+            self._pending = [("edge", r, r.t_edge) for r in todo[: self.remaining]]
         if self.phase == "refine":
             new = self._refinement()
             if new is None:
@@ -166,13 +170,13 @@ class RaySearch:
                 self._pending = [("edge", r, r.t_edge) for r in new]
         if self.phase == "bisect":
             open_rays = sorted(self._open(), key=lambda r: (-(r.hi - r.lo), r.angle))
-            self._pending = [("bisect", r, 0.5 * (r.lo + r.hi))
-                             for r in open_rays[:self.remaining]]
+            self._pending = [
+                ("bisect", r, 0.5 * (r.lo + r.hi)) for r in open_rays[: self.remaining]
+            ]
         if not self._pending:
             self.phase = "done"
             return None
-        return [self.nominal.copy() if r is None else self.point(r, t)
-                for _, r, t in self._pending]
+        return [self.nominal.copy() if r is None else self.point(r, t) for _, r, t in self._pending]
 
     def _refinement(self) -> list[Ray] | None:
         """New rays between neighbours whose edges disagree (None: no more refinement)."""
@@ -197,8 +201,9 @@ class RaySearch:
             raise ValueError("tell() needs one verdict per point of the last ask()")
         for (kind, ray, t), ok in zip(self._pending, passed, strict=True):
             ok = bool(ok)
-            self.evaluations.append((self.nominal.copy() if ray is None else
-                                     self.point(ray, t), ok))
+            self.evaluations.append(
+                (self.nominal.copy() if ray is None else self.point(ray, t), ok)
+            )
             if kind == "nominal":
                 self.nominal_passes = ok
             elif kind == "edge":
@@ -224,11 +229,16 @@ class RaySearch:
         estimate of each failing ray, a point far outside the box for each passing ray and
         for each direction that leaves the box at once (nominal on an edge: the edge itself
         then lies inside the polygon) (1-D: the two ends of the interval)."""
-        points = [(r.angle, self.nominal + (r.boundary if r.fails else FAR) * r.direction)
-                  for r in self.ray_list]
+        points = [
+            (r.angle, self.nominal + (r.boundary if r.fails else FAR) * r.direction)
+            for r in self.ray_list
+        ]
         for a in self.outward:
-            d = (np.array([math.cos(a)]) if self.nominal.size == 1 else
-                 np.array([math.cos(a), math.sin(a)]))
+            d = (
+                np.array([math.cos(a)])
+                if self.nominal.size == 1
+                else np.array([math.cos(a), math.sin(a)])
+            )
             points.append((a, self.nominal + FAR * d))
         return np.array([p for _, p in sorted(points, key=lambda ap: ap[0])])
 
@@ -245,9 +255,15 @@ class RaySearch:
         return bool(Polygon(self.region()).contains_point(u))
 
 
-def trace(classify: Callable[[list[np.ndarray]], Sequence[bool | None]],
-          nominal: Sequence[float], budget: int, *, rays: int = 8, levels: int = 3,
-          tol: float = 0.01) -> RaySearch:
+def trace(
+    classify: Callable[[list[np.ndarray]], Sequence[bool | None]],
+    nominal: Sequence[float],
+    budget: int,
+    *,
+    rays: int = 8,
+    levels: int = 3,
+    tol: float = 0.01,
+) -> RaySearch:
     """Trace the boundary of ``classify`` (unit points -> works?) around ``nominal``."""
     search = RaySearch(np.asarray(nominal, dtype=np.float64), budget, rays, levels, tol)
     while (batch := search.ask()) is not None:
@@ -323,13 +339,25 @@ def _verdict(row: Mapping[str, Any], requirement: str | None, success_deg: float
     return bool(rho >= 0.0)  # NaN (no value) is not a pass
 
 
-def trace_boundary(study: Study, out: str | Path, x: str, y: str | None = None, *,
-                   budget: int = 29, rays: int = 8, levels: int = 3, tol: float = 0.01,
-                   requirement: str | None = None, grid: str | Path | None = None,
-                   designs: Sequence[str] | None = None, jobs: int | None = None, scheduler: str | None = None,
-                   progress: Callable[[int, int], None] | None = None,
-                   stop_requested: Callable[[], bool] | None = None,
-                   worker_init: Callable[[], None] | None = None) -> BoundaryResult:
+def trace_boundary(
+    study: Study,
+    out: str | Path,
+    x: str,
+    y: str | None = None,
+    *,
+    budget: int = 29,
+    rays: int = 8,
+    levels: int = 3,
+    tol: float = 0.01,
+    requirement: str | None = None,
+    grid: str | Path | None = None,
+    designs: Sequence[str] | None = None,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop_requested: Callable[[], bool] | None = None,
+    worker_init: Callable[[], None] | None = None,
+) -> BoundaryResult:
     """Trace the pass/fail boundary of every design of ``study`` over ``x`` (and ``y``).
 
     Args:
@@ -362,36 +390,70 @@ def trace_boundary(study: Study, out: str | Path, x: str, y: str | None = None, 
     nominal = space.nominal_unit()
     for d, n in zip(space.dims, nominal, strict=True):
         if not -1e-12 <= n <= 1 + 1e-12:
-            raise StudyError(f"{study.source}: {d.name}: the nominal value {d.nominal:g} lies "
-                             f"outside the box [{d.lo:g}, {d.hi:g}]; rays start at nominal")
+            raise StudyError(
+                f"{study.source}: {d.name}: the nominal value {d.nominal:g} lies "
+                f"outside the box [{d.lo:g}, {d.hi:g}]; rays start at nominal"
+            )
     nominal = np.clip(nominal, 0.0, 1.0)
     if requirement is not None:
         study.requirement(requirement)
-    grid_rows, grid_info = (_grid_rows(grid, study, names, requirement) if grid is not None
-                            else (None, None))
+    grid_rows, grid_info = (
+        _grid_rows(grid, study, names, requirement) if grid is not None else (None, None)
+    )
     opts = study.report
-    criterion = (f"rho.{requirement} >= 0" if requirement is not None else
-                 f"success (both RMS over the last 10 s < {opts.success_deg:g} deg)")
+    criterion = (
+        f"rho.{requirement} >= 0"
+        if requirement is not None
+        else f"success (both RMS over the last 10 s < {opts.success_deg:g} deg)"
+    )
     arms = space.arms(designs)
     searches = [RaySearch(nominal, budget, rays, levels, tol) for _ in arms]
     interrupted = False
     out = Path(out)
-    with Evaluator(study, out, jobs=jobs, scheduler=scheduler, progress=progress,
-                   stop_requested=stop_requested, worker_init=worker_init,
-                   planned=budget * len(arms)) as ev:
+    with Evaluator(
+        study,
+        out,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=progress,
+        stop_requested=stop_requested,
+        worker_init=worker_init,
+        planned=budget * len(arms),
+    ) as ev:
         try:
-            ask_tell(ev, searches, arms, space,
-                     lambda arm: f"boundary {' x '.join(names)}: {arm.label}",
-                     lambda k, batch, rows: [_verdict(r, requirement, opts.success_deg)
-                                             for r in rows])
+            ask_tell(
+                ev,
+                searches,
+                arms,
+                space,
+                lambda arm: f"boundary {' x '.join(names)}: {arm.label}",
+                lambda k, batch, rows: [_verdict(r, requirement, opts.success_deg) for r in rows],
+            )
         except Interrupted:
             interrupted = True
-        results = [ArmBoundary(a, s, margins(s, space.dims), nearest(s, space.dims))
-                   for a, s in zip(arms, searches, strict=True)]
-        result = BoundaryResult(out, study.name, names, criterion, space.describe(), budget,
-                                results, study.n_runs, study.n_samples, str(grid)
-                                if grid is not None else None, ev.ran, ev.reused, ev.wall_s,
-                                ev.executor_name, interrupted, rays=rays, levels=levels)
+        results = [
+            ArmBoundary(a, s, margins(s, space.dims), nearest(s, space.dims))
+            for a, s in zip(arms, searches, strict=True)
+        ]
+        result = BoundaryResult(
+            out,
+            study.name,
+            names,
+            criterion,
+            space.describe(),
+            budget,
+            results,
+            study.n_runs,
+            study.n_samples,
+            str(grid) if grid is not None else None,
+            ev.ran,
+            ev.reused,
+            ev.wall_s,
+            ev.executor_name,
+            interrupted,
+            rays=rays,
+            levels=levels,
+        )
     if grid_rows is not None:
         for a in results:
             a.agreement = agreement(a, space, grid_rows, requirement, opts.success_deg)
@@ -400,8 +462,9 @@ def trace_boundary(study: Study, out: str | Path, x: str, y: str | None = None, 
     return result
 
 
-def _grid_rows(grid: str | Path, study: Study, names: Sequence[str], requirement: str | None
-               ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+def _grid_rows(
+    grid: str | Path, study: Study, names: Sequence[str], requirement: str | None
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """The rows of a study folder over ``names`` run with the same settings as ``study``."""
     from heli_mj.jobs.study.store import Store, rho_column
 
@@ -409,18 +472,23 @@ def _grid_rows(grid: str | Path, study: Study, names: Sequence[str], requirement
         meta = store.meta()
         rows = store.rows()
     if meta.get("kind", "study") != "study":
-        raise StudyError(f"--grid {grid}: holds a search, not a study (give the folder of "
-                         "'heli-mj study')")
+        raise StudyError(
+            f"--grid {grid}: holds a search, not a study (give the folder of 'heli-mj study')"
+        )
     semantic = json.loads(meta.get("semantic") or "{}")
     mine = study.semantic()
     for key in ("plant", "gains", "cases", "controllers", "duration", "seed", "base"):
         if semantic.get(key) != mine.get(key):
-            raise StudyError(f"--grid {grid}: a study of other settings ({key} differs); the "
-                             "boundary compares like with like: run the same study file")
+            raise StudyError(
+                f"--grid {grid}: a study of other settings ({key} differs); the "
+                "boundary compares like with like: run the same study file"
+            )
     varied = [v["name"] for v in meta["info"]["variables"]]
     if sorted(varied) != sorted(names):
-        raise StudyError(f"--grid {grid}: varies {', '.join(varied) or 'nothing'}; a boundary "
-                         f"over {' x '.join(names)} compares with a map of exactly those")
+        raise StudyError(
+            f"--grid {grid}: varies {', '.join(varied) or 'nothing'}; a boundary "
+            f"over {' x '.join(names)} compares with a map of exactly those"
+        )
     if requirement is not None and rows and rho_column(requirement) not in rows[0]:
         raise StudyError(f"--grid {grid}: its runs have no robustness of {requirement!r}")
     return rows, meta["info"]
@@ -458,21 +526,34 @@ def margins(search: RaySearch, dims: Sequence[Dimension]) -> list[Margin]:
 def nearest(search: RaySearch, dims: Sequence[Dimension]) -> dict[str, Any] | None:
     """The nearest confirmed failure over all rays (unit-box distance), or None."""
     if search.nominal_passes is False:
-        return {"distance": 0.0, "values": {d.name: d.nominal for d in dims}, "at_nominal": True,
-                "departures": {d.name: (0.0, 0.0) for d in dims}}
+        return {
+            "distance": 0.0,
+            "values": {d.name: d.nominal for d in dims},
+            "at_nominal": True,
+            "departures": {d.name: (0.0, 0.0) for d in dims},
+        }
     failing = [r for r in search.ray_list if r.fails]
     if not failing:
         return None
     r = min(failing, key=lambda r: (r.hi, r.angle))
     u = search.point(r, r.hi)
     values = {d.name: d.value(x) for d, x in zip(dims, u, strict=True)}
-    return {"distance": float(r.hi), "angle_deg": math.degrees(r.angle), "values": values,
-            "at_nominal": False,
-            "departures": {d.name: _departure(d, values[d.name]) for d in dims}}
+    return {
+        "distance": float(r.hi),
+        "angle_deg": math.degrees(r.angle),
+        "values": values,
+        "at_nominal": False,
+        "departures": {d.name: _departure(d, values[d.name]) for d in dims},
+    }
 
 
-def agreement(arm: ArmBoundary, space: SearchSpace, rows: Sequence[Mapping[str, Any]],
-              requirement: str | None, success_deg: float) -> dict[str, Any] | None:
+def agreement(
+    arm: ArmBoundary,
+    space: SearchSpace,
+    rows: Sequence[Mapping[str, Any]],
+    requirement: str | None,
+    success_deg: float,
+) -> dict[str, Any] | None:
     """How the traced region classifies the grid's points against what those runs gave.
 
     A disagreement *at the boundary* is a grid point with a neighbour (one grid step in
@@ -480,8 +561,12 @@ def agreement(arm: ArmBoundary, space: SearchSpace, rows: Sequence[Mapping[str, 
     only in where, between two grid points, the boundary runs.
     """
     a = arm.arm
-    mine = [r for r in rows if (r["design"], r["gains"], r["case"]) ==
-            (a.design, a.gains, a.case_label) and r["status"] != "error"]
+    mine = [
+        r
+        for r in rows
+        if (r["design"], r["gains"], r["case"]) == (a.design, a.gains, a.case_label)
+        and r["status"] != "error"
+    ]
     if not mine:
         return None
     names = [d.name for d in space.dims]
@@ -498,14 +583,17 @@ def agreement(arm: ArmBoundary, space: SearchSpace, rows: Sequence[Mapping[str, 
     wrong = [k for k in truth if truth[k] != predicted[k]]
     at_edge = 0
     for k in wrong:
-        neighbours = [tuple(k[i] + o[i] for i in range(len(k)))
-                      for o in np.ndindex(*(3,) * len(k))]
+        neighbours = [tuple(k[i] + o[i] for i in range(len(k))) for o in np.ndindex(*(3,) * len(k))]
         neighbours = [tuple(i - 1 for i in n) for n in neighbours]
         if any(truth.get(n) is not None and truth[n] != truth[k] for n in neighbours):
             at_edge += 1
-    return {"points": len(truth), "agree": len(truth) - len(wrong), "disagree": len(wrong),
-            "disagree_at_boundary": at_edge,
-            "grid_failures": sum(1 for v in truth.values() if not v)}
+    return {
+        "points": len(truth),
+        "agree": len(truth) - len(wrong),
+        "disagree": len(wrong),
+        "disagree_at_boundary": at_edge,
+        "grid_failures": sum(1 for v in truth.values() if not v),
+    }
 
 
 # -- report ----------------------------------------------------------------------------
@@ -549,15 +637,15 @@ def margin_rows(result: BoundaryResult) -> list[list[str]]:
                 last = _q(phys(m.last_pass), unit)
                 first = _q(phys(m.value), unit)
                 margin = f"{_fmt(lo_units, 3)}-{_q(hi_units, unit, 3)}"
-                frac = (f"{_pct(lo_units, nominal)}-{_pct(hi_units, nominal)} %"
-                        if nominal else "-")
+                frac = f"{_pct(lo_units, nominal)}-{_pct(hi_units, nominal)} %" if nominal else "-"
             else:
                 last = f"{_q(phys(m.value), unit)} (box edge)"
                 first = "none in the box"
                 margin = f"> {_q(hi_units, unit, 3)}"
                 frac = f"> {_pct(hi_units, nominal)} %" if nominal else "-"
-            out.append([a.arm.label, f"`{m.variable}`", _q(nominal, unit),
-                        sign, last, first, margin, frac])
+            out.append(
+                [a.arm.label, f"`{m.variable}`", _q(nominal, unit), sign, last, first, margin, frac]
+            )
     return out
 
 
@@ -570,39 +658,58 @@ def _pct(units: float, nominal: float) -> str:
     return f"{100 * units / abs(nominal):.0f}"
 
 
-def write_report(result: BoundaryResult, space: SearchSpace,
-                 grid_rows: Sequence[Mapping[str, Any]] | None = None,
-                 grid_info: Mapping[str, Any] | None = None) -> Path:
+def write_report(
+    result: BoundaryResult,
+    space: SearchSpace,
+    grid_rows: Sequence[Mapping[str, Any]] | None = None,
+    grid_info: Mapping[str, Any] | None = None,
+) -> Path:
     """``boundary_<x>[__<y>].md``, ``.json`` and ``.png`` in the search folder."""
     from heli_mj.jobs.study.report import _safe
 
     stem = "boundary_" + "__".join(_safe(n) for n in result.variables)
     out = result.out
     figure = draw(result, space, out / f"{stem}.png", grid_rows, grid_info)
-    L = [f"# Failure boundary of {result.study}: {' x '.join(result.variables)}", "",
-         f"- pass: {result.criterion}",
-         f"- method: bisection along rays from the nominal point ({result.rays} rays and up "
-         f"to {result.levels} angular refinements in 2-D), at most "
-         f"{result.budget} runs per design",
-         "- box: " + "; ".join(f"`{d['name']}` in [{_fmt(d['lo'])}, {_fmt(d['hi'])}]"
-                                + (" (x base value)" if d["relative"] else "")
-                                for d in result.space),
-         f"- runs: {result.runs} for the boundary ({', '.join(f'{a.arm.label} {a.spent}' for a in result.arms)}; "
-         f"{result.ran} run now, {result.reused} already stored) against "
-         f"{result.grid_runs} for the study's grid ({result.grid_per_arm} per design)", ""]
-    L += ["## Margins", "",
-          "Distance from nominal to the nearest failure along each variable's own axis "
-          "(the others at nominal), in the variable's unit and as a fraction of its nominal "
-          "value: between the last value that works and the first that fails (the "
-          "bisection's bracket); `>` where no failure lies inside the box that way (the "
-          "margin is at least the distance to the box edge).", "",
-          "| design | variable | nominal | way | last works | first fails | margin | "
-          "margin (% of nominal) |", "|---|---|---:|:---:|---:|---:|---:|---:|"]
+    L = [
+        f"# Failure boundary of {result.study}: {' x '.join(result.variables)}",
+        "",
+        f"- pass: {result.criterion}",
+        f"- method: bisection along rays from the nominal point ({result.rays} rays and up "
+        f"to {result.levels} angular refinements in 2-D), at most "
+        f"{result.budget} runs per design",
+        "- box: "
+        + "; ".join(
+            f"`{d['name']}` in [{_fmt(d['lo'])}, {_fmt(d['hi'])}]"
+            + (" (x base value)" if d["relative"] else "")
+            for d in result.space
+        ),
+        f"- runs: {result.runs} for the boundary ({', '.join(f'{a.arm.label} {a.spent}' for a in result.arms)}; "
+        f"{result.ran} run now, {result.reused} already stored) against "
+        f"{result.grid_runs} for the study's grid ({result.grid_per_arm} per design)",
+        "",
+    ]
+    L += [
+        "## Margins",
+        "",
+        "Distance from nominal to the nearest failure along each variable's own axis "
+        "(the others at nominal), in the variable's unit and as a fraction of its nominal "
+        "value: between the last value that works and the first that fails (the "
+        "bisection's bracket); `>` where no failure lies inside the box that way (the "
+        "margin is at least the distance to the box edge).",
+        "",
+        "| design | variable | nominal | way | last works | first fails | margin | "
+        "margin (% of nominal) |",
+        "|---|---|---:|:---:|---:|---:|---:|---:|",
+    ]
     for row in margin_rows(result):
         L.append("| " + " | ".join(row) + " |")
-    L += ["", "## Nearest failure" + (" in the plane" if len(result.variables) > 1 else ""), "",
-          "| design | runs | nominal works | nearest failure (any direction) | departure |",
-          "|---|---:|:---:|---|---|"]
+    L += [
+        "",
+        "## Nearest failure" + (" in the plane" if len(result.variables) > 1 else ""),
+        "",
+        "| design | runs | nominal works | nearest failure (any direction) | departure |",
+        "|---|---:|:---:|---|---|",
+    ]
     for a in result.arms:
         nr = a.nearest
         ok = {True: "yes", False: "NO", None: "-"}[a.search.nominal_passes]
@@ -615,35 +722,65 @@ def write_report(result: BoundaryResult, space: SearchSpace,
             dep = ", ".join(_dep_text(k, *nr["departures"][k]) for k in nr["values"])
         L.append(f"| {a.arm.label} | {a.spent} | {ok} | {where} | {dep} |")
     if any(a.agreement for a in result.arms):
-        L += ["", f"## Against the grid map ({result.grid_source})", "",
-              "Each grid point classified by the traced region (inside: works) against what "
-              "the grid's own run gave; a disagreement at the boundary has a grid neighbour "
-              "of the other verdict (the two differ only in where the boundary runs between "
-              "grid points).", "",
-              "| design | grid points | grid failures | agree | disagree | of which at the "
-              "boundary | boundary runs | grid runs |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+        L += [
+            "",
+            f"## Against the grid map ({result.grid_source})",
+            "",
+            "Each grid point classified by the traced region (inside: works) against what "
+            "the grid's own run gave; a disagreement at the boundary has a grid neighbour "
+            "of the other verdict (the two differ only in where the boundary runs between "
+            "grid points).",
+            "",
+            "| design | grid points | grid failures | agree | disagree | of which at the "
+            "boundary | boundary runs | grid runs |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|",
+        ]
         for a in result.arms:
             g = a.agreement
             if g:
-                L.append(f"| {a.arm.label} | {g['points']} | {g['grid_failures']} | "
-                         f"{g['agree']} | {g['disagree']} | {g['disagree_at_boundary']} | "
-                         f"{a.spent} | {g['points']} |")
+                L.append(
+                    f"| {a.arm.label} | {g['points']} | {g['grid_failures']} | "
+                    f"{g['agree']} | {g['disagree']} | {g['disagree_at_boundary']} | "
+                    f"{a.spent} | {g['points']} |"
+                )
     if figure is not None:
         L += ["", f"![boundary]({figure.name})", ""]
     path = out / f"{stem}.md"
     atomic_write(path, "\n".join(L) + "\n")
-    data = {"study": result.study, "variables": result.variables, "criterion": result.criterion,
-            "box": result.space, "budget": result.budget, "runs": result.runs,
-            "grid_runs": result.grid_runs, "grid_per_design": result.grid_per_arm,
-            "ran": result.ran, "reused": result.reused, "designs": [
-                {"design": a.arm.label, "runs": a.spent,
-                 "nominal_works": a.search.nominal_passes,
-                 "rays": [{"angle_deg": math.degrees(r.angle), "t_edge": r.t_edge,
-                           "edge_works": r.edge_passes, "last_pass": r.lo,
-                           "first_failure": r.hi, "level": r.level}
-                          for r in sorted(a.search.ray_list, key=lambda r: r.angle)],
-                 "margins": [m.__dict__ for m in a.margins], "nearest_failure": a.nearest,
-                 "agreement": a.agreement} for a in result.arms]}
+    data = {
+        "study": result.study,
+        "variables": result.variables,
+        "criterion": result.criterion,
+        "box": result.space,
+        "budget": result.budget,
+        "runs": result.runs,
+        "grid_runs": result.grid_runs,
+        "grid_per_design": result.grid_per_arm,
+        "ran": result.ran,
+        "reused": result.reused,
+        "designs": [
+            {
+                "design": a.arm.label,
+                "runs": a.spent,
+                "nominal_works": a.search.nominal_passes,
+                "rays": [
+                    {
+                        "angle_deg": math.degrees(r.angle),
+                        "t_edge": r.t_edge,
+                        "edge_works": r.edge_passes,
+                        "last_pass": r.lo,
+                        "first_failure": r.hi,
+                        "level": r.level,
+                    }
+                    for r in sorted(a.search.ray_list, key=lambda r: r.angle)
+                ],
+                "margins": [m.__dict__ for m in a.margins],
+                "nearest_failure": a.nearest,
+                "agreement": a.agreement,
+            }
+            for a in result.arms
+        ],
+    }
     atomic_write(out / f"{stem}.json", json.dumps(data, indent=1, default=_json) + "\n")
     result.report, result.figure = path, figure
     return path
@@ -663,9 +800,13 @@ def _dep_text(name: str, units: float, frac: float) -> str:
     return f"{name} {units:+.4g} {unit}".rstrip() + pct
 
 
-def draw(result: BoundaryResult, space: SearchSpace, path: Path,
-         grid_rows: Sequence[Mapping[str, Any]] | None = None,
-         grid_info: Mapping[str, Any] | None = None) -> Path | None:
+def draw(
+    result: BoundaryResult,
+    space: SearchSpace,
+    path: Path,
+    grid_rows: Sequence[Mapping[str, Any]] | None = None,
+    grid_info: Mapping[str, Any] | None = None,
+) -> Path | None:
     """The traced boundary of each design, over the grid map when there is one."""
     import matplotlib
 
@@ -676,8 +817,9 @@ def draw(result: BoundaryResult, space: SearchSpace, path: Path,
     dims = space.dims
 
     def to_values(u: np.ndarray, clip: bool = True) -> np.ndarray:
-        return np.array([[d.value(x, clip) for d, x in zip(dims, p, strict=True)]
-                         for p in np.atleast_2d(u)])
+        return np.array(
+            [[d.value(x, clip) for d, x in zip(dims, p, strict=True)] for p in np.atleast_2d(u)]
+        )
 
     def overlay(ax: Any, design: str, gains: str, case: str) -> None:
         a = by_key.get((design, gains, case))
@@ -691,13 +833,35 @@ def draw(result: BoundaryResult, space: SearchSpace, path: Path,
                     ax.axvline(v, color="k", lw=2, ls="--", label="traced boundary")
             xs = to_values(np.array([u for u, _ in s.evaluations]))[:, 0]
             ok = np.array([v for _, v in s.evaluations], dtype=bool)
-            ax.scatter(xs[ok], np.ones(ok.sum()), s=16, facecolors="white", edgecolors="k",
-                       zorder=5, label="run: works")
-            ax.scatter(xs[~ok], np.zeros((~ok).sum()), s=22, c="k", marker="x", zorder=5,
-                       label="run: fails")
+            ax.scatter(
+                xs[ok],
+                np.ones(ok.sum()),
+                s=16,
+                facecolors="white",
+                edgecolors="k",
+                zorder=5,
+                label="run: works",
+            )
+            ax.scatter(
+                xs[~ok],
+                np.zeros((~ok).sum()),
+                s=22,
+                c="k",
+                marker="x",
+                zorder=5,
+                label="run: fails",
+            )
             nom = to_values(s.nominal)[0, 0]
-            ax.plot(nom, 1.0 if s.nominal_passes else 0.0, marker="*", ms=11, color="gold",
-                    mec="k", zorder=6, label="nominal")
+            ax.plot(
+                nom,
+                1.0 if s.nominal_passes else 0.0,
+                marker="*",
+                ms=11,
+                color="gold",
+                mec="k",
+                zorder=6,
+                label="nominal",
+            )
             return
         if s.nominal_passes:  # far vertices beyond the box: the axes clip the drawing
             poly = to_values(s.region(), clip=False)
@@ -710,38 +874,65 @@ def draw(result: BoundaryResult, space: SearchSpace, path: Path,
         pts = np.array([u for u, _ in s.evaluations])
         ok = np.array([v for _, v in s.evaluations], dtype=bool)
         vals = to_values(pts)
-        ax.scatter(vals[ok, 0], vals[ok, 1], s=16, facecolors="white", edgecolors="k",
-                   linewidths=0.8, zorder=5, label="run: works")
-        ax.scatter(vals[~ok, 0], vals[~ok, 1], s=22, c="k", marker="x", zorder=5,
-                   label="run: fails")
+        ax.scatter(
+            vals[ok, 0],
+            vals[ok, 1],
+            s=16,
+            facecolors="white",
+            edgecolors="k",
+            linewidths=0.8,
+            zorder=5,
+            label="run: works",
+        )
+        ax.scatter(
+            vals[~ok, 0], vals[~ok, 1], s=22, c="k", marker="x", zorder=5, label="run: fails"
+        )
         nom = to_values(s.nominal)[0]
-        ax.plot(nom[0], nom[1], marker="*", ms=11, color="gold", mec="k", zorder=6,
-                label="nominal")
+        ax.plot(nom[0], nom[1], marker="*", ms=11, color="gold", mec="k", zorder=6, label="nominal")
         if a is result.arms[0]:
             ax.legend(fontsize=7, loc="lower right", framealpha=0.9)
-        ax.text(0.02, 0.02, f"{s.spent} run{'s' if s.spent != 1 else ''}",
-                transform=ax.transAxes, fontsize=8,
-                bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+        ax.text(
+            0.02,
+            0.02,
+            f"{s.spent} run{'s' if s.spent != 1 else ''}",
+            transform=ax.transAxes,
+            fontsize=8,
+            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0},
+        )
 
-    title = (f"{result.study}: traced boundary ({result.runs} runs) over the grid map "
-             f"({result.grid_runs} runs)" if grid_rows is not None else
-             f"{result.study}: traced boundary ({result.runs} runs)")
+    title = (
+        f"{result.study}: traced boundary ({result.runs} runs) over the grid map "
+        f"({result.grid_runs} runs)"
+        if grid_rows is not None
+        else f"{result.study}: traced boundary ({result.runs} runs)"
+    )
     if grid_rows is not None and grid_info is not None:
         from heli_mj.jobs.study.spec import ReportOptions
 
         opts = ReportOptions.from_dict(grid_info.get("report", {}))
         opts = ReportOptions(opts.success_deg, (), "success", opts.worst, opts.interval)
         if result.criterion.startswith("rho."):
-            opts = ReportOptions(opts.success_deg, (), result.criterion.split()[0], opts.worst,
-                                 opts.interval)
+            opts = ReportOptions(
+                opts.success_deg, (), result.criterion.split()[0], opts.worst, opts.interval
+            )
         y = result.variables[1] if len(result.variables) > 1 else None
-        return robustness_map(grid_rows, grid_info, result.variables[0], y, opts, path.parent,
-                              overlay=overlay, path=path, title=title)
+        return robustness_map(
+            grid_rows,
+            grid_info,
+            result.variables[0],
+            y,
+            opts,
+            path.parent,
+            overlay=overlay,
+            path=path,
+            title=title,
+        )
     import matplotlib.pyplot as plt
 
     arms = result.arms
-    fig, axes = plt.subplots(1, len(arms), figsize=(4.2 * len(arms) + 0.4, 3.9),
-                             squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(arms), figsize=(4.2 * len(arms) + 0.4, 3.9), squeeze=False, layout="constrained"
+    )
     for ax, a in zip(axes[0], arms, strict=True):
         overlay(ax, a.arm.design, a.arm.gains, a.arm.case_label)
         d0 = dims[0]
@@ -762,9 +953,11 @@ def draw(result: BoundaryResult, space: SearchSpace, path: Path,
         ax.grid(True, alpha=0.3)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     if handles:
-        axes[0, 0].legend(dict(zip(labels, handles, strict=True)).values(),
-                          dict(zip(labels, handles, strict=True)).keys(), fontsize=7,
-                          loc="best")
+        axes[0, 0].legend(
+            dict(zip(labels, handles, strict=True)).values(),
+            dict(zip(labels, handles, strict=True)).keys(),
+            fontsize=7,
+            loc="best",
+        )
     fig.suptitle(title)
     return save_figure(fig, path)
-

@@ -59,11 +59,18 @@ class Evaluator:
         planned: Runs the search expects to make (for ``progress``).
     """
 
-    def __init__(self, study: Study, out: str | Path, *, jobs: int | None = None,
-                 scheduler: str | None = None,
-                 progress: Callable[[int, int], None] | None = None,
-                 stop_requested: Callable[[], bool] | None = None,
-                 worker_init: Callable[[], None] | None = None, planned: int = 0) -> None:
+    def __init__(
+        self,
+        study: Study,
+        out: str | Path,
+        *,
+        jobs: int | None = None,
+        scheduler: str | None = None,
+        progress: Callable[[int, int], None] | None = None,
+        stop_requested: Callable[[], bool] | None = None,
+        worker_init: Callable[[], None] | None = None,
+        planned: int = 0,
+    ) -> None:
         self.study = study
         self.out = Path(out)
         self.jobs = jobs or default_jobs()
@@ -85,14 +92,17 @@ class Evaluator:
         self.gains = resolve_study_gains(self.study)
         try:
             self._stack.enter_context(_folder_lock(self.out, "search"))
-            self.store = self._stack.enter_context(Store.open_for(
-                self.out, self.study, run_identity(self.gains), kind="search",
-                extra=[ORIGIN]))
+            self.store = self._stack.enter_context(
+                Store.open_for(
+                    self.out, self.study, run_identity(self.gains), kind="search", extra=[ORIGIN]
+                )
+            )
         except BaseException:
             self._stack.close()
             raise
-        missing = [r.name for r in self.study.requirements
-                   if rho_column(r.name) not in self.store.columns]
+        missing = [
+            r.name for r in self.study.requirements if rho_column(r.name) not in self.store.columns
+        ]
         if missing:  # pragma: no cover - the hash covers the requirements
             self._stack.close()
             raise StudyError(f"{self.out}: the store has no column for {missing[0]}")
@@ -135,14 +145,12 @@ class Evaluator:
 
     def _run(self, pending: Sequence[tuple[RunSpec, str]]) -> None:
         if self._executor is None:
-            self._executor = _make_executor(self.jobs, self.scheduler, self.worker_init,
-                                            self.stop)
+            self._executor = _make_executor(self.jobs, self.scheduler, self.worker_init, self.stop)
             self.executor_name = self._executor.name
         ex = self._executor
         by_id = {s.run_id: (s, o) for s, o in pending}
         size = batch_size(self.study, len(pending), ex.workers)
-        tasks = tasks_of([s for s, _ in pending], self.gains, size, None,
-                         self.study.requirements)
+        tasks = tasks_of([s for s, _ in pending], self.gains, size, None, self.study.requirements)
 
         def store_rows(rows: list[dict[str, Any]]) -> None:
             full = []
@@ -159,8 +167,10 @@ class Evaluator:
         except (StudyError, StudyFailure, KeyboardInterrupt):
             raise
         except Exception as exc:  # a worker process died (segfault, out of memory)
-            raise StudyFailure(f"{executor_failed(exc)}; {self.store.count()} runs stored in "
-                               f"{self.out}; rerun to resume") from None
+            raise StudyFailure(
+                f"{executor_failed(exc)}; {self.store.count()} runs stored in "
+                f"{self.out}; rerun to resume"
+            ) from None
 
     @property
     def wall_s(self) -> float:
@@ -173,9 +183,14 @@ def rho_of(row: dict[str, Any], requirement: str) -> float:
     return math.nan if v is None else float(v)
 
 
-def ask_tell(ev: Evaluator, searches: Sequence[Any], arms: Sequence[Any], space: Any,
-             origin: Callable[[Any], str],
-             score: Callable[[int, Any, list[dict[str, Any]]], list[float]]) -> None:
+def ask_tell(
+    ev: Evaluator,
+    searches: Sequence[Any],
+    arms: Sequence[Any],
+    space: Any,
+    origin: Callable[[Any], str],
+    score: Callable[[int, Any, list[dict[str, Any]]], list[float]],
+) -> None:
     """Rounds of the searches until none asks: every search asks (one search per arm),
     the evaluator answers all their candidates at once, and each search is told
     ``score(k, batch, rows)``. :class:`Interrupted` ends it between rounds."""

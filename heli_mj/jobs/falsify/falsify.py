@@ -114,12 +114,22 @@ class FalsifyResult:
         return sum(a.spent for a in self.arms)
 
 
-def falsify(study: Study, out: str | Path, requirement: str, *, budget: int = 100,
-            seed: int | None = None, popsize: int | None = None, stop_at_first: bool = True,
-            designs: Sequence[str] | None = None, jobs: int | None = None, scheduler: str | None = None,
-            progress: Callable[[int, int], None] | None = None,
-            stop_requested: Callable[[], bool] | None = None,
-            worker_init: Callable[[], None] | None = None) -> FalsifyResult:
+def falsify(
+    study: Study,
+    out: str | Path,
+    requirement: str,
+    *,
+    budget: int = 100,
+    seed: int | None = None,
+    popsize: int | None = None,
+    stop_at_first: bool = True,
+    designs: Sequence[str] | None = None,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop_requested: Callable[[], bool] | None = None,
+    worker_init: Callable[[], None] | None = None,
+) -> FalsifyResult:
     """Search for counterexamples of ``requirement`` in every design of ``study``.
 
     Args:
@@ -148,23 +158,41 @@ def falsify(study: Study, out: str | Path, requirement: str, *, budget: int = 10
     seed = study.seed if seed is None else int(seed)
     nominal = space.nominal_unit()
     inside = bool(np.all((nominal >= 0.0) & (nominal <= 1.0)))
-    searches = [CMASearch(space.dim, budget, seed=seed, stream=a.index, popsize=popsize,
-                          stop_at_first=stop_at_first, nominal=nominal if inside else None)
-                for a in arms]
+    searches = [
+        CMASearch(
+            space.dim,
+            budget,
+            seed=seed,
+            stream=a.index,
+            popsize=popsize,
+            stop_at_first=stop_at_first,
+            nominal=nominal if inside else None,
+        )
+        for a in arms
+    ]
     found: list[dict[tuple[float, ...], dict[str, Any]]] = [{} for _ in arms]
     interrupted = False
     out = Path(out)
-    with Evaluator(study, out, jobs=jobs, scheduler=scheduler, progress=progress,
-                   stop_requested=stop_requested, worker_init=worker_init,
-                   planned=budget * len(arms)) as ev:
+    with Evaluator(
+        study,
+        out,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=progress,
+        stop_requested=stop_requested,
+        worker_init=worker_init,
+        planned=budget * len(arms),
+    ) as ev:
+
         def score(k: int, batch: Any, rows: list[dict[str, Any]]) -> list[float]:
             for u, row in zip(batch, rows, strict=True):
                 found[k][tuple(u.tolist())] = row
             return [rho_of(r, req.name) for r in rows]
 
         try:
-            ask_tell(ev, searches, arms, space, lambda arm: f"falsify {req.name}: {arm.label}",
-                     score)
+            ask_tell(
+                ev, searches, arms, space, lambda arm: f"falsify {req.name}: {arm.label}", score
+            )
         except Interrupted:
             interrupted = True
         results = []
@@ -172,12 +200,34 @@ def falsify(study: Study, out: str | Path, requirement: str, *, budget: int = 10
             points = []
             for e in s.evaluations:
                 row = rows_at[tuple(e.u.tolist())]
-                points.append(Point(e.step, e.generation, space.values(e.u), e.value,
-                                    row["run_id"], row["status"], row["config"]))
+                points.append(
+                    Point(
+                        e.step,
+                        e.generation,
+                        space.values(e.u),
+                        e.value,
+                        row["run_id"],
+                        row["status"],
+                        row["config"],
+                    )
+                )
             results.append(ArmResult(arm, points, s.stopped_by))
-        result = FalsifyResult(out, study.name, req.to_dict(), budget, seed, popsize,
-                               stop_at_first, space.describe(), results, ev.ran, ev.reused,
-                               ev.wall_s, ev.executor_name, interrupted)
+        result = FalsifyResult(
+            out,
+            study.name,
+            req.to_dict(),
+            budget,
+            seed,
+            popsize,
+            stop_at_first,
+            space.describe(),
+            results,
+            ev.ran,
+            ev.reused,
+            ev.wall_s,
+            ev.executor_name,
+            interrupted,
+        )
     if not interrupted:
         write_report(result, space)
     return result
@@ -224,47 +274,71 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
             replays[p.run_id] = path
         return replay_command(p.run_id, replays[p.run_id])
 
-    mode = ("stops at the end of the generation that finds the first counterexample"
-            if result.stop_at_first else "spends the whole budget minimising")
-    L = [f"# Falsification of `{name}` ({result.study})", "",
-         f"- requirement `{name}`: `{result.requirement['text']}`; a run violates it when "
-         "its robustness rho < 0 (rho is the signed margin, in the units of the compared "
-         "signals)",
-         f"- search: CMA-ES (pycma), at most {result.budget} runs per design, seed "
-         f"{result.seed}, population {result.popsize or 'default (4 + 3 ln d)'}; it {mode}",
-         f"- box: {_box_text(result.space)}",
-         f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
-         f"{result.wall_s:.1f} s; every run is stored in `study.sqlite` with its "
-         "configuration", "",
-         "## Verdicts", "",
-         "| design | verdict | runs | first counterexample at run | least robust rho | "
-         "least robust input |", "|---|---|---:|---:|---:|---|"]
+    mode = (
+        "stops at the end of the generation that finds the first counterexample"
+        if result.stop_at_first
+        else "spends the whole budget minimising"
+    )
+    L = [
+        f"# Falsification of `{name}` ({result.study})",
+        "",
+        f"- requirement `{name}`: `{result.requirement['text']}`; a run violates it when "
+        "its robustness rho < 0 (rho is the signed margin, in the units of the compared "
+        "signals)",
+        f"- search: CMA-ES (pycma), at most {result.budget} runs per design, seed "
+        f"{result.seed}, population {result.popsize or 'default (4 + 3 ln d)'}; it {mode}",
+        f"- box: {_box_text(result.space)}",
+        f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
+        f"{result.wall_s:.1f} s; every run is stored in `study.sqlite` with its "
+        "configuration",
+        "",
+        "## Verdicts",
+        "",
+        "| design | verdict | runs | first counterexample at run | least robust rho | "
+        "least robust input |",
+        "|---|---|---:|---:|---:|---|",
+    ]
     for a in result.arms:
         least = a.least
-        L.append(f"| {a.arm.label} | {a.verdict()} | {a.spent} | "
-                 f"{a.first_counterexample or '-'} | "
-                 f"{_fmt(least.rho) if least else 'n/a'} | "
-                 f"{_values_text(least.values) if least else '-'} |")
-    L += ["", "\"None found in N runs\" means what it says: the search spent N runs without "
-              "a violation. It is not a proof that none exists (a smaller or narrower failure "
-              "region can hide between the candidates); a grid, a boundary trace "
-              "(`heli-mj boundary`) or a larger budget look further.", ""]
+        L.append(
+            f"| {a.arm.label} | {a.verdict()} | {a.spent} | "
+            f"{a.first_counterexample or '-'} | "
+            f"{_fmt(least.rho) if least else 'n/a'} | "
+            f"{_values_text(least.values) if least else '-'} |"
+        )
+    L += [
+        "",
+        '"None found in N runs" means what it says: the search spent N runs without '
+        "a violation. It is not a proof that none exists (a smaller or narrower failure "
+        "region can hide between the candidates); a grid, a boundary trace "
+        "(`heli-mj boundary`) or a larger budget look further.",
+        "",
+    ]
     for a in result.arms:
         ces = a.counterexamples
         least = a.least
         L += [f"## {a.arm.label}", ""]
         if ces:
-            L += [f"{len(ces)} counterexample(s); the {min(len(ces), REPLAYS_PER_ARM)} least "
-                  "robust with the command that replays them (full record: MCAP, plots):", "",
-                  "| rank | rho | input | run |", "|---:|---:|---|---|"]
+            L += [
+                f"{len(ces)} counterexample(s); the {min(len(ces), REPLAYS_PER_ARM)} least "
+                "robust with the command that replays them (full record: MCAP, plots):",
+                "",
+                "| rank | rho | input | run |",
+                "|---:|---:|---|---|",
+            ]
             for i, p in enumerate(ces[:REPLAYS_PER_ARM]):
-                L.append(f"| {i + 1} | {_fmt(p.rho)} | {_values_text(p.values)} | "
-                         f"`{p.run_id}` |")
+                L.append(f"| {i + 1} | {_fmt(p.rho)} | {_values_text(p.values)} | `{p.run_id}` |")
             L += ["", "```sh"] + [replay(p) for p in ces[:REPLAYS_PER_ARM]] + ["```", ""]
         elif least is not None:
-            L += [f"None found in {a.spent} runs. Least robust input (rho = "
-                  f"{_fmt(least.rho)}): {_values_text(least.values)}", "", "```sh",
-                  replay(least), "```", ""]
+            L += [
+                f"None found in {a.spent} runs. Least robust input (rho = "
+                f"{_fmt(least.rho)}): {_values_text(least.values)}",
+                "",
+                "```sh",
+                replay(least),
+                "```",
+                "",
+            ]
         else:
             L += [a.verdict(), ""]
     figure = _figure(result, out / f"falsify-{name}.png")
@@ -272,26 +346,46 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
         L += ["## Search", "", f"![search]({figure.name})", ""]
     path = out / f"falsify-{name}.md"
     atomic_write(path, "\n".join(L) + "\n")
-    data = {"study": result.study, "requirement": result.requirement,
-            "budget": result.budget, "seed": result.seed, "box": result.space,
-            "runs": result.runs, "ran": result.ran, "reused": result.reused,
-            "designs": [{"design": a.arm.label, "verdict": a.verdict(), "runs": a.spent,
-                         "stopped_by": a.stopped_by,
-                         "first_counterexample_at": a.first_counterexample,
-                         "counterexamples": [_point(p) for p in a.counterexamples],
-                         "least_robust": _point(a.least) if a.least else None,
-                         "evaluations": [_point(p) for p in a.points]}
-                        for a in result.arms]}
-    result.data = atomic_write(out / f"falsify-{name}.json",
-                               json.dumps(data, indent=1, allow_nan=True) + "\n")
+    data = {
+        "study": result.study,
+        "requirement": result.requirement,
+        "budget": result.budget,
+        "seed": result.seed,
+        "box": result.space,
+        "runs": result.runs,
+        "ran": result.ran,
+        "reused": result.reused,
+        "designs": [
+            {
+                "design": a.arm.label,
+                "verdict": a.verdict(),
+                "runs": a.spent,
+                "stopped_by": a.stopped_by,
+                "first_counterexample_at": a.first_counterexample,
+                "counterexamples": [_point(p) for p in a.counterexamples],
+                "least_robust": _point(a.least) if a.least else None,
+                "evaluations": [_point(p) for p in a.points],
+            }
+            for a in result.arms
+        ],
+    }
+    result.data = atomic_write(
+        out / f"falsify-{name}.json", json.dumps(data, indent=1, allow_nan=True) + "\n"
+    )
     result.report = path
     result.replays = replays
     return path
 
 
 def _point(p: Point) -> dict[str, Any]:
-    return {"step": p.step + 1, "generation": p.generation, "rho": _json_float(p.rho),
-            "values": p.values, "run_id": p.run_id, "status": p.status}
+    return {
+        "step": p.step + 1,
+        "generation": p.generation,
+        "rho": _json_float(p.rho),
+        "values": p.values,
+        "run_id": p.run_id,
+        "status": p.status,
+    }
 
 
 def _json_float(v: float) -> float | str | None:
@@ -316,14 +410,19 @@ def _figure(result: FalsifyResult, path: Path) -> Path | None:
         return None
     box = result.space
     two = len(box) >= 2
-    fig, axes = plt.subplots(1, 1 + len(arms), figsize=(4.2 * (1 + len(arms)), 3.8),
-                             squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        1, 1 + len(arms), figsize=(4.2 * (1 + len(arms)), 3.8), squeeze=False, layout="constrained"
+    )
     ax = axes[0, 0]
     for a in arms:
         rho = np.array([p.rho for p in a.points])
         finite = np.where(np.isnan(rho), np.inf, rho)
-        ax.step(np.arange(1, rho.size + 1), np.minimum.accumulate(finite), where="post",
-                label=a.arm.label)
+        ax.step(
+            np.arange(1, rho.size + 1),
+            np.minimum.accumulate(finite),
+            where="post",
+            label=a.arm.label,
+        )
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("run of the search")
     ax.set_ylabel(f"least robustness so far ({result.requirement['name']})")
@@ -332,8 +431,11 @@ def _figure(result: FalsifyResult, path: Path) -> Path | None:
     ax.legend(fontsize=8)
     for ax, a in zip(axes[0, 1:], arms, strict=True):
         xs = np.array([p.values[box[0]["name"]] for p in a.points])
-        ys = (np.array([p.values[box[1]["name"]] for p in a.points]) if two
-              else np.array([p.rho for p in a.points]))
+        ys = (
+            np.array([p.values[box[1]["name"]] for p in a.points])
+            if two
+            else np.array([p.rho for p in a.points])
+        )
         rho = np.array([p.rho for p in a.points])
         bad = rho < 0
         ax.scatter(xs[~bad], ys[~bad], s=14, c="tab:green", label="rho >= 0")
@@ -346,8 +448,9 @@ def _figure(result: FalsifyResult, path: Path) -> Path | None:
             if box[1]["log"]:
                 ax.set_yscale("log")
         ax.set_xlabel(box[0]["name"] + (" (x base)" if box[0]["relative"] else ""))
-        ax.set_ylabel((box[1]["name"] + (" (x base)" if box[1]["relative"] else ""))
-                      if two else "rho")
+        ax.set_ylabel(
+            (box[1]["name"] + (" (x base)" if box[1]["relative"] else "")) if two else "rho"
+        )
         ax.set_title(a.arm.label, fontsize=10)
         ax.legend(fontsize=7)
     fig.suptitle(f"falsify {result.requirement['name']}: {result.study}")

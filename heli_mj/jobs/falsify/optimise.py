@@ -98,8 +98,13 @@ class CMASearch:
         if self.budget < 1:
             raise ValueError(f"the budget must be >= 1 run, got {self.budget}")
         self._rng = np.random.default_rng(_seed(self.seed, self.stream, 0x636D61))
-        self._initial = initial_design(self.dim, self.budget, self._popsize(), self.seed,
-                                       self.stream, self.nominal) if self.explore else []
+        self._initial = (
+            initial_design(
+                self.dim, self.budget, self._popsize(), self.seed, self.stream, self.nominal
+            )
+            if self.explore
+            else []
+        )
 
     def _popsize(self) -> int:
         return self.popsize or (4 + int(3 * math.log(self.dim)))
@@ -122,14 +127,28 @@ class CMASearch:
             return rng.standard_normal(shape)
 
         if self._restart == 0:
-            x0 = (np.clip(self.x0, 0.0, 1.0) if self.x0 is not None else
-                  self._best_so_far() if self.evaluations else np.full(self.dim, 0.5))
+            x0 = (
+                np.clip(self.x0, 0.0, 1.0)
+                if self.x0 is not None
+                else self._best_so_far()
+                if self.evaluations
+                else np.full(self.dim, 0.5)
+            )
         else:
             x0 = self._rng.uniform(0.0, 1.0, self.dim)
         base = self._popsize()
-        opts = {"bounds": [0.0, 1.0], "popsize": base * 2 ** self._restart, "seed": math.nan,
-                "randn": randn, "verbose": -9, "verb_log": 0, "verb_disp": 0,
-                "maxfevals": math.inf, "tolfun": 1e-9, "tolx": 1e-6}
+        opts = {
+            "bounds": [0.0, 1.0],
+            "popsize": base * 2**self._restart,
+            "seed": math.nan,
+            "randn": randn,
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+            "maxfevals": math.inf,
+            "tolfun": 1e-9,
+            "tolx": 1e-6,
+        }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return cma.CMAEvolutionStrategy(list(map(float, x0)), self.sigma0, opts)
@@ -179,8 +198,9 @@ class CMASearch:
             key = tuple(x.tolist())
             if key not in self._seen:
                 self._seen[key] = v
-                self.evaluations.append(Evaluation(len(self._seen) - 1, self._generation,
-                                                   self._restart, x, v))
+                self.evaluations.append(
+                    Evaluation(len(self._seen) - 1, self._generation, self._restart, x, v)
+                )
         if self._cma and not self._partial:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -193,8 +213,14 @@ class CMASearch:
             self.stopped_by = "budget"
 
 
-def initial_design(dim: int, budget: int, popsize: int, seed: int = 0, stream: int = 0,
-                   nominal: Sequence[float] | None = None) -> list[np.ndarray]:
+def initial_design(
+    dim: int,
+    budget: int,
+    popsize: int,
+    seed: int = 0,
+    stream: int = 0,
+    nominal: Sequence[float] | None = None,
+) -> list[np.ndarray]:
     """The points a search tries before CMA-ES (unit coordinates, in order): the nominal
     point, the 2^dim corners if 2^dim <= min(budget / 4, 16), and 2^ceil(log2(popsize)) points of
     a scrambled Sobol sequence; at most half the budget."""
@@ -203,12 +229,12 @@ def initial_design(dim: int, budget: int, popsize: int, seed: int = 0, stream: i
     out: list[np.ndarray] = []
     if nominal is not None:
         out.append(np.clip(np.asarray(nominal, dtype=np.float64), 0.0, 1.0))
-    if 2 ** dim <= min(budget // 4, 16):
+    if 2**dim <= min(budget // 4, 16):
         out += [np.array(c, dtype=np.float64) for c in np.ndindex(*(2,) * dim)]
     m = max(1, math.ceil(math.log2(max(popsize, 2))))
     sobol = qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(_seed(seed, stream, 0x51)))
     out += [np.asarray(p, dtype=np.float64) for p in sobol.random_base2(m)]
-    return out[:max(1, budget // 2)]
+    return out[: max(1, budget // 2)]
 
 
 def _fitness(values: Sequence[float]) -> list[float]:
@@ -217,8 +243,9 @@ def _fitness(values: Sequence[float]) -> list[float]:
     finite = [v for v in values if math.isfinite(v)]
     worst = max(finite) + 1.0 if finite else PENALTY
     best = min(finite) - 1.0 if finite else -PENALTY
-    return [v if math.isfinite(v) else (best if v == -math.inf else max(worst, PENALTY))
-            for v in values]
+    return [
+        v if math.isfinite(v) else (best if v == -math.inf else max(worst, PENALTY)) for v in values
+    ]
 
 
 @dataclass
@@ -235,26 +262,43 @@ class Minimum:
 
     @property
     def counterexamples(self) -> list[Evaluation]:
-        return sorted((e for e in self.evaluations if e.value < 0),
-                      key=lambda e: (e.value, e.step))
+        return sorted((e for e in self.evaluations if e.value < 0), key=lambda e: (e.value, e.step))
 
     @property
     def spent(self) -> int:
         return len(self.evaluations)
 
 
-def minimise(objective: Callable[[list[np.ndarray]], Sequence[float]], dim: int, budget: int,
-             *, seed: int = 0, popsize: int | None = None, sigma0: float = 0.3,
-             x0: Sequence[float] | None = None, stop_at_first: bool = True,
-             nominal: Sequence[float] | None = None, explore: bool = True) -> Minimum:
+def minimise(
+    objective: Callable[[list[np.ndarray]], Sequence[float]],
+    dim: int,
+    budget: int,
+    *,
+    seed: int = 0,
+    popsize: int | None = None,
+    sigma0: float = 0.3,
+    x0: Sequence[float] | None = None,
+    stop_at_first: bool = True,
+    nominal: Sequence[float] | None = None,
+    explore: bool = True,
+) -> Minimum:
     """Minimise ``objective`` over [0, 1]^dim with at most ``budget`` evaluations.
 
     ``objective`` takes a batch (a list of points) and returns one value per point: the
     plain-Python form of what a falsification asks of its runs (a test plants a failure
     region in a cheap function and checks that this finds it within its budget).
     """
-    search = CMASearch(dim, budget, seed=seed, popsize=popsize, sigma0=sigma0, x0=x0,
-                       stop_at_first=stop_at_first, nominal=nominal, explore=explore)
+    search = CMASearch(
+        dim,
+        budget,
+        seed=seed,
+        popsize=popsize,
+        sigma0=sigma0,
+        x0=x0,
+        stop_at_first=stop_at_first,
+        nominal=nominal,
+        explore=explore,
+    )
     while (batch := search.ask()) is not None:
         search.tell(list(objective(batch)))
     return Minimum(search.evaluations, search.stopped_by)

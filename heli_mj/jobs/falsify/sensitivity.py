@@ -71,16 +71,23 @@ def analyse(x: np.ndarray, y: np.ndarray, method: str, seed: int) -> dict[str, n
         if method == "sobol":
             from SALib.analyze import sobol
 
-            si = sobol.analyze(problem, y, calc_second_order=False, num_resamples=RESAMPLES,
-                               conf_level=0.95, seed=seed)
-            return {k: np.asarray(si[k], dtype=float) for k in ("S1", "S1_conf", "ST",
-                                                                  "ST_conf")}
+            si = sobol.analyze(
+                problem,
+                y,
+                calc_second_order=False,
+                num_resamples=RESAMPLES,
+                conf_level=0.95,
+                seed=seed,
+            )
+            return {k: np.asarray(si[k], dtype=float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
         from SALib.analyze import morris
 
-        mi = morris.analyze(problem, x, y, num_resamples=RESAMPLES, conf_level=0.95,
-                            num_levels=4, seed=seed)
-        return {k: np.asarray(mi[k], dtype=float) for k in ("mu_star", "mu_star_conf", "sigma",
-                                                              "mu")}
+        mi = morris.analyze(
+            problem, x, y, num_resamples=RESAMPLES, conf_level=0.95, num_levels=4, seed=seed
+        )
+        return {
+            k: np.asarray(mi[k], dtype=float) for k in ("mu_star", "mu_star_conf", "sigma", "mu")
+        }
 
 
 @dataclass
@@ -132,8 +139,9 @@ def check_samples(method: str, samples: int) -> None:
     if method not in METHODS:
         raise StudyError(f"--method must be sobol or morris, got {method!r}")
     if method == "sobol" and (samples < 2 or samples & (samples - 1)):
-        raise StudyError(f"--samples must be a power of 2 for Sobol (2, 4, 8, ... 1024), got "
-                         f"{samples}")
+        raise StudyError(
+            f"--samples must be a power of 2 for Sobol (2, 4, 8, ... 1024), got {samples}"
+        )
     if not 2 <= samples <= 4096:
         raise StudyError(f"--samples must be in [2, 4096], got {samples}")
 
@@ -144,8 +152,10 @@ def samples_warning(method: str, samples: int) -> str | None:
     if samples >= least:
         return None
     what = "base samples" if method == "sobol" else "trajectories"
-    return (f"{samples} {what} is too few for reliable {method} indices (their error is of "
-            f"order 1/sqrt(N) and an index may leave [0, 1]): use --samples {least} or more")
+    return (
+        f"{samples} {what} is too few for reliable {method} indices (their error is of "
+        f"order 1/sqrt(N) and an index may leave [0, 1]): use --samples {least} or more"
+    )
 
 
 def runs_needed(d: int, samples: int, method: str) -> int:
@@ -153,13 +163,21 @@ def runs_needed(d: int, samples: int, method: str) -> int:
     return samples * (d + 2) if method == "sobol" else samples * (d + 1)
 
 
-def sensitivity(study: Study, out: str | Path, requirement: str, *, samples: int = 32,
-                method: str = "sobol", seed: int | None = None,
-                designs: Sequence[str] | None = None, jobs: int | None = None,
-                scheduler: str | None = None,
-                progress: Callable[[int, int], None] | None = None,
-                stop_requested: Callable[[], bool] | None = None,
-                worker_init: Callable[[], None] | None = None) -> SensitivityResult:
+def sensitivity(
+    study: Study,
+    out: str | Path,
+    requirement: str,
+    *,
+    samples: int = 32,
+    method: str = "sobol",
+    seed: int | None = None,
+    designs: Sequence[str] | None = None,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop_requested: Callable[[], bool] | None = None,
+    worker_init: Callable[[], None] | None = None,
+) -> SensitivityResult:
     """Rank the varied quantities of ``study`` by their effect on ``requirement``.
 
     Args:
@@ -176,8 +194,10 @@ def sensitivity(study: Study, out: str | Path, requirement: str, *, samples: int
     req = study.requirement(requirement)
     space = SearchSpace.from_study(study, what="a sensitivity analysis")
     if space.dim < 2:
-        raise StudyError(f"{study.source}: a ranking needs two varied quantities or more; the "
-                         f"study varies only {space.names[0]}")
+        raise StudyError(
+            f"{study.source}: a ranking needs two varied quantities or more; the "
+            f"study varies only {space.names[0]}"
+        )
     seed = study.seed if seed is None else int(seed)
     x = design_matrix(space.dim, samples, method, seed)
     arms = space.arms(designs)
@@ -189,9 +209,16 @@ def sensitivity(study: Study, out: str | Path, requirement: str, *, samples: int
     interrupted = False
     out = Path(out)
     rows: list[dict[str, Any]] = []
-    with Evaluator(study, out, jobs=jobs, scheduler=scheduler, progress=progress,
-                   stop_requested=stop_requested, worker_init=worker_init,
-                   planned=len(specs)) as ev:
+    with Evaluator(
+        study,
+        out,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=progress,
+        stop_requested=stop_requested,
+        worker_init=worker_init,
+        planned=len(specs),
+    ) as ev:
         try:
             rows = ev.evaluate(specs, origins)
         except Interrupted:
@@ -199,42 +226,83 @@ def sensitivity(study: Study, out: str | Path, requirement: str, *, samples: int
         ran, reused, wall, name = ev.ran, ev.reused, ev.wall_s, ev.executor_name
     results = []
     for k, a in enumerate(arms):
-        mine = rows[k * len(x):(k + 1) * len(x)] if rows else []
+        mine = rows[k * len(x) : (k + 1) * len(x)] if rows else []
         results.append(_analyse_arm(a, x, mine, req.name, method, seed, space.names))
-    result = SensitivityResult(out, study.name, req.to_dict(), method, samples, seed,
-                               space.names, space.describe(), results, ran, reused, wall,
-                               name, interrupted)
+    result = SensitivityResult(
+        out,
+        study.name,
+        req.to_dict(),
+        method,
+        samples,
+        seed,
+        space.names,
+        space.describe(),
+        results,
+        ran,
+        reused,
+        wall,
+        name,
+        interrupted,
+    )
     if not interrupted:
         write_report(result)
     return result
 
 
-def _analyse_arm(arm: Arm, x: np.ndarray, rows: list[dict[str, Any]], req: str, method: str,
-                 seed: int, names: list[str]) -> ArmSensitivity:
+def _analyse_arm(
+    arm: Arm,
+    x: np.ndarray,
+    rows: list[dict[str, Any]],
+    req: str,
+    method: str,
+    seed: int,
+    names: list[str],
+) -> ArmSensitivity:
     if not rows:
         return ArmSensitivity(arm, 0, None, [], "interrupted", (math.nan, math.nan))
     y = np.array([rho_of(r, req) for r in rows])
     missing = int(np.count_nonzero(np.isnan(y)))
     if missing:
-        return ArmSensitivity(arm, len(rows), None, [], f"not analysed: {missing} of "
-                              f"{len(rows)} runs gave no robustness (an error, or a signal "
-                              "the design lacks)", (math.nan, math.nan))
+        return ArmSensitivity(
+            arm,
+            len(rows),
+            None,
+            [],
+            f"not analysed: {missing} of "
+            f"{len(rows)} runs gave no robustness (an error, or a signal "
+            "the design lacks)",
+            (math.nan, math.nan),
+        )
     finite = y[np.isfinite(y)]
     note = ""
     if finite.size < y.size:
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
-        note = f"{y.size - finite.size} infinite robustness value(s) clipped to [{lo:.3g}, {hi:.3g}]"
+        note = (
+            f"{y.size - finite.size} infinite robustness value(s) clipped to [{lo:.3g}, {hi:.3g}]"
+        )
         y = np.clip(y, lo, hi)
     spread = (float(y.min()), float(y.max()))
     if not np.ptp(y) > 0:
-        return ArmSensitivity(arm, len(rows), None, [], "not analysed: the robustness is the "
-                              f"same ({spread[0]:.4g}) on every run: no variable moves it",
-                              spread)
+        return ArmSensitivity(
+            arm,
+            len(rows),
+            None,
+            [],
+            "not analysed: the robustness is the "
+            f"same ({spread[0]:.4g}) on every run: no variable moves it",
+            spread,
+        )
     idx = analyse(x, y, method, seed)
     key = "ST" if method == "sobol" else "mu_star"
     order = sorted(range(len(names)), key=lambda i: (-np.nan_to_num(idx[key][i], nan=-1.0), i))
-    return ArmSensitivity(arm, len(rows), {k: [float(v) for v in vals] for k, vals in idx.items()},
-                          [names[i] for i in order], note, spread)
+    return ArmSensitivity(
+        arm,
+        len(rows),
+        {k: [float(v) for v in vals] for k, vals in idx.items()},
+        [names[i] for i in order],
+        note,
+        spread,
+    )
 
 
 # -- report ------------------------------------------------------------------------------
@@ -256,11 +324,15 @@ def ranking_rows(result: SensitivityResult) -> list[list[str]]:
             i = i_of[name]
             ix = a.indices
             if result.method == "sobol":
-                cells = [f"{_f(ix['ST'][i])} ± {_f(ix['ST_conf'][i])}",
-                         f"{_f(ix['S1'][i])} ± {_f(ix['S1_conf'][i])}"]
+                cells = [
+                    f"{_f(ix['ST'][i])} ± {_f(ix['ST_conf'][i])}",
+                    f"{_f(ix['S1'][i])} ± {_f(ix['S1_conf'][i])}",
+                ]
             else:
-                cells = [f"{_f(ix['mu_star'][i])} ± {_f(ix['mu_star_conf'][i])}",
-                         _f(ix["sigma"][i])]
+                cells = [
+                    f"{_f(ix['mu_star'][i])} ± {_f(ix['mu_star_conf'][i])}",
+                    _f(ix["sigma"][i]),
+                ]
             out.append([a.arm.label, str(rank), f"`{name}`", *cells])
     return out
 
@@ -271,28 +343,42 @@ def write_report(result: SensitivityResult) -> Path:
     name = result.requirement["name"]
     d = len(result.variables)
     per = runs_needed(d, result.samples, result.method)
-    head = (["ST (total) ± 95 %", "S1 (first order) ± 95 %"] if result.method == "sobol"
-            else ["mu* ± 95 %", "sigma"])
-    L = [f"# Sensitivity of `{name}` ({result.study})", "",
-         f"- requirement `{name}`: `{result.requirement['text']}`",
-         f"- method: {'Sobol (Saltelli, SALib)' if result.method == 'sobol' else 'Morris (SALib)'}"
-         f", {result.samples} {'base samples' if result.method == 'sobol' else 'trajectories'}"
-         f", {per} runs per design, seed {result.seed}; inputs uniform over the box "
-         "(log-uniform on a log axis)",
-         "- box: " + "; ".join(f"`{v['name']}` in [{v['lo']:.4g}, {v['hi']:.4g}]"
-                               + (" (x base value)" if v["relative"] else "")
-                               for v in result.space),
-         f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
-         f"{result.wall_s:.1f} s",
-         *([f"- **warning**: {w}"] if (w := samples_warning(result.method, result.samples))
-           else []), "",
-         "## Ranking", "",
-         ("Variables by their total-order index ST: the share of the robustness's variance "
-          "they explain, interactions included (S1: alone)." if result.method == "sobol" else
-          "Variables by mu*, the mean absolute elementary effect on the robustness (sigma: "
-          "how much that effect varies: nonlinearity or interaction)."), "",
-         f"| design | rank | variable | {head[0]} | {head[1]} |",
-         "|---|---:|---|---:|---:|"]
+    head = (
+        ["ST (total) ± 95 %", "S1 (first order) ± 95 %"]
+        if result.method == "sobol"
+        else ["mu* ± 95 %", "sigma"]
+    )
+    L = [
+        f"# Sensitivity of `{name}` ({result.study})",
+        "",
+        f"- requirement `{name}`: `{result.requirement['text']}`",
+        f"- method: {'Sobol (Saltelli, SALib)' if result.method == 'sobol' else 'Morris (SALib)'}"
+        f", {result.samples} {'base samples' if result.method == 'sobol' else 'trajectories'}"
+        f", {per} runs per design, seed {result.seed}; inputs uniform over the box "
+        "(log-uniform on a log axis)",
+        "- box: "
+        + "; ".join(
+            f"`{v['name']}` in [{v['lo']:.4g}, {v['hi']:.4g}]"
+            + (" (x base value)" if v["relative"] else "")
+            for v in result.space
+        ),
+        f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
+        f"{result.wall_s:.1f} s",
+        *([f"- **warning**: {w}"] if (w := samples_warning(result.method, result.samples)) else []),
+        "",
+        "## Ranking",
+        "",
+        (
+            "Variables by their total-order index ST: the share of the robustness's variance "
+            "they explain, interactions included (S1: alone)."
+            if result.method == "sobol"
+            else "Variables by mu*, the mean absolute elementary effect on the robustness (sigma: "
+            "how much that effect varies: nonlinearity or interaction)."
+        ),
+        "",
+        f"| design | rank | variable | {head[0]} | {head[1]} |",
+        "|---|---:|---|---:|---:|",
+    ]
     for row in ranking_rows(result):
         if len(row) == 4:
             L.append(f"| {row[0]} | - | - | {row[3]} | |")
@@ -306,17 +392,28 @@ def write_report(result: SensitivityResult) -> Path:
         L += ["", f"![sensitivity]({figure.name})"]
     path = out / f"sensitivity-{name}.md"
     atomic_write(path, "\n".join(L) + "\n")
-    data = {"study": result.study, "requirement": result.requirement, "method": result.method,
-            "samples": result.samples,
-            "samples_warning": samples_warning(result.method, result.samples),
-            "seed": result.seed, "box": result.space,
-            "runs": result.runs, "designs": [
-                {"design": a.arm.label, "runs": a.runs, "ranking": a.ranking,
-                 "indices": a.indices, "note": a.note,
-                 "robustness_range": [_jf(a.spread[0]), _jf(a.spread[1])]}
-                for a in result.arms]}
-    atomic_write(out / f"sensitivity-{name}.json",
-                 json.dumps(data, indent=1, default=_jf) + "\n")
+    data = {
+        "study": result.study,
+        "requirement": result.requirement,
+        "method": result.method,
+        "samples": result.samples,
+        "samples_warning": samples_warning(result.method, result.samples),
+        "seed": result.seed,
+        "box": result.space,
+        "runs": result.runs,
+        "designs": [
+            {
+                "design": a.arm.label,
+                "runs": a.runs,
+                "ranking": a.ranking,
+                "indices": a.indices,
+                "note": a.note,
+                "robustness_range": [_jf(a.spread[0]), _jf(a.spread[1])],
+            }
+            for a in result.arms
+        ],
+    }
+    atomic_write(out / f"sensitivity-{name}.json", json.dumps(data, indent=1, default=_jf) + "\n")
     result.report = path
     return path
 
@@ -339,17 +436,31 @@ def _figure(result: SensitivityResult, path: Path) -> Path | None:
     if not arms:
         return None
     names = result.variables
-    fig, ax = plt.subplots(figsize=(min(11.0, max(5.0, 0.8 * len(names) * len(arms) + 2)), 3.8),
-                           layout="constrained")
+    fig, ax = plt.subplots(
+        figsize=(min(11.0, max(5.0, 0.8 * len(names) * len(arms) + 2)), 3.8), layout="constrained"
+    )
     width = 0.8 / len(arms)
-    key, conf = (("ST", "ST_conf") if result.method == "sobol" else ("mu_star", "mu_star_conf"))
+    key, conf = ("ST", "ST_conf") if result.method == "sobol" else ("mu_star", "mu_star_conf")
     for j, a in enumerate(arms):
         xs = np.arange(len(names)) + (j - (len(arms) - 1) / 2) * width
-        ax.bar(xs, a.indices[key], width, yerr=np.nan_to_num(a.indices[conf]), capsize=3,
-               label=a.arm.label)
+        ax.bar(
+            xs,
+            a.indices[key],
+            width,
+            yerr=np.nan_to_num(a.indices[conf]),
+            capsize=3,
+            label=a.arm.label,
+        )
         if result.method == "sobol":
-            ax.scatter(xs, a.indices["S1"], color="k", marker="_", s=120, zorder=5,
-                       label="S1 (first order)" if j == 0 else None)
+            ax.scatter(
+                xs,
+                a.indices["S1"],
+                color="k",
+                marker="_",
+                s=120,
+                zorder=5,
+                label="S1 (first order)" if j == 0 else None,
+            )
     ax.set_xticks(np.arange(len(names)), names, rotation=20, fontsize=8)
     ax.set_ylabel("ST (total order)" if result.method == "sobol" else "mu*")
     ax.grid(True, axis="y", alpha=0.3)

@@ -118,8 +118,9 @@ class SearchSpace:
     dims: tuple[Dimension, ...]
 
     @classmethod
-    def from_study(cls, study: Study, names: Sequence[str] | None = None,
-                   what: str = "a search") -> SearchSpace:
+    def from_study(
+        cls, study: Study, names: Sequence[str] | None = None, what: str = "a search"
+    ) -> SearchSpace:
         """The box of ``names`` (default: every varied quantity of ``study``).
 
         Raises:
@@ -129,27 +130,34 @@ class SearchSpace:
         """
         variables = {v.name: v for v in study.variables}
         if not variables:
-            raise StudyError(f"{study.source}: {what} needs varied quantities ([vary]); "
-                             "the study has none")
+            raise StudyError(
+                f"{study.source}: {what} needs varied quantities ([vary]); the study has none"
+            )
         names = list(names) if names is not None else list(variables)
         base = study.base_config()
         dims = []
         for name in names:
             if name not in variables:
-                raise StudyError(f"{study.source}: {name!r} is not a varied quantity of the "
-                                 f"study; varied: {', '.join(variables)}")
+                raise StudyError(
+                    f"{study.source}: {name!r} is not a varied quantity of the "
+                    f"study; varied: {', '.join(variables)}"
+                )
             v = variables[name]
             lo, hi, log = _interval(v)
             if not hi > lo:
-                raise StudyError(f"{study.source}: vary.{name}: a search needs an interval, "
-                                 f"got the single value {lo!r}")
+                raise StudyError(
+                    f"{study.source}: vary.{name}: a search needs an interval, "
+                    f"got the single value {lo!r}"
+                )
             base_value = _base_value(name, base)
             for end in (lo, hi):
                 actual = end * base_value if v.relative else end
                 problem = _value_problem(name, actual, base, study.cases)
                 if problem:
-                    raise StudyError(f"{study.source}: vary.{name}: the search interval "
-                                     f"[{lo:.6g}, {hi:.6g}] reaches {actual:.6g}: {problem}")
+                    raise StudyError(
+                        f"{study.source}: vary.{name}: the search interval "
+                        f"[{lo:.6g}, {hi:.6g}] reaches {actual:.6g}: {problem}"
+                    )
             nominal = 1.0 if v.relative else base_value
             dims.append(Dimension(v, lo, hi, log, nominal, base_value))
         return cls(study, tuple(dims))
@@ -191,19 +199,31 @@ class SearchSpace:
             have = list(dict.fromkeys(a.design for a in out))
             bad = [d for d in designs if d not in have]
             if bad:
-                raise StudyError(f"--design {bad[0]}: not a design of the study; it runs "
-                                 f"{', '.join(have)}")
+                raise StudyError(
+                    f"--design {bad[0]}: not a design of the study; it runs {', '.join(have)}"
+                )
             out = [a for a in out if a.design in designs]
-            out = [Arm(i, a.case, a.arm, a.label, a.design, a.gains, a.case_label)
-                   for i, a in enumerate(out)]
+            out = [
+                Arm(i, a.case, a.arm, a.label, a.design, a.gains, a.case_label)
+                for i, a in enumerate(out)
+            ]
         return out
 
     def spec(self, arm: Arm, u: Sequence[float], step: int) -> RunSpec:
         """The run of ``arm`` at the unit point ``u``; ``step`` orders it in its search."""
-        return self.study.spec_for(self.values(u), arm.case, arm.arm, ordinal=step,
-                                   sample=step)
+        return self.study.spec_for(self.values(u), arm.case, arm.arm, ordinal=step, sample=step)
 
     def describe(self) -> list[dict[str, Any]]:
         """Each dimension as plain data (reports)."""
-        return [{"name": d.name, "lo": d.lo, "hi": d.hi, "log": d.log, "nominal": d.nominal,
-                 "relative": d.relative, "base": d.base} for d in self.dims]
+        return [
+            {
+                "name": d.name,
+                "lo": d.lo,
+                "hi": d.hi,
+                "log": d.log,
+                "nominal": d.nominal,
+                "relative": d.relative,
+                "base": d.base,
+            }
+            for d in self.dims
+        ]

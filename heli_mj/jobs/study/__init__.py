@@ -35,6 +35,18 @@ from heli_mj.jobs.study.spec import (
 )
 from heli_mj.jobs.study.store import Store
 
-__all__ = ["RunSpec", "Store", "Study", "StudyError", "StudyResult", "TIMING_FIELDS", "Variable",
-           "bench_study", "benchmark_study", "load_study", "run_id", "run_study",
-           "variable_names"]
+__all__ = [
+    "RunSpec",
+    "Store",
+    "Study",
+    "StudyError",
+    "StudyResult",
+    "TIMING_FIELDS",
+    "Variable",
+    "bench_study",
+    "benchmark_study",
+    "load_study",
+    "run_id",
+    "run_study",
+    "variable_names",
+]

@@ -7,6 +7,7 @@ crash, exit, hang or fork costs that run only. Pool workers must obey SIGTERM (t
 CLI's ``worker_init`` leaves them SIGTERM and takes SIGINT only), so that the pool can
 always stop them (and does, after a grace period, on a stop or a failure).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -31,8 +32,12 @@ def _one_line(exc: BaseException) -> str:
     return text if len(text) <= 300 else text[:297] + "..."
 
 
-def run_one(config: Mapping[str, Any], gains: Any, log_dir: str | None = None,
-            requirements: Sequence[Any] = ()) -> dict[str, Any]:
+def run_one(
+    config: Mapping[str, Any],
+    gains: Any,
+    log_dir: str | None = None,
+    requirements: Sequence[Any] = (),
+) -> dict[str, Any]:
     """One run of a study: ``{status, error, <metrics>, rho.<requirement>...}``; never
     raises for a bad run. ``requirements`` (parsed,
     :class:`heli_mj.records.requirements.Requirement`) are evaluated on the trajectory."""
@@ -44,8 +49,16 @@ def run_one(config: Mapping[str, Any], gains: Any, log_dir: str | None = None,
             from heli_mj.jobs.run import record_run
 
             # replace: a run that a kill left half written in its folder is redone whole
-            result = record_run(cfg, Path(log_dir), video=False, mcap=True, overlay=False,
-                                plots=False, gains=gains, replace=True)
+            result = record_run(
+                cfg,
+                Path(log_dir),
+                video=False,
+                mcap=True,
+                overlay=False,
+                plots=False,
+                gains=gains,
+                replace=True,
+            )
             exp = result.experiment
         else:
             exp = run_experiment(cfg, gains=gains)
@@ -86,8 +99,9 @@ def machine_failure(exc: BaseException) -> bool:
     return isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
-def run_batch(task: Mapping[str, Any], stop: Callable[[], bool] | None = None
-              ) -> list[dict[str, Any]]:
+def run_batch(
+    task: Mapping[str, Any], stop: Callable[[], bool] | None = None
+) -> list[dict[str, Any]]:
     """Worker entry point: run ``task["runs"]`` (``[(run_id, config)]``) with the shipped gains.
 
     ``task["gains"]`` maps ``"<source>|<design>"`` to the resolved
@@ -112,12 +126,19 @@ def run_batch(task: Mapping[str, Any], stop: Callable[[], bool] | None = None
         rows[rid] = run_one(config, g, log_dir, requirements)
         rows[rid]["finished_at"] = time.time()
     if user:
+
         def limit_s(config: Mapping[str, Any]) -> float:
             return float(limit) if limit else default_limit_s(config.get("duration") or 20.0)
 
-        for rid, row in supervised_rows(user, requirements, limit_s, stop or (lambda: False),
-                                        run=run_one, start_method=START_METHOD,
-                                        preload=_PRELOAD):
+        for rid, row in supervised_rows(
+            user,
+            requirements,
+            limit_s,
+            stop or (lambda: False),
+            run=run_one,
+            start_method=START_METHOD,
+            preload=_PRELOAD,
+        ):
             row["finished_at"] = time.time()
             rows[rid] = row
     out = []
@@ -175,8 +196,12 @@ class _InProcess:
 
 
 START_METHOD = "forkserver"  # of the process pool; "spawn" where there is no forkserver
-_PRELOAD = ("heli_mj.jobs.study.forkserver_guard", "heli_mj.jobs.study",
-            "heli_mj.jobs.experiment", "heli_mj.loop.simulate")
+_PRELOAD = (
+    "heli_mj.jobs.study.forkserver_guard",
+    "heli_mj.jobs.study",
+    "heli_mj.jobs.experiment",
+    "heli_mj.loop.simulate",
+)
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -199,16 +224,15 @@ class _Pool:
         ctx = mp.get_context(method)
         if method == "forkserver":
             ctx.set_forkserver_preload(list(_PRELOAD))
-        self.ex = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
-                                         initializer=_pool_init,
-                                         initargs=(worker_init,))
+        self.ex = cf.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=_pool_init, initargs=(worker_init,)
+        )
 
     def submit(self, task: Mapping[str, Any]) -> Any:
         return self.ex.submit(run_batch, task)
 
     def done(self, pending: set[Any], timeout: float) -> set[Any]:
-        done, _ = self._cf.wait(pending, timeout=timeout,
-                                return_when=self._cf.FIRST_COMPLETED)
+        done, _ = self._cf.wait(pending, timeout=timeout, return_when=self._cf.FIRST_COMPLETED)
         return done
 
     def result(self, fut: Any) -> list[dict[str, Any]]:
@@ -257,8 +281,9 @@ DASK_LOST_S = 30.0
 
 
 class _Dask:
-    def __init__(self, scheduler: str, jobs: int,
-                 worker_init: Callable[[], None] | None = None) -> None:
+    def __init__(
+        self, scheduler: str, jobs: int, worker_init: Callable[[], None] | None = None
+    ) -> None:
         try:
             import distributed
         except ImportError:
@@ -268,8 +293,12 @@ class _Dask:
         self.cluster = None
         if scheduler == "local":
             self.cluster = distributed.LocalCluster(
-                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
-                silence_logs=logging.ERROR)
+                n_workers=jobs,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
             self.client = distributed.Client(self.cluster)
             if worker_init is not None:
                 # the local workers are in this terminal's process group: Ctrl-C reached
@@ -282,17 +311,20 @@ class _Dask:
             try:
                 self.client = distributed.Client(scheduler, timeout=10)
             except (OSError, TimeoutError, ValueError) as exc:
-                raise StudyError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})"
-                                 ) from None
+                raise StudyError(
+                    f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})"
+                ) from None
             n = len(self.client.scheduler_info().get("workers", {}))
             if n == 0:
                 try:
                     self.client.wait_for_workers(1, timeout=DASK_WORKER_WAIT_S)
                 except (TimeoutError, OSError) as exc:
                     self.close()
-                    raise StudyFailure(f"--scheduler {scheduler}: no worker joined the "
-                                       f"scheduler within {DASK_WORKER_WAIT_S:g} s; start "
-                                       "workers (dask worker ADDRESS) and rerun") from exc
+                    raise StudyFailure(
+                        f"--scheduler {scheduler}: no worker joined the "
+                        f"scheduler within {DASK_WORKER_WAIT_S:g} s; start "
+                        "workers (dask worker ADDRESS) and rerun"
+                    ) from exc
                 n = len(self.client.scheduler_info().get("workers", {}))
             self.workers = max(n, 1)
             self.name = f"Dask at {scheduler} ({n} workers)"
@@ -300,8 +332,12 @@ class _Dask:
 
     def submit(self, task: Mapping[str, Any]) -> Any:
         self._n += 1
-        return self.client.submit(run_batch, task, pure=False, key=f"heli-mj-batch-{self._n}-"
-                                  f"{os.getpid()}-{time.monotonic_ns()}")
+        return self.client.submit(
+            run_batch,
+            task,
+            pure=False,
+            key=f"heli-mj-batch-{self._n}-{os.getpid()}-{time.monotonic_ns()}",
+        )
 
     def done(self, pending: set[Any], timeout: float) -> set[Any]:
         end = time.monotonic() + timeout
@@ -321,8 +357,9 @@ class _Dask:
         if getattr(self, "_lost_since", None) is None:
             self._lost_since = time.monotonic()
         elif time.monotonic() - self._lost_since > DASK_LOST_S:
-            raise StudyFailure(f"lost the Dask scheduler (client {self.client.status} for "
-                               f"{DASK_LOST_S:g} s)")
+            raise StudyFailure(
+                f"lost the Dask scheduler (client {self.client.status} for {DASK_LOST_S:g} s)"
+            )
 
     def result(self, fut: Any) -> list[dict[str, Any]]:
         return fut.result()
@@ -347,9 +384,12 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def _make_executor(jobs: int, scheduler: str | None,
-                   worker_init: Callable[[], None] | None = None,
-                   stop: Callable[[], bool] | None = None) -> Any:
+def _make_executor(
+    jobs: int,
+    scheduler: str | None,
+    worker_init: Callable[[], None] | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> Any:
     if scheduler:
         return _Dask(scheduler, jobs, worker_init)
     if jobs == 1:

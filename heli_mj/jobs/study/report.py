@@ -48,22 +48,40 @@ from heli_mj.records.files import atomic_file, atomic_write
 from heli_mj.records.metrics import success
 
 UNITS = {
-    "params.J_eps": "kg m^2", "params.J_p": "kg m^2", "params.K_f": "N/V", "params.m_h": "kg",
-    "params.L_a": "m", "params.L_h": "m", "params.g": "m/s^2", "params.u_max": "V",
-    "params.elev_limit_deg": "deg", "params.pitch_limit_deg": "deg",
-    "mismatch.motor_lag_s": "s", "mismatch.elev_friction": "N m",
-    "mismatch.pitch_friction": "N m", "mismatch.elev_damping": "N m s/rad",
-    "mismatch.pitch_damping": "N m s/rad", "mismatch.rotor_torque_ratio": "N m/N",
-    "mismatch.counterweight_offset": "m", "mismatch.travel_damping": "N m s/rad",
-    "mismatch.stop_timeconst": "s", "mismatch.stop_dampratio": "1",
-    "noise_std": "rad", "filter_hz": "Hz", "fault.onset_shift": "s",
-    "x0.elevation_deg": "deg", "x0.pitch_deg": "deg", "x0.elevation_rate_deg_s": "deg/s",
+    "params.J_eps": "kg m^2",
+    "params.J_p": "kg m^2",
+    "params.K_f": "N/V",
+    "params.m_h": "kg",
+    "params.L_a": "m",
+    "params.L_h": "m",
+    "params.g": "m/s^2",
+    "params.u_max": "V",
+    "params.elev_limit_deg": "deg",
+    "params.pitch_limit_deg": "deg",
+    "mismatch.motor_lag_s": "s",
+    "mismatch.elev_friction": "N m",
+    "mismatch.pitch_friction": "N m",
+    "mismatch.elev_damping": "N m s/rad",
+    "mismatch.pitch_damping": "N m s/rad",
+    "mismatch.rotor_torque_ratio": "N m/N",
+    "mismatch.counterweight_offset": "m",
+    "mismatch.travel_damping": "N m s/rad",
+    "mismatch.stop_timeconst": "s",
+    "mismatch.stop_dampratio": "1",
+    "noise_std": "rad",
+    "filter_hz": "Hz",
+    "fault.onset_shift": "s",
+    "x0.elevation_deg": "deg",
+    "x0.pitch_deg": "deg",
+    "x0.elevation_rate_deg_s": "deg/s",
     "x0.pitch_rate_deg_s": "deg/s",
 }
 MAX_AUTO_VARIABLES = 4  # automatic maps: every pair among the first four varied quantities
-DIST_METRICS = (("rms_elev_last10_deg", "RMS elevation, last 10 s (deg)"),
-                ("rms_pitch_last10_deg", "RMS pitch, last 10 s (deg)"),
-                ("fe_rms_V", "fault-estimate RMS (V)"))
+DIST_METRICS = (
+    ("rms_elev_last10_deg", "RMS elevation, last 10 s (deg)"),
+    ("rms_pitch_last10_deg", "RMS pitch, last 10 s (deg)"),
+    ("fe_rms_V", "fault-estimate RMS (V)"),
+)
 
 
 def rebuild_report(out: str | Path) -> dict[str, Any]:
@@ -82,9 +100,11 @@ def write_report(out: str | Path) -> dict[str, Any]:
         meta = store.meta()
         rows = store.rows()
         if meta.get("kind", "study") != "study":
-            raise StudyError(f"{out}: holds the runs of a search (falsify, boundary or "
-                             "sensitivity), not a study; its report is the .md file beside "
-                             "them")
+            raise StudyError(
+                f"{out}: holds the runs of a search (falsify, boundary or "
+                "sensitivity), not a study; its report is the .md file beside "
+                "them"
+            )
         store.check_rows(rows, meta["info"])
     info = meta["info"]
     opts = ReportOptions.from_dict(info.get("report", {}))
@@ -157,9 +177,14 @@ def _axis_label(var: Mapping[str, Any]) -> str:
 # -- summary.md ------------------------------------------------------------------
 
 
-def summary_markdown(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
-                     opts: ReportOptions, out: Path, maps: Sequence[Path],
-                     distributions: Path | None) -> tuple[str, list[str]]:
+def summary_markdown(
+    rows: Sequence[Mapping[str, Any]],
+    info: Mapping[str, Any],
+    opts: ReportOptions,
+    out: Path,
+    maps: Sequence[Path],
+    distributions: Path | None,
+) -> tuple[str, list[str]]:
     """The text of summary.md and one line per design for the console."""
     thr = opts.success_deg
     counts = {s: sum(1 for r in rows if r["status"] == s) for s in ("ok", "diverged", "error")}
@@ -183,38 +208,59 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
         for v in info["variables"]:
             L.append(f"  - `{v['name']}`: {_describe(v)}")
     method = opts.interval
-    L += ["", "## Success rate", "",
-          f"Success: both RMS over the last 10 s below {_fmt(thr)} deg and no divergence. "
-          "Rates are over the runs that ran (ok or diverged); errors are listed below. "
-          f"The interval is the two-sided 95 % {_METHOD_NAMES[method]} interval of the rate "
-          "(the runs taken as independent trials).", "",
-          "| design | gains | case | runs | successes | rate | 95 % CI |",
-          "|---|---|---|---:|---:|---:|---:|"]
+    L += [
+        "",
+        "## Success rate",
+        "",
+        f"Success: both RMS over the last 10 s below {_fmt(thr)} deg and no divergence. "
+        "Rates are over the runs that ran (ok or diverged); errors are listed below. "
+        f"The interval is the two-sided 95 % {_METHOD_NAMES[method]} interval of the rate "
+        "(the runs taken as independent trials).",
+        "",
+        "| design | gains | case | runs | successes | rate | 95 % CI |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
     rates = []
     by_design: dict[str, list[bool]] = {}
     for d, g, c in _groups(rows, info):
-        ran = [r for r in rows if (r["design"], r["gains"], r["case"]) == (d, g, c)
-               and r["status"] != "error"]
+        ran = [
+            r
+            for r in rows
+            if (r["design"], r["gains"], r["case"]) == (d, g, c) and r["status"] != "error"
+        ]
         ok = [is_success(r, thr) for r in ran]
         by_design.setdefault(d, []).extend(ok)
         rate = f"{percent(sum(ok) / len(ok))} %" if ok else "-"
-        L.append(f"| {d} | {g} | {c} | {len(ran)} | {sum(ok)} | {rate} | "
-                 f"{ci_text(sum(ok), len(ok), method)} |")
+        L.append(
+            f"| {d} | {g} | {c} | {len(ran)} | {sum(ok)} | {rate} | "
+            f"{ci_text(sum(ok), len(ok), method)} |"
+        )
     for d, ok in by_design.items():
-        rates.append(f"{d}: {percent(sum(ok) / len(ok))} % success ({sum(ok)}/{len(ok)}; "
-                     f"95 % CI {ci_text(sum(ok), len(ok), method)})"
-                     if ok else f"{d}: no completed runs")
+        rates.append(
+            f"{d}: {percent(sum(ok) / len(ok))} % success ({sum(ok)}/{len(ok)}; "
+            f"95 % CI {ci_text(sum(ok), len(ok), method)})"
+            if ok
+            else f"{d}: no completed runs"
+        )
     L += _ranking(rows, info, thr, method)
     L += _requirements_section(rows, info, opts)
-    L += ["", "## Metrics (5 / 50 / 95 % quantiles)", "",
-          "Over the runs that ran; `n` counts the runs with a value (a diverged run has no RMS).",
-          ""]
+    L += [
+        "",
+        "## Metrics (5 / 50 / 95 % quantiles)",
+        "",
+        "Over the runs that ran; `n` counts the runs with a value (a diverged run has no RMS).",
+        "",
+    ]
     for d in info["designs"]:
         ran = [r for r in rows if r["design"] == d and r["status"] != "error"]
         if not ran:
             continue
-        L += [f"**{d}** ({len(ran)} runs)", "", "| metric | n | 5 % | 50 % | 95 % |",
-              "|---|---:|---:|---:|---:|"]
+        L += [
+            f"**{d}** ({len(ran)} runs)",
+            "",
+            "| metric | n | 5 % | 50 % | 95 % |",
+            "|---|---:|---:|---:|---:|",
+        ]
         for k in NUMERIC_METRICS:
             vals = np.array([r[k] for r in ran if r.get(k) is not None], dtype=float)
             if vals.size:
@@ -224,7 +270,7 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
                 L.append(f"| {k} | 0 | - | - | - |")
         L.append("")
     if maps:
-        what = ("success rate" if opts.metric == "success" else f"median {opts.metric}")
+        what = "success rate" if opts.metric == "success" else f"median {opts.metric}"
         L += ["## Robustness maps", "", f"Colour: {what}; one panel per design.", ""]
         for p in maps:
             L += [f"![{p.stem}]({p.name})", ""]
@@ -243,8 +289,9 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
     return "\n".join(L) + "\n", rates
 
 
-def _ranking(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], thr: float,
-             method: str) -> list[str]:
+def _ranking(
+    rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], thr: float, method: str
+) -> list[str]:
     """The controllers ranked: success rate first, then the median worse-axis RMS."""
     entries = []
     for d in info["designs"]:
@@ -252,22 +299,33 @@ def _ranking(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], thr: fl
         if not ran:
             continue
         ok = [is_success(r, thr) for r in ran]
-        worst = [max(r["rms_elev_last10_deg"], r["rms_pitch_last10_deg"]) for r in ran
-                 if r.get("rms_elev_last10_deg") is not None
-                 and r.get("rms_pitch_last10_deg") is not None]
+        worst = [
+            max(r["rms_elev_last10_deg"], r["rms_pitch_last10_deg"])
+            for r in ran
+            if r.get("rms_elev_last10_deg") is not None
+            and r.get("rms_pitch_last10_deg") is not None
+        ]
         med = float(np.median(worst)) if worst else math.inf
         entries.append((-sum(ok) / len(ok), med, d, sum(ok), len(ok)))
     if len(entries) < 2:
         return []
-    out = ["", "## Ranking", "",
-           "By success rate, then by the median of the larger of the two RMS angles over the "
-           "last 10 s (lower is better).", "",
-           "| rank | controller | success | 95 % CI | median worse-axis RMS (deg) |",
-           "|---:|---|---:|---:|---:|"]
+    out = [
+        "",
+        "## Ranking",
+        "",
+        "By success rate, then by the median of the larger of the two RMS angles over the "
+        "last 10 s (lower is better).",
+        "",
+        "| rank | controller | success | 95 % CI | median worse-axis RMS (deg) |",
+        "|---:|---|---:|---:|---:|",
+    ]
     for i, (_neg, med, d, k, n) in enumerate(sorted(entries), start=1):
-        out.append(f"| {i} | {d} | {100 * k / n:.1f} % ({k}/{n}) | {ci_text(k, n, method)} | "
-                   f"{_fmt(med)} |")
+        out.append(
+            f"| {i} | {d} | {100 * k / n:.1f} % ({k}/{n}) | {ci_text(k, n, method)} | {_fmt(med)} |"
+        )
     return out
+
+
 _METHOD_NAMES = {"wilson": "Wilson score", "clopper-pearson": "Clopper-Pearson (exact)"}
 
 
@@ -278,27 +336,40 @@ def satisfied(rho: Any) -> bool | None:
     return float(rho) >= 0.0
 
 
-def _requirements_section(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
-                          opts: ReportOptions) -> list[str]:
+def _requirements_section(
+    rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], opts: ReportOptions
+) -> list[str]:
     reqs = info.get("requirements") or []
     if not reqs:
         return []
     thr = opts.success_deg
-    L = ["", "## Requirements", "",
-         "Robustness rho of each requirement on every run (column `rho.<name>`): the signed "
-         "margin by which the run satisfies it (rho >= 0) or violates it (rho < 0), in the "
-         "units of the compared signals; n/a where the run lacks a signal the formula reads "
-         "(no fault estimate) or the run failed. `success, rho < 0` counts successful runs "
-         "that violate the requirement, `failed, rho >= 0` failed runs that satisfy it.", "",
-         "| requirement | formula |", "|---|---|"]
+    L = [
+        "",
+        "## Requirements",
+        "",
+        "Robustness rho of each requirement on every run (column `rho.<name>`): the signed "
+        "margin by which the run satisfies it (rho >= 0) or violates it (rho < 0), in the "
+        "units of the compared signals; n/a where the run lacks a signal the formula reads "
+        "(no fault estimate) or the run failed. `success, rho < 0` counts successful runs "
+        "that violate the requirement, `failed, rho >= 0` failed runs that satisfy it.",
+        "",
+        "| requirement | formula |",
+        "|---|---|",
+    ]
     for q in reqs:
         L.append(f"| `{q['name']}` | `{q['text']}` |")
-    L += ["", "| design | gains | case | requirement | runs | satisfied | rate | 95 % CI | "
-              "min rho | median rho | success, rho < 0 | failed, rho >= 0 |",
-          "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    L += [
+        "",
+        "| design | gains | case | requirement | runs | satisfied | rate | 95 % CI | "
+        "min rho | median rho | success, rho < 0 | failed, rho >= 0 |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for d, g, c in _groups(rows, info):
-        ran = [r for r in rows if (r["design"], r["gains"], r["case"]) == (d, g, c)
-               and r["status"] != "error"]
+        ran = [
+            r
+            for r in rows
+            if (r["design"], r["gains"], r["case"]) == (d, g, c) and r["status"] != "error"
+        ]
         for q in reqs:
             col = rho_column(q["name"])
             have = [r for r in ran if satisfied(r.get(col)) is not None]
@@ -308,11 +379,13 @@ def _requirements_section(rows: Sequence[Mapping[str, Any]], info: Mapping[str, 
             vals = np.array([float(r[col]) for r in have])
             k = int(np.count_nonzero(vals >= 0))
             succ = np.array([is_success(r, thr) for r in have])
-            L.append(f"| {d} | {g} | {c} | `{q['name']}` | {len(have)} | {k} | "
-                     f"{percent(k / len(have))} % | {ci_text(k, len(have), opts.interval)} | "
-                     f"{_fmt_rho(float(vals.min()))} | {_fmt_rho(float(np.median(vals)))} | "
-                     f"{int(np.count_nonzero(succ & (vals < 0)))} | "
-                     f"{int(np.count_nonzero(~succ & (vals >= 0)))} |")
+            L.append(
+                f"| {d} | {g} | {c} | `{q['name']}` | {len(have)} | {k} | "
+                f"{percent(k / len(have))} % | {ci_text(k, len(have), opts.interval)} | "
+                f"{_fmt_rho(float(vals.min()))} | {_fmt_rho(float(np.median(vals)))} | "
+                f"{int(np.count_nonzero(succ & (vals < 0)))} | "
+                f"{int(np.count_nonzero(~succ & (vals >= 0)))} |"
+            )
     return L
 
 
@@ -320,8 +393,11 @@ def _describe(v: Mapping[str, Any]) -> str:
     rel = " (x base value)" if v.get("relative") else ""
     if v["kind"] == "grid":
         vals = v["values"]
-        shown = ", ".join(_fmt(x, 4) for x in vals) if len(vals) <= 8 else (
-            f"{len(vals)} values from {_fmt(min(vals), 4)} to {_fmt(max(vals), 4)}")
+        shown = (
+            ", ".join(_fmt(x, 4) for x in vals)
+            if len(vals) <= 8
+            else (f"{len(vals)} values from {_fmt(min(vals), 4)} to {_fmt(max(vals), 4)}")
+        )
         return f"grid [{shown}]{rel}"
     if v["dist"] == "normal":
         return f"normal(mean {_fmt(v['mean'], 4)}, std {_fmt(v['std'], 4)}){rel}"
@@ -336,20 +412,25 @@ def worst_score(row: Mapping[str, Any]) -> float:
     return max(math.inf if v is None else float(v) for v in vals)
 
 
-def _worst_section(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
-                   opts: ReportOptions, out: Path) -> list[str]:
+def _worst_section(
+    rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], opts: ReportOptions, out: Path
+) -> list[str]:
     ran = [r for r in rows if r["status"] != "error"]
     worst = []
     for d in info["designs"]:
         mine = [r for r in ran if r["design"] == d]
-        worst += sorted(mine, key=lambda r: (-worst_score(r), r["ordinal"]))[:opts.worst]
+        worst += sorted(mine, key=lambda r: (-worst_score(r), r["ordinal"]))[: opts.worst]
     if not worst:
         return []
     names = [v["name"] for v in info["variables"]]
-    L = ["## Worst runs", "",
-         f"The {opts.worst} worst runs of each design: diverged runs first, then by the larger "
-         "of the two RMS values over the last 10 s. Each replays exactly with full logging "
-         "(MCAP, plots and, on MuJoCo, video) from its stored configuration:", ""]
+    L = [
+        "## Worst runs",
+        "",
+        f"The {opts.worst} worst runs of each design: diverged runs first, then by the larger "
+        "of the two RMS values over the last 10 s. Each replays exactly with full logging "
+        "(MCAP, plots and, on MuJoCo, video) from its stored configuration:",
+        "",
+    ]
     replay_dir = out / "replay"
     replay_dir.mkdir(exist_ok=True)
     for r in worst:
@@ -357,15 +438,26 @@ def _worst_section(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
         cfg_path = replay_dir / f"{r['run_id']}.json"
         atomic_write(cfg_path, json.dumps(cfg, indent=2) + "\n")
         values = ", ".join(f"{n} = {_fmt(r.get(n), 5)}" for n in names)
-        state = "DIVERGED" if r["diverged"] else (
-            f"RMS elev {_fmt(r['rms_elev_last10_deg'])} deg, pitch "
-            f"{_fmt(r['rms_pitch_last10_deg'])} deg")
-        rho = [f"rho {q['name']} {_fmt_rho(r.get(rho_column(q['name'])))}"
-               for q in info.get("requirements") or []]
+        state = (
+            "DIVERGED"
+            if r["diverged"]
+            else (
+                f"RMS elev {_fmt(r['rms_elev_last10_deg'])} deg, pitch "
+                f"{_fmt(r['rms_pitch_last10_deg'])} deg"
+            )
+        )
+        rho = [
+            f"rho {q['name']} {_fmt_rho(r.get(rho_column(q['name'])))}"
+            for q in info.get("requirements") or []
+        ]
         if rho:
             state += "; " + ", ".join(rho)
-        L += [f"### `{r['run_id']}`: {r['design']}, {r['gains']} gains, {r['case']}", "",
-              f"{state}; {values or 'no varied quantities'}; noise seed {r['seed']}", ""]
+        L += [
+            f"### `{r['run_id']}`: {r['design']}, {r['gains']} gains, {r['case']}",
+            "",
+            f"{state}; {values or 'no varied quantities'}; noise seed {r['seed']}",
+            "",
+        ]
         L += ["```sh", replay_command(r["run_id"], cfg_path), "```", ""]
     return L
 
@@ -380,8 +472,7 @@ def _display_path(p: Path) -> str:
 
 def replay_command(run_id: str, cfg_path: Path) -> str:
     """The ``heli-mj run`` command that replays one stored run with full logging and video."""
-    return (f"heli-mj run --config {shlex.quote(_display_path(cfg_path))} "
-            f"--out runs/replay-{run_id}")
+    return f"heli-mj run --config {shlex.quote(_display_path(cfg_path))} --out runs/replay-{run_id}"
 
 
 # -- maps ----------------------------------------------------------------------------
@@ -391,23 +482,28 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name)
 
 
-def _axis(var: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], n_points: int
-          ) -> tuple[np.ndarray, np.ndarray | None, bool]:
+def _axis(
+    var: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], n_points: int
+) -> tuple[np.ndarray, np.ndarray | None, bool]:
     """(edges, grid centres or None, log) of one map axis."""
     name, log = var["name"], bool(var.get("log"))
     if var["kind"] == "grid":
         c = np.array(sorted(var["values"]), dtype=float)
         if c.size == 1:
-            edges = np.array([c[0] * 0.9, c[0] * 1.1]) if log else np.array([c[0] - 0.5,
-                                                                               c[0] + 0.5])
+            edges = (
+                np.array([c[0] * 0.9, c[0] * 1.1]) if log else np.array([c[0] - 0.5, c[0] + 0.5])
+            )
             return edges, c, log
         t = np.log(c) if log else c
         mid = (t[1:] + t[:-1]) / 2
         e = np.concatenate([[t[0] - (mid[0] - t[0])], mid, [t[-1] + (t[-1] - mid[-1])]])
         return (np.exp(e) if log else e), c, log
     vals = np.array([r[name] for r in rows if r.get(name) is not None], dtype=float)
-    lo, hi = (var["low"], var["high"]) if var["dist"] != "normal" else (
-        float(vals.min()) if vals.size else 0.0, float(vals.max()) if vals.size else 1.0)
+    lo, hi = (
+        (var["low"], var["high"])
+        if var["dist"] != "normal"
+        else (float(vals.min()) if vals.size else 0.0, float(vals.max()) if vals.size else 1.0)
+    )
     if hi <= lo:
         hi = lo + 1.0
     nb = int(np.clip(round(math.sqrt(max(n_points, 1) / 4.0)), 3, 12))
@@ -429,8 +525,9 @@ def _cell_value(rows: Sequence[Mapping[str, Any]], opts: ReportOptions) -> float
     return _cell(rows, opts)[0]
 
 
-def _cell(rows: Sequence[Mapping[str, Any]], opts: ReportOptions
-          ) -> tuple[float, int, int, float, float]:
+def _cell(
+    rows: Sequence[Mapping[str, Any]], opts: ReportOptions
+) -> tuple[float, int, int, float, float]:
     """``(value, runs, successes, ci_lo, ci_hi)`` of one map cell: the success rate and
     its interval, or the median of the metric (successes and interval then NaN/-1)."""
     ran = [r for r in rows if r["status"] != "error"]
@@ -471,10 +568,18 @@ def _norm(opts: ReportOptions, finite: np.ndarray) -> tuple[Any, str]:
 Overlay = Any  # Callable[[Axes, design, gains, case], None]
 
 
-def robustness_map(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], x: str,
-                   y: str | None, opts: ReportOptions, out: Path, *,
-                   overlay: Overlay | None = None, path: Path | None = None,
-                   title: str | None = None) -> Path:
+def robustness_map(
+    rows: Sequence[Mapping[str, Any]],
+    info: Mapping[str, Any],
+    x: str,
+    y: str | None,
+    opts: ReportOptions,
+    out: Path,
+    *,
+    overlay: Overlay | None = None,
+    path: Path | None = None,
+    title: str | None = None,
+) -> Path:
     """Success rate (or a metric) over ``x`` and ``y``, one panel per design; the PNG path.
 
     Every cell's runs, successes, rate and interval also go to a CSV beside the PNG.
@@ -490,29 +595,48 @@ def robustness_map(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], x
     success_map = opts.metric == "success"
     label = _map_label(opts)
     nr, nc = len(panel_rows), len(designs)
-    csv = ["design,gains,case," + (f"{x}_lo,{x}_hi" if y is not None else x)
-           + (f",{y}_lo,{y}_hi" if y is not None else "")
-           + ",runs,successes,value,ci_lo,ci_hi"]
+    csv = [
+        "design,gains,case,"
+        + (f"{x}_lo,{x}_hi" if y is not None else x)
+        + (f",{y}_lo,{y}_hi" if y is not None else "")
+        + ",runs,successes,value,ci_lo,ci_hi"
+    ]
 
     def csv_row(d: str, g: str, c: str, where: Sequence[float], cell: tuple) -> None:
         value, n, k, lo, hi = cell
         nums = [*where, value, lo, hi]
         text = [repr(float(v)) if math.isfinite(v) else "" for v in nums]
-        csv.append(",".join([d, g, c, *text[:len(where)], str(n),
-                             str(k) if k >= 0 else "", *text[len(where):]]))
+        csv.append(
+            ",".join(
+                [
+                    d,
+                    g,
+                    c,
+                    *text[: len(where)],
+                    str(n),
+                    str(k) if k >= 0 else "",
+                    *text[len(where) :],
+                ]
+            )
+        )
 
     if y is None:
         fig, axes = plt.subplots(nr, 1, figsize=(6.4, 3.6 * nr + 0.6), squeeze=False)
         edges, centres, log = _axis(var[x], rows, n_points)
-        xs = centres if centres is not None else (
-            np.sqrt(edges[1:] * edges[:-1]) if log else (edges[1:] + edges[:-1]) / 2)
+        xs = (
+            centres
+            if centres is not None
+            else (np.sqrt(edges[1:] * edges[:-1]) if log else (edges[1:] + edges[:-1]) / 2)
+        )
         for i, (g, c) in enumerate(panel_rows):
             ax = axes[i, 0]
             for d in designs:
                 sel = [r for r in rows if (r["design"], r["gains"], r["case"]) == (d, g, c)]
                 bins = _bin(np.array([r[x] for r in sel], dtype=float), edges, centres)
-                cells = [_cell([r for r, b in zip(sel, bins, strict=True) if b == k], opts)
-                         for k in range(xs.size)]
+                cells = [
+                    _cell([r for r, b in zip(sel, bins, strict=True) if b == k], opts)
+                    for k in range(xs.size)
+                ]
                 for k, cell in enumerate(cells):
                     if cell[1]:
                         csv_row(d, g, c, [xs[k]], cell)
@@ -520,10 +644,11 @@ def robustness_map(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], x
                 if success_map:
                     lo = np.array([cl[3] for cl in cells])
                     hi = np.array([cl[4] for cl in cells])
-                    err = [np.maximum(np.nan_to_num(ys - lo), 0.0),
-                           np.maximum(np.nan_to_num(hi - ys), 0.0)]
-                    ax.errorbar(xs, ys, yerr=err,
-                                fmt="o-", capsize=3, label=f"{d} (95 % CI)")
+                    err = [
+                        np.maximum(np.nan_to_num(ys - lo), 0.0),
+                        np.maximum(np.nan_to_num(hi - ys), 0.0),
+                    ]
+                    ax.errorbar(xs, ys, yerr=err, fmt="o-", capsize=3, label=f"{d} (95 % CI)")
                 else:
                     ax.plot(xs, ys, "o-", label=d)
                 if overlay is not None:
@@ -564,8 +689,15 @@ def robustness_map(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], x
                     LO[i, j, b, a], HI[i, j, b, a] = cell[3], cell[4]
                     csv_row(d, g, c, [ex[a], ex[a + 1], ey[b], ey[b + 1]], cell)
         norm, cmap = _norm(opts, Z[np.isfinite(Z)])
-        fig, axes = plt.subplots(nr, nc, figsize=(4.0 * nc + 1.4, 3.6 * nr + 0.8),
-                                 squeeze=False, sharex=True, sharey=True, layout="constrained")
+        fig, axes = plt.subplots(
+            nr,
+            nc,
+            figsize=(4.0 * nc + 1.4, 3.6 * nr + 0.8),
+            squeeze=False,
+            sharex=True,
+            sharey=True,
+            layout="constrained",
+        )
         n_cells = (ex.size - 1) * (ey.size - 1)
         annotate = n_cells <= 120 and overlay is None  # an overlay brings its own marks
         show_ci = success_map and n_cells <= 48
@@ -574,8 +706,9 @@ def robustness_map(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], x
             for j, d in enumerate(designs):
                 ax = axes[i, j]
                 ax.set_facecolor("0.85")
-                mesh = ax.pcolormesh(ex, ey, np.ma.masked_invalid(Z[i, j]), cmap=cmap,
-                                     norm=norm, shading="flat")
+                mesh = ax.pcolormesh(
+                    ex, ey, np.ma.masked_invalid(Z[i, j]), cmap=cmap, norm=norm, shading="flat"
+                )
                 if logx:
                     ax.set_xscale("log")
                     ax.xaxis.set_minor_formatter(NullFormatter())
@@ -594,12 +727,18 @@ def robustness_map(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], x
                             ym = math.sqrt(ey[b] * ey[b + 1]) if logy else (ey[b] + ey[b + 1]) / 2
                             text = f"{100 * v:.0f}" if success_map else _fmt(v, 2)
                             if show_ci and N[i, j, b, a] > 1:
-                                text += (f"\n[{100 * LO[i, j, b, a]:.0f}-"
-                                         f"{100 * HI[i, j, b, a]:.0f}]")
+                                text += f"\n[{100 * LO[i, j, b, a]:.0f}-{100 * HI[i, j, b, a]:.0f}]"
                             if not uniform:
                                 text += f"\nn={int(N[i, j, b, a])}"
-                            ax.text(xm, ym, text, ha="center", va="center",
-                                    fontsize=6 if n_cells > 48 else 7, color="black")
+                            ax.text(
+                                xm,
+                                ym,
+                                text,
+                                ha="center",
+                                va="center",
+                                fontsize=6 if n_cells > 48 else 7,
+                                color="black",
+                            )
                 if cx is not None and cx.size <= 12:
                     ax.set_xticks(cx, [_fmt(t, 3) for t in cx])
                     ax.minorticks_off()
@@ -643,8 +782,9 @@ def save_figure(fig: Any, path: Path, dpi: int = 110) -> Path:
 # -- distributions ---------------------------------------------------------------
 
 
-def distribution_plot(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any],
-                      opts: ReportOptions, path: Path) -> Path | None:
+def distribution_plot(
+    rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], opts: ReportOptions, path: Path
+) -> Path | None:
     """ECDFs of the RMS metrics and the fault-estimate RMS, one line per design (x gains x case)."""
     import matplotlib.pyplot as plt
 
@@ -653,8 +793,9 @@ def distribution_plot(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any]
         return None
     groups = _groups(ran, info)
     several = len(info["gains"]) > 1 or len(info["cases"]) > 1
-    fig, axes = plt.subplots(1, len(DIST_METRICS), figsize=(5.0 * len(DIST_METRICS), 4.0),
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(DIST_METRICS), figsize=(5.0 * len(DIST_METRICS), 4.0), layout="constrained"
+    )
     for ax, (key, title) in zip(axes, DIST_METRICS, strict=True):
         for d, g, c in groups:
             sel = [r for r in ran if (r["design"], r["gains"], r["case"]) == (d, g, c)]
@@ -673,6 +814,8 @@ def distribution_plot(rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any]
         ax.grid(True, which="both", alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, loc="best")
-    fig.suptitle(f"{info['name']}: distributions over {len(ran)} runs "
-                 "(diverged runs have no value: curves end below 1)")
+    fig.suptitle(
+        f"{info['name']}: distributions over {len(ran)} runs "
+        "(diverged runs have no value: curves end below 1)"
+    )
     return save_figure(fig, path)

@@ -1,5 +1,5 @@
-"""Running a study: the runs not yet stored, in batches on an executor, stored as they finish.
-"""
+"""Running a study: the runs not yet stored, in batches on an executor, stored as they finish."""
+
 from __future__ import annotations
 
 import hashlib
@@ -32,7 +32,6 @@ _BATCH_TARGET_S = 0.5
 #: s a stopped study waits for the batches in flight before it abandons them (a rerun
 #: makes their runs) and stops its workers
 STOP_GRACE_S = 5.0
-
 
 
 # ---------------------------------------------------------------------------
@@ -83,8 +82,10 @@ def run_identity(gains: Mapping[str, Any]) -> dict[str, Any]:
         data.update({k: getattr(g, k) for k in SCALAR_KEYS})
         return hashlib.sha256(_canonical(data).encode()).hexdigest()[:16]
 
-    return {"gains": {k: digest(g) for k, g in sorted(gains.items())},
-            "heli_mj": heli_mj.__version__}
+    return {
+        "gains": {k: digest(g) for k, g in sorted(gains.items())},
+        "heli_mj": heli_mj.__version__,
+    }
 
 
 def resolve_study_gains(study: Study) -> dict[str, Any]:
@@ -94,12 +95,19 @@ def resolve_study_gains(study: Study) -> dict[str, Any]:
     return {_gains_key(g, d): resolve_gains(g, d) for g in study.gains for d in study.designs}
 
 
-def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
-              scheduler: str | None = None,
-              progress: Callable[[int, int], None] | None = None, log_runs: bool = False,
-              stop_requested: Callable[[], bool] | None = None,
-              batch: int | None = None, worker_init: Callable[[], None] | None = None,
-              run_time_limit_s: float | None = None) -> StudyResult:
+def run_study(
+    study: Study,
+    out: str | Path,
+    *,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    log_runs: bool = False,
+    stop_requested: Callable[[], bool] | None = None,
+    batch: int | None = None,
+    worker_init: Callable[[], None] | None = None,
+    run_time_limit_s: float | None = None,
+) -> StudyResult:
     """Run every run of ``study`` not yet stored in ``out``; resumable and kill-safe.
 
     Args:
@@ -128,22 +136,31 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
     """
     for arg, value in (("progress", progress), ("stop_requested", stop_requested)):
         if value is not None and not callable(value):
-            raise TypeError(f"run_study: {arg} must be a callable or None, got "
-                            f"{type(value).__name__} {value!r}")
+            raise TypeError(
+                f"run_study: {arg} must be a callable or None, got {type(value).__name__} {value!r}"
+            )
     t0 = time.perf_counter()
     out = Path(out)
     jobs = jobs or default_jobs()
     if jobs < 1:
         raise StudyError(f"--jobs must be >= 1, got {jobs}")
     if run_time_limit_s is not None and not (0 < run_time_limit_s < math.inf):
-        raise StudyError(f"--run-time-limit must be a positive number of seconds, got "
-                         f"{run_time_limit_s}")
+        raise StudyError(
+            f"--run-time-limit must be a positive number of seconds, got {run_time_limit_s}"
+        )
     stop = stop_requested or (lambda: False)
     # before the plan is built (it is held in memory); a remote scheduler's workers are
     # not this machine's memory
-    check_resources(study_needs(study.n_runs, study.duration,
-                                float(study.base.get("dt_control") or 1e-3),
-                                1 if jobs == 1 or scheduler else jobs, log_runs), out)
+    check_resources(
+        study_needs(
+            study.n_runs,
+            study.duration,
+            float(study.base.get("dt_control") or 1e-3),
+            1 if jobs == 1 or scheduler else jobs,
+            log_runs,
+        ),
+        out,
+    )
     specs = study.runs()
     gains = resolve_study_gains(study)  # once, in the parent; workers never synthesise
     with _folder_lock(out), Store.open_for(out, study, run_identity(gains)) as store:
@@ -164,17 +181,22 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
             try:
                 size = batch or batch_size(study, len(pending), workers, log_runs)
                 log_dir = str(out / "runs") if log_runs else None
-                tasks = tasks_of(pending, gains, size, log_dir, study.requirements,
-                                 run_time_limit_s)
+                tasks = tasks_of(
+                    pending, gains, size, log_dir, study.requirements, run_time_limit_s
+                )
                 setup_s = time.perf_counter() - t0
                 if progress is not None:
                     progress(resumed, len(specs))
                 try:
+
                     def store_rows(rows: list[dict[str, Any]]) -> None:
                         nonlocal ran
                         machine.extend(r["error"] for r in rows if r.get(MACHINE_FAILURE))
-                        full = [_full_row(by_id[r["run_id"]], r, study.plant) for r in rows
-                                if not r.get(MACHINE_FAILURE)]
+                        full = [
+                            _full_row(by_id[r["run_id"]], r, study.plant)
+                            for r in rows
+                            if not r.get(MACHINE_FAILURE)
+                        ]
                         ran += store.insert(full)
                         if progress is not None:
                             progress(resumed + ran, len(specs))
@@ -183,50 +205,74 @@ def run_study(study: Study, out: str | Path, *, jobs: int | None = None,
                 except (StudyError, StudyFailure, KeyboardInterrupt):
                     raise
                 except Exception as exc:  # a worker process died (segfault, out of memory)
-                    raise StudyFailure(f"{executor_failed(exc)}; {store.count()} of "
-                                       f"{len(specs)} runs stored in {out}; rerun to resume"
-                                       ) from None
+                    raise StudyFailure(
+                        f"{executor_failed(exc)}; {store.count()} of "
+                        f"{len(specs)} runs stored in {out}; rerun to resume"
+                    ) from None
                 abort = interrupted  # what is still in flight was abandoned: stop it
             finally:
                 executor.close(abort=abort)
         stored = store.count()
         status = store.status_counts()
     interrupted = interrupted or (stop() and stored < len(specs))
-    return StudyResult(out, len(specs), stored, resumed, ran, status,
-                       time.perf_counter() - t0, setup_s, executor_name, interrupted,
-                       len(machine), machine[0] if machine else "")
+    return StudyResult(
+        out,
+        len(specs),
+        stored,
+        resumed,
+        ran,
+        status,
+        time.perf_counter() - t0,
+        setup_s,
+        executor_name,
+        interrupted,
+        len(machine),
+        machine[0] if machine else "",
+    )
 
 
 def executor_failed(exc: BaseException) -> str:
     """What a failure of the executor means, in words (the start of its one line)."""
     name = type(exc).__name__
     if name == "BrokenProcessPool":
-        return ("a worker process died (killed, out of memory or crashed) and took the "
-                "pool with it")
+        return "a worker process died (killed, out of memory or crashed) and took the pool with it"
     return f"the executor failed ({_one_line(exc)})"
 
 
-def tasks_of(specs: Sequence[RunSpec], gains: Mapping[str, Any], size: int,
-             log_dir: str | None, requirements: Sequence[Any],
-             run_time_limit_s: float | None = None) -> Iterator[dict[str, Any]]:
+def tasks_of(
+    specs: Sequence[RunSpec],
+    gains: Mapping[str, Any],
+    size: int,
+    log_dir: str | None,
+    requirements: Sequence[Any],
+    run_time_limit_s: float | None = None,
+) -> Iterator[dict[str, Any]]:
     """The worker tasks of ``specs`` in batches of ``size``, each with the gains its runs
     use (user controllers' runs need none), what a worker evaluates on every run and the
     wall-clock limit of a user controller's run (None: from its duration)."""
     for chunk in _chunks(specs, size):
         keys = {gains_key_of(s.config) for s in chunk} - {None}
-        yield {"runs": [(s.run_id, s.config) for s in chunk],
-               "gains": {k: gains[k] for k in keys},
-               "log_dir": log_dir, "requirements": requirements,
-               "run_time_limit_s": run_time_limit_s}
+        yield {
+            "runs": [(s.run_id, s.config) for s in chunk],
+            "gains": {k: gains[k] for k in keys},
+            "log_dir": log_dir,
+            "requirements": requirements,
+            "run_time_limit_s": run_time_limit_s,
+        }
 
 
 def _chunks(items: Sequence[RunSpec], size: int) -> Iterator[Sequence[RunSpec]]:
     for i in range(0, len(items), size):
-        yield items[i:i + size]
+        yield items[i : i + size]
 
 
-def _drive(ex: Any, tasks: Iterator[dict[str, Any]], window: int, stop: Callable[[], bool],
-           on_result: Callable[[list[dict[str, Any]]], None]) -> bool:
+def _drive(
+    ex: Any,
+    tasks: Iterator[dict[str, Any]],
+    window: int,
+    stop: Callable[[], bool],
+    on_result: Callable[[list[dict[str, Any]]], None],
+) -> bool:
     """Keep ``window`` tasks in flight, hand each result to ``on_result``; True if stopped.
 
     Once stopped, the tasks in flight get :data:`STOP_GRACE_S` to finish (their rows are
@@ -277,9 +323,15 @@ def _drive(ex: Any, tasks: Iterator[dict[str, Any]], window: int, stop: Callable
 
 def _full_row(spec: RunSpec, result: Mapping[str, Any], plant: str) -> dict[str, Any]:
     row: dict[str, Any] = {
-        "ordinal": spec.ordinal, "run_id": spec.run_id, "sample": spec.sample,
-        "draw": spec.draw, "plant": plant, "case": spec.case, "gains": spec.gains,
-        "design": spec.design, "seed": spec.seed,
+        "ordinal": spec.ordinal,
+        "run_id": spec.run_id,
+        "sample": spec.sample,
+        "draw": spec.draw,
+        "plant": plant,
+        "case": spec.case,
+        "gains": spec.gains,
+        "design": spec.design,
+        "seed": spec.seed,
     }
     row.update(spec.values)
     row.update(result)
@@ -287,22 +339,29 @@ def _full_row(spec: RunSpec, result: Mapping[str, Any], plant: str) -> dict[str,
     return row
 
 
-
 # ---------------------------------------------------------------------------
 # Programmatic studies (heli-mj bench)
 # ---------------------------------------------------------------------------
 
 
-def benchmark_study(plant: str = "analytic", runs: int = 1000, *, duration: float = 20.0,
-                    design: str = "integrated", gains: str = "corrected") -> Study:
+def benchmark_study(
+    plant: str = "analytic",
+    runs: int = 1000,
+    *,
+    duration: float = 20.0,
+    design: str = "integrated",
+    gains: str = "corrected",
+) -> Study:
     """A Monte Carlo study of exactly ``runs`` runs, for ``heli-mj bench``.
 
     Analytic: K_f and J_eps of the plant uniform in +-10 % of nominal; MuJoCo:
     every mismatch option that is off by default, uniform over a modest range.
     """
     vary: dict[str, Any] = {
-        "params": {"K_f": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": True},
-                   "J_eps": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": True}},
+        "params": {
+            "K_f": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": True},
+            "J_eps": {"dist": "uniform", "low": 0.9, "high": 1.1, "relative": True},
+        },
     }
     if plant == "mujoco":
         vary["mismatch"] = {
@@ -310,13 +369,24 @@ def benchmark_study(plant: str = "analytic", runs: int = 1000, *, duration: floa
             "elev_friction": {"dist": "uniform", "low": 0.0, "high": 0.05},
             "pitch_damping": {"dist": "uniform", "low": 0.0, "high": 0.01},
         }
-    return Study.from_dict({"name": f"bench-{plant}-{runs}", "plant": plant, "designs": [design],
-                            "gains": [gains], "cases": ["case3"], "duration": duration,
-                            "seed": 0, "samples": runs, "vary": vary})
+    return Study.from_dict(
+        {
+            "name": f"bench-{plant}-{runs}",
+            "plant": plant,
+            "designs": [design],
+            "gains": [gains],
+            "cases": ["case3"],
+            "duration": duration,
+            "seed": 0,
+            "samples": runs,
+            "vary": vary,
+        }
+    )
 
 
-def bench_study(plant: str, runs: int, duration: float, out: str | Path, *,
-                jobs: int | None = None) -> dict[str, Any]:
+def bench_study(
+    plant: str, runs: int, duration: float, out: str | Path, *, jobs: int | None = None
+) -> dict[str, Any]:
     """Run :func:`benchmark_study` in a fresh folder ``out``; timings for ``heli-mj bench``.
 
     Returns:
@@ -326,5 +396,12 @@ def bench_study(plant: str, runs: int, duration: float, out: str | Path, *,
     """
     jobs = jobs or default_jobs()
     res = run_study(benchmark_study(plant, runs, duration=duration), out, jobs=jobs)
-    return {"jobs": jobs, "runs": res.ran, "wall_s": res.wall_s, "setup_s": res.setup_s,
-            "runs_per_s": res.runs_per_s, "executor": res.executor, "status": res.status}
+    return {
+        "jobs": jobs,
+        "runs": res.ran,
+        "wall_s": res.wall_s,
+        "setup_s": res.setup_s,
+        "runs_per_s": res.runs_per_s,
+        "executor": res.executor,
+        "status": res.status,
+    }

@@ -7,6 +7,7 @@ distribution (uniform, normal, log-uniform). :func:`load_study` validates the fi
 every (sample x case x gain source x design) as a :class:`RunSpec` with a resolved
 :class:`~heli_mj.jobs.experiment.RunConfig` and a ``run_id`` hashed from it.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -89,8 +90,13 @@ def mismatch_names() -> tuple[str, ...]:
 
 # The realism options a study may vary: the sensor chain and the command path
 # (RunConfig.sensor, RunConfig.command); the *_periods ones take whole numbers.
-CHAIN_VARIABLES = ("sensor.rate_filter_hz", "sensor.delay_periods", "command.limit_V",
-                   "command.slew_V_per_s", "command.delay_periods")
+CHAIN_VARIABLES = (
+    "sensor.rate_filter_hz",
+    "sensor.delay_periods",
+    "command.limit_V",
+    "command.slew_V_per_s",
+    "command.delay_periods",
+)
 # Switches (0 off, 1 on) that turn one realism option of the lab rig on (docs/realism.md):
 # name -> (RunConfig group, settings when on).
 REALISM_SWITCHES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -108,7 +114,6 @@ def variable_names(plant: str = "mujoco") -> tuple[str, ...]:
     if plant == "mujoco":
         names += [f"mismatch.{n}" for n in mismatch_names()]
     return (*names, *SCALAR_VARIABLES, *CHAIN_VARIABLES, *REALISM_SWITCHES)
-
 
 
 # ---------------------------------------------------------------------------
@@ -158,8 +163,12 @@ class Variable:
         return float(np.exp(rng.uniform(math.log(self.a), math.log(self.b))))
 
     def to_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"name": self.name, "kind": self.kind, "relative": self.relative,
-                             "log": self.log}
+        d: dict[str, Any] = {
+            "name": self.name,
+            "kind": self.kind,
+            "relative": self.relative,
+            "log": self.log,
+        }
         if self.dist is None:
             d["values"] = list(self.values)
         else:
@@ -188,18 +197,28 @@ class ReportOptions:
     interval: str = "wilson"  # confidence interval of rates: wilson | clopper-pearson
 
     def to_dict(self) -> dict[str, Any]:
-        return {"success_deg": self.success_deg, "maps": [list(p) for p in self.maps],
-                "metric": self.metric, "worst": self.worst, "interval": self.interval}
+        return {
+            "success_deg": self.success_deg,
+            "maps": [list(p) for p in self.maps],
+            "metric": self.metric,
+            "worst": self.worst,
+            "interval": self.interval,
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ReportOptions:
-        return cls(float(d.get("success_deg", 1.0)), tuple(tuple(p) for p in d.get("maps", ())),
-                   str(d.get("metric", "success")), int(d.get("worst", 10)),
-                   str(d.get("interval", "wilson")))
+        return cls(
+            float(d.get("success_deg", 1.0)),
+            tuple(tuple(p) for p in d.get("maps", ())),
+            str(d.get("metric", "success")),
+            int(d.get("worst", 10)),
+            str(d.get("interval", "wilson")),
+        )
 
 
-NUMERIC_METRICS = tuple(k for k in STORED_METRICS
-                        if k not in _TEXT_METRICS and k not in _BOOL_METRICS and k != "wall_s")
+NUMERIC_METRICS = tuple(
+    k for k in STORED_METRICS if k not in _TEXT_METRICS and k not in _BOOL_METRICS and k != "wall_s"
+)
 
 
 @dataclass(frozen=True)
@@ -244,8 +263,14 @@ class Study:
     # -- construction -----------------------------------------------------
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>",
-                  base_dir: str | Path | None = None, text: str = "") -> Study:
+    def from_dict(
+        cls,
+        d: Mapping[str, Any],
+        *,
+        source: str = "<dict>",
+        base_dir: str | Path | None = None,
+        text: str = "",
+    ) -> Study:
         """Validate plain data (the TOML schema) into a study.
 
         Args:
@@ -319,30 +344,53 @@ class Study:
                         cfg = dict(d, case=case, controller=arm)
                     rid = run_id(cfg, self.fingerprints)
                     if rid in seen:
-                        raise StudyError(f"{self.source}: samples {seen[rid]} and {sample} "
-                                         "have the same inputs; remove the duplicate values")
+                        raise StudyError(
+                            f"{self.source}: samples {seen[rid]} and {sample} "
+                            "have the same inputs; remove the duplicate values"
+                        )
                     seen[rid] = sample
                     label = design if design is not None else controller_label(arm)
-                    specs.append(RunSpec(len(specs), rid, sample, draw, _label(case),
-                                         _label(gains) if gains else "-", label, d["seed"],
-                                         values, cfg))
+                    specs.append(
+                        RunSpec(
+                            len(specs),
+                            rid,
+                            sample,
+                            draw,
+                            _label(case),
+                            _label(gains) if gains else "-",
+                            label,
+                            d["seed"],
+                            values,
+                            cfg,
+                        )
+                    )
         return tuple(specs)
 
     def runs(self) -> tuple[RunSpec, ...]:
         """Every run of the study, in a fixed order (sample, case, gains, design)."""
         return self._runs
 
-    def spec_for(self, values: Mapping[str, float], case: str,
-                 arm: tuple[str, str | None, str | None], *, ordinal: int, sample: int,
-                 draw: int = 0) -> RunSpec:
+    def spec_for(
+        self,
+        values: Mapping[str, float],
+        case: str,
+        arm: tuple[str, str | None, str | None],
+        *,
+        ordinal: int,
+        sample: int,
+        draw: int = 0,
+    ) -> RunSpec:
         """A run at any ``values`` of the varied quantities (a search's candidate), on
         ``case`` with ``arm`` (an entry of :attr:`arms`); its noise seed is that of draw
         ``draw``, its run id hashed from its configuration as for the study's own runs.
         Values are as written in the file (multipliers where ``relative``); a variable
         missing from ``values`` is held at its base value (1 if relative)."""
-        full = {v.name: float(values[v.name]) if v.name in values else
-                (1.0 if v.relative else _base_value(v.name, self.base_config()))
-                for v in self.variables}
+        full = {
+            v.name: float(values[v.name])
+            if v.name in values
+            else (1.0 if v.relative else _base_value(v.name, self.base_config()))
+            for v in self.variables
+        }
         base = self.base_config()
         d = _apply_values(base.to_dict(), full, self.variables, base)
         d["seed"] = noise_seed(self.seed, draw)
@@ -352,16 +400,33 @@ class Study:
         else:
             cfg = dict(d, case=case, controller=label)
         name = design if design is not None else controller_label(label)
-        return RunSpec(ordinal, run_id(cfg, self.fingerprints), sample, draw, _label(case),
-                       _label(gains) if gains else "-", name, d["seed"], full, cfg)
+        return RunSpec(
+            ordinal,
+            run_id(cfg, self.fingerprints),
+            sample,
+            draw,
+            _label(case),
+            _label(gains) if gains else "-",
+            name,
+            d["seed"],
+            full,
+            cfg,
+        )
 
     def base_config(self) -> RunConfig:
         """The RunConfig every run starts from, before the varied values."""
-        return RunConfig.from_dict({"plant": self.plant, "rig": self.rig,
-                                    "case": self.cases[0],
-                                    "design": (self.designs or ("integrated",))[0],
-                                    "gains": self.gains[0], "duration": self.duration,
-                                    **_base_kwargs(self.base)}, "base")
+        return RunConfig.from_dict(
+            {
+                "plant": self.plant,
+                "rig": self.rig,
+                "case": self.cases[0],
+                "design": (self.designs or ("integrated",))[0],
+                "gains": self.gains[0],
+                "duration": self.duration,
+                **_base_kwargs(self.base),
+            },
+            "base",
+        )
 
     # -- identity ---------------------------------------------------------
 
@@ -382,8 +447,11 @@ class Study:
             # the default rig and no requirements are left out, so that the studies stored
             # before rigs and requirements existed resume
             **({} if self.rig == "paper" else {"rig": self.rig}),
-            **({"requirements": {r.name: r.text for r in self.requirements}}
-               if self.requirements else {}),
+            **(
+                {"requirements": {r.name: r.text for r in self.requirements}}
+                if self.requirements
+                else {}
+            ),
         }
 
     def semantic_hash(self) -> str:
@@ -573,8 +641,9 @@ class RequirementsFile(Model):
     def _formulas(cls, table: dict[str, str]) -> dict[str, str]:
         for name, text in table.items():
             if len(text) > 4000:
-                raise ValueError(f"{name}: a formula of {len(text)} characters is too long "
-                                 "(limit 4000)")
+                raise ValueError(
+                    f"{name}: a formula of {len(text)} characters is too long (limit 4000)"
+                )
         return table
 
 
@@ -613,8 +682,10 @@ class StudyFile(Model):
     @model_validator(mode="after")
     def _something_to_run(self) -> StudyFile:
         if not self.designs and not self.controllers:
-            raise ValueError("designs: give at least one design (nominal, separated, "
-                             "integrated) or controllers = [\"MODULE:FACTORY\", ...]")
+            raise ValueError(
+                "designs: give at least one design (nominal, separated, "
+                'integrated) or controllers = ["MODULE:FACTORY", ...]'
+            )
         return self
 
 
@@ -623,8 +694,9 @@ def _parse(d: Mapping[str, Any], source: str, base_dir: Path, text: str) -> Stud
         raise StudyError(f"{source}: expected a table")
     for key in ("plant", "cases"):
         if key not in d:
-            raise StudyError(f"{source}: {key}: missing (required: plant, designs or "
-                             "controllers, cases)")
+            raise StudyError(
+                f"{source}: {key}: missing (required: plant, designs or controllers, cases)"
+            )
     try:
         f = StudyFile.model_validate(dict(d))
     except ValidationError as exc:
@@ -649,8 +721,11 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             gains.append(g)
             continue
         if not g.endswith(".json"):
-            raise _Bad("gains", f"unknown gain source {g!r}; expected paper, corrected, "
-                                "corrected-quanser, corrected-trento or a gains .json file")
+            raise _Bad(
+                "gains",
+                f"unknown gain source {g!r}; expected paper, corrected, "
+                "corrected-quanser, corrected-trento or a gains .json file",
+            )
         path = (base_dir / g).resolve()
         if not path.is_file():
             raise _Bad("gains", f"gains file {g!r} not found (relative to the study file)")
@@ -668,8 +743,10 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             cases.append(c)
             continue
         if not c.endswith(".toml"):
-            raise _Bad("cases", f"unknown case {c!r}; expected {', '.join(BUILTIN)} or a "
-                                "scenario .toml file")
+            raise _Bad(
+                "cases",
+                f"unknown case {c!r}; expected {', '.join(BUILTIN)} or a scenario .toml file",
+            )
         path = (base_dir / c).resolve()
         try:
             load_scenario(path)
@@ -726,13 +803,22 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         except RigFileError as exc:
             raise _Bad("rig", str(exc)) from None
     elif rig not in RIGS:
-        raise _Bad("rig", f"unknown rig {rig!r}; expected one of {', '.join(RIGS)} or a rig "
-                          "file (.toml)")
+        raise _Bad(
+            "rig", f"unknown rig {rig!r}; expected one of {', '.join(RIGS)} or a rig file (.toml)"
+        )
     try:
-        base_cfg = RunConfig.from_dict({"plant": f.plant, "rig": rig, "case": cases[0],
-                                        "design": (f.designs or ["integrated"])[0],
-                                        "gains": gains[0], "duration": f.duration,
-                                        **_base_kwargs(base)}, "base")
+        base_cfg = RunConfig.from_dict(
+            {
+                "plant": f.plant,
+                "rig": rig,
+                "case": cases[0],
+                "design": (f.designs or ["integrated"])[0],
+                "gains": gains[0],
+                "duration": f.duration,
+                **_base_kwargs(base),
+            },
+            "base",
+        )
     except ConfigError as exc:
         raise _Bad("base", str(exc).removeprefix("base: ")) from None
     variables = _parse_vary(f.vary, f.plant, base_cfg, cases)
@@ -742,16 +828,32 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
     samples = f.samples or 1
     requirements = _parse_requirements(f.requirements, base_dir, base_cfg)
     report = _parse_report(f.report, variables, requirements)
-    study = Study(name=f.name, plant=f.plant, rig=rig, designs=tuple(f.designs),
-                  gains=tuple(gains),
-                  cases=tuple(cases), duration=f.duration, seed=f.seed, samples=samples,
-                  base=base, variables=tuple(variables), report=report,
-                  description=f.description, text=text, source=source,
-                  fingerprints=fingerprints, controllers=tuple(controllers),
-                  requirements=requirements)
+    study = Study(
+        name=f.name,
+        plant=f.plant,
+        rig=rig,
+        designs=tuple(f.designs),
+        gains=tuple(gains),
+        cases=tuple(cases),
+        duration=f.duration,
+        seed=f.seed,
+        samples=samples,
+        base=base,
+        variables=tuple(variables),
+        report=report,
+        description=f.description,
+        text=text,
+        source=source,
+        fingerprints=fingerprints,
+        controllers=tuple(controllers),
+        requirements=requirements,
+    )
     if study.n_runs > MAX_RUNS:
-        raise _Bad("study", f"{study.n_runs} runs is more than the limit of {MAX_RUNS}; split "
-                            "the study, or raise the limit with HELI_MJ_MAX_STUDY_RUNS")
+        raise _Bad(
+            "study",
+            f"{study.n_runs} runs is more than the limit of {MAX_RUNS}; split "
+            "the study, or raise the limit with HELI_MJ_MAX_STUDY_RUNS",
+        )
     return study
 
 
@@ -761,8 +863,10 @@ def _parse_requirements(r: Any, base_dir: Path, base: RunConfig) -> tuple[Any, .
     if isinstance(r, str):
         path = (base_dir / r).resolve()
         if not r.endswith(".toml"):
-            raise _Bad(where, f"expected a table of name = \"formula\" or a requirements "
-                              f".toml file, got {r!r}")
+            raise _Bad(
+                where,
+                f'expected a table of name = "formula" or a requirements .toml file, got {r!r}',
+            )
         if not path.is_file():
             raise _Bad(where, f"requirements file {r!r} not found (relative to the study file)")
         data, _ = read_toml(path, "requirements", StudyError)
@@ -784,18 +888,21 @@ def _parse_requirements(r: Any, base_dir: Path, base: RunConfig) -> tuple[Any, .
     out = []
     for name, text in r.items():
         try:
-            out.append(compile_requirement(name, text, dt=base.dt_control,
-                                           duration=base.duration))
+            out.append(compile_requirement(name, text, dt=base.dt_control, duration=base.duration))
         except STLError as exc:
-            raise _Bad(f"{where}.{name}" if where == "requirements" else f"{where}: {name}",
-                       str(exc)) from None
+            raise _Bad(
+                f"{where}.{name}" if where == "requirements" else f"{where}: {name}", str(exc)
+            ) from None
     return tuple(out)
 
 
 def _check_gains(source: str, design: str) -> None:
     if source == "paper" and design == "separated":
-        raise _Bad("gains", "the paper prints no gains for the separated design; use "
-                            "gains = [\"corrected\"] or a gains file")
+        raise _Bad(
+            "gains",
+            "the paper prints no gains for the separated design; use "
+            'gains = ["corrected"] or a gains file',
+        )
     if source not in GAIN_SOURCES:
         from heli_mj_controllers.gains import Gains, GainsError
 
@@ -806,22 +913,30 @@ def _check_gains(source: str, design: str) -> None:
 
 
 def _parse_base(b: BaseSpec, plant: str) -> dict[str, Any]:
-    out: dict[str, Any] = {k: v for k, v in b.model_dump().items()
-                           if v is not None and v != {} and k not in ("params", "mismatch")}
+    out: dict[str, Any] = {
+        k: v
+        for k, v in b.model_dump().items()
+        if v is not None and v != {} and k not in ("params", "mismatch")
+    }
     if b.params:
         bad = [k for k in b.params if k not in heli_param_names()]
         if bad:
-            raise _Bad(f"base.params.{bad[0]}", f"unknown parameter; valid: "
-                                                f"{', '.join(heli_param_names())}")
+            raise _Bad(
+                f"base.params.{bad[0]}",
+                f"unknown parameter; valid: {', '.join(heli_param_names())}",
+            )
         out["params"] = dict(b.params)
     if b.mismatch:
         if plant != "mujoco":
-            raise _Bad("base.mismatch", 'mismatch options need plant = "mujoco" (the analytic '
-                                        "model has none)")
+            raise _Bad(
+                "base.mismatch",
+                'mismatch options need plant = "mujoco" (the analytic model has none)',
+            )
         bad = [k for k in b.mismatch if k not in mismatch_names()]
         if bad:
-            raise _Bad(f"base.mismatch.{bad[0]}", f"unknown option; valid: "
-                                                  f"{', '.join(mismatch_names())}")
+            raise _Bad(
+                f"base.mismatch.{bad[0]}", f"unknown option; valid: {', '.join(mismatch_names())}"
+            )
         out["mismatch"] = dict(b.mismatch)
         _check_mismatch("base.mismatch", out["mismatch"])
     return out
@@ -848,18 +963,24 @@ _SPEC_KEYS = frozenset(GridSpec.model_fields) | frozenset(DistSpec.model_fields)
 
 def _flatten_vary(v: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
     if not isinstance(v, Mapping):
-        raise _Bad(f"vary{'.' + prefix.rstrip('.') if prefix else ''}",
-                   f"expected a table of variables, got {v!r}")
+        raise _Bad(
+            f"vary{'.' + prefix.rstrip('.') if prefix else ''}",
+            f"expected a table of variables, got {v!r}",
+        )
     for key, spec in v.items():
         if "." in key:
             nested = "][".join(key.split("."))
-            raise _Bad(f"vary.{prefix}{key}", f"a quoted dotted key; write the variable as "
-                                              f"[vary.{prefix}{key}] without quotes (one "
-                                              f"canonical name per variable: [{nested}])")
+            raise _Bad(
+                f"vary.{prefix}{key}",
+                f"a quoted dotted key; write the variable as "
+                f"[vary.{prefix}{key}] without quotes (one "
+                f"canonical name per variable: [{nested}])",
+            )
         name = f"{prefix}{key}"
         if isinstance(spec, Mapping) and not spec:
-            raise _Bad(f"vary.{name}", "empty table: give values = [...], start/stop/num or "
-                                       "dist = ...")
+            raise _Bad(
+                f"vary.{name}", "empty table: give values = [...], start/stop/num or dist = ..."
+            )
         if isinstance(spec, Mapping) and not any(k in _SPEC_KEYS for k in spec):
             yield from _flatten_vary(spec, f"{name}.")
         else:
@@ -872,8 +993,9 @@ def _parse_vary(v: Any, plant: str, base: RunConfig, cases: Sequence[str]) -> li
     for name, spec in _flatten_vary(v):
         where = f"vary.{name}"
         if name.startswith("mismatch.") and plant != "mujoco":
-            raise _Bad(where, 'mismatch options need plant = "mujoco" (the analytic model has '
-                              "none)")
+            raise _Bad(
+                where, 'mismatch options need plant = "mujoco" (the analytic model has none)'
+            )
         if name not in valid:
             raise _Bad(where, f"unknown variable; valid: {', '.join(valid)}")
         var = _parse_variable(where, name, spec)
@@ -886,10 +1008,19 @@ def _parse_variable(where: str, name: str, spec: Any) -> Variable:
     if isinstance(spec, list):
         spec = {"values": spec}
     if not isinstance(spec, Mapping):
-        raise _Bad(where, "expected a table with values = [...], start/stop/num, or "
-                          f"dist = ...; got {spec!r}")
-    forms = [f for f, keys in (("values", ("values",)), ("start/stop/num", ("start", "stop", "num")),
-                               ("dist", ("dist",))) if any(k in spec for k in keys)]
+        raise _Bad(
+            where,
+            f"expected a table with values = [...], start/stop/num, or dist = ...; got {spec!r}",
+        )
+    forms = [
+        f
+        for f, keys in (
+            ("values", ("values",)),
+            ("start/stop/num", ("start", "stop", "num")),
+            ("dist", ("dist",)),
+        )
+        if any(k in spec for k in keys)
+    ]
     if len(forms) != 1:
         which = "none given" if not forms else f"got {' and '.join(forms)}"
         raise _Bad(where, f"give exactly one of values = [...], start/stop/num or dist ({which})")
@@ -903,7 +1034,7 @@ def _parse_variable(where: str, name: str, spec: Any) -> Variable:
             key = text.split(":")[0]
             raise _Bad(f"{where}.{key}", "only a random variable (dist = ...) takes it") from None
         if is_dist and text.startswith("log:"):
-            raise _Bad(f"{where}.log", "only a grid takes it (use dist = \"loguniform\")") from None
+            raise _Bad(f"{where}.log", 'only a grid takes it (use dist = "loguniform")') from None
         raise _Bad(f"{where}.{text.split(':')[0]}", text.split(": ", 1)[1]) from None
     if is_dist:
         return _dist_variable(where, name, s)
@@ -944,8 +1075,9 @@ def _dist_variable(where: str, name: str, s: DistSpec) -> Variable:
         raise _Bad(where, f"{dist} needs low < high, got low = {a!r}, high = {b!r}")
     if dist == "loguniform" and not a > 0:
         raise _Bad(where, f"loguniform needs 0 < low < high, got low = {a!r}")
-    return Variable(name, dist=dist, a=a, b=b, seed=s.seed, relative=s.relative,
-                    log=dist == "loguniform")
+    return Variable(
+        name, dist=dist, a=a, b=b, seed=s.seed, relative=s.relative, log=dist == "loguniform"
+    )
 
 
 def _base_value(name: str, base: RunConfig) -> float:
@@ -968,8 +1100,10 @@ def _base_value(name: str, base: RunConfig) -> float:
 
 def _check_variable(where: str, var: Variable, base: RunConfig, cases: Sequence[str]) -> None:
     if var.relative and _base_value(var.name, base) == 0.0:
-        raise _Bad(f"{where}.relative", "relative = true needs a nonzero base value "
-                                        f"(the base value of {var.name} is 0)")
+        raise _Bad(
+            f"{where}.relative",
+            f"relative = true needs a nonzero base value (the base value of {var.name} is 0)",
+        )
     if var.dist is None:
         probes = var.values
     elif var.dist == "normal":
@@ -995,8 +1129,7 @@ def _value_problem(name: str, value: float, base: RunConfig, cases: Sequence[str
         from heli_mj.plants.presets import get_preset
 
         try:
-            get_preset(base.rig).plant_params({**base.plant_params,
-                                               name.split(".", 1)[1]: value})
+            get_preset(base.rig).plant_params({**base.plant_params, name.split(".", 1)[1]: value})
         except ValueError as exc:
             return str(exc)
     elif name.startswith("mismatch."):
@@ -1024,9 +1157,14 @@ def _value_problem(name: str, value: float, base: RunConfig, cases: Sequence[str
         if field_name.endswith("_periods") and value != round(value):
             return f"{name} takes whole numbers of periods, got {value!r}"
         try:
-            base.replace(**{group: {**getattr(base, group).model_dump(),
-                                    field_name: int(round(value)) if field_name.endswith(
-                                        "_periods") else value}})
+            base.replace(
+                **{
+                    group: {
+                        **getattr(base, group).model_dump(),
+                        field_name: int(round(value)) if field_name.endswith("_periods") else value,
+                    }
+                }
+            )
         except ConfigError as exc:
             return str(exc).removeprefix("config: ")
     elif name.startswith("x0."):
@@ -1040,13 +1178,17 @@ def _value_problem(name: str, value: float, base: RunConfig, cases: Sequence[str
     return None
 
 
-def _parse_report(r: ReportSpec, variables: Sequence[Variable],
-                  requirements: Sequence[Any] = ()) -> ReportOptions:
+def _parse_report(
+    r: ReportSpec, variables: Sequence[Variable], requirements: Sequence[Any] = ()
+) -> ReportOptions:
     names = [v.name for v in variables]
     rho = [f"rho.{q.name}" for q in requirements]
     if r.metric != "success" and r.metric not in NUMERIC_METRICS and r.metric not in rho:
-        raise _Bad("report.metric", f"unknown metric {r.metric!r}; expected success or one of "
-                                    f"{', '.join([*NUMERIC_METRICS, *rho])}")
+        raise _Bad(
+            "report.metric",
+            f"unknown metric {r.metric!r}; expected success or one of "
+            f"{', '.join([*NUMERIC_METRICS, *rho])}",
+        )
     if r.map is not None and "maps" in r.model_fields_set:  # maps = [] too: both were given
         raise _Bad("report", "give map = [x, y] or maps = [[x, y], ...], not both")
     pairs = [r.map] if r.map is not None else r.maps
@@ -1057,14 +1199,21 @@ def _parse_report(r: ReportSpec, variables: Sequence[Variable],
             raise _Bad(where, f"expected two different variable names [x, y], got {pair!r}")
         for p in pair:
             if p not in names:
-                raise _Bad(where, f"{p!r} is not a varied quantity of this study; varied: "
-                                  f"{', '.join(names) or 'none'}")
+                raise _Bad(
+                    where,
+                    f"{p!r} is not a varied quantity of this study; varied: "
+                    f"{', '.join(names) or 'none'}",
+                )
         maps.append((pair[0], pair[1]))
     return ReportOptions(r.success_deg, tuple(maps), r.metric, r.worst, r.interval)
 
 
-def _apply_values(base_d: dict[str, Any], values: Mapping[str, float],
-                  variables: Sequence[Variable], base: RunConfig) -> dict[str, Any]:
+def _apply_values(
+    base_d: dict[str, Any],
+    values: Mapping[str, float],
+    variables: Sequence[Variable],
+    base: RunConfig,
+) -> dict[str, Any]:
     d = dict(base_d)
     d["plant_params"] = dict(base_d["plant_params"])
     d["mismatch"] = dict(base_d["mismatch"])
@@ -1080,8 +1229,7 @@ def _apply_values(base_d: dict[str, Any], values: Mapping[str, float],
         elif var.name in CHAIN_VARIABLES:
             group, field_name = var.name.split(".", 1)
             d[group] = dict(d[group])
-            d[group][field_name] = (int(round(value)) if field_name.endswith("_periods")
-                                    else value)
+            d[group][field_name] = int(round(value)) if field_name.endswith("_periods") else value
         elif var.name in REALISM_SWITCHES:
             if value:
                 group, settings = REALISM_SWITCHES[var.name]
@@ -1097,10 +1245,9 @@ def _apply_values(base_d: dict[str, Any], values: Mapping[str, float],
     return d
 
 
-
-
-def parse_variables(vary: Mapping[str, Any], base: RunConfig, source: str = "vary"
-                    ) -> list[Variable]:
+def parse_variables(
+    vary: Mapping[str, Any], base: RunConfig, source: str = "vary"
+) -> list[Variable]:
     """Variables in the study-file form (``{"params": {"K_f": {...}}}``), checked against
     ``base``; :class:`StudyError` (one line naming ``source``) if bad."""
     try:
@@ -1109,8 +1256,10 @@ def parse_variables(vary: Mapping[str, Any], base: RunConfig, source: str = "var
         raise StudyError(f"{source}: {exc}") from None
 
 
-def apply_values(base: RunConfig, values: Mapping[str, float],
-                 variables: Sequence[Variable]) -> RunConfig:
+def apply_values(
+    base: RunConfig, values: Mapping[str, float], variables: Sequence[Variable]
+) -> RunConfig:
     """``base`` with each variable set to its value (relative ones times the base value)."""
-    return RunConfig.from_dict(_apply_values(base.to_dict(), values, variables, base),
-                               "randomised settings")
+    return RunConfig.from_dict(
+        _apply_values(base.to_dict(), values, variables, base), "randomised settings"
+    )

@@ -58,8 +58,9 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return lo, hi
 
 
-def interval(k: int, n: int, method: str = "wilson", confidence: float = 0.95
-             ) -> tuple[float, float]:
+def interval(
+    k: int, n: int, method: str = "wilson", confidence: float = 0.95
+) -> tuple[float, float]:
     """The interval of ``method`` (``wilson`` or ``clopper-pearson``)."""
     if method == "wilson":
         return wilson(k, n, confidence)
@@ -83,5 +84,7 @@ def rate_text(k: int, n: int, method: str = "wilson", confidence: float = 0.95) 
     """``90.0 % (72/80; 95 % CI 81.5-94.8 %)``."""
     if n == 0:
         return "no runs"
-    return (f"{percent(k / n)} % ({k}/{n}; {100 * confidence:g} % CI "
-            f"{ci_text(k, n, method, confidence)})")
+    return (
+        f"{percent(k / n)} % ({k}/{n}; {100 * confidence:g} % CI "
+        f"{ci_text(k, n, method, confidence)})"
+    )

@@ -1,5 +1,5 @@
-"""The study store: ``DIR/study.sqlite`` (one row per run), kill-safe and resumable.
-"""
+"""The study store: ``DIR/study.sqlite`` (one row per run), kill-safe and resumable."""
+
 from __future__ import annotations
 
 import contextlib
@@ -39,9 +39,10 @@ def _locked(exc: BaseException) -> bool:
 
 
 def _in_use(path: Path, exc: BaseException) -> StudyError:
-    return StudyError(f"{path}: locked by another process ({exc}; waited "
-                      f"{OPEN_TIMEOUT_S:g} s); close what holds it and rerun")
-
+    return StudyError(
+        f"{path}: locked by another process ({exc}; waited "
+        f"{OPEN_TIMEOUT_S:g} s); close what holds it and rerun"
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -58,18 +59,30 @@ def rho_column(requirement: str) -> str:
     return f"rho.{requirement}"
 
 
-def row_columns(variables: Sequence[str], requirements: Sequence[str] = (),
-                extra: Sequence[tuple[str, str]] = ()) -> list[tuple[str, str]]:
+def row_columns(
+    variables: Sequence[str],
+    requirements: Sequence[str] = (),
+    extra: Sequence[tuple[str, str]] = (),
+) -> list[tuple[str, str]]:
     """The ``runs`` table: (column, SQLite type), in order; ``extra`` columns (a search's
     ``origin``) come after the robustness of each requirement."""
-    cols = [("ordinal", "INTEGER"), ("run_id", "TEXT PRIMARY KEY"), ("sample", "INTEGER"),
-            ("draw", "INTEGER"), ("plant", "TEXT"), ("case", "TEXT"), ("gains", "TEXT"),
-            ("design", "TEXT"), ("seed", "INTEGER")]
+    cols = [
+        ("ordinal", "INTEGER"),
+        ("run_id", "TEXT PRIMARY KEY"),
+        ("sample", "INTEGER"),
+        ("draw", "INTEGER"),
+        ("plant", "TEXT"),
+        ("case", "TEXT"),
+        ("gains", "TEXT"),
+        ("design", "TEXT"),
+        ("seed", "INTEGER"),
+    ]
     cols += [(v, "REAL") for v in variables]
     cols += [("status", "TEXT"), ("error", "TEXT")]
     for k in STORED_METRICS:
-        cols.append((k, "TEXT" if k in _TEXT_METRICS else
-                     "INTEGER" if k in _BOOL_METRICS else "REAL"))
+        cols.append(
+            (k, "TEXT" if k in _TEXT_METRICS else "INTEGER" if k in _BOOL_METRICS else "REAL")
+        )
     cols += [(rho_column(r), "REAL") for r in requirements]
     cols += list(extra)
     cols += [("config", "TEXT"), ("finished_at", "REAL")]
@@ -82,19 +95,24 @@ def _check_is_a_store(path: Path) -> None:
     if not path.is_file():
         raise StudyError(f"{path}: not a heli-mj study store (not a regular file)")
     try:
-        with contextlib.closing(sqlite3.connect(f"{path.absolute().as_uri()}?mode=ro",
-                                                uri=True, timeout=OPEN_TIMEOUT_S)) as ro:
-            tables = {r[0] for r in ro.execute(
-                "SELECT name FROM sqlite_master WHERE type = 'table'")}
-            keys = ({r[0] for r in ro.execute("SELECT key FROM study")}
-                    if "study" in tables else set())
+        with contextlib.closing(
+            sqlite3.connect(f"{path.absolute().as_uri()}?mode=ro", uri=True, timeout=OPEN_TIMEOUT_S)
+        ) as ro:
+            tables = {
+                r[0] for r in ro.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+            }
+            keys = (
+                {r[0] for r in ro.execute("SELECT key FROM study")} if "study" in tables else set()
+            )
     except sqlite3.DatabaseError as exc:
         if _locked(exc):
             raise _in_use(path, exc) from None
         raise StudyError(f"{path}: not a heli-mj study store ({exc})") from None
     if tables and not ({"study", "runs"} <= tables and "semantic_hash" in keys):
-        raise StudyError(f"{path}: not a heli-mj study store (its tables: "
-                         f"{', '.join(sorted(tables))}); use a new --out")
+        raise StudyError(
+            f"{path}: not a heli-mj study store (its tables: "
+            f"{', '.join(sorted(tables))}); use a new --out"
+        )
 
 
 class Store:
@@ -109,8 +127,10 @@ class Store:
         self.path = path
         self.conn = conn
         self.columns = [r[1] for r in conn.execute("PRAGMA table_info(runs)")]
-        self._insert = (f"INSERT OR IGNORE INTO runs ({', '.join(map(_q, self.columns))}) "
-                        f"VALUES ({', '.join('?' * len(self.columns))})")
+        self._insert = (
+            f"INSERT OR IGNORE INTO runs ({', '.join(map(_q, self.columns))}) "
+            f"VALUES ({', '.join('?' * len(self.columns))})"
+        )
 
     @staticmethod
     def _connect(path: Path) -> sqlite3.Connection:
@@ -127,8 +147,14 @@ class Store:
         return conn
 
     @classmethod
-    def open_for(cls, out: Path, study: Study, identity: Mapping[str, Any] | None = None,
-                 kind: str = "study", extra: Sequence[tuple[str, str]] = ()) -> Store:
+    def open_for(
+        cls,
+        out: Path,
+        study: Study,
+        identity: Mapping[str, Any] | None = None,
+        kind: str = "study",
+        extra: Sequence[tuple[str, str]] = (),
+    ) -> Store:
         """Create the store of ``study`` in ``out``, or reopen it if the hash matches.
 
         ``identity`` holds what else decides the results besides the study file: the
@@ -161,26 +187,41 @@ class Store:
             stored = dict(conn.execute("SELECT key, value FROM study"))
             if stored and stored.get("semantic_hash") != h:
                 held = stored.get("kind", "study")
-                what = ("a search (falsify, boundary, sensitivity)" if held == "search" else
-                        "a study") if held != kind else f"a different {kind}"
+                what = (
+                    ("a search (falsify, boundary, sensitivity)" if held == "search" else "a study")
+                    if held != kind
+                    else f"a different {kind}"
+                )
                 raise StudyError(
                     f"{out}: holds results of {what} (the study file, the gains or "
                     "the heli-mj version changed in what affects results); use a new --out or "
                     "restore them"
-                    + (f" (stored copy: {Path(out) / 'study.toml'})" if stored.get("text") else ""))
+                    + (f" (stored copy: {Path(out) / 'study.toml'})" if stored.get("text") else "")
+                )
             if not stored:
-                cols = ", ".join(f"{_q(c)} {t}" for c, t in row_columns(
-                    [v.name for v in study.variables], [r.name for r in study.requirements],
-                    extra))
+                cols = ", ".join(
+                    f"{_q(c)} {t}"
+                    for c, t in row_columns(
+                        [v.name for v in study.variables],
+                        [r.name for r in study.requirements],
+                        extra,
+                    )
+                )
                 conn.execute(f"CREATE TABLE runs ({cols})")
-                conn.execute("INSERT INTO study VALUES ('semantic_hash', ?), ('semantic', ?), "
-                             "('schema', ?), ('created', ?), ('kind', ?)",
-                             (h, _canonical(study.semantic()), str(SCHEMA), str(time.time()),
-                              kind))
+                conn.execute(
+                    "INSERT INTO study VALUES ('semantic_hash', ?), ('semantic', ?), "
+                    "('schema', ?), ('created', ?), ('kind', ?)",
+                    (h, _canonical(study.semantic()), str(SCHEMA), str(time.time()), kind),
+                )
             # Not part of the hash: refreshed on every (re)start.
-            conn.executemany("INSERT OR REPLACE INTO study VALUES (?, ?)",
-                             [("text", study.text), ("info", json.dumps(study.info())),
-                              ("source", study.source)])
+            conn.executemany(
+                "INSERT OR REPLACE INTO study VALUES (?, ?)",
+                [
+                    ("text", study.text),
+                    ("info", json.dumps(study.info())),
+                    ("source", study.source),
+                ],
+            )
             conn.execute("COMMIT")
         except BaseException as exc:
             with contextlib.suppress(sqlite3.Error):
@@ -205,8 +246,10 @@ class Store:
         """
         path = Path(out) / DB_NAME
         if not path.is_file():
-            raise StudyError(f"{out}: no study results here (no {DB_NAME}); run "
-                             "'heli-mj study FILE.toml --out DIR' first")
+            raise StudyError(
+                f"{out}: no study results here (no {DB_NAME}); run "
+                "'heli-mj study FILE.toml --out DIR' first"
+            )
         conn = cls._connect(path)
         try:
             conn.execute("SELECT value FROM study WHERE key = 'info'").fetchone()
@@ -223,11 +266,14 @@ class Store:
         except (ValueError, TypeError):
             m["info"] = None
         if not isinstance(m["info"], dict) or not all(
-                isinstance(m["info"].get(k, []), list) for k in ("variables", "designs",
-                                                                 "gains", "cases")):
-            raise StudyError(f"{self.path}: not as heli-mj wrote it: the study's stored "
-                             "description (key 'info' of table 'study') is not a JSON table "
-                             "of lists; rerun the study into a new --out")
+            isinstance(m["info"].get(k, []), list)
+            for k in ("variables", "designs", "gains", "cases")
+        ):
+            raise StudyError(
+                f"{self.path}: not as heli-mj wrote it: the study's stored "
+                "description (key 'info' of table 'study') is not a JSON table "
+                "of lists; rerun the study into a new --out"
+            )
         return m
 
     def done_ids(self) -> set[str]:
@@ -258,8 +304,10 @@ class Store:
         types = dict(row_columns(names, reqs))
         missing = [c for c in types if c not in self.columns]
         if missing:
-            raise StudyError(f"{self.path}: not as heli-mj wrote it: the runs table has no "
-                             f"column {missing[0]!r}; rerun the study into a new --out")
+            raise StudyError(
+                f"{self.path}: not as heli-mj wrote it: the runs table has no "
+                f"column {missing[0]!r}; rerun the study into a new --out"
+            )
         numeric = [c for c, t in types.items() if t in ("REAL", "INTEGER")]
         allowed = {k: set(info.get(k) or []) for k in ("designs", "gains", "cases")}
         for r in rows:
@@ -269,24 +317,32 @@ class Store:
                 if v is None or (isinstance(v, bool) and c in _BOOL_METRICS):
                     continue
                 if isinstance(v, bool) or not isinstance(v, int | float):
-                    raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: {c} "
-                                     f"holds {v!r} where a number belongs")
+                    raise StudyError(
+                        f"{self.path}: not as heli-mj wrote it: run {rid}: {c} "
+                        f"holds {v!r} where a number belongs"
+                    )
             for key, col in (("designs", "design"), ("gains", "gains"), ("cases", "case")):
                 if allowed[key] and r.get(col) not in allowed[key]:
-                    raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: "
-                                     f"{col} {r.get(col)!r} is not one of the study's "
-                                     f"{key} (a row from elsewhere)")
+                    raise StudyError(
+                        f"{self.path}: not as heli-mj wrote it: run {rid}: "
+                        f"{col} {r.get(col)!r} is not one of the study's "
+                        f"{key} (a row from elsewhere)"
+                    )
             try:
                 ok = isinstance(json.loads(r.get("config") or ""), dict)
             except (ValueError, TypeError):
                 ok = False
             if not ok:
-                raise StudyError(f"{self.path}: not as heli-mj wrote it: run {rid}: its "
-                                 "config is not a JSON table")
+                raise StudyError(
+                    f"{self.path}: not as heli-mj wrote it: run {rid}: its "
+                    "config is not a JSON table"
+                )
         planned = info.get("n_runs")
         if isinstance(planned, int) and len(rows) > planned:
-            raise StudyError(f"{self.path}: not as heli-mj wrote it: {len(rows)} runs stored "
-                             f"for a study of {planned} (rows from elsewhere)")
+            raise StudyError(
+                f"{self.path}: not as heli-mj wrote it: {len(rows)} runs stored "
+                f"for a study of {planned} (rows from elsewhere)"
+            )
 
     def insert(self, rows: Sequence[Mapping[str, Any]]) -> int:
         """Store ``rows`` in one transaction; returns how many were new."""
@@ -302,18 +358,23 @@ class Store:
                     self.conn.execute("ROLLBACK")
                 raise
         except sqlite3.OperationalError as exc:  # the machine's failure, not the input's
-            what = ("the disk is full" if "full" in str(exc) else
-                    f"locked by another process for {WRITE_TIMEOUT_S:g} s" if _locked(exc)
-                    else str(exc))
-            raise StudyFailure(f"{self.path}: cannot store {len(values)} finished runs: "
-                               f"{what}; the rows stored before are kept, rerun to "
-                               "resume") from None
+            what = (
+                "the disk is full"
+                if "full" in str(exc)
+                else f"locked by another process for {WRITE_TIMEOUT_S:g} s"
+                if _locked(exc)
+                else str(exc)
+            )
+            raise StudyFailure(
+                f"{self.path}: cannot store {len(values)} finished runs: "
+                f"{what}; the rows stored before are kept, rerun to "
+                "resume"
+            ) from None
         return self.conn.total_changes - before
 
     def rows(self) -> list[dict[str, Any]]:
         """Every stored row, in study order, with booleans restored."""
-        cur = self.conn.execute(f"SELECT * FROM runs ORDER BY {_q('ordinal')}, "
-                                f"{_q('run_id')}")
+        cur = self.conn.execute(f"SELECT * FROM runs ORDER BY {_q('ordinal')}, {_q('run_id')}")
         return self._restore(cur)
 
     def get(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -321,9 +382,10 @@ class Store:
         out: dict[str, dict[str, Any]] = {}
         ids = list(dict.fromkeys(run_ids))
         for i in range(0, len(ids), 500):
-            chunk = ids[i:i + 500]
-            cur = self.conn.execute(f"SELECT * FROM runs WHERE {_q('run_id')} IN "
-                                    f"({', '.join('?' * len(chunk))})", chunk)
+            chunk = ids[i : i + 500]
+            cur = self.conn.execute(
+                f"SELECT * FROM runs WHERE {_q('run_id')} IN ({', '.join('?' * len(chunk))})", chunk
+            )
             out.update((r["run_id"], r) for r in self._restore(cur))
         return out
 

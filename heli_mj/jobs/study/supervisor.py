@@ -66,8 +66,12 @@ def _short(exc: BaseException) -> str:
     return text if len(text) <= 300 else text[:297] + "..."
 
 
-def _child(conn: Any, runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
-           requirements: Sequence[Any], run: Callable[..., dict[str, Any]]) -> None:
+def _child(
+    conn: Any,
+    runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
+    requirements: Sequence[Any],
+    run: Callable[..., dict[str, Any]],
+) -> None:
     """The child: each run with ``run`` (the study's ``run_one``), its row sent as it
     finishes."""
     with contextlib.suppress(OSError):
@@ -126,11 +130,17 @@ def _how_it_ended(code: int | None) -> str:
 
 
 class _Child:
-    def __init__(self, ctx: Any, runs: Sequence[Any], requirements: Sequence[Any],
-                 run: Callable[..., dict[str, Any]]) -> None:
+    def __init__(
+        self,
+        ctx: Any,
+        runs: Sequence[Any],
+        requirements: Sequence[Any],
+        run: Callable[..., dict[str, Any]],
+    ) -> None:
         self.recv, send = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_child, args=(send, list(runs), requirements, run),
-                                daemon=False)
+        self.proc = ctx.Process(
+            target=_child, args=(send, list(runs), requirements, run), daemon=False
+        )
         self.proc.start()
         send.close()
 
@@ -147,11 +157,16 @@ class _Child:
             self.proc.close()
 
 
-def supervised_rows(runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
-                    requirements: Sequence[Any], limit_s: Callable[[Mapping[str, Any]], float],
-                    stop: Callable[[], bool], *, run: Callable[..., dict[str, Any]],
-                    start_method: str = "forkserver", preload: Sequence[str] = ()
-                    ) -> list[tuple[str, dict[str, Any]]]:
+def supervised_rows(
+    runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
+    requirements: Sequence[Any],
+    limit_s: Callable[[Mapping[str, Any]], float],
+    stop: Callable[[], bool],
+    *,
+    run: Callable[..., dict[str, Any]],
+    start_method: str = "forkserver",
+    preload: Sequence[str] = (),
+) -> list[tuple[str, dict[str, Any]]]:
     """``(run_id, row)`` of each of ``runs`` (``(run_id, config, gains, log_dir)``), in
     order, each made by ``run(config, gains, log_dir, requirements)`` (a module-level
     function) in a supervised child (module docstring); ``limit_s(config)`` is a run's
@@ -179,11 +194,15 @@ def supervised_rows(runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None
                 except (EOFError, OSError):
                     ready, msg = False, None
                     child.proc.join(1.0)
-                    failure = (f"the run's process {_how_it_ended(child.proc.exitcode)} "
-                               "(the controller ended it: os._exit, a crash, out of memory?)")
+                    failure = (
+                        f"the run's process {_how_it_ended(child.proc.exitcode)} "
+                        "(the controller ended it: os._exit, a crash, out of memory?)"
+                    )
                 except Exception as exc:  # noqa: BLE001 - a garbled message: a forked writer?
-                    failure = (f"the run's process sent garbage ({type(exc).__name__}; did "
-                               "the controller fork?)")
+                    failure = (
+                        f"the run's process sent garbage ({type(exc).__name__}; did "
+                        "the controller fork?)"
+                    )
                 if msg is not None and msg[0] == "start" and msg[1] == rid:
                     started = time.monotonic()
                     continue
@@ -197,12 +216,16 @@ def supervised_rows(runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None
                 if failure is None and not ready and not child.proc.is_alive():
                     if child.recv.poll(0):  # its last words came while we looked
                         continue
-                    failure = (f"the run's process {_how_it_ended(child.proc.exitcode)} "
-                               "(the controller ended it: os._exit, a crash, out of memory?)")
+                    failure = (
+                        f"the run's process {_how_it_ended(child.proc.exitcode)} "
+                        "(the controller ended it: os._exit, a crash, out of memory?)"
+                    )
                 limit = limit_s(config)
                 if failure is None and time.monotonic() - started > limit:
-                    failure = (f"no result within the run's wall-clock limit of {limit:g} s "
-                               "(a hung controller?); the run was stopped")
+                    failure = (
+                        f"no result within the run's wall-clock limit of {limit:g} s "
+                        "(a hung controller?); the run was stopped"
+                    )
                 if failure is not None:
                     out.append((rid, {"status": "error", "error": failure}))
                     left.pop(0)
