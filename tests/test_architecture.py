@@ -176,3 +176,30 @@ def test_ruff_finds_nothing():
         text=True,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+LINTED = ["heli_mj", "controllers", "tests", "tools", "examples", "setup.py"]
+
+
+def test_ruff_format_changes_nothing():
+    """One layout for every file (ruff format, pyproject's [tool.ruff]): checked here, so
+    that a change that is not formatted fails the README's test command and .ci/run."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "ruff", "format", "--check", "--no-cache", *LINTED],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_type_checker_finds_nothing():
+    """mypy (pyproject's [tool.mypy], run by tools/typecheck.py under the installed package
+    names) finds nothing in heli_mj and heli_mj_controllers."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "typecheck.py")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr
