@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 
 from heli_mj.jobs import paper
-from heli_mj.records import plots, video
+from heli_mj.records import plots
 from heli_mj.records.fault_state import faulty_at
 from heli_mj.records.trajectory import Trajectory
+from heli_mj.records.video import render as video_render
+from heli_mj.records.video.overlay import Overlay
 from heli_mj_controllers.designs import SIGNAL_SHAPES
 from heli_mj_controllers.faults import builtin_scenario
 
@@ -33,7 +35,7 @@ def test_the_rule_on_the_papers_cases():
 
 
 def test_the_video_says_fault_active_at_the_onset_of_a_fault_that_starts_at_zero():
-    text = video._Overlay(640, 480, 12.0)
+    text = Overlay(640, 480, 12.0)
     zeros = np.zeros(2)
     first = text.lines(
         0.0, zeros, zeros, zeros, zeros, faulty=faulty_at(builtin_scenario("case3"), 0.0)
@@ -55,14 +57,16 @@ def test_render_video_passes_the_scenario_to_the_overlay(monkeypatch):
         seen.update(kw)
         raise Stop
 
-    monkeypatch.setattr(video, "_Job", job)
-    monkeypatch.setattr(video, "_qpos_addresses", lambda model: None)
-    monkeypatch.setattr(video, "_frame_qpos", lambda model, traj, rows: None)
-    monkeypatch.setattr(video, "_cheap_floor", lambda model, size: None)
+    monkeypatch.setattr(video_render, "FrameJob", job)
+    monkeypatch.setattr(video_render, "qpos_addresses", lambda model: None)
+    monkeypatch.setattr(video_render, "frame_qpos", lambda model, traj, rows: None)
+    monkeypatch.setattr(video_render, "cheap_floor", lambda model, size: None)
     traj = Trajectory.empty(200, signals=SIGNAL_SHAPES)  # all zero: no recorded fault
-    model = video.mujoco.MjModel.from_xml_string("<mujoco/>")
+    model = video_render.mujoco.MjModel.from_xml_string("<mujoco/>")
     with pytest.raises(Stop):
-        video.render_video(model, traj, "unused.mp4", camera=-1, scenario=builtin_scenario("case3"))
+        video_render.render_video(
+            model, traj, "unused.mp4", camera=-1, scenario=builtin_scenario("case3")
+        )
     assert "fault active" in "".join(s for s, _ in seen["lines"][0][0])
 
 

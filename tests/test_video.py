@@ -20,6 +20,11 @@ from PIL import Image  # noqa: E402
 from heli_mj.records import video  # noqa: E402
 from heli_mj.records.trajectory import Trajectory  # noqa: E402
 from heli_mj.records.video import RenderError, VideoInfo, ensure_gl, render_video  # noqa: E402
+from heli_mj.records.video import encoder as video_encoder  # noqa: E402
+from heli_mj.records.video import gl as video_gl  # noqa: E402
+from heli_mj.records.video import overlay as video_overlay  # noqa: E402
+from heli_mj.records.video import scene as video_scene  # noqa: E402
+from heli_mj.records.video import workers as video_workers  # noqa: E402
 
 FPS = 30
 W, H = 640, 480
@@ -149,7 +154,7 @@ def test_frame_count_follows_duration() -> None:
     ):
         traj = Trajectory.empty(n)
         traj.t[:] = np.arange(n) * dt
-        times, rows = video._frame_rows(traj, fps)
+        times, rows = video_scene.frame_rows(traj, fps)
         assert len(times) == len(rows) == expected
         np.testing.assert_allclose(times, np.arange(expected) / fps)
         # nearest row to each frame time
@@ -230,7 +235,7 @@ def test_ensure_gl_error_is_one_line(monkeypatch: pytest.MonkeyPatch, tmp_path: 
         raise mujoco.FatalError("gladLoadGL error\nsecond line of a long story")
 
     monkeypatch.setattr(mujoco, "Renderer", broken)
-    monkeypatch.setattr(video, "_loaded_backend", lambda: None)
+    monkeypatch.setattr(video_gl, "_loaded_backend", lambda: None)
     monkeypatch.setenv("MUJOCO_GL", "egl")
     with pytest.raises(RenderError) as err:
         ensure_gl()
@@ -243,7 +248,7 @@ def test_ensure_gl_error_is_one_line(monkeypatch: pytest.MonkeyPatch, tmp_path: 
     with pytest.raises(RenderError, match="libosmesa6"):
         ensure_gl()
     # MuJoCo imported before MUJOCO_GL was set: say so, not "install EGL".
-    monkeypatch.setattr(video, "_loaded_backend", lambda: "glfw")
+    monkeypatch.setattr(video_gl, "_loaded_backend", lambda: "glfw")
     monkeypatch.setenv("MUJOCO_GL", "egl")
     with pytest.raises(RenderError, match="before the first 'import mujoco'") as err:
         ensure_gl()
@@ -294,14 +299,14 @@ def test_workers_make_the_same_video(gl: None, model: mujoco.MjModel, tmp_path: 
 
 
 def test_auto_workers(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(video, "_cores", lambda: 2)
-    assert video._auto_workers(600) == 1  # two cores: render here, encode in a thread
-    monkeypatch.setattr(video, "_cores", lambda: 4)
-    assert video._auto_workers(60) == 1  # too short to pay for a process
-    assert video._auto_workers(200) == 2
-    assert video._auto_workers(600) == 3  # a core left for the encoder
-    monkeypatch.setattr(video, "_cores", lambda: 16)
-    assert video._auto_workers(6000) == 4
+    monkeypatch.setattr(video_workers, "_cores", lambda: 2)
+    assert video_workers.auto_workers(600) == 1  # two cores: render here, encode in a thread
+    monkeypatch.setattr(video_workers, "_cores", lambda: 4)
+    assert video_workers.auto_workers(60) == 1  # too short to pay for a process
+    assert video_workers.auto_workers(200) == 2
+    assert video_workers.auto_workers(600) == 3  # a core left for the encoder
+    monkeypatch.setattr(video_workers, "_cores", lambda: 16)
+    assert video_workers.auto_workers(6000) == 4
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -400,7 +405,7 @@ def test_workers_die_with_their_parent(gl: None, tmp_path: Path) -> None:
 
 
 def test_overlay_shows_command_fault_and_applied_input() -> None:
-    text = video._Overlay(W, H, 12.0)
+    text = video_overlay.Overlay(W, H, 12.0)
     lines = text.lines(
         10.0,
         np.array([-9.0, 3.2]),
@@ -466,13 +471,13 @@ def test_a_full_disk_after_the_last_frame_ends_the_render(
                 raise OSError(errno.ENOSPC, "No space left on device")
             self._c.close()
 
-    real_init = video._Encoder.__init__
+    real_init = video_encoder.Encoder.__init__
 
     def init(self, *a, **kw) -> None:
         real_init(self, *a, **kw)
         self.container = FullOnClose(self.container)
 
-    monkeypatch.setattr(video._Encoder, "__init__", init)
+    monkeypatch.setattr(video_encoder.Encoder, "__init__", init)
     raised: list[BaseException] = []
 
     def render() -> None:

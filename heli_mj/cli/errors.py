@@ -38,7 +38,7 @@ _USAGE = {
 _FAILURE = {
     "heli_mj.jobs.study.spec.StudyFailure": "heli-mj: error: ",
     "heli_mj_controllers.synthesis.SynthesisError": "heli-mj: synthesis failed: ",
-    "heli_mj.records.video.RenderError": "heli-mj: error: ",
+    "heli_mj.records.video.gl.RenderError": "heli-mj: error: ",
 }
 
 
