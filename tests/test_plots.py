@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 from heli_mj.records import plots
+from heli_mj.records.figures import pyplot
 from heli_mj.records.plots import FaultMarker
 from heli_mj.records.trajectory import Trajectory
 from heli_mj_controllers.faults import FaultComponent, Scenario, builtin_scenario
@@ -181,7 +182,7 @@ def test_a_run_with_a_travel_reference_gets_a_travel_figure(
     assert sorted(files) == ["angles", "efforts", "fault_estimates", "travel"]
     not_blank(files["travel"])
     made: list = []
-    monkeypatch.setattr(plots, "_save", lambda fig, path: made.append(fig) or Path(path))
+    monkeypatch.setattr(plots, "save_png", lambda fig, path: made.append(fig) or Path(path))
     plots.plot_travel({"mujoco": traj}, tmp_path / "t.png")
     top, bottom = made[0].axes[:2]
     lines = {line.get_label(): line for line in top.get_lines()}
@@ -192,7 +193,7 @@ def test_a_run_with_a_travel_reference_gets_a_travel_figure(
     )
     err = np.degrees(traj.x[:, 4] - traj.r[:, 4])
     np.testing.assert_allclose(min(bottom.get_lines()[0].get_ydata()), err.min(), atol=1e-9)
-    plots.plt.close(made[0])
+    pyplot().close(made[0])
 
 
 @pytest.fixture
@@ -204,10 +205,10 @@ def figures(monkeypatch: pytest.MonkeyPatch) -> list:
         made.append(fig)
         return Path(path)
 
-    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(plots, "save_png", keep)
     yield made
     for fig in made:
-        plots.plt.close(fig)
+        pyplot().close(fig)
 
 
 def legend_texts(fig) -> list[str]:
@@ -327,8 +328,8 @@ def test_a_fault_touching_zero_is_not_ended() -> None:
 def test_a_plot_that_fails_midway_leaves_nothing_under_its_final_name(
     tmp_path: Path, monkeypatch
 ) -> None:
-    """Issue 18: ``plots._save`` wrote the PNG in place, so a failure (a full disk, a kill)
-    left a partial file under the final name. Now it writes a temporary name and renames."""
+    """Issue 18: ``plots._save`` (now ``figures.save_png``) wrote the PNG in place, so a
+    failure (a full disk, a kill) left a partial file under the final name. Now it writes a temporary name and renames."""
     from matplotlib.figure import Figure
 
     def broken(self, fname, **kw):

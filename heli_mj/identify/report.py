@@ -209,11 +209,9 @@ def overlay_figure(
 ) -> Path:
     """Measured against simulated angles: one column per experiment ``(set, source, t,
     measured, simulated)``, one row per DOF, deg."""
-    import matplotlib
+    from heli_mj.records.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     cols = max(1, len(sets))
     fig, axes = plt.subplots(3, cols, figsize=(4.0 * cols + 1.0, 7.0), squeeze=False, sharex="col")
     for j, (set_name, source, t, meas, sim) in enumerate(sets):

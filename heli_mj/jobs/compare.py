@@ -10,19 +10,16 @@ distribution, soft stops, and any mismatch option that is switched on).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from heli_mj.jobs.experiment import RunConfig, resolve_case, resolve_gains, run_experiment  # noqa: E402
-from heli_mj.records.files import atomic_file, atomic_write  # noqa: E402
-from heli_mj.records.trajectory import Trajectory  # noqa: E402
+from heli_mj.jobs.experiment import RunConfig, resolve_case, resolve_gains, run_experiment
+from heli_mj.records.figures import pyplot
+from heli_mj.records.files import atomic_file, atomic_write
+from heli_mj.records.trajectory import Trajectory
 
 SIGNALS = (
     ("elevation", "deg", lambda tr: np.degrees(tr.x[:, 0])),
@@ -35,10 +32,20 @@ SIGNALS = (
 )
 
 
-def residuals(mj: Trajectory, an: Trajectory) -> list[dict[str, float | str]]:
+class Residual(TypedDict):
+    """One row of the residual table (``compare.json``'s ``residuals``); None: no signal."""
+
+    signal: str
+    unit: str
+    rms: float | None
+    max: float | None
+    analytic_rms: float | None
+
+
+def residuals(mj: Trajectory, an: Trajectory) -> list[Residual]:
     """RMS and max |MuJoCo - analytic| of each signal over the rows both runs have."""
     n = min(mj.n, an.n)
-    rows = []
+    rows: list[Residual] = []
     for name, unit, get in SIGNALS:
         a, b = get(mj)[:n], get(an)[:n]
         if not (np.isfinite(a).any() and np.isfinite(b).any()):
@@ -65,7 +72,7 @@ def _cell(value: float | None, width: int) -> str:
     return f"{'-':>{width}}" if value is None else f"{value:>{width}.4g}"
 
 
-def residual_lines(rows: list[dict[str, float | str | None]]) -> list[str]:
+def residual_lines(rows: Sequence[Residual]) -> list[str]:
     """The residual table as printed by ``heli-mj compare``."""
     lines = [f"{'signal':<12} {'unit':<4} {'RMS resid':>10} {'max resid':>10} {'RMS analytic':>13}"]
     for r in rows:
@@ -77,6 +84,7 @@ def residual_lines(rows: list[dict[str, float | str | None]]) -> list[str]:
 
 
 def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path:
+    plt = pyplot()
     rows = (len(SIGNALS) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(11, 2.5 * rows), sharex=True)
     n = min(mj.n, an.n)

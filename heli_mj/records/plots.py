@@ -24,33 +24,44 @@ nonzero and zero again (:func:`markers_from_faults`).
 Drawing is kept cheap (a run has 20 000 rows per signal): every line is reduced to
 the minimum and maximum of each of about 1000 bins (:func:`envelope`, so no spike is
 lost at the figure's resolution), the layout is fixed rather than computed
-(``tight_layout`` drew every figure twice), and Matplotlib runs with the Agg backend.
+(``tight_layout`` drew every figure twice), and Matplotlib runs with the Agg backend: that
+scaffold is :mod:`heli_mj.records.figures`, the markers :mod:`heli_mj.records.fault_markers`.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+from heli_mj.records.fault_markers import (
+    FaultMarker,
+    fault_markers,
+    markers_from_faults,
+    run_markers,
+)
+from heli_mj.records.fault_state import fault_episodes
+from heli_mj.records.figures import (
+    BINS,
+    STOP_STYLE,
+    LineStyle,
+    draw_markers,
+    envelope,
+    new_figure,
+    plot_envelope,
+    save_png,
+    side_legend,
+)
+from heli_mj.records.trajectory import MOTORS, Trajectory
+from heli_mj_controllers.params import NOMINAL, HeliParams
 
-from heli_mj.records.fault_state import fault_episodes  # noqa: E402
-from heli_mj.records.files import atomic_file  # noqa: E402
-from heli_mj.records.trajectory import MOTORS, Trajectory  # noqa: E402
-from heli_mj_controllers.params import NOMINAL, HeliParams  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = [
+    "BINS",
     "FaultMarker",
     "envelope",
     "fault_episodes",
@@ -60,278 +71,28 @@ __all__ = [
     "plot_efforts",
     "plot_fault_estimates",
     "plot_run",
+    "plot_travel",
 ]
 
-STYLES = {
-    "nominal": dict(color="tab:gray", ls=":"),
-    "separated": dict(color="tab:orange", ls="--"),
-    "integrated": dict(color="tab:blue", ls="-"),
-    "analytic": dict(color="tab:gray", ls="--"),
-    "mujoco": dict(color="tab:blue", ls="-"),
+STYLES: dict[str, LineStyle] = {
+    "nominal": LineStyle(color="tab:gray", ls=":"),
+    "separated": LineStyle(color="tab:orange", ls="--"),
+    "integrated": LineStyle(color="tab:blue", ls="-"),
+    "analytic": LineStyle(color="tab:gray", ls="--"),
+    "mujoco": LineStyle(color="tab:blue", ls="-"),
 }
-BINS = 1000
-"""Bins per line for :func:`envelope`: more than the pixel columns of any panel here."""
-DPI = 100
 ZOOM_FROM_S = 5.0
 """Default start of the zoom on the settled part (the paper's metrics start there)."""
 
-_MARKER_STYLE = {
-    "onset": dict(color="tab:red", ls="--", lw=0.9),
-    "switch": dict(color="tab:purple", ls=":", lw=1.1),
-    "end": dict(color="tab:green", ls="-.", lw=0.9),
-}
-_STOP_STYLE = dict(color="k", lw=0.7, ls="-.", alpha=0.55)
 
-
-def _style(label: str, i: int) -> dict:
+def _style(label: str, i: int) -> LineStyle:
     for key, style in STYLES.items():
         if label.startswith(key):
             return style
-    return dict(color=f"C{i}", ls="-")
+    return LineStyle(color=f"C{i}", ls="-")
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def envelope(t: np.ndarray, y: np.ndarray, bins: int = BINS) -> tuple[np.ndarray, np.ndarray]:
-    """Reduce a long series for drawing: the minimum and the maximum of each bin.
-
-    The samples are cut into ``bins`` runs of consecutive indices (lengths differing by
-    at most one); each run keeps its smallest and largest value, in time order, so the
-    drawn line covers exactly the range the full series covers in that run and a
-    one-sample spike survives. NaN is ignored unless a whole run is NaN (then it stays,
-    and the line has a gap there).
-
-    Args:
-        t: Times, shape ``(n,)``.
-        y: Values, shape ``(n,)``.
-        bins: Number of runs; series of at most ``2 * bins`` samples are returned whole.
-
-    Returns:
-        ``(t, y)`` of at most ``2 * bins`` samples, a subsequence of the input.
-    """
-    t, y = np.asarray(t), np.asarray(y)
-    n = y.shape[0]
-    if t.shape != y.shape or y.ndim != 1:
-        raise ValueError(f"t and y: expected the same shape (n,), found {t.shape} and {y.shape}")
-    if n <= 2 * bins:
-        return t, y
-    edges = np.linspace(0, n, bins + 1).astype(np.int64)
-    width = int(np.max(np.diff(edges)))
-    idx = edges[:-1, None] + np.arange(width)[None, :]
-    inside = idx < edges[1:, None]
-    idx = np.minimum(idx, n - 1)
-    values = y[idx]
-    nan = np.isnan(values) | ~inside
-    lo = np.argmin(np.where(nan, np.inf, values), axis=1)
-    hi = np.argmax(np.where(nan, -np.inf, values), axis=1)
-    rows = np.arange(bins)
-    picks = np.sort(np.column_stack([idx[rows, lo], idx[rows, hi]]), axis=1).ravel()
-    return t[picks], y[picks]
-
-
-@dataclass(frozen=True)
-class FaultMarker:
-    """A moment where the fault state of one or more motors changes.
-
-    Attributes:
-        t: Time, s.
-        kind: ``"onset"`` (a healthy motor becomes faulty), ``"switch"`` (a faulty
-            motor's fault changes: one component ends or starts while another is
-            active) or ``"end"`` (a faulty motor becomes healthy).
-        motors: The motors concerned, ``("front",)``, ``("back",)`` or both.
-    """
-
-    t: float
-    kind: str
-    motors: tuple[str, ...]
-
-    @property
-    def label(self) -> str:
-        return f"fault {self.kind}"
-
-
-def _group(events: list[tuple[float, str, int]]) -> list[FaultMarker]:
-    """``(t, kind, motor)`` events -> markers, one per time and kind, motors in order."""
-    grouped: dict[tuple[float, str], set[int]] = {}
-    for t, kind, motor in events:
-        grouped.setdefault((round(t, 9), kind), set()).add(motor)
-    order = {"end": 0, "switch": 1, "onset": 2}
-    return [
-        FaultMarker(t, kind, tuple(MOTORS[m] for m in sorted(motors)))
-        for (t, kind), motors in sorted(grouped.items(), key=lambda kv: (kv[0][0], order[kv[0][1]]))
-    ]
-
-
-def fault_markers(scenario: Any, t_end: float = math.inf) -> list[FaultMarker]:
-    """Onsets, switches and ends of the scenario's faults before ``t_end``.
-
-    A boundary of a component (its onset, or a finite end) on a motor is an onset if
-    the motor was healthy just before and is faulty from then on, an end if the
-    reverse, and a switch if it is faulty on both sides (case 2's front fault turns
-    from a drift into an oscillation at 10 s). Boundaries at or after ``t_end`` (the
-    end of the run) are left out.
-    """
-    events = []
-    for m in range(len(MOTORS)):
-        comps = [c for c in scenario.components if c.motor == m]
-        times = sorted({c.onset for c in comps} | {c.end for c in comps if math.isfinite(c.end)})
-        for b in times:
-            if b >= t_end:
-                continue
-            before = any(c.onset < b <= c.end for c in comps)
-            after = any(c.onset <= b < c.end for c in comps)
-            if after and not before:
-                events.append((b, "onset", m))
-            elif before and not after:
-                events.append((b, "end", m))
-            elif before and after:
-                events.append((b, "switch", m))
-    return _group(events)
-
-
-def markers_from_faults(
-    t: np.ndarray, fa: np.ndarray, tol: float = 1e-9, min_gap_s: float = 0.1
-) -> list[FaultMarker]:
-    """Onsets and ends of a recorded actuator fault ``fa`` (n, 2): where ``|fa| > tol``
-    starts and stops.
-
-    A fault that only touches zero (case 3's back fault ``sin(t/2) + sin(t)/2`` has a
-    double zero at ``2 pi``) is not ended: healthy stretches shorter than ``min_gap_s``
-    between faulty ones are taken as faulty. Without the scenario a switch (one fault
-    turning into another) cannot be told from the fault's own course, so there are none.
-    """
-    events = []
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    short = max(1, int(round(min_gap_s / dt))) if dt > 0 else 1
-    for m in range(fa.shape[1]):
-        active = np.abs(np.nan_to_num(fa[:, m])) > tol
-        change = np.flatnonzero(np.diff(active.astype(np.int8))) + 1
-        bounds = [0, *change.tolist(), active.size]
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            if not active[a] and a > 0 and b < active.size and b - a < short:
-                active[a:b] = True  # a brief touch of zero inside a fault
-        change = np.flatnonzero(np.diff(active.astype(np.int8))) + 1
-        if active.size and active[0]:
-            events.append((float(t[0]), "onset", m))
-        for k in change:
-            events.append((float(t[k]), "onset" if active[k] else "end", m))
-    return _group(events)
-
-
-def _markers(traj: Trajectory, scenario: Any | None) -> list[FaultMarker]:
-    if scenario is not None:
-        t_end = float(traj.t[-1] + (traj.dt if traj.n > 1 else 0.0))
-        return fault_markers(scenario, t_end)
-    return markers_from_faults(traj.t, traj.fa)
-
-
-# --------------------------------------------------------------------------- drawing
-
-
-def _line(ax: Axes, t: np.ndarray, y: np.ndarray, **kw: Any) -> Line2D:
-    td, yd = envelope(t, y)
-    return ax.plot(td, yd, **kw)[0]
-
-
-def _draw_markers(
-    axes: Sequence[Axes], markers: list[FaultMarker], t_from: float = -math.inf
-) -> list[Line2D]:
-    """Vertical lines for the markers on every axis; one legend entry per kind, with the
-    times and motors (``fault onset: 0 s front, back``)."""
-    lines: dict[str, Line2D] = {}
-    said: dict[str, list[str]] = {}
-    for mk in markers:
-        if mk.t < t_from:
-            continue
-        for ax in axes:
-            lines.setdefault(mk.kind, ax.axvline(mk.t, **_MARKER_STYLE[mk.kind]))
-        said.setdefault(mk.kind, []).append(f"{mk.t:.4g} s {', '.join(mk.motors)}")
-    for kind, line in lines.items():
-        times = said[kind][:3] + (["..."] if len(said[kind]) > 3 else [])
-        line.set_label(f"fault {kind}: " + "\n    ".join(times))
-    return [lines[k] for k in ("onset", "switch", "end") if k in lines]
-
-
-def _figure(
-    rows: int,
-    *,
-    width: float = 10.0,
-    height: float = 6.0,
-    height_ratios: Sequence[float] | None = None,
-    side: Sequence[tuple[int, int]] = (),
-) -> tuple[Figure, list[Axes], list[Axes]]:
-    """A figure with fixed margins and a column on the right for the legend.
-
-    ``rows`` panels on the left share their time axis; ``side`` adds a narrower
-    column of panels spanning the given ``(first, end)`` rows (sharing their own).
-
-    Returns:
-        The figure, the left panels and the side panels.
-    """
-    fig = plt.figure(figsize=(width, height), dpi=DPI)
-    grid = fig.add_gridspec(
-        rows,
-        2 if side else 1,
-        left=0.08,
-        right=0.76,
-        top=0.91,
-        bottom=0.085,
-        hspace=0.32,
-        wspace=0.22,
-        height_ratios=height_ratios,
-        width_ratios=[2.3, 1.0] if side else None,
-    )
-    columns: list[list[Axes]] = []
-    for col, spans in enumerate(([(r, r + 1) for r in range(rows)], list(side))):
-        panels: list[Axes] = []
-        for first, end in spans:
-            ax = fig.add_subplot(grid[first:end, col], sharex=panels[0] if panels else None)
-            # Few ticks: each one is a handful of artists, and ticks are most of a
-            # figure's cost.
-            ax.xaxis.set_major_locator(MaxNLocator(5 if col == 0 else 4))
-            ax.yaxis.set_major_locator(MaxNLocator(5 if col == 0 else 4))
-            ax.grid(alpha=0.3)
-            panels.append(ax)
-        for ax in panels[:-1]:
-            ax.tick_params(labelbottom=False)
-        if panels:
-            panels[-1].set_xlabel("time (s)")
-        columns.append(panels)
-    return fig, columns[0], columns[1]
-
-
-def _legend(fig: Figure, handles: list[Any], title: str | None = None) -> None:
-    """The figure's legend in the right-hand column (it never covers data)."""
-    seen: dict[str, Any] = {}
-    for h in handles:
-        label = h.get_label()
-        if label and not label.startswith("_"):
-            seen.setdefault(label, h)
-    fig.legend(
-        list(seen.values()),
-        list(seen),
-        loc="upper left",
-        bbox_to_anchor=(0.775, 0.91),
-        fontsize=8,
-        frameon=False,
-        title=title,
-        title_fontsize=8,
-        alignment="left",
-    )
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # zlib level 1: a third faster than the default 6, files 6-11 % larger. Written under
-    # a temporary name and renamed, so no partial PNG ever sits under the final name.
-    try:
-        with atomic_file(path) as f:
-            fig.savefig(f, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
-    finally:
-        plt.close(fig)
-    return path
 
 
 def _padded(
@@ -410,25 +171,27 @@ def plot_angles(
         zoom_from = float(zoom_from)
     names = ("elevation", "pitch")
     if ref_label:  # the angles, then their differences; zoomed: the differences
-        fig, left, side = _figure(
+        fig, left, side = new_figure(
             3,
             height=7.5,
             height_ratios=[3.0, 3.0, 2.2],
             side=[(0, 3)] if zoom_from is not None else [],
         )
     else:
-        fig, left, side = _figure(2, side=[(0, 1), (1, 2)] if zoom_from is not None else [])
+        fig, left, side = new_figure(2, side=[(0, 1), (1, 2)] if zoom_from is not None else [])
     limits = (params.elev_limit_deg, params.pitch_limit_deg)
     handles: list[Any] = []
-    marks = _markers(first, scenario) if markers else []
+    marks = run_markers(first, scenario) if markers else []
     for idx, (name, lim, ax) in enumerate(zip(names, limits, left, strict=False)):
         for i, (label, tr) in enumerate(trajs.items()):
             handles.append(
-                _line(ax, tr.t, np.degrees(tr.x[:, idx]), label=label, lw=1.3, **_style(label, i))
+                plot_envelope(
+                    ax, tr.t, np.degrees(tr.x[:, idx]), label=label, lw=1.3, **_style(label, i)
+                )
             )
             if np.any(tr.r[:, idx] != 0.0):
                 handles.append(
-                    _line(
+                    plot_envelope(
                         ax,
                         tr.t,
                         np.degrees(tr.r[:, idx]),
@@ -439,12 +202,12 @@ def plot_angles(
                     )
                 )
         for sign in (-1, 1):
-            stop = ax.axhline(sign * lim, **_STOP_STYLE)
+            stop = ax.axhline(sign * lim, **STOP_STYLE)
         stop.set_label(f"mechanical stops\n(elevation ±{limits[0]:g}°, pitch ±{limits[1]:g}°)")
         handles.append(stop)
         ax.axhline(0.0, color="k", lw=0.4, alpha=0.4)
         ax.set_ylabel(f"{name} (deg)")
-    series = []  # the differences, for the zoom
+    series: list[tuple[str, LineStyle, np.ndarray, np.ndarray]] = []  # the differences, zoomed
     if ref_label:
         ref = trajs[ref_label]
         for idx, name in enumerate(names):
@@ -452,15 +215,15 @@ def plot_angles(
                 if label == ref_label:
                     continue
                 diff = np.degrees(tr.x[:, idx] - _on(tr.t, ref, ref.x[:, idx]))
-                style = dict(color=_ANGLE_COLOURS[idx], ls=_style(label, i)["ls"])
+                style = LineStyle(color=_ANGLE_COLOURS[idx], ls=_style(label, i)["ls"])
                 text = f"{name}: {label} − {ref_label}"
-                handles.append(_line(left[2], tr.t, diff, lw=1.0, label=text, **style))
+                handles.append(plot_envelope(left[2], tr.t, diff, lw=1.0, label=text, **style))
                 series.append((text, style, tr.t, diff))
         left[2].axhline(0.0, color="k", lw=0.4, alpha=0.4)
         left[2].set_ylabel("difference (deg)", fontsize=9)
-        if side:
+        if side and zoom_from is not None:
             _zoom(side[0], series, zoom_from, marks, "difference")
-    elif side:
+    elif side and zoom_from is not None:
         for idx, name in enumerate(names):
             rows = [
                 (label, _style(label, i), tr.t, np.degrees(tr.x[:, idx]))
@@ -468,10 +231,10 @@ def plot_angles(
             ]
             _zoom(side[idx], rows, zoom_from, marks, name)
     if marks:
-        handles += _draw_markers(left, marks)
+        handles += draw_markers(left, marks)
     fig.suptitle(title or "Angle response (dash-dot: mechanical stops)", fontsize=11)
-    _legend(fig, handles)
-    return _save(fig, path)
+    side_legend(fig, handles)
+    return save_png(fig, path)
 
 
 _ANGLE_COLOURS = ("tab:blue", "tab:orange")
@@ -479,7 +242,7 @@ _ANGLE_COLOURS = ("tab:blue", "tab:orange")
 
 def _zoom(
     ax: Axes,
-    series: list[tuple[str, dict, np.ndarray, np.ndarray]],
+    series: list[tuple[str, LineStyle, np.ndarray, np.ndarray]],
     t_from: float,
     marks: list[FaultMarker],
     caption: str,
@@ -499,14 +262,14 @@ def _zoom(
     peak = max((float(np.nanmax(np.abs(y))) for y in values if np.isfinite(y).any()), default=0.0)
     scale, unit = (1.0, "deg") if peak >= 0.01 else (1e3, "mdeg") if peak >= 1e-3 else (1e6, "µdeg")
     for label, style, t, y in parts:
-        _line(ax, t, y * scale, lw=1.1, label=label, **style)
+        plot_envelope(ax, t, y * scale, lw=1.1, label=label, **style)
     ax.axhline(0.0, color="k", lw=0.4, alpha=0.4)
     span = _padded([y * scale for y in values])
     if span is not None:
         ax.set_ylim(*span)
     ax.ticklabel_format(axis="y", useOffset=False, style="plain")
     if marks:
-        _draw_markers([ax], marks, t_from=t_from)
+        draw_markers([ax], marks, t_from=t_from)
     ax.tick_params(labelsize=8)
     ax.set_ylabel(f"({unit})", fontsize=8, labelpad=2)
     # A text, not set_title: a title's placement measures the axis (0.08 s a panel).
@@ -552,7 +315,7 @@ def plot_efforts(
     u_max = params.u_max if u_max is None else float(u_max)
     detail = len(trajs) == 1 if detail is None else detail
     first = next(iter(trajs.values()))
-    fig, axes, _ = _figure(2)
+    fig, axes, _ = new_figure(2)
     handles: list[Any] = []
     peak = 0.0
     for idx, (ax, name) in enumerate(zip(axes, MOTORS, strict=True)):
@@ -562,7 +325,7 @@ def plot_efforts(
             cmd = tr.u_ctrl[:, idx]
             if detail:
                 handles.append(
-                    _line(
+                    plot_envelope(
                         ax,
                         tr.t,
                         tr.v[:, idx],
@@ -573,7 +336,7 @@ def plot_efforts(
                     )
                 )
                 handles.append(
-                    _line(
+                    plot_envelope(
                         ax,
                         tr.t,
                         cmd,
@@ -584,7 +347,7 @@ def plot_efforts(
                 )
                 if not np.allclose(tr.u0[:, idx], cmd, equal_nan=True):
                     handles.append(
-                        _line(
+                        plot_envelope(
                             ax,
                             tr.t,
                             tr.u0[:, idx],
@@ -595,7 +358,7 @@ def plot_efforts(
                         )
                     )
                 handles.append(
-                    _line(
+                    plot_envelope(
                         ax,
                         tr.t,
                         tr.u[:, idx],
@@ -606,10 +369,12 @@ def plot_efforts(
                 )
             else:
                 handles.append(
-                    _line(ax, tr.t, tr.u[:, idx], lw=1.1, label=f"applied u ({label})", **style)
+                    plot_envelope(
+                        ax, tr.t, tr.u[:, idx], lw=1.1, label=f"applied u ({label})", **style
+                    )
                 )
                 handles.append(
-                    _line(
+                    plot_envelope(
                         ax,
                         tr.t,
                         cmd,
@@ -623,7 +388,7 @@ def plot_efforts(
             finite = cmd[np.isfinite(cmd)]
             peak = max(peak, float(np.abs(finite).max()) if finite.size else 0.0)
         for sign in (-1, 1):
-            limit = ax.axhline(sign * u_max, **_STOP_STYLE)
+            limit = ax.axhline(sign * u_max, **STOP_STYLE)
         limit.set_label(f"saturation ±{u_max:g} V")
         handles.append(limit)
         ax.axhline(0.0, color="k", lw=0.4, alpha=0.4)
@@ -643,10 +408,10 @@ def plot_efforts(
             color="0.35",
         )
     if markers:
-        handles += _draw_markers(axes, _markers(first, scenario))
+        handles += draw_markers(axes, run_markers(first, scenario))
     fig.suptitle(title or "Control effort: command and applied input", fontsize=11)
-    _legend(fig, handles)
-    return _save(fig, path)
+    side_legend(fig, handles)
+    return save_png(fig, path)
 
 
 def plot_fault_estimates(
@@ -667,11 +432,11 @@ def plot_fault_estimates(
         markers: Draw fault markers.
     """
     first = next(iter(trajs.values()))
-    fig, axes, _ = _figure(2)
+    fig, axes, _ = new_figure(2)
     handles: list[Any] = []
     for idx, (ax, name) in enumerate(zip(axes, MOTORS, strict=True)):
         handles.append(
-            _line(
+            plot_envelope(
                 ax,
                 first.t,
                 first.fa[:, idx],
@@ -685,7 +450,7 @@ def plot_fault_estimates(
             style = _style(label, i)
             suffix = "" if len(trajs) == 1 else f" ({label})"
             handles.append(
-                _line(
+                plot_envelope(
                     ax,
                     tr.t,
                     tr.f0[:, idx],
@@ -696,7 +461,9 @@ def plot_fault_estimates(
                 )
             )
             handles.append(
-                _line(ax, tr.t, tr.fhat[:, idx], lw=1.1, label="estimate f_hat" + suffix, **style)
+                plot_envelope(
+                    ax, tr.t, tr.fhat[:, idx], lw=1.1, label="estimate f_hat" + suffix, **style
+                )
             )
         ax.set_ylabel(f"{name} motor (V)")
         _focus(
@@ -707,10 +474,10 @@ def plot_fault_estimates(
             [first.t] + [tr.t for tr in trajs.values()] * 2,
         )
     if markers:
-        handles += _draw_markers(axes, _markers(first, scenario))
+        handles += draw_markers(axes, run_markers(first, scenario))
     fig.suptitle(title or "Fault estimation: composite fault f0 and estimate f_hat", fontsize=11)
-    _legend(fig, handles)
-    return _save(fig, path)
+    side_legend(fig, handles)
+    return save_png(fig, path)
 
 
 def plot_travel(
@@ -731,9 +498,9 @@ def plot_travel(
         markers: Draw fault markers.
     """
     first = next(iter(trajs.values()))
-    fig, axes, _ = _figure(2, height_ratios=[3.0, 2.0])
+    fig, axes, _ = new_figure(2, height_ratios=[3.0, 2.0])
     handles: list[Any] = [
-        _line(
+        plot_envelope(
             axes[0],
             first.t,
             np.degrees(first.r[:, 4]),
@@ -745,16 +512,18 @@ def plot_travel(
     ]
     for i, (label, tr) in enumerate(trajs.items()):
         style = _style(label, i)
-        handles.append(_line(axes[0], tr.t, np.degrees(tr.x[:, 4]), lw=1.3, label=label, **style))
-        _line(axes[1], tr.t, np.degrees(tr.x[:, 4] - tr.r[:, 4]), lw=1.0, **style)
+        handles.append(
+            plot_envelope(axes[0], tr.t, np.degrees(tr.x[:, 4]), lw=1.3, label=label, **style)
+        )
+        plot_envelope(axes[1], tr.t, np.degrees(tr.x[:, 4] - tr.r[:, 4]), lw=1.0, **style)
     axes[0].set_ylabel("travel (deg)")
     axes[1].axhline(0.0, color="k", lw=0.4, alpha=0.4)
     axes[1].set_ylabel("travel error (deg)")
     if markers:
-        handles += _draw_markers(axes, _markers(first, scenario))
+        handles += draw_markers(axes, run_markers(first, scenario))
     fig.suptitle(title or "Travel against its reference", fontsize=11)
-    _legend(fig, handles)
-    return _save(fig, path)
+    side_legend(fig, handles)
+    return save_png(fig, path)
 
 
 def _focus(ax: Axes, series: list[np.ndarray], times: list[np.ndarray], after: float = 1.0) -> None:

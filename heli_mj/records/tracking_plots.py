@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from heli_mj.records.figures import pyplot
 from heli_mj.records.files import atomic_file
 from heli_mj.records.trajectory import Trajectory
 
@@ -19,11 +20,7 @@ def lab_figure(
 ) -> Path:
     """Left: elevation and travel of each design against the reference (one case, one
     plant); right: RMS travel and elevation error per design and fault case, both plants."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig = plt.figure(figsize=(13, 7.5))
     grid = fig.add_gridspec(2, 2, width_ratios=(1.35, 1.0))
     ax_e, ax_l = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0])
