@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from heli_mj.records.trajectory import MOTORS, Trajectory
+
+if TYPE_CHECKING:
+    from heli_mj_controllers.faults import Scenario
 
 __all__ = ["FaultMarker", "fault_markers", "markers_from_faults", "run_markers"]
 
@@ -51,7 +54,7 @@ def _group(events: list[tuple[float, str, int]]) -> list[FaultMarker]:
     ]
 
 
-def fault_markers(scenario: Any, t_end: float = math.inf) -> list[FaultMarker]:
+def fault_markers(scenario: Scenario, t_end: float = math.inf) -> list[FaultMarker]:
     """Onsets, switches and ends of the scenario's faults before ``t_end``.
 
     A boundary of a component (its onset, or a finite end) on a motor is an onset if
@@ -107,7 +110,7 @@ def markers_from_faults(
     return _group(events)
 
 
-def run_markers(traj: Trajectory, scenario: Any | None) -> list[FaultMarker]:
+def run_markers(traj: Trajectory, scenario: Scenario | None) -> list[FaultMarker]:
     """The markers of ``traj``: from ``scenario`` up to the run's end, else from its recorded fault."""
     if scenario is not None:
         t_end = float(traj.t[-1] + (traj.dt if traj.n > 1 else 0.0))

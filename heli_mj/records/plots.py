@@ -60,6 +60,8 @@ from heli_mj_controllers.params import NOMINAL, HeliParams
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from heli_mj_controllers.faults import Scenario
+
 __all__ = [
     "BINS",
     "FaultMarker",
@@ -139,7 +141,7 @@ def plot_angles(
     title: str = "",
     params: HeliParams = NOMINAL,
     *,
-    scenario: Any | None = None,
+    scenario: Scenario | None = None,
     markers: bool = True,
     zoom_from: float | str | None = "auto",
     residual: str | bool | None = None,
@@ -290,7 +292,7 @@ def plot_efforts(
     title: str = "",
     params: HeliParams = NOMINAL,
     *,
-    scenario: Any | None = None,
+    scenario: Scenario | None = None,
     markers: bool = True,
     u_max: float | None = None,
     detail: bool | None = None,
@@ -419,7 +421,7 @@ def plot_fault_estimates(
     path: Path,
     title: str = "",
     *,
-    scenario: Any | None = None,
+    scenario: Scenario | None = None,
     markers: bool = True,
 ) -> Path:
     """Composite fault ``f0 = u - u0`` and its estimate ``f_hat`` per motor (Figs. 5, 7).
@@ -485,7 +487,7 @@ def plot_travel(
     path: Path,
     title: str = "",
     *,
-    scenario: Any | None = None,
+    scenario: Scenario | None = None,
     markers: bool = True,
 ) -> Path:
     """Travel and its reference (deg), and the travel error ``travel - reference``.
@@ -562,7 +564,7 @@ def plot_run(
     label: str,
     title: str = "",
     *,
-    scenario: Any | None = None,
+    scenario: Scenario | None = None,
     u_max: float | None = None,
     params: HeliParams = NOMINAL,
     zoom_from: float | None = None,

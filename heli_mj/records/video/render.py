@@ -11,7 +11,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import av
 import mujoco
@@ -27,6 +27,9 @@ from .frames import FrameJob
 from .overlay import Overlay
 from .scene import cheap_floor, frame_qpos, frame_rows, qpos_addresses
 from .workers import LocalFrames, WorkerFrames, auto_workers
+
+if TYPE_CHECKING:
+    from heli_mj_controllers.faults import Scenario
 
 __all__ = ["StopRequested", "VideoInfo", "render_video"]
 
@@ -76,7 +79,7 @@ def render_video(
     workers: int | None = None,
     stop_requested: StopRequested | None = None,
     worker_init: Callable[[], None] | None = None,
-    scenario: Any | None = None,
+    scenario: Scenario | None = None,
 ) -> VideoInfo:
     """Replay ``traj`` on ``model`` and write an H.264 mp4.
 
