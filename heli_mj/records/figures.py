@@ -36,7 +36,9 @@ __all__ = [
     "LineStyle",
     "draw_markers",
     "envelope",
+    "focus_after_transient",
     "new_figure",
+    "padded_limits",
     "plot_envelope",
     "pyplot",
     "save_png",
@@ -221,3 +223,49 @@ def save_png(fig: Figure, path: Path) -> Path:
     finally:
         pyplot().close(fig)
     return path
+
+
+def padded_limits(
+    values: list[np.ndarray], pad: float = 0.15, floor: float = 1e-6
+) -> tuple[float, float] | None:
+    """Limits around the finite values of ``values``, widened by ``pad`` of their span
+    (at least ``floor``); None when there is no finite value."""
+    finite = [v[np.isfinite(v)] for v in values if v.size]
+    finite = [v for v in finite if v.size]
+    if not finite:
+        return None
+    lo, hi = min(float(v.min()) for v in finite), max(float(v.max()) for v in finite)
+    span = max(hi - lo, floor)
+    return lo - pad * span, hi + pad * span
+
+
+def focus_after_transient(
+    ax: Axes, series: list[np.ndarray], times: list[np.ndarray], after: float = 1.0
+) -> None:
+    """Scale the y axis to the signals after the start-up transient (saturation at start
+    can make f0 reach tens of volts for a fraction of a second); say so when clipped."""
+    lo, hi, full_lo, full_hi = np.inf, -np.inf, np.inf, -np.inf
+    for y in series:
+        y = y[np.isfinite(y)] if y.size else y
+        if y.size == 0:
+            continue
+        full_lo, full_hi = min(full_lo, y.min()), max(full_hi, y.max())
+    for y, t in zip(series, times, strict=True):
+        late = y[(t >= after) & np.isfinite(y)]
+        if late.size:
+            lo, hi = min(lo, late.min()), max(hi, late.max())
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return
+    pad = max(0.5, 0.15 * (hi - lo))
+    if full_lo < lo - pad or full_hi > hi + pad:
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.text(
+            0.99,
+            0.03,
+            f"t < {after:g} s transient off scale",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.4",
+        )

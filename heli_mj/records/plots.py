@@ -49,7 +49,9 @@ from heli_mj.records.figures import (
     LineStyle,
     draw_markers,
     envelope,
+    focus_after_transient,
     new_figure,
+    padded_limits,
     plot_envelope,
     save_png,
     side_legend,
@@ -95,18 +97,6 @@ def _style(label: str, i: int) -> LineStyle:
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _padded(
-    values: list[np.ndarray], pad: float = 0.15, floor: float = 1e-6
-) -> tuple[float, float] | None:
-    finite = [v[np.isfinite(v)] for v in values if v.size]
-    finite = [v for v in finite if v.size]
-    if not finite:
-        return None
-    lo, hi = min(float(v.min()) for v in finite), max(float(v.max()) for v in finite)
-    span = max(hi - lo, floor)
-    return lo - pad * span, hi + pad * span
 
 
 def _reference_label(trajs: Mapping[str, Trajectory], residual: str | bool | None) -> str | None:
@@ -266,7 +256,7 @@ def _zoom(
     for label, style, t, y in parts:
         plot_envelope(ax, t, y * scale, lw=1.1, label=label, **style)
     ax.axhline(0.0, color="k", lw=0.4, alpha=0.4)
-    span = _padded([y * scale for y in values])
+    span = padded_limits([y * scale for y in values])
     if span is not None:
         ax.set_ylim(*span)
     ax.ticklabel_format(axis="y", useOffset=False, style="plain")
@@ -468,7 +458,7 @@ def plot_fault_estimates(
                 )
             )
         ax.set_ylabel(f"{name} motor (V)")
-        _focus(
+        focus_after_transient(
             ax,
             [first.fa[:, idx]]
             + [tr.f0[:, idx] for tr in trajs.values()]
@@ -526,36 +516,6 @@ def plot_travel(
     fig.suptitle(title or "Travel against its reference", fontsize=11)
     side_legend(fig, handles)
     return save_png(fig, path)
-
-
-def _focus(ax: Axes, series: list[np.ndarray], times: list[np.ndarray], after: float = 1.0) -> None:
-    """Scale the y axis to the signals after the start-up transient (saturation at start
-    can make f0 reach tens of volts for a fraction of a second); say so when clipped."""
-    lo, hi, full_lo, full_hi = np.inf, -np.inf, np.inf, -np.inf
-    for y in series:
-        y = y[np.isfinite(y)] if y.size else y
-        if y.size == 0:
-            continue
-        full_lo, full_hi = min(full_lo, y.min()), max(full_hi, y.max())
-    for y, t in zip(series, times, strict=True):
-        late = y[(t >= after) & np.isfinite(y)]
-        if late.size:
-            lo, hi = min(lo, late.min()), max(hi, late.max())
-    if not (np.isfinite(lo) and np.isfinite(hi)):
-        return
-    pad = max(0.5, 0.15 * (hi - lo))
-    if full_lo < lo - pad or full_hi > hi + pad:
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.text(
-            0.99,
-            0.03,
-            f"t < {after:g} s transient off scale",
-            transform=ax.transAxes,
-            ha="right",
-            va="bottom",
-            fontsize=7,
-            color="0.4",
-        )
 
 
 def plot_run(
