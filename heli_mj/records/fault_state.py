@@ -5,7 +5,7 @@ component's ``onset`` (included) to its ``end`` (excluded), whatever the fault's
 that moment. Case 3's faults start at 0 s with the value 0 (a drift from 0, a sine), so a
 rule read off the recorded value put the onset at the first nonzero row (``0.001 s``) and
 the video said "no fault" at ``t = 0`` while the run plots said ``0 s``. Only without a
-scenario is the recorded fault read (``heli_mj.records.plots.markers_from_faults``).
+scenario is the recorded fault read (``heli_mj.records.fault_markers.markers_from_faults``).
 """
 
 from __future__ import annotations
