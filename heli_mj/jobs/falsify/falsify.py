@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,8 @@ import numpy as np
 
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, ask_tell, rho_of
 from heli_mj.jobs.falsify.optimise import CMASearch
+from heli_mj.jobs.falsify.report import box_text, fmt, use_agg, write_files
+from heli_mj.jobs.falsify.result import SearchResult
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
 from heli_mj.jobs.study.spec import Study, StudyError
 from heli_mj.records.files import atomic_write
@@ -83,35 +85,22 @@ class ArmResult:
         return f"none found in {self.spent} runs"
 
 
-@dataclass
-class FalsifyResult:
-    """What :func:`falsify` did (the CLI prints it; ``report`` is the Markdown file)."""
+@dataclass(frozen=True, kw_only=True)
+class FalsifyResult(SearchResult[ArmResult]):
+    """What :func:`falsify` did (the CLI prints it; ``report`` is the Markdown file,
+    ``data`` its JSON, ``replays`` the configuration of each replayed run by run id)."""
 
-    out: Path
-    study: str
     requirement: dict[str, Any]
     budget: int
     seed: int
     popsize: int | None
     stop_at_first: bool
-    space: list[dict[str, Any]]
-    arms: list[ArmResult]
-    ran: int
-    reused: int
-    wall_s: float
-    executor: str
-    interrupted: bool
-    report: Path | None = None
     data: Path | None = None
     replays: dict[str, Path] = field(default_factory=dict)
 
     @property
     def falsified(self) -> bool:
         return any(a.counterexamples for a in self.arms)
-
-    @property
-    def runs(self) -> int:
-        return sum(a.spent for a in self.arms)
 
 
 def falsify(
@@ -213,52 +202,36 @@ def falsify(
                 )
             results.append(ArmResult(arm, points, s.stopped_by))
         result = FalsifyResult(
-            out,
-            study.name,
-            req.to_dict(),
-            budget,
-            seed,
-            popsize,
-            stop_at_first,
-            space.describe(),
-            results,
-            ev.ran,
-            ev.reused,
-            ev.wall_s,
-            ev.executor_name,
-            interrupted,
+            out=out,
+            study=study.name,
+            space=space.describe(),
+            arms=results,
+            ran=ev.ran,
+            reused=ev.reused,
+            wall_s=ev.wall_s,
+            executor=ev.executor_name,
+            interrupted=interrupted,
+            requirement=req.to_dict(),
+            budget=budget,
+            seed=seed,
+            popsize=popsize,
+            stop_at_first=stop_at_first,
         )
     if not interrupted:
-        write_report(result, space)
+        result = write_report(result, space)
     return result
 
 
 # -- report ----------------------------------------------------------------------------
 
 
-def _fmt(v: float, digits: int = 4) -> str:
-    if isinstance(v, float) and math.isnan(v):
-        return "n/a"
-    if isinstance(v, float) and math.isinf(v):
-        return "+inf" if v > 0 else "-inf"
-    return f"{v:.{digits}g}"
-
-
 def _values_text(values: dict[str, float]) -> str:
-    return ", ".join(f"{k} = {_fmt(v, 5)}" for k, v in values.items())
+    return ", ".join(f"{k} = {fmt(v, 5)}" for k, v in values.items())
 
 
-def _box_text(space: Sequence[dict[str, Any]]) -> str:
-    parts = []
-    for d in space:
-        rel = " (x base value)" if d["relative"] else ""
-        scale = ", log scale" if d["log"] else ""
-        parts.append(f"`{d['name']}` in [{_fmt(d['lo'])}, {_fmt(d['hi'])}]{rel}{scale}")
-    return "; ".join(parts)
-
-
-def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Path:
-    """``falsify-<requirement>.md`` and ``.json``, and the replay configurations."""
+def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> FalsifyResult:
+    """``falsify-<requirement>.md``, ``.json`` and ``.png``, and the replay configurations;
+    returns ``result`` with ``report``, ``data`` and ``replays`` set to the files written."""
     from heli_mj.jobs.study.report import replay_command
 
     out = result.out
@@ -287,8 +260,8 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
         "signals)",
         f"- search: CMA-ES (pycma), at most {result.budget} runs per design, seed "
         f"{result.seed}, population {result.popsize or 'default (4 + 3 ln d)'}; it {mode}",
-        f"- box: {_box_text(result.space)}",
-        f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
+        f"- box: {box_text(result.space, log_scale=True)}",
+        f"- runs: {result.runs} ({result.runs_text()}) in "
         f"{result.wall_s:.1f} s; every run is stored in `study.sqlite` with its "
         "configuration",
         "",
@@ -303,7 +276,7 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
         L.append(
             f"| {a.arm.label} | {a.verdict()} | {a.spent} | "
             f"{a.first_counterexample or '-'} | "
-            f"{_fmt(least.rho) if least else 'n/a'} | "
+            f"{fmt(least.rho) if least else 'n/a'} | "
             f"{_values_text(least.values) if least else '-'} |"
         )
     L += [
@@ -327,12 +300,12 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
                 "|---:|---:|---|---|",
             ]
             for i, p in enumerate(ces[:REPLAYS_PER_ARM]):
-                L.append(f"| {i + 1} | {_fmt(p.rho)} | {_values_text(p.values)} | `{p.run_id}` |")
+                L.append(f"| {i + 1} | {fmt(p.rho)} | {_values_text(p.values)} | `{p.run_id}` |")
             L += ["", "```sh"] + [replay(p) for p in ces[:REPLAYS_PER_ARM]] + ["```", ""]
         elif least is not None:
             L += [
                 f"None found in {a.spent} runs. Least robust input (rho = "
-                f"{_fmt(least.rho)}): {_values_text(least.values)}",
+                f"{fmt(least.rho)}): {_values_text(least.values)}",
                 "",
                 "```sh",
                 replay(least),
@@ -344,8 +317,6 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
     figure = _figure(result, out / f"falsify-{name}.png")
     if figure is not None:
         L += ["## Search", "", f"![search]({figure.name})", ""]
-    path = out / f"falsify-{name}.md"
-    atomic_write(path, "\n".join(L) + "\n")
     data = {
         "study": result.study,
         "requirement": result.requirement,
@@ -369,12 +340,8 @@ def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Pat
             for a in result.arms
         ],
     }
-    result.data = atomic_write(
-        out / f"falsify-{name}.json", json.dumps(data, indent=1, allow_nan=True) + "\n"
-    )
-    result.report = path
-    result.replays = replays
-    return path
+    path, data_path = write_files(out, f"falsify-{name}", L, data)
+    return replace(result, report=path, data=data_path, replays=replays)
 
 
 def _point(p: Point) -> dict[str, Any]:
@@ -398,9 +365,7 @@ def _json_float(v: float) -> float | str | None:
 
 def _figure(result: FalsifyResult, path: Path) -> Path | None:
     """Running minimum of rho per design, and the candidates in the first two variables."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
 
     from heli_mj.jobs.study.report import save_figure

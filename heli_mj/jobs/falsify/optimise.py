@@ -80,7 +80,9 @@ class CMASearch:
     sigma0: float = 0.3
     x0: Sequence[float] | None = None  # default: the least robust point of the initial design
     stop_at_first: bool = True
-    nominal: Sequence[float] | None = None  # the design point (unit coordinates), if known
+    nominal: Sequence[float] | np.ndarray | None = (
+        None  # the design point (unit coordinates), if known
+    )
     explore: bool = True  # start with the initial design (nominal, corners, Sobol points)
     evaluations: list[Evaluation] = field(default_factory=list)
     stopped_by: str = ""  # "budget", "counterexample" (empty while running)
@@ -172,7 +174,8 @@ class CMASearch:
                 asked = [np.asarray(x, dtype=np.float64) for x in self._es.ask()]
             self._cma = True
         room = self.budget - self.spent
-        keep, new = [], set()
+        keep: list[np.ndarray] = []
+        new: set[tuple[float, ...]] = set()
         for x in asked:
             key = tuple(x.tolist())
             if key not in self._seen and key not in new:
@@ -219,7 +222,7 @@ def initial_design(
     popsize: int,
     seed: int = 0,
     stream: int = 0,
-    nominal: Sequence[float] | None = None,
+    nominal: Sequence[float] | np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """The points a search tries before CMA-ES (unit coordinates, in order): the nominal
     point, the 2^dim corners if 2^dim <= min(budget / 4, 16), and 2^ceil(log2(popsize)) points of

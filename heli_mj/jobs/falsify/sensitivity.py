@@ -21,20 +21,20 @@ range and counted in the report.
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, rho_of
+from heli_mj.jobs.falsify.report import box_text, fixed, use_agg, write_files
+from heli_mj.jobs.falsify.result import SearchResult
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
 from heli_mj.jobs.study.spec import Study, StudyError
-from heli_mj.records.files import atomic_write
 
 METHODS = ("sobol", "morris")
 RESAMPLES = 1000  # bootstrap resamples of the intervals
@@ -90,8 +90,10 @@ def analyse(x: np.ndarray, y: np.ndarray, method: str, seed: int) -> dict[str, n
         }
 
 
-@dataclass
+@dataclass(frozen=True)
 class ArmSensitivity:
+    """One design's indices (or why it has none)."""
+
     arm: Arm
     runs: int
     indices: dict[str, list[float]] | None  # None: not analysed
@@ -99,28 +101,20 @@ class ArmSensitivity:
     note: str  # why not analysed, or what was clipped
     spread: tuple[float, float]  # min and max robustness
 
+    @property
+    def spent(self) -> int:
+        return self.runs
 
-@dataclass
-class SensitivityResult:
-    out: Path
-    study: str
+
+@dataclass(frozen=True, kw_only=True)
+class SensitivityResult(SearchResult[ArmSensitivity]):
+    """What :func:`sensitivity` did (the CLI prints it; ``report`` is the Markdown file)."""
+
     requirement: dict[str, Any]
     method: str
     samples: int
     seed: int
     variables: list[str]
-    space: list[dict[str, Any]]
-    arms: list[ArmSensitivity]
-    ran: int
-    reused: int
-    wall_s: float
-    executor: str
-    interrupted: bool
-    report: Path | None = None
-
-    @property
-    def runs(self) -> int:
-        return sum(a.runs for a in self.arms)
 
 
 #: Fewest samples whose indices the report calls reliable. Saltelli's estimators of S1
@@ -229,23 +223,23 @@ def sensitivity(
         mine = rows[k * len(x) : (k + 1) * len(x)] if rows else []
         results.append(_analyse_arm(a, x, mine, req.name, method, seed, space.names))
     result = SensitivityResult(
-        out,
-        study.name,
-        req.to_dict(),
-        method,
-        samples,
-        seed,
-        space.names,
-        space.describe(),
-        results,
-        ran,
-        reused,
-        wall,
-        name,
-        interrupted,
+        out=out,
+        study=study.name,
+        space=space.describe(),
+        arms=results,
+        ran=ran,
+        reused=reused,
+        wall_s=wall,
+        executor=name,
+        interrupted=interrupted,
+        requirement=req.to_dict(),
+        method=method,
+        samples=samples,
+        seed=seed,
+        variables=space.names,
     )
     if not interrupted:
-        write_report(result)
+        result = write_report(result)
     return result
 
 
@@ -308,10 +302,6 @@ def _analyse_arm(
 # -- report ------------------------------------------------------------------------------
 
 
-def _f(v: float) -> str:
-    return "-" if not math.isfinite(v) else f"{v:.3f}"
-
-
 def ranking_rows(result: SensitivityResult) -> list[list[str]]:
     """The ranking table: design | rank | variable | the method's indices."""
     out = []
@@ -325,20 +315,21 @@ def ranking_rows(result: SensitivityResult) -> list[list[str]]:
             ix = a.indices
             if result.method == "sobol":
                 cells = [
-                    f"{_f(ix['ST'][i])} ± {_f(ix['ST_conf'][i])}",
-                    f"{_f(ix['S1'][i])} ± {_f(ix['S1_conf'][i])}",
+                    f"{fixed(ix['ST'][i])} ± {fixed(ix['ST_conf'][i])}",
+                    f"{fixed(ix['S1'][i])} ± {fixed(ix['S1_conf'][i])}",
                 ]
             else:
                 cells = [
-                    f"{_f(ix['mu_star'][i])} ± {_f(ix['mu_star_conf'][i])}",
-                    _f(ix["sigma"][i]),
+                    f"{fixed(ix['mu_star'][i])} ± {fixed(ix['mu_star_conf'][i])}",
+                    fixed(ix["sigma"][i]),
                 ]
             out.append([a.arm.label, str(rank), f"`{name}`", *cells])
     return out
 
 
-def write_report(result: SensitivityResult) -> Path:
-    """``sensitivity-<requirement>.md``, ``.json`` and ``.png`` in the search folder."""
+def write_report(result: SensitivityResult) -> SensitivityResult:
+    """``sensitivity-<requirement>.md``, ``.json`` and ``.png`` in the search folder;
+    returns ``result`` with ``report`` set to the Markdown file."""
     out = result.out
     name = result.requirement["name"]
     d = len(result.variables)
@@ -356,14 +347,8 @@ def write_report(result: SensitivityResult) -> Path:
         f", {result.samples} {'base samples' if result.method == 'sobol' else 'trajectories'}"
         f", {per} runs per design, seed {result.seed}; inputs uniform over the box "
         "(log-uniform on a log axis)",
-        "- box: "
-        + "; ".join(
-            f"`{v['name']}` in [{v['lo']:.4g}, {v['hi']:.4g}]"
-            + (" (x base value)" if v["relative"] else "")
-            for v in result.space
-        ),
-        f"- runs: {result.runs} ({result.ran} run now, {result.reused} already stored) in "
-        f"{result.wall_s:.1f} s",
+        f"- box: {box_text(result.space)}",
+        f"- runs: {result.runs} ({result.runs_text()}) in {result.wall_s:.1f} s",
         *([f"- **warning**: {w}"] if (w := samples_warning(result.method, result.samples)) else []),
         "",
         "## Ranking",
@@ -390,8 +375,6 @@ def write_report(result: SensitivityResult) -> Path:
     figure = _figure(result, out / f"sensitivity-{name}.png")
     if figure is not None:
         L += ["", f"![sensitivity]({figure.name})"]
-    path = out / f"sensitivity-{name}.md"
-    atomic_write(path, "\n".join(L) + "\n")
     data = {
         "study": result.study,
         "requirement": result.requirement,
@@ -413,9 +396,8 @@ def write_report(result: SensitivityResult) -> Path:
             for a in result.arms
         ],
     }
-    atomic_write(out / f"sensitivity-{name}.json", json.dumps(data, indent=1, default=_jf) + "\n")
-    result.report = path
-    return path
+    path, _ = write_files(out, f"sensitivity-{name}", L, data)
+    return replace(result, report=path)
 
 
 def _jf(v: Any) -> Any:
@@ -425,14 +407,12 @@ def _jf(v: Any) -> Any:
 
 
 def _figure(result: SensitivityResult, path: Path) -> Path | None:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    use_agg()
     import matplotlib.pyplot as plt
 
     from heli_mj.jobs.study.report import save_figure
 
-    arms = [a for a in result.arms if a.indices is not None]
+    arms = [(a, a.indices) for a in result.arms if a.indices is not None]
     if not arms:
         return None
     names = result.variables
@@ -441,20 +421,20 @@ def _figure(result: SensitivityResult, path: Path) -> Path | None:
     )
     width = 0.8 / len(arms)
     key, conf = ("ST", "ST_conf") if result.method == "sobol" else ("mu_star", "mu_star_conf")
-    for j, a in enumerate(arms):
+    for j, (a, ix) in enumerate(arms):
         xs = np.arange(len(names)) + (j - (len(arms) - 1) / 2) * width
         ax.bar(
             xs,
-            a.indices[key],
+            ix[key],
             width,
-            yerr=np.nan_to_num(a.indices[conf]),
+            yerr=np.nan_to_num(ix[conf]),
             capsize=3,
             label=a.arm.label,
         )
         if result.method == "sobol":
             ax.scatter(
                 xs,
-                a.indices["S1"],
+                ix["S1"],
                 color="k",
                 marker="_",
                 s=120,

@@ -170,7 +170,7 @@ class SearchSpace:
     def dim(self) -> int:
         return len(self.dims)
 
-    def values(self, u: Sequence[float]) -> dict[str, float]:
+    def values(self, u: Sequence[float] | np.ndarray) -> dict[str, float]:
         """The values (as written) at the unit point ``u``."""
         return {d.name: d.value(x) for d, x in zip(self.dims, u, strict=True)}
 
@@ -185,7 +185,7 @@ class SearchSpace:
         Raises:
             StudyError: a name in ``designs`` that the study does not run.
         """
-        out = []
+        out: list[Arm] = []
         for case in self.study.cases:
             for arm in self.study.arms:
                 label, design, gains = arm
@@ -209,7 +209,7 @@ class SearchSpace:
             ]
         return out
 
-    def spec(self, arm: Arm, u: Sequence[float], step: int) -> RunSpec:
+    def spec(self, arm: Arm, u: Sequence[float] | np.ndarray, step: int) -> RunSpec:
         """The run of ``arm`` at the unit point ``u``; ``step`` orders it in its search."""
         return self.study.spec_for(self.values(u), arm.case, arm.arm, ordinal=step, sample=step)
 
