@@ -18,7 +18,16 @@ from typing import Any
 import numpy as np
 
 from heli_mj.jobs.falsify.boundary_result import BoundaryResult
-from heli_mj.jobs.falsify.report import box_text, fmt, use_agg, write_files
+from heli_mj.jobs.falsify.report import (
+    BoxAxis,
+    box_axes,
+    box_text,
+    fmt,
+    panels,
+    save,
+    use_agg,
+    write_files,
+)
 from heli_mj.jobs.falsify.space import SearchSpace
 
 
@@ -212,7 +221,7 @@ def draw(
 ) -> Path | None:
     """The traced boundary of each design, over the grid map when there is one."""
     use_agg()
-    from heli_mj.jobs.study.report import robustness_map, save_figure
+    from heli_mj.jobs.study.report import robustness_map
 
     by_key = {(a.arm.design, a.arm.gains, a.arm.case_label): a for a in result.arms}
     dims = space.dims
@@ -328,26 +337,13 @@ def draw(
             path=path,
             title=title,
         )
-    import matplotlib.pyplot as plt
-
     arms = result.arms
-    fig, axes = plt.subplots(
-        1, len(arms), figsize=(4.2 * len(arms) + 0.4, 3.9), squeeze=False, layout="constrained"
-    )
+    fig, axes = panels(len(arms), (4.2 * len(arms) + 0.4, 3.9))
+    box = result.space
     for ax, a in zip(axes[0], arms, strict=True):
         overlay(ax, a.arm.design, a.arm.gains, a.arm.case_label)
-        d0 = dims[0]
-        ax.set_xlim(d0.lo, d0.hi)
-        if d0.log:
-            ax.set_xscale("log")
-        ax.set_xlabel(d0.name + (" (x base value)" if d0.relative else ""))
-        if len(dims) > 1:
-            d1 = dims[1]
-            ax.set_ylim(d1.lo, d1.hi)
-            if d1.log:
-                ax.set_yscale("log")
-            ax.set_ylabel(d1.name + (" (x base value)" if d1.relative else ""))
-        else:
+        box_axes(ax, BoxAxis.of(box[0]), BoxAxis.of(box[1]) if len(box) > 1 else None)
+        if len(box) == 1:
             ax.set_ylim(-0.15, 1.15)
             ax.set_ylabel("works (1) / fails (0)")
         ax.set_title(a.arm.label, fontsize=10)
@@ -360,5 +356,4 @@ def draw(
             fontsize=7,
             loc="best",
         )
-    fig.suptitle(title)
-    return save_figure(fig, path)
+    return save(fig, path, title)

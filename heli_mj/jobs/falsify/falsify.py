@@ -25,7 +25,15 @@ import numpy as np
 
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, ask_tell, rho_of
 from heli_mj.jobs.falsify.optimise import CMASearch
-from heli_mj.jobs.falsify.report import box_text, fmt, use_agg, write_files
+from heli_mj.jobs.falsify.report import (
+    BoxAxis,
+    box_axes,
+    box_text,
+    fmt,
+    panels,
+    save,
+    write_files,
+)
 from heli_mj.jobs.falsify.result import SearchResult
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
 from heli_mj.jobs.study.spec import Study, StudyError
@@ -365,19 +373,12 @@ def _json_float(v: float) -> float | str | None:
 
 def _figure(result: FalsifyResult, path: Path) -> Path | None:
     """Running minimum of rho per design, and the candidates in the first two variables."""
-    use_agg()
-    import matplotlib.pyplot as plt
-
-    from heli_mj.jobs.study.report import save_figure
-
     arms = [a for a in result.arms if a.applicable]
     if not arms:
         return None
     box = result.space
     two = len(box) >= 2
-    fig, axes = plt.subplots(
-        1, 1 + len(arms), figsize=(4.2 * (1 + len(arms)), 3.8), squeeze=False, layout="constrained"
-    )
+    fig, axes = panels(1 + len(arms), (4.2 * (1 + len(arms)), 3.8))
     ax = axes[0, 0]
     for a in arms:
         rho = np.array([p.rho for p in a.points])
@@ -405,18 +406,13 @@ def _figure(result: FalsifyResult, path: Path) -> Path | None:
         bad = rho < 0
         ax.scatter(xs[~bad], ys[~bad], s=14, c="tab:green", label="rho >= 0")
         ax.scatter(xs[bad], ys[bad], s=22, c="tab:red", marker="x", label="rho < 0")
-        ax.set_xlim(box[0]["lo"], box[0]["hi"])
-        if box[0]["log"]:
-            ax.set_xscale("log")
-        if two:
-            ax.set_ylim(box[1]["lo"], box[1]["hi"])
-            if box[1]["log"]:
-                ax.set_yscale("log")
-        ax.set_xlabel(box[0]["name"] + (" (x base)" if box[0]["relative"] else ""))
-        ax.set_ylabel(
-            (box[1]["name"] + (" (x base)" if box[1]["relative"] else "")) if two else "rho"
+        box_axes(
+            ax,
+            BoxAxis.of(box[0], " (x base)"),
+            BoxAxis.of(box[1], " (x base)") if two else None,
         )
+        if not two:
+            ax.set_ylabel("rho")
         ax.set_title(a.arm.label, fontsize=10)
         ax.legend(fontsize=7)
-    fig.suptitle(f"falsify {result.requirement['name']}: {result.study}")
-    return save_figure(fig, path)
+    return save(fig, path, f"falsify {result.requirement['name']}: {result.study}")

@@ -5,7 +5,8 @@ Falsify, boundary and sensitivity each write ``<stem>.md``, ``<stem>.json`` and
 what was searched and how many runs it took, tables per design, the figure. What they
 share lives here, once: :func:`fmt` (a number as the reports write it), :func:`box_text` (the
 searched box), :func:`write_files` (the Markdown and JSON files, each written atomically)
-and :func:`use_agg` (matplotlib on its file-only backend).
+and the figures' frame: :func:`panels` (a row of axes, one per design), :func:`box_axes`
+(a panel's axes over the box) and :func:`save` (the title and the PNG file).
 """
 
 from __future__ import annotations
@@ -13,12 +14,17 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from heli_mj.records.files import atomic_write
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 
 def fmt(v: float | None, digits: int = 4, missing: str = "n/a") -> str:
@@ -70,3 +76,53 @@ def use_agg() -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+
+
+def panels(n: int, figsize: tuple[float, float]) -> tuple[Figure, np.ndarray]:
+    """A figure of ``figsize`` (inches) with a row of ``n`` axes (``axes[0, i]``), laid
+    out by matplotlib (constrained layout)."""
+    use_agg()
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, n, figsize=figsize, squeeze=False, layout="constrained")
+    return fig, axes
+
+
+@dataclass(frozen=True)
+class BoxAxis:
+    """One varied quantity as an axis of a panel: its range (as written), its scale, its label."""
+
+    lo: float
+    hi: float
+    log: bool
+    label: str
+
+    @classmethod
+    def of(cls, d: Mapping[str, Any], relative: str = " (x base value)") -> BoxAxis:
+        """The axis of one variable of ``SearchResult.space``; ``relative`` follows the name
+        of a variable given as a multiple of its base value."""
+        return cls(
+            d["lo"], d["hi"], bool(d["log"]), d["name"] + (relative if d["relative"] else "")
+        )
+
+
+def box_axes(ax: Axes, x: BoxAxis, y: BoxAxis | None = None) -> None:
+    """Set the x (and y) axis of ``ax`` to the box: range, log scale on a log axis, label."""
+    ax.set_xlim(x.lo, x.hi)
+    if x.log:
+        ax.set_xscale("log")
+    ax.set_xlabel(x.label)
+    if y is not None:
+        ax.set_ylim(y.lo, y.hi)
+        if y.log:
+            ax.set_yscale("log")
+        ax.set_ylabel(y.label)
+
+
+def save(fig: Figure, path: Path, title: str | None = None) -> Path:
+    """``fig`` (with ``title`` above its panels, if given) as the PNG ``path``; closed."""
+    from heli_mj.jobs.study.report import save_figure
+
+    if title is not None:
+        fig.suptitle(title)
+    return save_figure(fig, path)

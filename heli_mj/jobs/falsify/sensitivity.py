@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, rho_of
-from heli_mj.jobs.falsify.report import box_text, fixed, use_agg, write_files
+from heli_mj.jobs.falsify.report import box_text, fixed, panels, save, write_files
 from heli_mj.jobs.falsify.result import SearchResult
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
 from heli_mj.jobs.study.spec import Study, StudyError
@@ -407,18 +407,12 @@ def _jf(v: Any) -> Any:
 
 
 def _figure(result: SensitivityResult, path: Path) -> Path | None:
-    use_agg()
-    import matplotlib.pyplot as plt
-
-    from heli_mj.jobs.study.report import save_figure
-
     arms = [(a, a.indices) for a in result.arms if a.indices is not None]
     if not arms:
         return None
     names = result.variables
-    fig, ax = plt.subplots(
-        figsize=(min(11.0, max(5.0, 0.8 * len(names) * len(arms) + 2)), 3.8), layout="constrained"
-    )
+    fig, axes = panels(1, (min(11.0, max(5.0, 0.8 * len(names) * len(arms) + 2)), 3.8))
+    ax = axes[0, 0]
     width = 0.8 / len(arms)
     key, conf = ("ST", "ST_conf") if result.method == "sobol" else ("mu_star", "mu_star_conf")
     for j, (a, ix) in enumerate(arms):
@@ -446,4 +440,4 @@ def _figure(result: SensitivityResult, path: Path) -> Path | None:
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"sensitivity of {result.requirement['name']}: {result.study}", fontsize=10)
-    return save_figure(fig, path)
+    return save(fig, path)
