@@ -12,7 +12,10 @@ the searches here choose their points instead, from the same study file:
   variables by how much they move a requirement's robustness.
 
 Each runs its candidates on the study's executors and stores every run, with its
-configuration, in a resumable search store (:mod:`heli_mj.jobs.falsify.engine`).
+configuration, in a resumable search store (:mod:`heli_mj.jobs.falsify.engine`). Their
+results share one frozen base (:mod:`heli_mj.jobs.falsify.result`) and their reports one
+scaffold (:mod:`heli_mj.jobs.falsify.report`); the boundary's ray search is
+:mod:`heli_mj.jobs.falsify.rays`.
 """
 
 from heli_mj.jobs.falsify.falsify import FalsifyResult, falsify
