@@ -495,7 +495,7 @@ def test_a_bad_user_controller_is_one_line_naming_it_and_the_log_is_whole(
     factory raising; step() raising or returning the wrong shape) is exit 2 with one line
     that names the controller; the MCAP is closed and keeps the periods before a failure
     in the loop (500 before step() raised at 0.501 s)."""
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     (tmp_path / "bad.py").write_text(BAD_CONTROLLERS)
     spec = str(tmp_path / factory) if ".py:" in factory else factory

@@ -280,7 +280,7 @@ def test_a_failure_in_a_later_phase_finalises_the_run(capsys, tmp_path, monkeypa
         1,
         f"the disk is full (writing {out / 'angles.png'})",
     )
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     info = read_summary(out / "run.mcap")
     assert not info["recovered"]

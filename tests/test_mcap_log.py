@@ -1,4 +1,4 @@
-"""Tests for heli_mj.records.mcap_log: MCAP run records read back with the ``mcap`` reader."""
+"""Tests for heli_mj.records.mcap: MCAP run records read back with the ``mcap`` reader."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ from heli_mj.records.foxglove_layout import (  # noqa: E402
     run_layout,
     write_layout,
 )
-from heli_mj.records.mcap_log import (  # noqa: E402
+from heli_mj.records.mcap import (  # noqa: E402
     DEFAULT_GEOMETRY,
     FRAMES,
     SCALAR_FIELDS,
@@ -980,7 +980,7 @@ KILLED_WRITER = """
 import os, signal, sys
 sys.path.insert(0, {tests!r})
 from test_mcap_log import synthetic_trajectory
-from heli_mj.records.mcap_log import RunLogger, default_metadata
+from heli_mj.records.mcap import RunLogger, default_metadata
 traj = synthetic_trajectory(1000)
 log = RunLogger({path!r}, metadata=default_metadata(seed=1))
 for start in range(0, 750, 250):

@@ -349,7 +349,7 @@ def test_one_signal_stops_a_run_whose_controller_hangs(tmp_path, mode, sig):
     assert f"INTERRUPTED by {sig} during simulate" in stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["interrupted"] is True and m["interrupted_in"] == "simulate"
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     info = read_summary(out / "run.mcap")
     assert not info["recovered"] and info["topics"]["/heli/state"][2] == 501

@@ -23,7 +23,7 @@ from pathlib import Path
 import av
 import pytest
 
-from heli_mj.records.mcap_log import read_summary
+from heli_mj.records.mcap import read_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 DRIVER = ROOT / "tests" / "helpers" / "run_with_signal.py"

@@ -166,7 +166,7 @@ def test_an_fmu_that_is_not_a_zip_or_has_no_description_is_one_line(tmp_path):
 def test_an_fmi_error_status_mid_run_ends_it_with_the_reason_and_a_whole_mcap(fmus, tmp_path):
     """fmi2DoStep returning fmi2Error at t = 0.5 s: one line, the MCAP closed and holding
     the 500 periods before."""
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     out = tmp_path / "r"
     p = _cli(
@@ -196,7 +196,7 @@ def test_an_fmu_run_has_the_records_of_a_python_run_and_its_identity(fmus, tmp_p
     Python law, the same numbers, and config.json holds the FMU's GUID and sha256."""
     import hashlib
 
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     a, b = tmp_path / "fmu", tmp_path / "py"
     pa = _cli(
@@ -307,7 +307,7 @@ def test_a_c_process_in_lockstep_gives_the_python_trajectory(c_server_binary):
 def test_a_slow_vanishing_or_garbled_peer_ends_the_run_with_a_reason_and_a_whole_mcap(
     python_server, tmp_path, options, message
 ):
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     s = python_server(*options)
     out = tmp_path / "r"

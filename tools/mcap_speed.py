@@ -1,7 +1,7 @@
 """Measure what MCAP logging costs: ``python tools/mcap_speed.py [--quick]``.
 
 It runs the main job's closed loop once (MuJoCo rig, case 3, 20 s, compiled), then writes
-that trajectory with every :class:`~heli_mj.records.mcap_log.RunLogger` write path and
+that trajectory with every :class:`~heli_mj.records.mcap.RunLogger` write path and
 compression. Rows go in blocks of 1000, as the loop streams them, with the rig model's
 ``/tf`` and ``/scene`` and the controller's ``/controller``. For each it prints the time
 per message (best of ``--repeat``). It then times, in the same process, the bare
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from heli_mj.jobs.experiment import RunConfig, run_experiment
     from heli_mj.plants.rig import build_model
-    from heli_mj.records.mcap_log import RunLogger, default_metadata, read_summary
+    from heli_mj.records.mcap import RunLogger, default_metadata, read_summary
 
     duration = 2.0 if args.quick else 20.0
     cfg = RunConfig(plant="mujoco", duration=duration)

@@ -1091,7 +1091,7 @@ def cmd_bench(args: argparse.Namespace, interrupt: Interrupt) -> int:
 def cmd_inspect(args: argparse.Namespace, interrupt: Interrupt) -> int:
     """Topics, counts, time span and attachments of an MCAP log; a log whose writer was
     killed (``run.mcap.partial``) is read up to its last complete chunk, and says so."""
-    from heli_mj.records.mcap_log import read_summary
+    from heli_mj.records.mcap import read_summary
 
     path = Path(args.path)
     if path.is_dir():
@@ -1105,7 +1105,7 @@ def cmd_inspect(args: argparse.Namespace, interrupt: Interrupt) -> int:
         info = read_summary(path)
     except ValueError as exc:
         raise UsageError(f"heli-mj inspect: {exc}") from None
-    from heli_mj.records.mcap_log import check_crcs
+    from heli_mj.records.mcap import check_crcs
 
     damage = [] if info["recovered"] else check_crcs(path)
     span = (info["end_ns"] - info["start_ns"]) / 1e9 if info["message_count"] else 0.0

@@ -11,7 +11,7 @@ voltages and the measured angles, in s, V and rad. It comes from
   ``angle_unit``); a unit declared nowhere, or twice differently, is refused;
 * a heli-mj run folder or its MCAP log (``run.mcap``, or ``run.mcap.partial`` of a killed
   run, read up to its last whole chunk by
-  :func:`heli_mj.records.mcap_log.read_messages`): the applied voltages of
+  :func:`heli_mj.records.mcap.read_messages`): the applied voltages of
   ``/heli/command`` and the angles of ``/heli/state``.
 
 :class:`SteadyPoints` are steady-state (total voltage, elevation) pairs for the static
@@ -293,7 +293,7 @@ def checked(exp: ExperimentData) -> ExperimentData:
 
 def load_mcap(path: str | Path) -> ExperimentData:
     """An experiment from a heli-mj MCAP log (or the run folder that holds it)."""
-    from heli_mj.records.mcap_log import TOPIC_COMMAND, TOPIC_STATE, read_messages
+    from heli_mj.records.mcap import TOPIC_COMMAND, TOPIC_STATE, read_messages
 
     path = Path(path)
     if path.is_dir():

@@ -98,7 +98,7 @@ def bare_mj_step(duration: float, repeat: int) -> tuple[Row, Row]:
 
 def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[list[Row], Any]:
     from heli_mj.loop.simulate import simulate
-    from heli_mj.records.mcap_log import RunLogger, default_metadata
+    from heli_mj.records.mcap import RunLogger, default_metadata
 
     cfg, plant, ctrl, sc = _case3("mujoco", duration)
     x0 = cfg.x0()

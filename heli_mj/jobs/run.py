@@ -12,7 +12,7 @@ phases are skipped, and the run closes what it opened:
   partial file ever sits under a final name (``records/files.py``);
 - the MCAP streams to ``run.mcap.partial`` and is renamed ``run.mcap`` when closed
   (with its summary and index); a ``kill -9`` leaves ``run.mcap.partial``, which
-  ``heli-mj inspect`` (``heli_mj.records.mcap_log.read_summary``) recovers up to its
+  ``heli-mj inspect`` (``heli_mj.records.mcap.read_summary``) recovers up to its
   last complete chunk;
 - ``metrics.json`` says ``interrupted: true`` wherever the job was cut short, with
   ``interrupted_in`` naming the first phase that did not complete (a signal during
@@ -358,7 +358,7 @@ def _open_log(
     live: Any = None,
 ) -> Any:
     """The run's MCAP log (``run.mcap.partial``), or with ``live`` its live view."""
-    from heli_mj.records.mcap_log import RunLogger, default_metadata
+    from heli_mj.records.mcap import RunLogger, default_metadata
 
     attachments: dict[str, str | bytes] = {"config.json": json.dumps(cfg.to_dict(), indent=2)}
     if gains is not None:

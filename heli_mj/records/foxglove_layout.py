@@ -1,4 +1,4 @@
-"""A Foxglove layout for a run's MCAP file (:mod:`heli_mj.records.mcap_log`).
+"""A Foxglove layout for a run's MCAP file (:mod:`heli_mj.records.mcap`).
 
 :func:`run_layout` returns the layout as the JSON object that Foxglove's layout menu
 writes with "Export..." and reads with "Import from file...". That object is the app's
@@ -23,7 +23,7 @@ The panels:
 Plots use ``receiveTime``, which is the MCAP log time (the simulation time). Foxglove
 does not load a layout from an MCAP file by itself, and nothing documented makes it do
 so. So the run writes this file beside its MCAP (:func:`write_layout`) and also attaches
-it to the MCAP (:meth:`~heli_mj.records.mcap_log.RunLogger.attach_layout`), so that the
+it to the MCAP (:meth:`~heli_mj.records.mcap.RunLogger.attach_layout`), so that the
 file describes itself.
 """
 

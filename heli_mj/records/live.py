@@ -2,7 +2,7 @@
 
 :class:`LiveView` starts `foxglove-sdk <https://docs.foxglove.dev/docs/sdk>`_'s
 WebSocket server on localhost (``ws://127.0.0.1:8765`` by default; the ``live`` extra)
-and hands out, per run, a :class:`~heli_mj.records.mcap_log.RunLogger` whose writer is
+and hands out, per run, a :class:`~heli_mj.records.mcap.RunLogger` whose writer is
 that server instead of a file (:class:`LiveSink`). So the live view has exactly the
 topics, schemas, channel metadata and message bytes of the run's MCAP (one code path
 writes both), and the run's Foxglove layout applies to it unchanged: open the app,
@@ -129,9 +129,9 @@ class LiveView:
         return f"ws://{self.host}:{self.port}"
 
     def logger(self, **kwargs: Any) -> Any:
-        """A :class:`~heli_mj.records.mcap_log.RunLogger` that writes to this server
+        """A :class:`~heli_mj.records.mcap.RunLogger` that writes to this server
         (``kwargs`` as for a file: metadata, model, signal_shapes, ...)."""
-        from heli_mj.records.mcap_log import RunLogger
+        from heli_mj.records.mcap import RunLogger
 
         kwargs.pop("write_path", None)
         return RunLogger("live.mcap", writer=self._sink, **kwargs)

@@ -31,8 +31,9 @@ them fails the tests before it can write a different file.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Iterator
 from importlib.metadata import PackageNotFoundError, version
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -142,7 +143,7 @@ class _IndexRecords:
     def __len__(self) -> int:
         return sum(len(b) for b in self._blocks) + len(self._pending)
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[tuple[int, ...]]:
         return iter(map(tuple, self.array().tolist()))
 
 
@@ -254,7 +255,7 @@ class BlockAppender:
             return
         _headers(channel_id, seq0, log_ns, size, out=block)
         offsets = np.arange(n, dtype=np.int64) * width
-        self._append(channel_id, log_ns, memoryview(np.ascontiguousarray(block)).cast("B"), offsets)
+        self._append(channel_id, log_ns, np.ascontiguousarray(block).data.cast("B"), offsets)
 
     def add_masked(
         self, channel_id: int, seq0: int, log_ns: np.ndarray, payload: np.ndarray, mask: np.ndarray
@@ -300,9 +301,13 @@ class BlockAppender:
         if not isinstance(index, _BlockIndex):
             old = list(index.records) if index is not None else []
             index = builder.message_indices[channel_id] = _BlockIndex(
-                channel_id=channel_id, records=_IndexRecords(old)
-            )  # type: ignore[arg-type]
-        index.records.extend_array(np.column_stack([log_ns, start + offsets]))
+                channel_id=channel_id,
+                # mcap types ``records`` as a list, but ChunkBuilder needs only append,
+                # len and iteration, which _IndexRecords has
+                records=_IndexRecords(old),  # type: ignore[arg-type]
+            )
+        pairs = cast(_IndexRecords, index.records)  # every _BlockIndex is made above
+        pairs.extend_array(np.column_stack([log_ns, start + offsets]))
         builder.num_messages += n
         builder.record_writer.write(records)
         # Writer.add_message: the statistics, then "finish the chunk if it is full"

@@ -33,7 +33,7 @@ A metric whose window holds no samples (a run that ended early) is null.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, SupportsFloat
 
 import numpy as np
 
@@ -72,7 +72,7 @@ MUJOCO_KEYS = (
 )
 
 
-def _num(value: float) -> float | None:
+def _num(value: SupportsFloat) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
 

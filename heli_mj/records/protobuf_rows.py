@@ -1,6 +1,6 @@
 """Protobuf messages for the rows of a run, and a vectorised encoder with the same bytes.
 
-The MCAP log (:mod:`heli_mj.records.mcap_log`) writes one protobuf message per topic
+The MCAP log (:mod:`heli_mj.records.mcap`) writes one protobuf message per topic
 and control period. This module defines those messages and encodes them.
 
 * :class:`FlatMessage` is a message of named scalar fields (``double`` or ``bool``).

@@ -94,11 +94,21 @@ class RecordLayout:
     def trajectory(self, rec: np.ndarray, contact: np.ndarray, n: int, Ts: float) -> Trajectory:
         """Column views of the first ``n`` rows of ``rec`` as a :class:`Trajectory`."""
         rec = rec[:n]
-        kw = {name: self._view(rec, start, shape) for name, (start, shape) in self.core.items()}
+
+        def core(name: str) -> np.ndarray:
+            start, shape = self.core[name]
+            return self._view(rec, start, shape)
+
         return Trajectory(
             t=np.arange(n) * Ts,
+            x=core("x"),
+            y=core("y"),
+            r=core("r"),
+            u_ctrl=core("u_ctrl"),
+            u0=core("u0"),
+            v=core("v"),
+            u=core("u"),
             contact=contact[:n],
-            **kw,
             signals={k: self._view(rec, s, sh) for k, (s, sh) in self.signals.items()},
             extra={k: self._view(rec, s, sh) for k, (s, sh) in self.extra.items()},
         )
