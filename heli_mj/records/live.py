@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from heli_mj.records.mcap import RunLogger
 
 DEFAULT_PORT = 8765
 TOPIC_STUDY = "/study/progress"
@@ -89,7 +92,9 @@ class LiveSink:
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         pass
 
-    def add_attachment(self, **_: Any) -> None:
+    def add_attachment(
+        self, create_time: int, log_time: int, name: str, media_type: str, data: bytes
+    ) -> None:
         pass
 
     def flush(self) -> None:
@@ -128,7 +133,7 @@ class LiveView:
         """What to give the Foxglove app ("Open connection", Foxglove WebSocket)."""
         return f"ws://{self.host}:{self.port}"
 
-    def logger(self, **kwargs: Any) -> Any:
+    def logger(self, **kwargs: Any) -> RunLogger:
         """A :class:`~heli_mj.records.mcap.RunLogger` that writes to this server
         (``kwargs`` as for a file: metadata, model, signal_shapes, ...)."""
         from heli_mj.records.mcap import RunLogger

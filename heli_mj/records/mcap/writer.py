@@ -14,7 +14,7 @@ import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
@@ -55,7 +55,14 @@ from .topics import (
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = ["CHUNK_SIZE", "COMPRESSIONS", "LAYOUT_ATTACHMENT", "WRITE_PATHS", "RunLogger"]
+__all__ = [
+    "CHUNK_SIZE",
+    "COMPRESSIONS",
+    "LAYOUT_ATTACHMENT",
+    "WRITE_PATHS",
+    "MessageSink",
+    "RunLogger",
+]
 
 CHUNK_SIZE = 1024 * 1024
 LAYOUT_ATTACHMENT = LAYOUT_FILE
@@ -124,6 +131,34 @@ def _file_descriptor_set(cls: Any) -> bytes:
     return descriptor_pb2.FileDescriptorSet(file=list(files.values())).SerializeToString()
 
 
+class MessageSink(Protocol):
+    """What :class:`RunLogger` writes to: the methods of ``mcap.writer.Writer`` that a
+    run uses. A file's ``Writer`` is one; the live view's
+    :class:`~heli_mj.records.live.LiveSink` is another."""
+
+    def start(self, profile: str = ..., library: str = ...) -> object: ...
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int: ...
+
+    def register_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] = ...
+    ) -> int: ...
+
+    def add_message(
+        self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = ...
+    ) -> object: ...
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> object: ...
+
+    def add_attachment(
+        self, create_time: int, log_time: int, name: str, media_type: str, data: bytes
+    ) -> object: ...
+
+    def flush(self) -> object: ...
+
+    def finish(self) -> object: ...
+
+
 class RunLogger:
     """Writes one run to an MCAP file that Foxglove can open (see :mod:`heli_mj.records.mcap`).
 
@@ -163,8 +198,8 @@ class RunLogger:
         write_path: How messages are encoded and written (:mod:`heli_mj.records.mcap`):
             ``"auto"``, ``"chunk"``, ``"public"`` or ``"protobuf"``. All write the same
             bytes.
-        writer: Instead of a file at ``path``, any object with the methods of
-            ``mcap.writer.Writer`` that a run uses (``start``, ``register_schema``,
+        writer: Instead of a file at ``path``, a :class:`MessageSink`: any object with
+            the methods of ``mcap.writer.Writer`` that a run uses (``start``, ``register_schema``,
             ``register_channel``, ``add_message``, ``add_metadata``, ``add_attachment``,
             ``flush``, ``finish``): the live view (:mod:`heli_mj.records.live`) serves the
             same topics and schemas this way. Messages go one by one (``"protobuf"``).
@@ -184,7 +219,7 @@ class RunLogger:
         signal_shapes: Mapping[str, tuple[int, ...]] | None = None,
         compression: str = "zstd",
         write_path: str = "auto",
-        writer: Any = None,
+        writer: MessageSink | None = None,
     ) -> None:
         if write_path not in WRITE_PATHS:
             raise ValueError(
@@ -210,6 +245,8 @@ class RunLogger:
         self._seq: dict[str, int] = {}
 
         self._file: IO[bytes] | None = None
+        self._writer: MessageSink
+        self._blocks: BlockAppender | None
         if writer is not None:
             self._writer = writer
             write_path = "protobuf"
@@ -219,12 +256,13 @@ class RunLogger:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
             try:
-                self._writer = Writer(
+                file_writer = Writer(
                     self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression]
                 )
+                self._writer = file_writer
                 self._writer.start(profile="", library=f"heli-mj/{package_version()}")
                 self._blocks = BlockAppender(
-                    self._writer, "public" if write_path == "protobuf" else write_path
+                    file_writer, "public" if write_path == "protobuf" else write_path
                 )
             except BaseException:
                 self._file.close()
