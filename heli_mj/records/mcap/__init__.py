@@ -106,10 +106,12 @@ smallest files: about 10 MB per 20 s run). Where logging time matters more than 
 The package's modules, one concept each: :mod:`~heli_mj.records.mcap.topics` (topic
 names, the flat scalar messages and their columns), :mod:`~heli_mj.records.mcap.kinematics`
 (the ``/tf`` frames and ``/scene`` primitives, with
-:mod:`~heli_mj.records.mcap.quaternions`), :mod:`~heli_mj.records.mcap.writer`
-(:class:`RunLogger` and its write paths), :mod:`~heli_mj.records.mcap.reader` (reading
-and recovering a file) and :mod:`~heli_mj.records.mcap.metadata` (the ``heli-mj``
-record). The names below are the package's API.
+:mod:`~heli_mj.records.mcap.quaternions`), :mod:`~heli_mj.records.mcap.foxglove_messages`
+(the ``/scene``, ``/log`` and ``/camera`` messages and their schemas),
+:mod:`~heli_mj.records.mcap.writer` (:class:`RunLogger` and its write paths),
+:mod:`~heli_mj.records.mcap.reader` (reading and recovering a file) and
+:mod:`~heli_mj.records.mcap.metadata` (the ``heli-mj`` record). The names below are the
+package's API.
 """
 
 from __future__ import annotations

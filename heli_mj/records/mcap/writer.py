@@ -14,21 +14,13 @@ import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import IO, TYPE_CHECKING, Any, Protocol
+from typing import IO, TYPE_CHECKING, Protocol
 
 import numpy as np
-from foxglove_schemas_protobuf.Color_pb2 import Color
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
-from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
-from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Log_pb2 import Log
-from foxglove_schemas_protobuf.Pose_pb2 import Pose
-from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
-from google.protobuf import descriptor_pb2
+from google.protobuf.message import Message
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
@@ -38,6 +30,13 @@ from ..foxglove_layout import LAYOUT_FILE
 from ..mcap_blocks import BlockAppender
 from ..protobuf_rows import FlatMessage, frame_transforms_message, frame_transforms_rows
 from ..trajectory import Trajectory
+from .foxglove_messages import (
+    LOG_LEVELS,
+    camera_format,
+    file_descriptor_set,
+    scene_entities,
+    set_timestamp,
+)
 from .kinematics import CAMERA_FRAME, DEFAULT_GEOMETRY, FRAMES, ModelKinematics, RigGeometry
 from .metadata import METADATA_NAME, package_version
 from .topics import (
@@ -73,25 +72,6 @@ COMPRESSIONS = {
     "none": CompressionType.NONE,
 }
 
-_LOG_LEVELS = {
-    "debug": Log.DEBUG,
-    "info": Log.INFO,
-    "warn": Log.WARNING,
-    "warning": Log.WARNING,
-    "error": Log.ERROR,
-    "fatal": Log.FATAL,
-    "critical": Log.FATAL,
-}
-_VIDEO_FORMATS = {"h264", "h265", "vp9", "av1"}
-_IMAGE_FORMATS = {"jpeg", "png", "webp", "avif"}
-# leading bytes of formats that are cheap to recognise (H.264/H.265: Annex B start code)
-_MAGIC: dict[str, tuple[bytes, ...]] = {
-    "jpeg": (b"\xff\xd8",),
-    "png": (b"\x89PNG",),
-    "webp": (b"RIFF",),
-    "h264": (b"\x00\x00\x01", b"\x00\x00\x00\x01"),
-    "h265": (b"\x00\x00\x01", b"\x00\x00\x00\x01"),
-}
 _MEDIA_TYPES = {
     ".xml": "application/xml",
     ".json": "application/json",
@@ -108,27 +88,6 @@ def _ns(t: float) -> int:
     if not math.isfinite(t) or t < 0.0:
         raise ValueError(f"timestamps must be finite and >= 0 s, got {t!r}")
     return int(round(t * 1e9))
-
-
-def _stamp(msg: Any, ns: int) -> None:
-    msg.timestamp.seconds, msg.timestamp.nanos = divmod(ns, 1_000_000_000)
-
-
-def _file_descriptor_set(cls: Any) -> bytes:
-    """``FileDescriptorSet`` of a generated message class and every file it imports."""
-    files: dict[str, descriptor_pb2.FileDescriptorProto] = {}
-
-    def add(fd: Any) -> None:
-        if fd.name in files:
-            return
-        for dep in fd.dependencies:
-            add(dep)
-        proto = descriptor_pb2.FileDescriptorProto()
-        fd.CopyToProto(proto)
-        files[fd.name] = proto
-
-    add(cls.DESCRIPTOR.file)
-    return descriptor_pb2.FileDescriptorSet(file=list(files.values())).SerializeToString()
 
 
 class MessageSink(Protocol):
@@ -238,7 +197,9 @@ class RunLogger:
         self._kin: RigGeometry | ModelKinematics = (
             ModelKinematics(model) if model is not None else DEFAULT_GEOMETRY
         )
-        self._scene = SceneUpdate(entities=self._entities()) if scene else None
+        self._scene = (
+            SceneUpdate(entities=scene_entities(self._kin.primitives(), FRAMES)) if scene else None
+        )
         self._rows_written = 0
         self._closed = False
         self._camera_kind: str | None = None
@@ -302,45 +263,15 @@ class RunLogger:
         if spec is not None:
             self._register_flat(TOPIC_CONTROLLER, spec)
 
-    def _register_proto(self, topic: str, cls: Any, units: Mapping[str, str] | None = None) -> None:
+    def _register_proto(
+        self, topic: str, cls: type[Message], units: Mapping[str, str] | None = None
+    ) -> None:
         sid = self._writer.register_schema(
-            cls.DESCRIPTOR.full_name, SchemaEncoding.Protobuf, _file_descriptor_set(cls)
+            cls.DESCRIPTOR.full_name, SchemaEncoding.Protobuf, file_descriptor_set(cls)
         )
         self._channels[topic] = self._writer.register_channel(
             topic, MessageEncoding.Protobuf, sid, metadata=channel_metadata(units or {})
         )
-
-    def _entities(self) -> list[SceneEntity]:
-        by_frame: dict[str, SceneEntity] = {}
-        for p in self._kin.primitives():
-            ent = by_frame.get(p.frame)
-            if ent is None:
-                ent = by_frame[p.frame] = SceneEntity(
-                    frame_id=p.frame, id=f"rig/{p.frame}", frame_locked=True
-                )
-            w, x, y, z = p.quat
-            pose = Pose()
-            pose.position.x, pose.position.y, pose.position.z = p.position
-            pose.orientation.x, pose.orientation.y, pose.orientation.z = x, y, z
-            pose.orientation.w = w
-            color = Color(r=p.rgba[0], g=p.rgba[1], b=p.rgba[2], a=p.rgba[3])
-            # append copies a message into the entity: each is complete before
-            if p.kind == "cube":
-                cube = CubePrimitive(pose=pose, color=color)
-                cube.size.x, cube.size.y, cube.size.z = p.size
-                ent.cubes.append(cube)
-            elif p.kind == "cylinder":
-                cylinder = CylinderPrimitive(pose=pose, color=color)
-                cylinder.size.x, cylinder.size.y, cylinder.size.z = p.size
-                cylinder.bottom_scale = cylinder.top_scale = 1.0
-                ent.cylinders.append(cylinder)
-            elif p.kind == "sphere":
-                sphere = SpherePrimitive(pose=pose, color=color)
-                sphere.size.x, sphere.size.y, sphere.size.z = p.size
-                ent.spheres.append(sphere)
-            else:
-                raise KeyError(p.kind)
-        return [by_frame[f] for f, _ in FRAMES if f in by_frame]
 
     def _next_seq(self, topic: str, n: int) -> int:
         seq = self._seq.get(topic, 0)
@@ -394,7 +325,7 @@ class RunLogger:
             create_time=0, log_time=0, name=name, media_type=media_type, data=data
         )
 
-    def attach_layout(self, layout: Mapping[str, Any]) -> None:
+    def attach_layout(self, layout: Mapping[str, object]) -> None:
         """Attach a Foxglove layout as :data:`LAYOUT_ATTACHMENT` (``application/json``).
 
         Foxglove does not load a layout from an MCAP file by itself (nothing documented
@@ -504,7 +435,7 @@ class RunLogger:
         for k, stamp in zip(pick.tolist(), stamps.tolist(), strict=True):
             if k == 0 or (scene_stride and k % scene_stride == 0):
                 for ent in self._scene.entities:
-                    _stamp(ent, stamp)
+                    set_timestamp(ent, stamp)
                 self._add(TOPIC_SCENE, stamp, self._scene.SerializeToString())
 
     def log(self, t: float, level: str, message: str, name: str = "heli-mj") -> None:
@@ -521,11 +452,11 @@ class RunLogger:
         """
         self._check_open()
         key = level.lower()
-        if key not in _LOG_LEVELS:
-            raise ValueError(f"unknown log level {level!r}; use one of {sorted(set(_LOG_LEVELS))}")
+        if key not in LOG_LEVELS:
+            raise ValueError(f"unknown log level {level!r}; use one of {sorted(set(LOG_LEVELS))}")
         ns = _ns(t)
-        msg = Log(level=_LOG_LEVELS[key], message=message, name=name)
-        _stamp(msg, ns)
+        msg = Log(level=LOG_LEVELS[key], message=message, name=name)
+        set_timestamp(msg, ns)
         self._add(TOPIC_LOG, ns, msg.SerializeToString())
 
     def log_events(
@@ -562,22 +493,7 @@ class RunLogger:
                 (JPEG/PNG/WebP signatures, Annex B start codes), or mixing video and images.
         """
         self._check_open()
-        fmt = format.lower()
-        if fmt == "jpg":
-            fmt = "jpeg"
-        if fmt in _VIDEO_FORMATS:
-            kind, cls = "video", CompressedVideo
-        elif fmt in _IMAGE_FORMATS:
-            kind, cls = "image", CompressedImage
-        else:
-            raise ValueError(f"unknown camera format {format!r}")
-        magic = _MAGIC.get(fmt)
-        if magic is not None and not bytes(data[:8]).startswith(magic):
-            raise ValueError(
-                f"camera data does not look like {fmt} (starts {bytes(data[:4])!r})"
-                "; pass the format the data is in (render_video gives h264 "
-                "unless frame_format='jpeg')"
-            )
+        fmt, kind, cls = camera_format(format, data)
         if self._camera_kind is None:
             self._camera_kind = kind
             self._register_proto(TOPIC_CAMERA, cls)
@@ -585,7 +501,7 @@ class RunLogger:
             raise ValueError(f"/camera already carries {self._camera_kind} frames, not {fmt}")
         ns = _ns(t)
         msg = cls(frame_id=frame_id, data=bytes(data), format=fmt)
-        _stamp(msg, ns)
+        set_timestamp(msg, ns)
         self._add(TOPIC_CAMERA, ns, msg.SerializeToString())
 
     def write_camera_h264(self, t: float, data: bytes) -> None:
