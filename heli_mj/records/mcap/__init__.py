@@ -118,7 +118,7 @@ from __future__ import annotations
 
 from .kinematics import CAMERA, CAMERA_FRAME, DEFAULT_GEOMETRY, FRAMES, RigGeometry
 from .metadata import METADATA_NAME, default_metadata
-from .reader import check_crcs, read_messages, read_summary
+from .reader import McapSummary, check_crcs, read_messages, read_summary
 from .topics import (
     SCALAR_FIELDS,
     SCALAR_SPECS,
@@ -160,6 +160,7 @@ __all__ = [
     "TOPIC_STATE",
     "TOPIC_TF",
     "WRITE_PATHS",
+    "McapSummary",
     "RigGeometry",
     "RunLogger",
     "check_crcs",

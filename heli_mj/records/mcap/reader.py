@@ -12,7 +12,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypedDict
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -30,14 +30,42 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from .topics import channel_units
 
-__all__ = ["check_crcs", "read_messages", "read_summary"]
+__all__ = ["McapSummary", "check_crcs", "read_messages", "read_summary"]
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class McapSummary(TypedDict):
+    """What :func:`read_summary` says an MCAP file holds.
+
+    Attributes:
+        topics: ``topic -> (schema name, message encoding, message count)``.
+        units: ``topic -> {field: unit}`` (from the channel's metadata).
+        attachments: The attachments' names.
+        metadata: ``record name -> {key: value}``.
+        message_count: Messages in the file (or recovered from it).
+        start_ns: Log time of the first message, ns (0 without messages).
+        end_ns: Log time of the last message, ns (0 without messages).
+        recovered: Whether the file had no readable summary and was read chunk by chunk.
+        note: How much was recovered (``""`` for a closed file).
+    """
+
+    topics: dict[str, tuple[str, str, int]]
+    units: dict[str, dict[str, str]]
+    attachments: list[str]
+    metadata: dict[str, dict[str, str]]
+    message_count: int
+    start_ns: int
+    end_ns: int
+    recovered: bool
+    note: str
+
+
 # what a reader raises on a cut or damaged file
 _READ_ERRORS = (McapError, EOFError, ValueError, KeyError, OSError, IndexError, struct.error)
 
 
-def read_summary(path: str | Path) -> dict[str, Any]:
+def read_summary(path: str | Path) -> McapSummary:
     """What an MCAP file holds: from its summary section, or recovered from its chunks.
 
     A file whose writer was killed (no summary, no footer) is read record by record up
@@ -48,10 +76,7 @@ def read_summary(path: str | Path) -> dict[str, Any]:
         path: An MCAP file.
 
     Returns:
-        ``{"topics": {topic: (schema name, message encoding, message count)},
-        "units": {topic: {field: unit}}, "attachments": [names],
-        "metadata": {record name: {key: value}}, "message_count": int, "start_ns": int,
-        "end_ns": int, "recovered": bool, "note": str}``.
+        A :class:`McapSummary` (a dict).
 
     Raises:
         ValueError: If the file is not MCAP at all.
@@ -158,7 +183,7 @@ def _whole_records(f: IO[bytes]) -> Iterator[tuple[McapRecord, list[McapRecord]]
         yield rec, inner
 
 
-def _recover(path: Path) -> dict[str, Any]:
+def _recover(path: Path) -> McapSummary:
     """:func:`read_summary` of a file without summary: its complete records, in order."""
     schemas: dict[int, str] = {}
     channels: dict[int, Channel] = {}
@@ -191,8 +216,8 @@ def _recover(path: Path) -> dict[str, Any]:
             elif isinstance(rec, Footer):
                 closed = True
     total = sum(counts.values())
-    topics = {}
-    units = {}
+    topics: dict[str, tuple[str, str, int]] = {}
+    units: dict[str, dict[str, str]] = {}
     for cid, ch in sorted(channels.items()):
         topics[ch.topic] = (schemas.get(ch.schema_id, ""), ch.message_encoding, counts.get(cid, 0))
         units[ch.topic] = channel_units(ch.metadata)
