@@ -33,9 +33,10 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterator
 from importlib.metadata import PackageNotFoundError, version
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
@@ -150,7 +151,7 @@ class _IndexRecords:
 class _BlockIndex(MessageIndex):
     """A MessageIndex written from numpy: the same bytes as ``MessageIndex.write``."""
 
-    def write(self, stream: Any) -> None:
+    def write(self, stream: RecordBuilder) -> None:
         packed = (
             self.records.array()
             if isinstance(self.records, _IndexRecords)
