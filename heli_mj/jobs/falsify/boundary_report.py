@@ -25,7 +25,6 @@ from heli_mj.jobs.falsify.report import (
     fmt,
     panels,
     save,
-    use_agg,
     write_files,
 )
 from heli_mj.jobs.falsify.space import SearchSpace
@@ -220,7 +219,9 @@ def draw(
     grid_info: Mapping[str, Any] | None = None,
 ) -> Path | None:
     """The traced boundary of each design, over the grid map when there is one."""
-    use_agg()
+    from heli_mj.records.figures import pyplot
+
+    pyplot()  # the Agg backend, before the study's map imports pyplot
     from heli_mj.jobs.study.report import robustness_map
 
     by_key = {(a.arm.design, a.arm.gains, a.arm.case_label): a for a in result.arms}

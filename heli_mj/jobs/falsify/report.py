@@ -71,20 +71,12 @@ def write_files(
     return md, js
 
 
-def use_agg() -> None:
-    """Put matplotlib on its Agg backend (files only: no display is needed), before pyplot."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-
-
 def panels(n: int, figsize: tuple[float, float]) -> tuple[Figure, np.ndarray]:
     """A figure of ``figsize`` (inches) with a row of ``n`` axes (``axes[0, i]``), laid
     out by matplotlib (constrained layout)."""
-    use_agg()
-    import matplotlib.pyplot as plt
+    from heli_mj.records.figures import pyplot
 
-    fig, axes = plt.subplots(1, n, figsize=figsize, squeeze=False, layout="constrained")
+    fig, axes = pyplot().subplots(1, n, figsize=figsize, squeeze=False, layout="constrained")
     return fig, axes
 
 
