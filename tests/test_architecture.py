@@ -203,3 +203,23 @@ def test_type_checker_finds_nothing():
         text=True,
     )
     assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr
+
+
+def test_no_module_imports_a_private_name_of_another():
+    """A name one module takes from another is that module's public API: no
+    ``from heli_mj... import _name`` (or from heli_mj_controllers) anywhere in the two
+    packages."""
+    import ast
+
+    found = []
+    for folder in ("heli_mj", "controllers"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    if not node.module.startswith("heli_mj"):
+                        continue
+                    for alias in node.names:
+                        if alias.name.startswith("_") and not alias.name.startswith("__"):
+                            rel = path.relative_to(ROOT)
+                            found.append(f"{rel}:{node.lineno}: {node.module}.{alias.name}")
+    assert not found, "\n".join(found)
