@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heli_mj.jobs import paper
+from heli_mj.jobs import paper_report
+from heli_mj.jobs.paper_results import PaperRun
 from heli_mj.records import plots, video
 from heli_mj.records.fault_state import faulty_at
 from heli_mj.records.trajectory import Trajectory
@@ -79,12 +80,12 @@ def test_the_papers_figures_take_the_markers_from_the_case(monkeypatch, tmp_path
         return plot
 
     for name in ("plot_angles", "plot_efforts", "plot_fault_estimates"):
-        monkeypatch.setattr(paper, name, capture(name))
+        monkeypatch.setattr(paper_report, name, capture(name))
     runs = [
-        paper._Run(case, "corrected", "integrated", {}, Trajectory.empty(10))
+        PaperRun(case, "corrected", "integrated", {}, Trajectory.empty(10))
         for case in ("case1", "case2", "case3")
     ]
-    paper._case_figures(runs, tmp_path, tmp_path / "figures")
+    paper_report.case_figures(runs, tmp_path, tmp_path / "figures")
     assert len(got) == 9
     for (name, _), scenario in got.items():
         assert scenario is not None and scenario.name == builtin_scenario(name.split("-")[0]).name

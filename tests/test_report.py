@@ -15,8 +15,10 @@ import statistics
 import pytest
 from scipy.stats import t as student_t
 
+from heli_mj.jobs import claim_stats, seed_samples
 from heli_mj.jobs import claims as C
-from heli_mj.jobs.paper import FLOOR_HUG_EPS1, FLOOR_HUG_REL, write_report
+from heli_mj.jobs.paper import write_report
+from heli_mj.jobs.paper_checks import FLOOR_HUG_EPS1, FLOOR_HUG_REL
 
 N_SEEDS = 20
 
@@ -514,9 +516,9 @@ def test_seeds_other_than_the_first_vary_onset_pose_and_parameters_within_table_
     and each Table 2 parameter within half a unit of its printed last digit."""
     from heli_mj_controllers.params import NOMINAL
 
-    assert C.seed_settings(0, 0) == {} and C.seed_settings(7, 7) == {}
-    drawn = [C.seed_settings(k, 0) for k in range(1, 40)]
-    assert drawn[0] == C.seed_settings(1, 0)  # a pure function of the seed
+    assert seed_samples.seed_settings(0, 0) == {} and seed_samples.seed_settings(7, 7) == {}
+    drawn = [seed_samples.seed_settings(k, 0) for k in range(1, 40)]
+    assert drawn[0] == seed_samples.seed_settings(1, 0)  # a pure function of the seed
     assert len({d["fault_shift_s"] for d in drawn}) == len(drawn)
     printed = {"J_eps": 0.91, "J_p": 0.0364, "K_f": 0.5, "m_h": 1.01, "L_a": 0.66, "L_h": 0.177}
     half_unit = {
@@ -539,11 +541,15 @@ def test_seeds_other_than_the_first_vary_onset_pose_and_parameters_within_table_
 
 def test_stats_interval_is_the_student_t_interval():
     """Logic: Stats against the closed form for a small sample (n = 3, t = 4.303)."""
-    s = C.stats([1.0, 2.0, 3.0])
+    s = claim_stats.stats([1.0, 2.0, 3.0])
     assert (s.n, s.mean, s.sd, s.min, s.max) == (3, 2.0, 1.0, 1.0, 3.0)
     assert s.hi - s.mean == pytest.approx(4.3027 / math.sqrt(3), rel=2e-5)  # t table
-    assert C.order(C.stats([1.0, 1.1]), C.stats([5.0, 5.1])) == "lower"
-    assert C.order(C.stats([1.0, 9.0]), C.stats([5.0, 5.1])) == "overlap"
+    assert (
+        claim_stats.order(claim_stats.stats([1.0, 1.1]), claim_stats.stats([5.0, 5.1])) == "lower"
+    )
+    assert (
+        claim_stats.order(claim_stats.stats([1.0, 9.0]), claim_stats.stats([5.0, 5.1])) == "overlap"
+    )
 
 
 # -- gamma floor, corrected design, boundary layer, literal filter -----------------------

@@ -12,7 +12,9 @@ import json
 
 import pytest
 
-from heli_mj.jobs import paper
+from heli_mj.jobs import paper_checks
+from heli_mj.jobs.paper_report_sections import floor_lines
+from heli_mj.jobs.report_text import lmi_text
 from heli_mj_controllers import synthesis as S
 
 
@@ -24,12 +26,12 @@ def failing_solver(monkeypatch):
 
 
 def test_gamma_floor_table_says_solver_failed_where_the_solver_failed(failing_solver):
-    rows = paper.gamma_floor_table(None)
+    rows = paper_checks.gamma_floor_table(None)
     assert rows and all(not r["feasible"] for r in rows)
     assert {r["verdict"] for r in rows} == {S.SOLVER_FAILED}
     stored = json.loads(json.dumps(rows, default=str))  # what results.json holds
     assert all(r["verdict"] == "solver failed" and "solver failed" in r["reason"] for r in stored)
-    lines = paper._floor_lines(rows, {"thm4_gamma_bound": S.gamma_lower_bound(4)})
+    lines = floor_lines(rows, {"thm4_gamma_bound": S.gamma_lower_bound(4)})
     table = [ln for ln in lines if ln.startswith("| ") and not ln.startswith(("| LMI", "|---"))]
     assert len(table) == len(rows)
     for ln in table:
@@ -39,11 +41,11 @@ def test_gamma_floor_table_says_solver_failed_where_the_solver_failed(failing_so
 
 
 def test_lmi_checks_keep_structural_infeasibility_and_flag_solver_failures(failing_solver):
-    lmi = paper.lmi_checks()
+    lmi = paper_checks.lmi_checks()
     # printed Theorem 4: structurally infeasible whatever the solver does
     assert lmi["thm4_printed"]["verdict"] == S.INFEASIBLE
-    assert paper._lmi_text(lmi["thm4_printed"]).startswith("infeasible: ")
+    assert lmi_text(lmi["thm4_printed"]).startswith("infeasible: ")
     # the matched Theorem 4's minimal gamma has no reason known before the solve: unknown,
     # so "solver failed" (gamma = 1 stays infeasible: it lies below the floor, no solve needed)
     assert lmi["thm4_matched_min"]["verdict"] == S.SOLVER_FAILED
-    assert paper._lmi_text(lmi["thm4_matched_min"]).startswith("solver failed: ")
+    assert lmi_text(lmi["thm4_matched_min"]).startswith("solver failed: ")

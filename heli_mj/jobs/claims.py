@@ -7,35 +7,14 @@ metrics into one verdict per claim and gain set. Nothing here runs a simulation 
 reads a file: the verdicts are a pure function of the numbers they are computed from,
 so a test can recompute each of them from ``results.json``.
 
-Statistics (:class:`Stats`): over the ``n`` seeds of one (gains, case, design), the
-mean, the sample standard deviation (``ddof = 1``), the 95 % Student-t interval of the
-mean (``mean +- t_{0.975, n-1} sd / sqrt(n)``) and the range. Two designs differ on a
-metric when their means differ by at least the metric's *practical threshold*
-(:func:`practical_threshold`: :data:`PRACTICAL_REL` of the larger mean, at least
-:data:`PRACTICAL_ABS` of the metric); a smaller difference is "no practical difference"
-whatever the intervals. A practical difference is *distinguishable* when the intervals do
-not overlap; "better" and "best" need both, with the lower mean (every metric here is
-lower-is-better). Saturation has one threshold, :data:`SAT_LIMIT_FRACTION` of the
-control periods: at or below it a run "avoids saturation", above it it "suffers" it.
+The statistics and the practical thresholds of a comparison are those of
+:mod:`heli_mj.jobs.claim_stats` ("better" and "best" need a practical difference with
+disjoint intervals, with the lower mean: every metric here is lower-is-better); the
+seeds and the per-seed sample are those of :mod:`heli_mj.jobs.seed_samples`.
 
-Seeds (:func:`seed_settings`): the first seed is the paper's setting (the run the
-report's figures show); every other seed also draws, from its own stream, a fault onset
-delay (:data:`ONSET_SHIFT_S`), an initial pose around the paper's 30/18 deg
-(:data:`POSE_SPREAD_DEG`) and plant parameters within the precision Table 2 prints
-(:data:`TABLE2_TOLERANCE`), besides its own sensor noise: the claims are statements
-about designs, and a design's advantage that a 0.001 noise seed alone can show is not
-one a rig would see.
-
-Per-seed sample (:func:`sample`, units in the key): the metrics of
-:mod:`heli_mj.records.metrics` that the claims read, and four computed from the
-trajectory because the claims need them and the metrics file has none:
-
-- ``settling_censored_s``: ``settling_time_s``, a run that never settles counting
-  as the run's duration;
-- ``overshoot_deg``: the largest excursion of either angle past zero, against the
-  sign of its initial value (both start positive: 30 and 18 deg);
-- ``iae5_deg_s``: integral of ``|elevation| + |pitch|`` over the first 5 s;
-- ``effort_rms_V``: RMS of the applied input of both motors over the whole run.
+The module is over 600 lines because :data:`CLAIMS`, the catalogue of the paper's
+claims with their criteria, is one table of about 150 lines whose rows read the
+criterion functions above it: the two are one concept, the paper's claims as code.
 """
 
 from __future__ import annotations
@@ -45,54 +24,20 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import numpy as np
-from scipy import stats as _scipy_stats
-
-from heli_mj.records.metrics import success
-from heli_mj.records.trajectory import Trajectory
-
-INTERVAL = "95 % Student-t interval of the mean over seeds"
-CONFIDENCE = 0.95
-STABLE_DEG = 1.0  #: RMS over the last 10 s below this: the angle is stabilised (deg)
-SAT_LIMIT_FRACTION = 0.01  #: saturation threshold: "suffers" above, "avoids" at or below
-PRACTICAL_REL = 0.05  #: a difference below this fraction of the larger mean is no difference
-#: Smallest difference that matters, per metric (units of the metric): below the
-#: resolution a reader of the paper's figures could see.
-PRACTICAL_ABS = {
-    "settling_censored_s": 0.1,
-    "overshoot_deg": 0.1,
-    "iae5_deg_s": 0.5,
-    "fe_rms_V": 0.005,
-    "rms_elev_last10_deg": 0.05,
-    "rms_pitch_last10_deg": 0.05,
-    "effort_rms_V": 0.05,
-    "sat_fraction": SAT_LIMIT_FRACTION,
-}
-ONSET_SHIFT_S = (0.0, 1.0)  #: fault onset delay of a seed other than the first, s (uniform)
-POSE_SPREAD_DEG = 1.5  #: initial elevation and pitch: the paper's 30 / 18 deg +- this (uniform)
-#: Half a unit of the last digit Table 2 prints, per parameter (the plant's values are
-#: uniform within +- this; the controller keeps the nominal design).
-TABLE2_TOLERANCE = {
-    "J_eps": 0.005,
-    "J_p": 0.00005,
-    "K_f": 0.05,
-    "m_h": 0.005,
-    "L_a": 0.005,
-    "L_h": 0.0005,
-}
-SEED_STREAM = 0x5EED  #: first word of each seed's SeedSequence for the varied settings
-SEED_VARIATION = (
-    "the first seed is the paper's setting; every other seed draws its own sensor noise, a "
-    f"fault onset delay uniform in [{ONSET_SHIFT_S[0]:g}, {ONSET_SHIFT_S[1]:g}] s, an initial "
-    f"pose of 30 and 18 deg +- {POSE_SPREAD_DEG:g} deg (uniform), and plant parameters uniform "
-    "within half a unit of the last digit Table 2 prints ("
-    + ", ".join(f"{k} +- {v:g}" for k, v in TABLE2_TOLERANCE.items())
-    + "; the controllers keep the "
-    "nominal design)"
+from heli_mj.jobs.claim_stats import (
+    SAT_LIMIT_FRACTION,
+    Stats,
+    fmt_stats,
+    order,
+    practical_threshold,
+    stats,
 )
+from heli_mj.jobs.report_text import fmt_value
+from heli_mj.jobs.seed_samples import SAMPLE_KEYS, Samples
+from heli_mj.records.metrics import success
 
+STABLE_DEG = 1.0  #: RMS over the last 10 s below this: the angle is stabilised (deg)
 SIMILAR_FACTOR = 1.25  #: "similar efforts": largest mean within this factor of the smallest
-IAE_WINDOW_S = 5.0  #: window of the transient integral, s
 TRANSIENT = ("settling_censored_s", "overshoot_deg", "iae5_deg_s")
 TRANSIENT_TEXT = (
     "settling time (never settling counts as the run's duration), overshoot "
@@ -110,22 +55,6 @@ OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICA
 SOURCES = ("paper", "corrected")
 DESIGNS = ("nominal", "separated", "integrated")
 CASES = ("case1", "case2", "case3")
-SAMPLE_KEYS = (
-    "seed",
-    "varied",
-    "rms_elev_last10_deg",
-    "rms_pitch_last10_deg",
-    "settling_time_s",
-    "settling_censored_s",
-    "overshoot_deg",
-    "iae5_deg_s",
-    "effort_rms_V",
-    "sat_fraction",
-    "stop_hit",
-    "stop_time_s",
-    "fe_rms_V",
-    "diverged",
-)
 UNITS = {
     "rms_elev_last10_deg": "deg",
     "rms_pitch_last10_deg": "deg",
@@ -151,122 +80,6 @@ LABELS = {
 # ---------------------------------------------------------------------------
 # Per-seed samples and their statistics.
 # ---------------------------------------------------------------------------
-
-
-def transient_metrics(traj: Trajectory) -> dict[str, float]:
-    """``overshoot_deg``, ``iae5_deg_s`` and ``effort_rms_V`` of one run (module docstring).
-
-    An angle that starts at exactly zero has no "past zero"; its largest excursion counts.
-    """
-    angles = np.degrees(traj.x[:, :2])
-    sign = np.sign(angles[0]) if traj.n else np.zeros(2)
-    past = np.where(sign != 0.0, -sign * angles, np.abs(angles)) if traj.n else angles
-    overshoot = float(max(0.0, np.max(past))) if traj.n else math.nan
-    dt = float(traj.meta.get("dt_control", traj.dt))
-    early = traj.t < IAE_WINDOW_S - 1e-9
-    iae = float(np.sum(np.abs(angles[early])) * dt)
-    effort = float(np.sqrt(np.mean(traj.u * traj.u))) if traj.n else math.nan
-    return {"overshoot_deg": overshoot, "iae5_deg_s": iae, "effort_rms_V": effort}
-
-
-def seed_settings(seed: int, first_seed: int) -> dict[str, Any]:
-    """The RunConfig settings that seed ``seed`` varies besides its noise (module docstring):
-    none for ``first_seed`` (the paper's setting), else ``fault_shift_s``, ``x0_deg`` and
-    ``plant_params``, drawn from ``SeedSequence([SEED_STREAM, seed])``."""
-    if seed == first_seed:
-        return {}
-    from heli_mj_controllers.params import NOMINAL, initial_state
-
-    rng = np.random.default_rng(np.random.SeedSequence([SEED_STREAM, int(seed)]))
-    shift = float(rng.uniform(*ONSET_SHIFT_S))
-    pose = np.degrees(np.asarray(initial_state(), dtype=float)[:2])
-    pose = pose + rng.uniform(-POSE_SPREAD_DEG, POSE_SPREAD_DEG, 2)
-    params = {
-        k: float(getattr(NOMINAL, k) + rng.uniform(-tol, tol))
-        for k, tol in TABLE2_TOLERANCE.items()
-    }
-    return {
-        "fault_shift_s": shift,
-        "x0_deg": [float(pose[0]), float(pose[1]), 0.0, 0.0],
-        "plant_params": params,
-    }
-
-
-def sample(
-    metrics: Mapping[str, Any],
-    traj: Trajectory,
-    duration: float,
-    seed: int,
-    varied: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
-    """The per-seed record the claims read (:data:`SAMPLE_KEYS`); ``varied``: the settings
-    the seed varied (:func:`seed_settings`), kept with it."""
-    settle = metrics.get("settling_time_s")
-    out = {k: metrics.get(k) for k in SAMPLE_KEYS if k in metrics}
-    out.update(transient_metrics(traj))
-    out["seed"] = int(seed)
-    out["varied"] = dict(varied or {})
-    out["settling_censored_s"] = float(duration) if settle is None else float(settle)
-    return {k: out.get(k) for k in SAMPLE_KEYS}
-
-
-@dataclass(frozen=True)
-class Stats:
-    """One metric over seeds (units of the metric; ``missing``: seeds without a value,
-    i.e. runs that diverged)."""
-
-    n: int
-    mean: float
-    sd: float
-    lo: float  #: lower end of the 95 % t-interval of the mean
-    hi: float  #: upper end
-    min: float
-    max: float
-    missing: int = 0
-
-
-def stats(values: Sequence[float | None]) -> Stats:
-    """Mean, sample sd, 95 % t-interval of the mean and range of the finite ``values``."""
-    finite = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    missing = len(values) - finite.size
-    n = int(finite.size)
-    if n == 0:
-        return Stats(0, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, missing)
-    mean = float(np.mean(finite))
-    sd = float(np.std(finite, ddof=1)) if n > 1 else 0.0
-    half = (
-        float(_scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sd / math.sqrt(n) if n > 1 else 0.0
-    )
-    return Stats(
-        n, mean, sd, mean - half, mean + half, float(finite.min()), float(finite.max()), missing
-    )
-
-
-def practical_threshold(key: str, a: Stats, b: Stats) -> float:
-    """The smallest difference of means that counts on ``key`` (units of the metric):
-    :data:`PRACTICAL_REL` of the larger |mean|, at least ``PRACTICAL_ABS[key]``."""
-    larger = (
-        max(abs(a.mean), abs(b.mean)) if math.isfinite(a.mean) and math.isfinite(b.mean) else 0.0
-    )
-    return max(PRACTICAL_ABS.get(key, 0.0), PRACTICAL_REL * larger)
-
-
-def order(a: Stats, b: Stats, threshold: float = 0.0) -> str:
-    """``"same"`` when the means differ by less than ``threshold`` (no practical
-    difference, whatever the intervals); else ``"lower"`` / ``"higher"`` when a's interval
-    lies below / above b's, else ``"overlap"``.
-
-    A sample with runs that have no value (diverged) counts as higher than one without.
-    """
-    if a.missing != b.missing and (a.missing == 0 or b.missing == 0):
-        return "higher" if a.missing else "lower"
-    if abs(a.mean - b.mean) < threshold:
-        return "same"
-    if a.hi < b.lo:
-        return "lower"
-    if a.lo > b.hi:
-        return "higher"
-    return "overlap"
 
 
 # ---------------------------------------------------------------------------
@@ -295,22 +108,6 @@ class Claim:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-Samples = Mapping[tuple[str, str, str], Sequence[Mapping[str, Any]]]
-
-
-def _fmt(v: float, nd: int = 3) -> str:
-    if v is None or not math.isfinite(v):
-        return "n/a"
-    return f"{v:.{nd}g}"
-
-
-def fmt_stats(s: Stats, unit: str = "") -> str:
-    """``mean +- sd [lo, hi] unit`` (the interval is the 95 % t-interval of the mean)."""
-    unit = f" {unit}" if unit else ""
-    miss = f", {s.missing} diverged" if s.missing else ""
-    return f"{_fmt(s.mean)} +- {_fmt(s.sd, 2)} [{_fmt(s.lo)}, {_fmt(s.hi)}]{unit}{miss}"
 
 
 class _Context:
@@ -411,7 +208,7 @@ def _best(
         numbers.append(
             "practical thresholds: "
             + ", ".join(
-                f"{LABELS.get(k, k)} {_fmt(_threshold_of(ctx, case, target, others, k))}"
+                f"{LABELS.get(k, k)} {fmt_value(_threshold_of(ctx, case, target, others, k))}"
                 f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}"
                 for k in keys
             )
@@ -622,7 +419,7 @@ def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tu
             if ctx.has(c, design):
                 numbers += (
                     f"\n{c}: {_stat_text(ctx, c, [design], 'sat_fraction')}, max "
-                    f"{_fmt(ctx.stat(c, design, 'sat_fraction').max)}"
+                    f"{fmt_value(ctx.stat(c, design, 'sat_fraction').max)}"
                 )
         vals = [v for v, _ in res]
         if any(v is None for v in vals):
