@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 
@@ -144,9 +145,17 @@ def g_nonlinear(x: np.ndarray, pv: np.ndarray) -> np.ndarray:
     return out
 
 
+def disturbance_torques(t: float, scale: float) -> tuple[float, float]:
+    """The paper's external torques ``(w_eps, w_p) = scale (0.01 sin(10 t), 0.01 sin(5 t))``
+    (N m) at ``t`` (s): their one definition, which every plant applies (compiled)."""
+    return scale * 0.01 * math.sin(10.0 * t), scale * 0.01 * math.sin(5.0 * t)
+
+
+disturbance_torques = jit(disturbance_torques)
+
+
 def disturbance(t: float, amplitude: float = 1.0) -> np.ndarray:
-    """The paper's external torques w_eps = 0.01 sin(10 t), w_p = 0.01 sin(5 t) (N m), scaled."""
+    """:func:`disturbance_torques` as an array (N m), scaled by ``amplitude``."""
     out = np.empty(2)
-    out[0] = amplitude * 0.01 * math.sin(10.0 * t)
-    out[1] = amplitude * 0.01 * math.sin(5.0 * t)
+    out[0], out[1] = disturbance_torques(t, amplitude)
     return out

@@ -174,7 +174,7 @@ class Episode:
         self.pk = pk = plant.kernel()
         self.noise = sensor.noise(n, seed)
         if np.any(self.sft[:, 1] == sensor_faults_module.NOISE_BURST):
-            self.burst = np.random.default_rng([int(seed), 0x62757273]).standard_normal((n, 6))
+            self.burst = sensor.burst(n, seed)
         else:
             self.burst = np.zeros((0, 6))
         self.sc = sensor.constants(Ts)

@@ -41,7 +41,7 @@ Mechanical stops at +-elev_limit and +-pitch_limit are inelastic: when a step
 carries an angle past its stop, the angle is put back on the stop and the
 outward velocity is removed; the contact is recorded. Disturbances are the
 paper's ``w_eps = 0.01 sin(10 t)``, ``w_p = 0.01 sin(5 t)`` (scaled by
-``disturbance_scale``), evaluated at the RK4 stages.
+``disturbance_scale``; :func:`heli_mj_controllers.model.disturbance_torques`), evaluated at the RK4 stages.
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ import numpy as np
 from heli_mj.actuation.thrust_map import equivalent_voltage
 from heli_mj.plants.base import PlantKernel, divergence_code, full_state
 from heli_mj_controllers._jit import jit
+from heli_mj_controllers.model import disturbance_torques
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 # Offsets of the packed float parameters of analytic_period.
@@ -184,8 +185,7 @@ def accelerations(
     and pitch are eq. (1) and do not depend on it.
     """
     ds = pf[P_DS]
-    w0 = ds * 0.01 * math.sin(10.0 * t)
-    w1 = ds * 0.01 * math.sin(5.0 * t)
+    w0, w1 = disturbance_torques(t, ds)
     K_f, L_a = pf[P_KF], pf[P_LA]
     # M_x = 0 (the paper's rig) subtracts an exact 0.0: the same numbers bit for bit.
     a_eps = (
@@ -225,8 +225,9 @@ def control_model_accelerations(
     2018, eq. 5) with the scaled forces ``fs = f~1 + f~2``, ``fd = f~1 - f~2`` and the
     paper's disturbance torques over the rig's inertias."""
     ds = pf[P_DS]
-    w0 = ds * 0.01 * math.sin(10.0 * t) / pf[P_JEPS]
-    w1 = ds * 0.01 * math.sin(5.0 * t) / pf[P_JP]
+    w_eps, w_p = disturbance_torques(t, ds)
+    w0 = w_eps / pf[P_JEPS]
+    w1 = w_p / pf[P_JP]
     a_eps = (
         -pf[P_AE1] * math.sin(eps)
         - pf[P_AE2] * math.sin(eps) * math.cos(p)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import math
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +37,7 @@ from heli_mj.actuation.thrust_map import equivalent_voltage
 from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
+from heli_mj_controllers.model import disturbance_torques
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 # Offsets of the float parameters of mujoco_period.
@@ -132,8 +132,9 @@ def mujoco_before(
         ctrl[ix[I_AF]] = v[0]
         ctrl[ix[I_AB]] = v[1]
     ds = pf[Q_DS]
-    qfrc[ix[I_VE]] = ds * 0.01 * math.sin(10.0 * t)
-    qfrc[ix[I_VP]] = ds * 0.01 * math.sin(5.0 * t)
+    w_eps, w_p = disturbance_torques(t, ds)
+    qfrc[ix[I_VE]] = w_eps
+    qfrc[ix[I_VP]] = w_p
 
 
 mujoco_before = jit(mujoco_before)

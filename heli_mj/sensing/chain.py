@@ -47,6 +47,9 @@ CHANNELS = ("elevation", "pitch", "elevation_rate", "pitch_rate", "travel", "tra
 ANGLE_CHANNELS = (0, 1, 4)
 RATE_CHANNELS = (2, 3, 5)
 RATE_SOURCES = ("true", "estimated")
+#: Second word of the seed of the noise-burst draws (ASCII "burs"): their own stream,
+#: apart from the additive noise (:meth:`SensorChain.burst`).
+BURST_STREAM = 0x62757273
 
 # Offsets in the packed constants of :func:`sense`.
 SC_A, SC_COUNTS, SC_RATE_EST, SC_B0, SC_A1, SC_DELAY, SC_PLAIN, SC_LEN = 0, 1, 4, 5, 6, 7, 8, 9
@@ -113,13 +116,18 @@ class SensorChain:
         n = x.shape[0]
         table = np.zeros((0, 8)) if fault_table is None else np.ascontiguousarray(fault_table)
         noise = self.noise(n, seed)
-        burst = np.random.default_rng([int(seed), 0x62757273]).standard_normal((n, 6))
+        burst = self.burst(n, seed)
         c = self.constants(Ts)
         st = np.zeros(self.state_size(table.shape[0]))
         out = np.empty((n, 6))
         for k in range(n):
             sense(k, k * Ts, np.ascontiguousarray(x[k]), c, st, noise, table, burst, out[k])
         return out
+
+    def burst(self, n: int, seed: int) -> np.ndarray:
+        """The whole run's standard normal draws of a noise-burst fault, (n, 6), from their
+        own stream of ``seed`` (:data:`BURST_STREAM`): independent of :meth:`noise`."""
+        return np.random.default_rng([int(seed), BURST_STREAM]).standard_normal((n, 6))
 
     def noise(self, n: int, seed: int) -> np.ndarray:
         """The whole run's additive noise, (n, 6), drawn up front (reproducible bit for bit).
