@@ -1,6 +1,8 @@
 """The paper report's markdown and figures, rendered from a
-:class:`heli_mj.jobs.paper_results.PaperResults` (nothing here computes a number the
-report states; :mod:`heli_mj.jobs.paper` computes them)."""
+:class:`heli_mj.jobs.paper_results.PaperResults`: every number the report states is
+computed by :mod:`heli_mj.jobs.paper` and :mod:`heli_mj.jobs.paper_checks`; here only
+counts and ranges of those numbers are taken for the prose (how many runs stabilise,
+the span of the spectral radii)."""
 
 from __future__ import annotations
 

@@ -71,6 +71,7 @@ SAMPLE_KEYS = (
     "diverged",
 )
 
+#: ``(source, case, design) -> [per-seed sample, ...]`` (:func:`sample`)
 Samples = Mapping[tuple[str, str, str], Sequence[Mapping[str, Any]]]
 
 
