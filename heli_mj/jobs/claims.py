@@ -10,81 +10,53 @@ so a test can recompute each of them from ``results.json``.
 The statistics and the practical thresholds of a comparison are those of
 :mod:`heli_mj.jobs.claim_stats` ("better" and "best" need a practical difference with
 disjoint intervals, with the lower mean: every metric here is lower-is-better); the
-seeds and the per-seed sample are those of :mod:`heli_mj.jobs.seed_samples`.
-
-The module is over 600 lines because :data:`CLAIMS`, the catalogue of the paper's
-claims with their criteria, is one table of about 150 lines whose rows read the
-criterion functions above it: the two are one concept, the paper's claims as code.
+seeds and the per-seed sample are those of :mod:`heli_mj.jobs.seed_samples`; the
+outcomes, predicates and comparisons the criteria are built from, those of
+:mod:`heli_mj.jobs.claim_criteria`. Here: each claim's criterion and :data:`CLAIMS`, the
+catalogue that pairs the paper's words with them.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from heli_mj.jobs.claim_criteria import (
+    CASES,
+    DESIGNS,
+    LABELS,
+    NOT_APPLICABLE,
+    NOT_DISTINGUISHABLE,
+    NOT_REPRODUCED,
+    REPRODUCED,
+    SIMILAR_FACTOR,
+    SOURCES,
+    STABLE_DEG,
+    TRANSIENT,
+    TRANSIENT_TEXT,
+    UNITS,
+    ClaimContext,
+    angle_below_in_run,
+    avoids_saturation,
+    combine_outcomes,
+    compare_designs,
+    facts_outcome,
+    in_all_seeds,
+    in_no_seed,
+    is_best,
+    pitch_oscillates,
+    stabilised,
+    stats_text,
+    suffers_saturation,
+    verdict_text,
+)
 from heli_mj.jobs.claim_stats import (
     SAT_LIMIT_FRACTION,
-    Stats,
-    fmt_stats,
-    order,
-    practical_threshold,
     stats,
 )
 from heli_mj.jobs.report_text import fmt_value
 from heli_mj.jobs.seed_samples import SAMPLE_KEYS, Samples
-from heli_mj.records.metrics import success
-
-STABLE_DEG = 1.0  #: RMS over the last 10 s below this: the angle is stabilised (deg)
-SIMILAR_FACTOR = 1.25  #: "similar efforts": largest mean within this factor of the smallest
-TRANSIENT = ("settling_censored_s", "overshoot_deg", "iae5_deg_s")
-TRANSIENT_TEXT = (
-    "settling time (never settling counts as the run's duration), overshoot "
-    "past zero, and the integral of |elevation| + |pitch| over the first 5 s"
-)
-
-REPRODUCED = "reproduced"
-NOT_REPRODUCED = "not reproduced"
-NOT_DISTINGUISHABLE = "not distinguishable"
-PARTLY = "partly"
-NOT_APPLICABLE = "n/a"
-NO_DIFFERENCE = "no practical difference"
-OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICABLE, NO_DIFFERENCE)
-
-SOURCES = ("paper", "corrected")
-DESIGNS = ("nominal", "separated", "integrated")
-CASES = ("case1", "case2", "case3")
-UNITS = {
-    "rms_elev_last10_deg": "deg",
-    "rms_pitch_last10_deg": "deg",
-    "settling_censored_s": "s",
-    "overshoot_deg": "deg",
-    "iae5_deg_s": "deg s",
-    "effort_rms_V": "V",
-    "fe_rms_V": "V",
-    "sat_fraction": "",
-}
-LABELS = {
-    "rms_elev_last10_deg": "RMS elevation",
-    "rms_pitch_last10_deg": "RMS pitch",
-    "settling_censored_s": "settling",
-    "overshoot_deg": "overshoot",
-    "iae5_deg_s": "IAE 0-5 s",
-    "effort_rms_V": "RMS input",
-    "fe_rms_V": "FE RMS",
-    "sat_fraction": "saturated periods",
-}
-
-
-# ---------------------------------------------------------------------------
-# Per-seed samples and their statistics.
-# ---------------------------------------------------------------------------
-
-
-# ---------------------------------------------------------------------------
-# Claims.
-# ---------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -110,207 +82,8 @@ class Claim:
         return asdict(self)
 
 
-class _Context:
-    """Samples of one gain set, with the stats and counts each claim reads recorded."""
-
-    def __init__(self, samples: Samples, source: str) -> None:
-        self.samples = samples
-        self.source = source
-        self.stats: dict[str, dict[str, dict[str, float]]] = {}
-        self.counts: dict[str, list[int]] = {}
-
-    def runs(self, case: str, design: str) -> Sequence[Mapping[str, Any]] | None:
-        return self.samples.get((self.source, case, design))
-
-    def has(self, case: str, design: str) -> bool:
-        return bool(self.runs(case, design))
-
-    def stat(self, case: str, design: str, key: str) -> Stats:
-        s = stats([r.get(key) for r in self.runs(case, design) or ()])
-        self.stats.setdefault(f"{case}/{design}", {})[key] = asdict(s)
-        return s
-
-    def count(
-        self, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
-    ) -> tuple[int, int]:
-        runs = self.runs(case, design) or ()
-        k, n = sum(1 for r in runs if pred(r)), len(runs)
-        self.counts[f"{case}/{design}/{what}"] = [k, n]
-        return k, n
-
-
-def stabilised(r: Mapping[str, Any]) -> bool:
-    """Both RMS over the last 10 s below :data:`STABLE_DEG` and no divergence."""
-    return success(dict(r), STABLE_DEG)
-
-
-def _angle_ok(key: str) -> Callable[[Mapping], bool]:
-    return lambda r: not r.get("diverged") and r.get(key) is not None and r[key] < STABLE_DEG
-
-
-def _angle_oscillates(r: Mapping[str, Any]) -> bool:
-    v = r.get("rms_pitch_last10_deg")
-    return bool(r.get("diverged")) or v is None or v >= STABLE_DEG
-
-
-def _no_sat(r: Mapping[str, Any]) -> bool:
-    """Avoids saturation: at most :data:`SAT_LIMIT_FRACTION` of the periods at the limit."""
-    v = r.get("sat_fraction")
-    return v is not None and v <= SAT_LIMIT_FRACTION
-
-
-def _sat(r: Mapping[str, Any]) -> bool:
-    """Suffers saturation: more than :data:`SAT_LIMIT_FRACTION` of the periods at the limit."""
-    return (r.get("sat_fraction") or 0.0) > SAT_LIMIT_FRACTION
-
-
-def _compare(ctx: _Context, case: str, a: str, b: str, key: str) -> str:
-    """:func:`order` of design a against b on ``key``, at the key's practical threshold."""
-    sa, sb = ctx.stat(case, a, key), ctx.stat(case, b, key)
-    return order(sa, sb, practical_threshold(key, sa, sb))
-
-
-def _stat_text(ctx: _Context, case: str, designs: Sequence[str], key: str) -> str:
-    parts = [
-        f"{d} {fmt_stats(ctx.stat(case, d, key), UNITS.get(key, ''))}"
-        for d in designs
-        if ctx.has(case, d)
-    ]
-    return f"{LABELS.get(key, key)}: " + "; ".join(parts)
-
-
-def _best(
-    ctx: _Context, case: str, target: str, others: Sequence[str], keys: Sequence[str]
-) -> tuple[str, str, str]:
-    """Is ``target`` lower than every one of ``others`` on every key, with disjoint intervals?
-
-    Returns (outcome, reason, numbers).
-    """
-    if not ctx.has(case, target):
-        return NOT_APPLICABLE, f"{target} not run", ""
-    numbers = [_stat_text(ctx, case, [target, *others], k) for k in keys]
-    worse, undecided, same, better = [], [], [], 0
-    missing = [o for o in others if not ctx.has(case, o)]
-    for key in keys:
-        for o in others:
-            if not ctx.has(case, o):
-                continue
-            rel = _compare(ctx, case, target, o, key)
-            if rel == "higher":
-                worse.append(f"{o} lower {LABELS.get(key, key)}")
-            elif rel == "overlap":
-                undecided.append(f"{LABELS.get(key, key)} vs {o}")
-            elif rel == "same":
-                same.append(f"{LABELS.get(key, key)} vs {o}")
-            else:
-                better += 1
-    if any(ctx.has(case, o) for o in others):
-        numbers.append(
-            "practical thresholds: "
-            + ", ".join(
-                f"{LABELS.get(k, k)} {fmt_value(_threshold_of(ctx, case, target, others, k))}"
-                f"{(' ' + UNITS[k]) if UNITS.get(k) else ''}"
-                for k in keys
-            )
-        )
-    if worse:
-        lowest = [
-            LABELS.get(k, k)
-            for k in keys
-            if all(_compare(ctx, case, target, o, k) == "lower" for o in others if ctx.has(case, o))
-        ]
-        if lowest and len(keys) > 1:
-            worse.append(f"{target} lowest on {', '.join(lowest)}")
-        return NOT_REPRODUCED, "; ".join(worse), "\n".join(numbers)
-    if missing:
-        return NOT_APPLICABLE, f"{', '.join(missing)} not run", "\n".join(numbers)
-    if undecided:
-        reason = "intervals overlap: " + ", ".join(undecided)
-        if same:
-            reason += "; no practical difference: " + ", ".join(same)
-        return NOT_DISTINGUISHABLE, reason, "\n".join(numbers)
-    if same:
-        if better:
-            return PARTLY, "no practical difference: " + ", ".join(same), "\n".join(numbers)
-        return NO_DIFFERENCE, ", ".join(same), "\n".join(numbers)
-    return REPRODUCED, "", "\n".join(numbers)
-
-
-def _threshold_of(ctx: _Context, case: str, target: str, others: Sequence[str], key: str) -> float:
-    """The largest practical threshold of ``key`` between target and any of others."""
-    a = ctx.stat(case, target, key)
-    return max(
-        (practical_threshold(key, a, ctx.stat(case, o, key)) for o in others if ctx.has(case, o)),
-        default=math.nan,
-    )
-
-
-def _combine(outcomes: Sequence[str]) -> str:
-    """One outcome for a claim made of several parts that must all hold."""
-    if NOT_REPRODUCED in outcomes:
-        return NOT_REPRODUCED
-    if NOT_APPLICABLE in outcomes:
-        return NOT_APPLICABLE
-    if all(o == REPRODUCED for o in outcomes):
-        return REPRODUCED
-    if all(o == NO_DIFFERENCE for o in outcomes):
-        return NO_DIFFERENCE
-    if NOT_DISTINGUISHABLE in outcomes:
-        return NOT_DISTINGUISHABLE
-    return PARTLY
-
-
-def _parts(held: Sequence[tuple[str, bool | None]]) -> tuple[str, str]:
-    """A claim of independent facts: all hold, none, some (partly), or one not run (n/a)."""
-    if any(v is None for _, v in held):
-        if any(v is False for _, v in held):
-            return NOT_REPRODUCED, "; ".join(f"not: {t}" for t, v in held if v is False)
-        return NOT_APPLICABLE, "; ".join(f"{t}: not run" for t, v in held if v is None)
-    ok = [t for t, v in held if v]
-    bad = [t for t, v in held if not v]
-    if not bad:
-        return REPRODUCED, ""
-    if not ok:
-        return NOT_REPRODUCED, "; ".join(f"not: {t}" for t in bad)
-    return PARTLY, "; ".join([*ok, *(f"not: {t}" for t in bad)])
-
-
-def _all_seeds(
-    ctx: _Context, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
-) -> tuple[bool | None, str]:
-    if not ctx.has(case, design):
-        return None, f"{design} not run"
-    k, n = ctx.count(case, design, what, pred)
-    return k == n, f"{design} {what} in {k}/{n} seeds"
-
-
-def _no_seed(
-    ctx: _Context, case: str, design: str, what: str, pred: Callable[[Mapping], bool]
-) -> tuple[bool | None, str]:
-    if not ctx.has(case, design):
-        return None, f"{design} not run"
-    k, n = ctx.count(case, design, what, pred)
-    return k == 0, f"{design} {what} in {k}/{n} seeds"
-
-
-def _verdict(outcome: str, reason: str) -> str:
-    head = {
-        REPRODUCED: "reproduced",
-        NOT_REPRODUCED: "**not reproduced**",
-        NOT_DISTINGUISHABLE: "not distinguishable",
-        PARTLY: "partly",
-        NOT_APPLICABLE: "n/a",
-        NO_DIFFERENCE: "no practical difference",
-    }[outcome]
-    return f"{head}: {reason}" if reason else head
-
-
-# Each claim: (id, section, the paper's words, the criterion, evaluator(ctx) -> (outcome,
-# reason, numbers)).
-
-
-def _c_all_stabilise(ctx: _Context) -> tuple[str, str, str]:
-    res = [_all_seeds(ctx, "case1", d, "stabilised", stabilised) for d in DESIGNS]
+def _c_all_stabilise(ctx: ClaimContext) -> tuple[str, str, str]:
+    res = [in_all_seeds(ctx, "case1", d, "stabilised", stabilised) for d in DESIGNS]
     numbers = "; ".join(t for _, t in res)
     failing = [d for d, (v, _) in zip(DESIGNS, res, strict=True) if v is False]
     if failing:  # "all three": one failing design is enough
@@ -320,10 +93,10 @@ def _c_all_stabilise(ctx: _Context) -> tuple[str, str, str]:
     return REPRODUCED, "", numbers
 
 
-def _c_similar_effort(ctx: _Context) -> tuple[str, str, str]:
+def _c_similar_effort(ctx: ClaimContext) -> tuple[str, str, str]:
     have = [d for d in DESIGNS if ctx.has("case1", d)]
     means = {d: ctx.stat("case1", d, "effort_rms_V").mean for d in have}
-    numbers = _stat_text(ctx, "case1", have, "effort_rms_V")
+    numbers = stats_text(ctx, "case1", have, "effort_rms_V")
     ratio = max(means.values()) / min(means.values()) if len(means) > 1 else 1.0
     numbers += f"; largest/smallest mean {ratio:.3g}"
     if ratio > SIMILAR_FACTOR:
@@ -333,27 +106,27 @@ def _c_similar_effort(ctx: _Context) -> tuple[str, str, str]:
     return REPRODUCED, f"ratio {ratio:.3g} <= {SIMILAR_FACTOR:g}", numbers
 
 
-def _best_transient(case: str) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
-        return _best(ctx, case, "integrated", ["nominal", "separated"], TRANSIENT)
+def _best_transient(case: str) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
+        return is_best(ctx, case, "integrated", ["nominal", "separated"], TRANSIENT)
 
     return f
 
 
 def _better(
     case: str, others: Sequence[str], keys: Sequence[str]
-) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
-        return _best(ctx, case, "integrated", others, keys)
+) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
+        return is_best(ctx, case, "integrated", others, keys)
 
     return f
 
 
-def _only_integrated(case: str) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
-        i, ti = _all_seeds(ctx, case, "integrated", "stabilised", stabilised)
-        n, tn = _no_seed(ctx, case, "nominal", "stabilised", stabilised)
-        s, ts = _no_seed(ctx, case, "separated", "stabilised", stabilised)
+def _only_integrated(case: str) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
+        i, ti = in_all_seeds(ctx, case, "integrated", "stabilised", stabilised)
+        n, tn = in_no_seed(ctx, case, "nominal", "stabilised", stabilised)
+        s, ts = in_no_seed(ctx, case, "separated", "stabilised", stabilised)
         numbers = "; ".join((ti, tn, ts))
         if i is False:
             return NOT_REPRODUCED, "integrated does not stabilise in every seed", numbers
@@ -368,22 +141,26 @@ def _only_integrated(case: str) -> Callable[[_Context], tuple[str, str, str]]:
     return f
 
 
-def _separated_pitch(case: str, elevation: bool) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
+def _separated_pitch(case: str, elevation: bool) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
         parts, texts = [], []
         if elevation:
-            v, t = _all_seeds(
-                ctx, case, "separated", "elevation RMS < 1 deg", _angle_ok("rms_elev_last10_deg")
+            v, t = in_all_seeds(
+                ctx,
+                case,
+                "separated",
+                "elevation RMS < 1 deg",
+                angle_below_in_run("rms_elev_last10_deg"),
             )
             parts.append(("elevation stabilised in every seed", v))
             texts.append(t)
-        v, t = _all_seeds(ctx, case, "separated", "pitch RMS >= 1 deg", _angle_oscillates)
+        v, t = in_all_seeds(ctx, case, "separated", "pitch RMS >= 1 deg", pitch_oscillates)
         parts.append(("pitch oscillates (RMS >= 1 deg) in every seed", v))
         texts.append(t)
-        outcome, reason = _parts(parts)
+        outcome, reason = facts_outcome(parts)
         numbers = "; ".join(texts)
         if ctx.has(case, "separated"):
-            numbers += "\n" + _stat_text(
+            numbers += "\n" + stats_text(
                 ctx, case, ["separated", "integrated"], "rms_pitch_last10_deg"
             )
         return outcome, reason, numbers
@@ -391,26 +168,36 @@ def _separated_pitch(case: str, elevation: bool) -> Callable[[_Context], tuple[s
     return f
 
 
-def _nominal_saturates(case: str) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
-        a, ta = _all_seeds(ctx, case, "nominal", "at a stop", lambda r: bool(r.get("stop_hit")))
-        u, tu = _all_seeds(
-            ctx, case, "nominal", f"inputs at +-12 V in > {SAT_LIMIT_FRACTION:.0%} of periods", _sat
+def _nominal_saturates(case: str) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
+        a, ta = in_all_seeds(ctx, case, "nominal", "at a stop", lambda r: bool(r.get("stop_hit")))
+        u, tu = in_all_seeds(
+            ctx,
+            case,
+            "nominal",
+            f"inputs at +-12 V in > {SAT_LIMIT_FRACTION:.0%} of periods",
+            suffers_saturation,
         )
-        outcome, reason = _parts(
+        outcome, reason = facts_outcome(
             [("angles at the stops in every seed", a), ("inputs at the limits in every seed", u)]
         )
-        numbers = f"{ta}; {tu}\n" + _stat_text(ctx, case, ["nominal"], "sat_fraction")
+        numbers = f"{ta}; {tu}\n" + stats_text(ctx, case, ["nominal"], "sat_fraction")
         return outcome, reason, numbers
 
     return f
 
 
-def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
+def _no_saturation(
+    design: str, cases: Sequence[str]
+) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
         res = [
-            _all_seeds(
-                ctx, c, design, f"at most {SAT_LIMIT_FRACTION:.0%} of periods at +-12 V", _no_sat
+            in_all_seeds(
+                ctx,
+                c,
+                design,
+                f"at most {SAT_LIMIT_FRACTION:.0%} of periods at +-12 V",
+                avoids_saturation,
             )
             for c in cases
         ]
@@ -418,7 +205,7 @@ def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tu
         for c in cases:
             if ctx.has(c, design):
                 numbers += (
-                    f"\n{c}: {_stat_text(ctx, c, [design], 'sat_fraction')}, max "
+                    f"\n{c}: {stats_text(ctx, c, [design], 'sat_fraction')}, max "
                     f"{fmt_value(ctx.stat(c, design, 'sat_fraction').max)}"
                 )
         vals = [v for v, _ in res]
@@ -433,11 +220,11 @@ def _no_saturation(design: str, cases: Sequence[str]) -> Callable[[_Context], tu
 
 
 def _per_case(
-    fn: Callable[[str], Callable[[_Context], tuple[str, str, str]]], cases: Sequence[str]
-) -> Callable[[_Context], tuple[str, str, str]]:
-    def f(ctx: _Context) -> tuple[str, str, str]:
+    fn: Callable[[str], Callable[[ClaimContext], tuple[str, str, str]]], cases: Sequence[str]
+) -> Callable[[ClaimContext], tuple[str, str, str]]:
+    def f(ctx: ClaimContext) -> tuple[str, str, str]:
         res = [fn(c)(ctx) for c in cases]
-        outcome = _combine([o for o, _, _ in res])
+        outcome = combine_outcomes([o for o, _, _ in res])
         reason = "; ".join(
             f"{c}: {o}" + (f" ({r})" if r else "") for c, (o, r, _) in zip(cases, res, strict=True)
         )
@@ -452,8 +239,8 @@ def _per_case(
     return f
 
 
-def _summary_transient(ctx: _Context) -> tuple[str, str, str]:
-    stab = [_all_seeds(ctx, c, "integrated", "stabilised", stabilised) for c in CASES]
+def _summary_transient(ctx: ClaimContext) -> tuple[str, str, str]:
+    stab = [in_all_seeds(ctx, c, "integrated", "stabilised", stabilised) for c in CASES]
     best, best_reason, best_numbers = _per_case(_best_transient, CASES)(ctx)
     failing = [c for c, (v, _) in zip(CASES, stab, strict=True) if v is False]
     stab_outcome = (
@@ -463,7 +250,7 @@ def _summary_transient(ctx: _Context) -> tuple[str, str, str]:
         if any(v is None for v, _ in stab)
         else REPRODUCED
     )
-    outcome = _combine([stab_outcome, best])
+    outcome = combine_outcomes([stab_outcome, best])
     reason = (
         f"not stabilised in {', '.join(failing)}; "
         if failing
@@ -473,7 +260,7 @@ def _summary_transient(ctx: _Context) -> tuple[str, str, str]:
     return outcome, reason, numbers + "\n" + best_numbers
 
 
-def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
+def _separated_slow(ctx: ClaimContext) -> tuple[str, str, str]:
     """Section 5.1: three properties of the separated design against the integrated one."""
     words = (
         ("slow transient", "iae5_deg_s"),
@@ -484,8 +271,8 @@ def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
         return NOT_APPLICABLE, "separated not run", ""
     held, undecided, numbers = [], [], []
     for word, key in words:
-        rel = [_compare(ctx, c, "separated", "integrated", key) for c in CASES]
-        numbers += [f"{c}: {_stat_text(ctx, c, ['separated', 'integrated'], key)}" for c in CASES]
+        rel = [compare_designs(ctx, c, "separated", "integrated", key) for c in CASES]
+        numbers += [f"{c}: {stats_text(ctx, c, ['separated', 'integrated'], key)}" for c in CASES]
         if "lower" in rel or "same" in rel:
             same = [c for c, r in zip(CASES, rel, strict=True) if r == "same"]
             note = f"; no practical difference in {', '.join(same)}" if same else ""
@@ -496,7 +283,7 @@ def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
             held.append((f"{word} ({LABELS[key]} higher than integrated in every case)", True))
         else:
             undecided.append(word)
-    outcome, reason = _parts(held) if held else (NOT_DISTINGUISHABLE, "")
+    outcome, reason = facts_outcome(held) if held else (NOT_DISTINGUISHABLE, "")
     if undecided:
         reason = "; ".join(filter(None, [reason, f"not distinguishable: {', '.join(undecided)}"]))
         if outcome == REPRODUCED:
@@ -504,7 +291,7 @@ def _separated_slow(ctx: _Context) -> tuple[str, str, str]:
     return outcome, reason, "\n".join(numbers)
 
 
-CLAIMS: tuple[tuple[str, str, str, str, Callable[[_Context], tuple[str, str, str]]], ...] = (
+CLAIMS: tuple[tuple[str, str, str, str, Callable[[ClaimContext], tuple[str, str, str]]], ...] = (
     (
         "5.1-separated-slow",
         "5.1",
@@ -664,7 +451,7 @@ def evaluate(samples: Samples, sources: Sequence[str] = SOURCES) -> list[Claim]:
     out = []
     for cid, section, text, criterion, fn in CLAIMS:
         for source in sources:
-            ctx = _Context(samples, source)
+            ctx = ClaimContext(samples, source)
             outcome, reason, numbers = fn(ctx)
             out.append(
                 Claim(
@@ -675,7 +462,7 @@ def evaluate(samples: Samples, sources: Sequence[str] = SOURCES) -> list[Claim]:
                     criterion,
                     numbers,
                     outcome,
-                    _verdict(outcome, reason),
+                    verdict_text(outcome, reason),
                     ctx.stats,
                     ctx.counts,
                 )

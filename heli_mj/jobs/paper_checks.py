@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_mj.jobs import claims
+from heli_mj.jobs.claim_criteria import NOT_REPRODUCED, REPRODUCED
 from heli_mj.jobs.claims import Claim
 from heli_mj.jobs.report_text import eigs_text, fmt_value, lmi_text
 from heli_mj_controllers import analysis, synthesis
@@ -294,7 +294,7 @@ def lmi_claims(lmi, consistency, reports, floor) -> list[Claim]:
     C: list[Claim] = []
 
     def add(cid: str, section: str, claim: str, criterion: str, numbers: str, ok: bool) -> None:
-        outcome = claims.REPRODUCED if ok else claims.NOT_REPRODUCED
+        outcome = REPRODUCED if ok else NOT_REPRODUCED
         C.append(
             Claim(
                 cid,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from heli_mj.jobs import claims
+from heli_mj.jobs.claim_criteria import LABELS, NOT_APPLICABLE, STABLE_DEG, UNITS, stabilised
 from heli_mj.jobs.claim_stats import INTERVAL, PRACTICAL_REL, SAT_LIMIT_FRACTION
 from heli_mj.jobs.claims import Claim
 from heli_mj.jobs.paper_report_sections import (
@@ -103,7 +103,7 @@ def render(results: PaperResults, figures: Figures) -> str:
         f"threshold: a run with more than {SAT_LIMIT_FRACTION:.0%} of its control "
         f"periods at +-12 V suffers saturation, one with at most that avoids it. "
         f"'stabilised': RMS of both "
-        f"angles over the last 10 s below {claims.STABLE_DEG:g} deg. 'n/a': the claim "
+        f"angles over the last 10 s below {STABLE_DEG:g} deg. 'n/a': the claim "
         f"needs the separated design, for which the paper prints no gains. The verdicts "
         f"are computed by `heli_mj/jobs/claims.py` from the per-seed metrics stored in "
         f"`results.json` (`seed_samples`), and `tests/test_report.py` recomputes each of "
@@ -165,10 +165,7 @@ def render(results: PaperResults, figures: Figures) -> str:
     )
     L.append(
         "| case | gains | design | "
-        + " | ".join(
-            f"{claims.LABELS[k]}" + (f" ({claims.UNITS[k]})" if claims.UNITS[k] else "")
-            for k in keys
-        )
+        + " | ".join(f"{LABELS[k]}" + (f" ({UNITS[k]})" if UNITS[k] else "") for k in keys)
         + " | stabilised |"
     )
     L.append("|---|---|---|" + "---|" * (len(keys) + 1))
@@ -179,7 +176,7 @@ def render(results: PaperResults, figures: Figures) -> str:
             if key not in results.seed_stats:
                 continue
             st = results.seed_stats[key]
-            ok = sum(claims.stabilised(r) for r in samples[key])
+            ok = sum(stabilised(r) for r in samples[key])
             L.append(
                 f"| {case} | {source} | {design} | "
                 + " | ".join(
@@ -287,7 +284,7 @@ def summary_lines(results: PaperResults) -> list[str]:
         counts = _outcome_counts(all_claims, source)
         parts = [f"{len(v)} {k}" for k, v in sorted(counts.items())]
         named = "; ".join(
-            f"{k}: {', '.join(v)}" for k, v in sorted(counts.items()) if k != claims.NOT_APPLICABLE
+            f"{k}: {', '.join(v)}" for k, v in sorted(counts.items()) if k != NOT_APPLICABLE
         )
         lines.append(
             f"- **The paper's claims over {n} seeds, {source} gains:** "
