@@ -11,14 +11,22 @@ writes both), and the run's Foxglove layout applies to it unchanged: open the ap
 Messages carry the simulation time as their log time, as in the MCAP. A live run is
 streamed at the rate of its blocks (one simulated second at a time without pacing; with
 ``--realtime`` every 10 ms of simulated time, which is what a person watching wants).
-A study (:meth:`LiveView.study_status`) publishes its progress on ``/study/progress``
-and streams its runs one after another on the same channels.
+A study (:meth:`LiveView.study_status`) publishes its progress on ``/study/progress``.
+With its runs logged (``--log-runs``), it also shows its latest finished run
+(:meth:`LiveView.show_run`): a thread forwards that run's MCAP, schemas, channels and
+message bytes as they are, on the same channels as a live run, with its times shifted so
+that the session's time never runs backwards (each run starts one second after the last
+one shown ended; ``/study/progress`` says which run and the shift). A run that finishes
+while another is being forwarded replaces any waiting one: the view keeps up with the
+study, not with every run.
 """
 
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -127,6 +135,13 @@ class LiveView:
         self.port = int(self._server.port)
         self._sink = LiveSink(self._context)
         self._study: Any = None
+        self._lock = threading.Lock()
+        self._waiting: tuple[Path, str] | None = None
+        self._forwarder: threading.Thread | None = None
+        self._next_start_ns = 0
+        self._last_status: tuple[int, int] = (0, 0)
+        self.shown: tuple[str, str, float] | None = None
+        """The last run forwarded: its file, its id and its time shift (s)."""
 
     @property
     def url(self) -> str:
@@ -144,12 +159,69 @@ class LiveView:
     def study_status(self, done: int, total: int, **extra: Any) -> None:
         """Publish a study's progress (JSON on :data:`TOPIC_STUDY`)."""
         fox = _foxglove()
+        self._last_status = (int(done), int(total))
         if self._study is None:
             self._study = fox.Channel(TOPIC_STUDY, context=self._context)
         self._study.log(json.dumps({"done": int(done), "total": int(total), **extra}))
 
+    def show_run(self, path: str | Path, run_id: str = "") -> None:
+        """Forward the finished run ``path`` (an MCAP) to the clients, in a thread, latest
+        wins (module docstring); returns at once."""
+        with self._lock:
+            self._waiting = (Path(path), run_id)
+            if self._forwarder is None or not self._forwarder.is_alive():
+                self._forwarder = threading.Thread(
+                    target=self._forward_waiting, name="heli-mj-live-runs", daemon=True
+                )
+                self._forwarder.start()
+
+    def _forward_waiting(self) -> None:
+        while True:
+            with self._lock:
+                item, self._waiting = self._waiting, None
+                if item is None or self._server is None:
+                    self._forwarder = None
+                    return
+            self._forward(*item)
+
+    def _forward(self, path: Path, run_id: str) -> None:
+        from mcap.reader import make_reader
+
+        offset = self._next_start_ns
+        last = offset
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        try:
+            with open(path, "rb") as f:
+                for schema, channel, message in make_reader(f).iter_messages():
+                    if self._server is None:
+                        return
+                    if channel.id not in channels:
+                        if schema is not None and schema.id not in schemas:
+                            schemas[schema.id] = self._sink.register_schema(
+                                schema.name, schema.encoding, schema.data
+                            )
+                        channels[channel.id] = self._sink.register_channel(
+                            channel.topic,
+                            channel.message_encoding,
+                            schemas.get(schema.id if schema is not None else 0, 0),
+                            channel.metadata,
+                        )
+                    t = offset + int(message.log_time)
+                    last = max(last, t)
+                    self._sink.add_message(channels[channel.id], t, message.data)
+        except Exception:  # noqa: BLE001 - a run file cut or removed: the view skips it
+            return
+        self._next_start_ns = last + 1_000_000_000
+        self.shown = (str(path), run_id, offset / 1e9)
+        self.study_status(*self._last_status, latest_run=run_id, time_offset_s=offset / 1e9)
+
     def close(self) -> None:
         """Stop the server (idempotent)."""
-        server, self._server = self._server, None
+        with self._lock:
+            server, self._server = self._server, None
+            forwarder = self._forwarder
+        if forwarder is not None:
+            forwarder.join(timeout=5.0)
         if server is not None:
             server.stop()
