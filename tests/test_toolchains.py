@@ -621,3 +621,95 @@ def test_an_fmu_run_replays_from_its_own_copy(fmus, tmp_path):
         "run", "--config", str(run / "config.json"), "--no-video", "--out", str(tmp_path / "third")
     )
     assert p.returncode == 2 and "is not the one that ran" in p.stderr, p.stderr
+
+
+def test_a_study_shows_its_latest_logged_run_on_the_live_view(tmp_path):
+    """A finished run's MCAP, forwarded by :meth:`LiveView.show_run`, reaches a WebSocket
+    client with the MCAP's message bytes, its times shifted so that each run shown starts
+    a second after the last one ended (the session's time never runs backwards), and
+    /study/progress names the run shown."""
+    pytest.importorskip("foxglove")
+    websockets = pytest.importorskip("websockets")
+    from mcap.reader import make_reader
+
+    from heli_mj.jobs.run import record_run
+    from heli_mj.records.live import LiveView
+
+    out = tmp_path / "r"
+    record_run(
+        RunConfig(plant="analytic", case="case3", duration=0.5), out, video=False, plots=False
+    )
+    with open(out / "run.mcap", "rb") as f:
+        state = {
+            m.log_time: m.data for _, c, m in make_reader(f).iter_messages(topics=["/heli/state"])
+        }
+    end = max(state)
+    live = LiveView(port=0)
+    shown: list[tuple] = []
+    stop = threading.Event()
+
+    def forward() -> None:
+        k = 0
+        while not stop.is_set() and k < 40:
+            live.show_run(out / "run.mcap", f"run-{k}")
+            deadline = time.monotonic() + 10
+            while (
+                live.shown is None or live.shown[1] != f"run-{k}"
+            ) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            shown.append(live.shown)
+            k += 1
+            time.sleep(0.3)
+
+    async def client() -> tuple[list[tuple[int, bytes]], list[dict]]:
+        got: list[tuple[int, bytes]] = []
+        progress: list[dict] = []
+        subs: dict[int, str] = {}
+        async with websockets.connect(
+            f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+        ) as ws:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and (len(got) < 600 or not progress):
+                try:
+                    msg = await asyncio.wait_for(ws.recv(), timeout=10)
+                except TimeoutError:
+                    break
+                if isinstance(msg, str):
+                    op = json.loads(msg)
+                    if op.get("op") == "advertise":
+                        new = []
+                        for ch in op["channels"]:
+                            if ch["topic"] in ("/heli/state", "/study/progress"):
+                                sid = len(subs) + 1
+                                subs[sid] = ch["topic"]
+                                new.append({"id": sid, "channelId": ch["id"]})
+                        if new:
+                            await asyncio.sleep(0.2)  # foxglove-sdk's subscription race
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+                elif msg[0] == 1:
+                    sid, log_time = struct.unpack_from("<IQ", msg, 1)
+                    if subs[sid] == "/heli/state":
+                        got.append((log_time, bytes(msg[13:])))
+                    else:
+                        progress.append(json.loads(bytes(msg[13:])))
+        return got, progress
+
+    thread = threading.Thread(target=forward)
+    thread.start()
+    try:
+        got, progress = asyncio.run(client())
+    finally:
+        stop.set()
+        thread.join(timeout=60)
+        live.close()
+    offsets = sorted({round(s[2] * 1e9) for s in shown if s is not None})
+    assert len(offsets) >= 2
+    # each shown run starts a second after the previous one ended
+    for a, b in zip(offsets, offsets[1:], strict=False):
+        assert b == a + end + 1_000_000_000
+    assert len(got) >= 600
+    for log_time, payload in got:
+        base = max(o for o in offsets if o <= log_time)
+        assert state[log_time - base] == payload
+    assert [t for t, _ in got] == sorted(t for t, _ in got)
+    assert any(p.get("latest_run", "").startswith("run-") for p in progress)
