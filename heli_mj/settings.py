@@ -24,6 +24,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from heli_mj.actuation.command import CommandPath
+from heli_mj.errors import InputError
 from heli_mj.plants.presets import RIGS, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
 from heli_mj_controllers.designs import DESIGNS
@@ -38,7 +39,7 @@ MAX_RATE_DEG_S = 5000.0  # initial rates; the runaway limit is 100 rad/s = 5730 
 MAX_DELAY_PERIODS = 1000
 
 
-class ConfigError(ValueError):
+class ConfigError(ValueError, InputError):
     """A run configuration that cannot run (one-line message)."""
 
 

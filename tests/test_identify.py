@@ -168,10 +168,10 @@ def test_recovery_analytic(analytic_data, tmp_path):
     assert rig["name"] == "recovered" and rig["base"] == "paper"
     assert set(rig["set"]) == set(ANALYTIC_TRUTH)
     # what --rig FILE will apply: every [set] entry is a valid --set of a run
-    from heli_mj.cli.commands import _parse_sets
+    from heli_mj.cli.run_config import parse_sets
     from heli_mj.settings import RunConfig
 
-    params, mismatch = _parse_sets([f"{k}={v!r}" for k, v in rig["set"].items()])
+    params, mismatch = parse_sets([f"{k}={v!r}" for k, v in rig["set"].items()])
     cfg = RunConfig.from_dict({"plant": "mujoco", "plant_params": params, "mismatch": mismatch})
     assert cfg.plant_heli_params().K_f == pytest.approx(rig["set"]["K_f"], rel=1e-12)
     # and the file itself runs as --rig FILE: its plant is the fitted one
@@ -385,7 +385,7 @@ def test_sigint_keeps_the_best_fit(analytic_data, tmp_path):
     ident, _ = analytic_data
     out = tmp_path / "fit"
     # stderr on a terminal, so the progress bar (what the test watches for) is drawn: a
-    # stderr that is not a terminal gets no bar (cli.commands.LazyBar)
+    # stderr that is not a terminal gets no bar (cli.progress.LazyBar)
     import fcntl
     import pty
     import struct

@@ -15,8 +15,8 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from heli_mj.cli.commands import _config_from_args
 from heli_mj.cli.parser import build_parser
+from heli_mj.cli.run_config import config_from_args
 from heli_mj.jobs.lab import CASES, LAB_X0_DEG, lab_config
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,7 +35,7 @@ def test_the_documented_run_of_lab_toml_is_the_run_of_heli_mj_lab(monkeypatch):
     monkeypatch.chdir(ROOT)
     argv = _documented_command()
     assert "--x0-deg" in argv
-    cli = _config_from_args(build_parser().parse_args(argv)).to_dict()
+    cli = config_from_args(build_parser().parse_args(argv)).to_dict()
     lab = lab_config("mujoco", "case1", "integrated", duration=60.0).to_dict()
     cli["case"] = str(Path(cli["case"]).resolve())
     lab["case"] = str(Path(lab["case"]).resolve())
@@ -43,7 +43,7 @@ def test_the_documented_run_of_lab_toml_is_the_run_of_heli_mj_lab(monkeypatch):
 
 
 def test_without_the_option_the_file_starts_elsewhere_and_says_so():
-    plain = _config_from_args(
+    plain = config_from_args(
         build_parser().parse_args(
             ["run", "--case", str(SCENARIOS / "lab.toml"), "--duration", "60"]
         )

@@ -11,15 +11,15 @@ import itertools
 
 import pytest
 
-from heli_mj.cli import commands, main
-from heli_mj.cli.commands import LazyBar, PhaseBars
+from heli_mj.cli import main, progress
+from heli_mj.cli.progress import LazyBar, PhaseBars
 
 
 @pytest.fixture
 def clock(monkeypatch):
     """time.monotonic advancing 1 s per call."""
     ticks = itertools.count()
-    monkeypatch.setattr(commands.time, "monotonic", lambda: float(next(ticks)))
+    monkeypatch.setattr(progress.time, "monotonic", lambda: float(next(ticks)))
 
 
 def test_a_long_phase_on_a_log_is_a_line_a_minute_and_one_at_the_end(capsys, clock):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from heli_mj.cli import commands, main
+from heli_mj.cli import main, study_commands
 from heli_mj.jobs.falsify import sensitivity as S
 from heli_mj.jobs.falsify.sensitivity import analyse, design_matrix
 
@@ -19,7 +19,7 @@ def test_a_bad_sample_count_is_refused_before_the_loop_loads(tmp_path, capsys, m
     def no_loading(*a, **k):
         raise AssertionError("the loop was loaded before --samples was checked")
 
-    monkeypatch.setattr(commands, "prepare_loop", no_loading)
+    monkeypatch.setattr(study_commands, "prepare_loop", no_loading)
     monkeypatch.setattr("heli_mj.jobs.study.load_study", no_loading)
     rc = main(
         [
@@ -66,7 +66,7 @@ def test_a_small_run_is_warned_on_the_command_line(tmp_path, capsys, monkeypatch
     def stop(*a, **k):
         raise RuntimeError("stopped here")
 
-    monkeypatch.setattr(commands, "_search_setup", stop)
+    monkeypatch.setattr(study_commands, "_search_setup", stop)
     rc = main(
         [
             "sensitivity",

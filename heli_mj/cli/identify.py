@@ -1,8 +1,7 @@
 """``heli-mj identify``: its options and its command (docs/identify.md).
 
 ``parser.py`` and ``commands.py`` call in here; nothing here imports them back (the
-architecture test forbids import circles): the command takes the ``--set`` parser and
-the bar class from its caller.
+architecture test forbids import circles).
 """
 
 from __future__ import annotations
@@ -12,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from heli_mj.cli.progress import LazyBar
 from heli_mj.cli.signals import Interrupt, ignore_signals_in_worker
 
 
@@ -162,12 +162,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=out_folder, required=True, help="output folder, new or empty")
 
 
-def cmd_identify(
-    args: argparse.Namespace, interrupt: Interrupt, *, parse_sets: Any, bar_class: Any, prepare: Any
-) -> int:
-    """``parse_sets``: ``--set`` items to (plant parameters, mismatch) (``commands._parse_sets``);
-    ``bar_class``: a ``progress(done, total)`` bar (``commands.LazyBar``); ``prepare``: compile
-    or load the plants' compiled code, announced (``commands.prepare_loop``)."""
+def cmd_identify(args: argparse.Namespace, interrupt: Interrupt) -> int:
+    from heli_mj.cli.progress import prepare_loop
+    from heli_mj.cli.run_config import parse_sets
     from heli_mj.identify import parameters as P
     from heli_mj.identify.job import IdentifyRequest, identify
 
@@ -192,14 +189,14 @@ def cmd_identify(
         jobs=args.jobs,
         name=args.name,
     )
-    bar = _StageBar(bar_class)
+    bar = _StageBar()
     try:
         result = identify(
             req,
             stop_requested=interrupt,
             worker_init=ignore_signals_in_worker,
             progress=bar,
-            prepare=prepare,
+            prepare=lambda: prepare_loop(interrupt),
         )
     finally:
         bar.close()
@@ -221,14 +218,16 @@ def cmd_identify(
 class _StageBar:
     """``progress(stage, rollouts, 0)`` as one rollout counter per stage."""
 
-    def __init__(self, bar_class: Any) -> None:
-        self.bar_class, self.stage, self.bar = bar_class, None, None
+    def __init__(self) -> None:
+        self.stage: str | None = None
+        self.bar: LazyBar | None = None
+        self.offset = 0
 
     def __call__(self, stage: str, done: int, total: int) -> None:
-        if stage != self.stage:
+        if self.bar is None or stage != self.stage:
             self.close()
             self.stage = stage
-            self.bar = self.bar_class(unit="rollout", desc=f"identify: {stage}")
+            self.bar = LazyBar(unit="rollout", desc=f"identify: {stage}")
             self.offset = done - 1
         self.bar(done - self.offset, 0)
 

@@ -8,12 +8,9 @@ import math
 from pathlib import Path
 from typing import NoReturn
 
+from heli_mj.cli.errors import UsageError
 from heli_mj.plants.presets import RIGS
 from heli_mj_controllers.designs import DESIGNS
-
-
-class UsageError(Exception):
-    """Bad command-line input (exit 2)."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from heli_mj.errors import InputError
 
-class IdentifyError(ValueError):
+
+class IdentifyError(ValueError, InputError):
     """Bad identification input: a data file, a parameter name, a bound, an option."""
 
 

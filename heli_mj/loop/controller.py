@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from heli_mj.errors import InputError, one_line
 from heli_mj.loop.usercode import USER_CODE, SignalInterrupt, is_signal
 
 #: Signal values a controller may declare in all: the log's ``/controller`` message
@@ -45,7 +46,7 @@ from heli_mj.loop.usercode import USER_CODE, SignalInterrupt, is_signal
 MAX_SIGNAL_VALUES = 2046
 
 
-class ControllerError(ValueError):
+class ControllerError(ValueError, InputError):
     """A controller that cannot run (one line, naming the controller).
 
     ``t`` is the time (s) of the control period in which it failed while running, None
@@ -67,7 +68,7 @@ def user_code_error(
         raise exc
     when = "" if t is None else f" at t = {t:.4f} s:"
     err = ControllerError(
-        f"controller {name}: {call} raised{when} {type(exc).__name__}: {_one_line(exc)}"
+        f"controller {name}: {call} raised{when} {type(exc).__name__}: {one_line(exc, limit=240, with_type=False)}"
     )
     err.exited = isinstance(exc, SystemExit | KeyboardInterrupt)
     return err
@@ -346,8 +347,3 @@ def _kind(value: Any) -> str:
         "V": "raw data",
     }
     return f"{type(value).__name__} of {kinds.get(a.dtype.kind, a.dtype.name)}"
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or "(no message)"
-    return text if len(text) <= 240 else text[:237] + "..."

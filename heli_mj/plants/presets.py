@@ -45,6 +45,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from heli_mj.errors import InputError
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 INCH = 0.0254  # m
@@ -58,7 +59,7 @@ CW_K2_LATERAL = 0.00080625
 CW_K2_AXIAL = 0.0010125
 
 
-class PresetError(ValueError):
+class PresetError(ValueError, InputError):
     """An unknown preset, or a parameter a preset cannot take (one line)."""
 
 

@@ -21,11 +21,13 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
+from heli_mj.errors import InputError
+
 DEFAULT_PORT = 8765
 TOPIC_STUDY = "/study/progress"
 
 
-class LiveViewError(RuntimeError):
+class LiveViewError(RuntimeError, InputError):
     """The live view cannot start (one line: no foxglove-sdk, the port is taken)."""
 
 

@@ -43,11 +43,13 @@ from typing import Any
 
 import numpy as np
 
+from heli_mj.errors import InputError
+
 RTAMT_VERSION = "0.4.10"  # the version the numpy semantics were checked against
 INSTALL_HINT = "pip install 'heli-mj[falsify]'"
 
 
-class STLError(ValueError):
+class STLError(ValueError, InputError):
     """A formula that cannot be monitored (one line)."""
 
 

@@ -68,6 +68,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
+from heli_mj.errors import WorkFailure  # noqa: E402
 from heli_mj_controllers.params import NOMINAL  # noqa: E402
 
 from .fault_state import faulty_at  # noqa: E402
@@ -97,7 +98,7 @@ _MAX_WORKERS = 4
 _SLOTS = 3  # frames in flight per worker
 
 
-class RenderError(RuntimeError):
+class RenderError(RuntimeError, WorkFailure):
     """No OpenGL context could be created for offscreen rendering (message: one line)."""
 
 

@@ -39,7 +39,7 @@ def hook(module, name, when=lambda *a, **k: True):
     setattr(module, name, hooked)
 
 
-from heli_mj.cli import commands, main  # noqa: E402
+from heli_mj.cli import main, progress, run_commands  # noqa: E402
 from heli_mj.jobs import run  # noqa: E402
 
 if PHASE == "before-loop":
@@ -47,7 +47,7 @@ if PHASE == "before-loop":
 elif PHASE == "outputs":
     hook(run, "_write_outputs")
 elif PHASE == "after":
-    hook(commands, "run_summary")
+    hook(run_commands, "run_summary")
 elif PHASE == "paper-run":
     from heli_mj.jobs import paper
 
@@ -55,7 +55,7 @@ elif PHASE == "paper-run":
     hook(paper, "run_experiment", lambda *a, **k: started.append(1) or len(started) == 5)
 else:
     hook(
-        commands.PhaseBars,
+        progress.PhaseBars,
         "__call__",
         lambda self, phase, done, total: (
             phase == PHASE and (phase != "simulate" or done >= total // 2)

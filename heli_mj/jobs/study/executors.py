@@ -17,6 +17,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from heli_mj.errors import one_line
 from heli_mj.jobs.study.spec import STORED_METRICS, StudyError, StudyFailure
 from heli_mj.jobs.study.supervisor import default_limit_s, die_with_parent, supervised_rows
 from heli_mj.settings import RunConfig
@@ -24,12 +25,6 @@ from heli_mj.settings import RunConfig
 # ---------------------------------------------------------------------------
 # Workers
 # ---------------------------------------------------------------------------
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or "(no message)"
-    text = f"{type(exc).__name__}: {text}"
-    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def run_one(
@@ -69,7 +64,7 @@ def run_one(
 
             rho = evaluate(requirements, experiment_signals(exp))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a failed study
-        row: dict[str, Any] = {"status": "error", "error": _one_line(exc)}
+        row: dict[str, Any] = {"status": "error", "error": one_line(exc)}
         if machine_failure(exc):
             row[MACHINE_FAILURE] = True  # not the run's fault: never stored, redone on resume
         return row
@@ -312,7 +307,7 @@ class _Dask:
                 self.client = distributed.Client(scheduler, timeout=10)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise StudyError(
-                    f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})"
+                    f"--scheduler {scheduler}: cannot connect ({one_line(exc)})"
                 ) from None
             n = len(self.client.scheduler_info().get("workers", {}))
             if n == 0:

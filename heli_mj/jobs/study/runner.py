@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from heli_mj.errors import one_line
 from heli_mj.jobs.resources import check as check_resources
 from heli_mj.jobs.resources import study_needs
 from heli_mj.jobs.study.executors import (
@@ -19,7 +20,6 @@ from heli_mj.jobs.study.executors import (
     _gains_key,
     _InProcess,
     _make_executor,
-    _one_line,
     default_jobs,
     gains_key_of,
 )
@@ -236,7 +236,7 @@ def executor_failed(exc: BaseException) -> str:
     name = type(exc).__name__
     if name == "BrokenProcessPool":
         return "a worker process died (killed, out of memory or crashed) and took the pool with it"
-    return f"the executor failed ({_one_line(exc)})"
+    return f"the executor failed ({one_line(exc)})"
 
 
 def tasks_of(

@@ -25,6 +25,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from heli_mj.errors import WorkFailure
 from heli_mj.plants.presets import RIGS
 from heli_mj.records.metrics import METRIC_KEYS
 from heli_mj.settings import GAIN_SOURCES, MAX_DURATION_S, PLANTS, ConfigError, RunConfig
@@ -70,7 +71,7 @@ class StudyError(ConfigError):
     """A study file, folder or option that cannot run (one-line message)."""
 
 
-class StudyFailure(RuntimeError):
+class StudyFailure(RuntimeError, WorkFailure):
     """The work or the machine failed under a study (one line; the CLI's exit 1): a
     worker process died, the scheduler was lost, the store could not be written. What
     was stored is kept and a rerun resumes."""
