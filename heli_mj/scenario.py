@@ -184,6 +184,7 @@ class SensorFault:
 
 
 def _knots(knots: list[list[float]], info: ValidationInfo) -> list[list[float]]:
+    assert info.field_name is not None  # a field validator always knows its field
     axis = info.field_name.removesuffix("_deg")
     limit = {
         "elevation": NOMINAL.elev_limit_deg,

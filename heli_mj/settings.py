@@ -25,6 +25,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from heli_mj.actuation.command import CommandPath
 from heli_mj.errors import InputError
+from heli_mj.loop.modes import LOOPS, LoopMode
 from heli_mj.plants.presets import RIGS, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
 from heli_mj_controllers.designs import DESIGNS
@@ -33,7 +34,6 @@ from heli_mj_controllers.validation import Model, NonNegative, bounded, one_line
 
 PLANTS = ("analytic", "mujoco")
 GAIN_SOURCES = ("paper", "corrected", "corrected-quanser", "corrected-trento")
-LOOPS = ("auto", "compiled", "plain")
 MAX_DURATION_S = 86_400.0  # a day of simulated time: far beyond any study, far below overflow
 MAX_RATE_DEG_S = 5000.0  # initial rates; the runaway limit is 100 rad/s = 5730 deg/s
 MAX_DELAY_PERIODS = 1000
@@ -124,7 +124,7 @@ class RunConfig(Model):
     fault_shift_s: bounded(-3600.0, 3600.0, unit="s") = 0.0
     sensor: SensorSettings = SensorSettings()
     command: CommandSettings = CommandSettings()
-    loop: Literal[LOOPS] = "auto"  # type: ignore[valid-type]
+    loop: LoopMode = "auto"
     """How the loop runs: auto (compiled when the controller has a kernel), compiled, plain."""
 
     @field_validator("x0_deg", mode="before")

@@ -34,7 +34,7 @@ INTERRUPT = Interrupt()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    INTERRUPT.__init__()  # a fresh flag per call (tests call main repeatedly)
+    INTERRUPT.reset()
     INTERRUPT.install()
     try:
         from heli_mj.cli.commands import dispatch  # the heavy imports come after the handler

@@ -19,21 +19,33 @@ from __future__ import annotations
 
 import os
 import signal
+from collections.abc import Callable
+from types import FrameType
+from typing import Any
 
 from heli_mj.loop.usercode import USER_CODE, SignalInterrupt
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+#: What ``signal.signal`` returns and takes: a handler, ``SIG_DFL``/``SIG_IGN``, or None
+#: (a handler not installed from Python)
+SignalHandler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 
 class Interrupt:
     """Turns SIGINT/SIGTERM into a flag (callable: True once a signal arrived)."""
 
     def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """No signal yet (``main`` starts each call with a fresh flag: tests call it
+        repeatedly)."""
         self.requested = False
         self.signal_name = ""
         self.signal_number = 0
         self.count = 0
-        self._old: dict[int, object] = {}
+        self._old: dict[int, SignalHandler] = {}
 
     def install(self) -> Interrupt:
         # Signals reach only the main thread; elsewhere the flag simply never goes up.
@@ -50,7 +62,7 @@ class Interrupt:
             signal.signal(sig, old)
         self._old.clear()
 
-    def _handle(self, signum: int, frame: object) -> None:
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.count += 1
         if self.count >= 3:  # a third: nothing the two before did ended it
             os.write(

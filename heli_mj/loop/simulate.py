@@ -53,6 +53,7 @@ from heli_mj.loop.kernel import (
     observe,
     plain_run_block,
 )
+from heli_mj.loop.modes import LOOPS
 from heli_mj.loop.usercode import USER_CODE, SignalInterrupt
 from heli_mj.plants.base import divergence_reason
 from heli_mj.records.trajectory import RecordLayout, Trajectory
@@ -61,7 +62,6 @@ from heli_mj.sensing.chain import PAPER as PAPER_SENSOR
 from heli_mj.sensing.chain import SensorChain
 from heli_mj.tasks import reference as reference_module
 
-LOOPS = ("auto", "compiled", "plain")
 BlockCallback = Callable[[Trajectory, int, int], None]
 
 

@@ -48,7 +48,6 @@ import math
 import multiprocessing
 import os
 import queue
-import signal
 import sys
 import threading
 import time
@@ -69,6 +68,7 @@ import numpy as np  # noqa: E402
 from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
 from heli_mj.errors import WorkFailure  # noqa: E402
+from heli_mj.processes import die_with_parent  # noqa: E402
 from heli_mj_controllers.params import NOMINAL  # noqa: E402
 
 from .fault_state import faulty_at  # noqa: E402
@@ -576,26 +576,6 @@ class _LocalFrames:
         self.painter.close()
 
 
-def _die_with_parent() -> None:
-    """End this process when its parent dies, however it dies (``kill -9`` too).
-
-    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, then a check that the parent had not
-    already gone (an orphan is re-parented). The same as
-    :func:`heli_mj.jobs.study.executors.die_with_parent`, kept here so that a render
-    worker imports nothing of the jobs.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    parent = os.getppid()
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - no prctl: best effort only
-        return
-    if os.getppid() != parent or parent == 1:
-        os._exit(1)
-
-
 def _worker_main(
     job: _Job,
     index: int,
@@ -613,7 +593,7 @@ def _worker_main(
     Ctrl-C goes to the whole process group; the parent decides (``stop_requested``):
     the CLI passes a ``worker_init`` that leaves SIGINT and SIGTERM to it.
     """
-    _die_with_parent()
+    die_with_parent()
     if worker_init is not None:
         worker_init()
     # Mesa's llvmpipe starts one raster thread per core in every context; with one

@@ -19,7 +19,8 @@ from typing import Any
 
 from heli_mj.errors import one_line
 from heli_mj.jobs.study.spec import STORED_METRICS, StudyError, StudyFailure
-from heli_mj.jobs.study.supervisor import default_limit_s, die_with_parent, supervised_rows
+from heli_mj.jobs.study.supervisor import default_limit_s, supervised_rows
+from heli_mj.processes import die_with_parent
 from heli_mj.settings import RunConfig
 
 # ---------------------------------------------------------------------------

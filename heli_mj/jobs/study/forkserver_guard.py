@@ -2,10 +2,10 @@
 
 The forkserver imports the modules of ``set_forkserver_preload`` when it starts; this
 one's import sets the parent-death signal of that process
-(:func:`heli_mj.jobs.study.supervisor.die_with_parent`), so that ``kill -9`` of a study
+(:func:`heli_mj.processes.die_with_parent`), so that ``kill -9`` of a study
 leaves no forkserver behind (and its workers, which do the same, follow it).
 """
 
-from heli_mj.jobs.study.supervisor import die_with_parent
+from heli_mj.processes import die_with_parent
 
 die_with_parent()

@@ -32,6 +32,8 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from heli_mj.processes import die_with_parent
+
 #: s; how often the supervisor looks at its child
 _POLL_S = 0.05
 _warm = False  # this process has loaded the plain loop's stages (its forks inherit them)
@@ -93,29 +95,6 @@ def _child(
         conn.close()
     finally:
         os._exit(0)  # not wait for threads the controller started, nor run its atexit
-
-
-def die_with_parent() -> None:
-    """End this process when its parent dies, whatever kills it (``kill -9`` too).
-
-    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, then a check that the parent had not
-    already gone before the call (an orphan is re-parented to init, pid 1). A pool
-    worker's parent is the forkserver, which does the same with the study process
-    (:mod:`heli_mj.jobs.study.forkserver_guard`), so a killed study takes both down.
-    Elsewhere this does nothing (the pool's own broken-pipe detection remains).
-    """
-    import ctypes
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - no prctl: best effort only
-        return
-    if os.getppid() == 1:
-        os._exit(1)
 
 
 def _how_it_ended(code: int | None) -> str:
