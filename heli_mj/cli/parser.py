@@ -1,4 +1,8 @@
-"""The command line's grammar: every command, every option, with its help text."""
+"""The command line's grammar: every command, every option, with its help text.
+
+One concept over 600 lines: most of it is help text, which reads best beside its option
+(``identify``'s options are in ``identify.py``, beside its command).
+"""
 
 from __future__ import annotations
 

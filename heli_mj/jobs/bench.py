@@ -24,6 +24,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from heli_mj.loop.modes import LoopMode
+
 
 @dataclass
 class Row:
@@ -57,7 +59,7 @@ def _best(fn: Callable[[], Any], repeat: int) -> float:
     return min(times)
 
 
-def _case3(plant_name: str, duration: float, loop: str = "auto"):
+def _case3(plant_name: str, duration: float, loop: LoopMode = "auto"):
     from heli_mj.jobs.experiment import RunConfig, make_plant, make_run_controller, resolve_case
 
     cfg = RunConfig(plant=plant_name, duration=duration, loop=loop)
