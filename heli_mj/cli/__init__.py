@@ -23,11 +23,12 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from heli_mj.cli.errors import EXIT_FAILURE, EXIT_USAGE
 from heli_mj.cli.signals import Interrupt
 
-EXIT_FAILURE = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
+__all__ = ["EXIT_FAILURE", "EXIT_INTERRUPTED", "EXIT_USAGE", "INTERRUPT", "main"]
+
+EXIT_INTERRUPTED = 130  # a signal's number is unknown: SIGINT's 128 + 2
 
 #: The process-wide stop flag, installed first thing in :func:`main`.
 INTERRUPT = Interrupt()
