@@ -1,4 +1,8 @@
-"""The command line's grammar: every command, every option, with its help text."""
+"""The command line's grammar: every command, every option, with its help text.
+
+One concept over 600 lines: most of it is help text, which reads best beside its option
+(``identify``'s options are in ``identify.py``, beside its command).
+"""
 
 from __future__ import annotations
 
@@ -8,12 +12,9 @@ import math
 from pathlib import Path
 from typing import NoReturn
 
+from heli_mj.cli.errors import UsageError
 from heli_mj.plants.presets import RIGS
 from heli_mj_controllers.designs import DESIGNS
-
-
-class UsageError(Exception):
-    """Bad command-line input (exit 2)."""
 
 
 class _Parser(argparse.ArgumentParser):

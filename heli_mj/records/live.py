@@ -32,11 +32,13 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from heli_mj.records.mcap import RunLogger
 
+from heli_mj.errors import InputError
+
 DEFAULT_PORT = 8765
 TOPIC_STUDY = "/study/progress"
 
 
-class LiveViewError(RuntimeError):
+class LiveViewError(RuntimeError, InputError):
     """The live view cannot start (one line: no foxglove-sdk, the port is taken)."""
 
 

@@ -12,6 +12,8 @@ import sys
 
 import mujoco
 
+from heli_mj.errors import WorkFailure
+
 __all__ = ["RenderError", "ensure_gl", "gl_error", "renderer"]
 
 _FIXES = {
@@ -23,7 +25,7 @@ _FIXES = {
 _WHAT = {"egl": "no EGL display available", "osmesa": "OSMesa could not create a context"}
 
 
-class RenderError(RuntimeError):
+class RenderError(RuntimeError, WorkFailure):
     """No OpenGL context could be created for offscreen rendering (message: one line)."""
 
 

@@ -13,7 +13,6 @@ import ctypes
 import multiprocessing
 import os
 import queue
-import signal
 import sys
 import time
 import traceback
@@ -21,6 +20,8 @@ from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from heli_mj.processes import die_with_parent
 
 from .frames import FrameJob, Painter
 from .gl import RenderError
@@ -69,26 +70,6 @@ class LocalFrames:
         self.painter.close()
 
 
-def _die_with_parent() -> None:
-    """End this process when its parent dies, however it dies (``kill -9`` too).
-
-    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, then a check that the parent had not
-    already gone (an orphan is re-parented). The same as
-    :func:`heli_mj.jobs.study.executors.die_with_parent`, kept here so that a render
-    worker imports nothing of the jobs.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    parent = os.getppid()
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - no prctl: best effort only
-        return
-    if os.getppid() != parent or parent == 1:
-        os._exit(1)
-
-
 def _worker_main(
     job: FrameJob,
     index: int,
@@ -106,7 +87,7 @@ def _worker_main(
     Ctrl-C goes to the whole process group; the parent decides (``stop_requested``):
     the CLI passes a ``worker_init`` that leaves SIGINT and SIGTERM to it.
     """
-    _die_with_parent()
+    die_with_parent()
     if worker_init is not None:
         worker_init()
     # Mesa's llvmpipe starts one raster thread per core in every context; with one
