@@ -713,3 +713,33 @@ def test_a_study_shows_its_latest_logged_run_on_the_live_view(tmp_path):
         assert state[log_time - base] == payload
     assert [t for t, _ in got] == sorted(t for t, _ in got)
     assert any(p.get("latest_run", "").startswith("run-") for p in progress)
+
+
+def test_study_live_with_logged_runs_shows_each_new_run(tmp_path, monkeypatch, capsys):
+    """``heli-mj study --live --log-runs`` hands each newly logged run to the live view
+    (the view's forwarding is tested above); without ``--log-runs`` it says that only the
+    progress is shown."""
+    pytest.importorskip("foxglove")
+    from heli_mj.cli import main
+    from heli_mj.records import live as live_module
+
+    shown: list[tuple[str, str]] = []
+    monkeypatch.setattr(
+        live_module.LiveView,
+        "show_run",
+        lambda self, path, run_id="": shown.append((str(path), run_id)),
+    )
+    study = tmp_path / "s.toml"
+    study.write_text(
+        'name = "live"\nplant = "analytic"\ndesigns = ["integrated"]\ngains = ["paper"]\n'
+        'cases = ["case3"]\nduration = 0.3\nseed = 1\nsamples = 3\n'
+        '[vary.params.K_f]\ndist = "uniform"\nlow = 0.9\nhigh = 1.1\nrelative = true\n'
+    )
+    out = tmp_path / "out"
+    args = ["study", str(study), "--out", str(out), "--jobs", "1", "--live", "0"]
+    assert main([*args, "--log-runs"]) == 0
+    assert shown and all(Path(p).is_file() and Path(p).parent.name == rid for p, rid in shown)
+    assert len({rid for _, rid in shown}) == len(shown)  # each run shown once
+    capsys.readouterr()
+    assert main([*args[:3], str(tmp_path / "out2"), *args[4:]]) == 0
+    assert "add --log-runs to see its latest run too" in capsys.readouterr().out

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 from heli_mj.cli.errors import EXIT_FAILURE
 from heli_mj.cli.progress import LazyBar, prepare_loop, start_live_view
 from heli_mj.cli.signals import Interrupt, study_worker_signals
+from heli_mj.records.live import newest_run_log
 
 if TYPE_CHECKING:
     from heli_mj.jobs.study import Study
@@ -37,12 +38,20 @@ def cmd_study(args: argparse.Namespace, interrupt: Interrupt) -> int:
         raise StudyError("--jobs must be >= 1")
     prepare_loop(interrupt)
     live = start_live_view(args.live, "study") if getattr(args, "live", None) is not None else None
+    if live is not None and not args.log_runs:
+        print("live view: the study's progress; add --log-runs to see its latest run too")
     bar = LazyBar(unit="run", desc=study.name)
+    shown_ns = [0]
 
     def progress(done: int, total: int) -> None:
         bar(done, total)
         if live is not None:
             live.study_status(done, total, study=study.name)
+            if args.log_runs:
+                newest = newest_run_log(out / "runs", shown_ns[0])
+                if newest is not None:
+                    path, run_id, shown_ns[0] = newest
+                    live.show_run(path, run_id)
 
     try:
         result = run_study(

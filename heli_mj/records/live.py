@@ -24,6 +24,7 @@ study, not with every run.
 from __future__ import annotations
 
 import json
+import os
 import threading
 from collections.abc import Mapping
 from pathlib import Path
@@ -114,6 +115,26 @@ class LiveSink:
         pass
 
 
+def newest_run_log(runs: Path, after_ns: int = 0) -> tuple[Path, str, int] | None:
+    """The newest finished run log of a study's ``runs/`` folder (``runs/<id>/run.mcap``,
+    ``--log-runs``) written after ``after_ns`` (its mtime, ns): ``(path, run id, mtime)``,
+    or ``None``."""
+    best: tuple[Path, str, int] | None = None
+    try:
+        entries = list(os.scandir(runs))
+    except OSError:
+        return None
+    for entry in entries:
+        path = Path(entry.path) / "run.mcap"
+        try:
+            mtime = path.stat().st_mtime_ns
+        except OSError:
+            continue
+        if mtime > after_ns and (best is None or mtime > best[2]):
+            best = (path, entry.name, mtime)
+    return best
+
+
 class LiveView:
     """A Foxglove WebSocket server on ``host:port`` for the runs of one command.
 
@@ -142,6 +163,7 @@ class LiveView:
         self._forwarder: threading.Thread | None = None
         self._next_start_ns = 0
         self._last_status: tuple[int, int] = (0, 0)
+        self._last_extra: dict[str, Any] = {}
         self.shown: tuple[str, str, float] | None = None
         """The last run forwarded: its file, its id and its time shift (s)."""
 
@@ -162,6 +184,9 @@ class LiveView:
         """Publish a study's progress (JSON on :data:`TOPIC_STUDY`)."""
         fox = _foxglove()
         self._last_status = (int(done), int(total))
+        self._last_extra = {
+            k: v for k, v in extra.items() if k not in ("latest_run", "time_offset_s")
+        }
         if self._study is None:
             self._study = fox.Channel(TOPIC_STUDY, context=self._context)
         self._study.log(json.dumps({"done": int(done), "total": int(total), **extra}))
@@ -216,7 +241,9 @@ class LiveView:
             return
         self._next_start_ns = last + 1_000_000_000
         self.shown = (str(path), run_id, offset / 1e9)
-        self.study_status(*self._last_status, latest_run=run_id, time_offset_s=offset / 1e9)
+        self.study_status(
+            *self._last_status, **self._last_extra, latest_run=run_id, time_offset_s=offset / 1e9
+        )
 
     def close(self) -> None:
         """Stop the server (idempotent)."""
