@@ -24,11 +24,28 @@ benchmark's input scale ``c`` turns a scaled force into newtons). :func:`benchma
 converts the printed coefficients.
 
 ``v_k = 0`` means linear in that direction (``q(v) = v`` forward, ``r v`` in reverse).
+
+A measured map can be given instead as a table (:class:`ThrustTable`, a rig file's
+``[thrust_table]``, docs/rigs.md): points ``(v_i, q_i)`` with increasing ``v_i``, ``q``
+interpolated linearly between them and extrapolated linearly from the first and the last
+segment beyond them (:func:`table_voltage`). The plants carry a table in their float
+parameter vector as ``n, v_0 .. v_{N-1}, q_0 .. q_{N-1}`` with ``N = MAX_TABLE_POINTS``
+(:meth:`ThrustTable.packed`).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
 from heli_mj_controllers._jit import jit
+
+MAX_TABLE_POINTS = 64
+"""The most points a thrust table may have (the size of its block in a plant's parameters)."""
+TABLE_BLOCK = 1 + 2 * MAX_TABLE_POINTS
+"""Floats a table takes in a plant's parameter vector (:meth:`ThrustTable.packed`)."""
 
 
 @jit
@@ -57,4 +74,72 @@ def benchmark_map(
     return p2_pos, 0.5 * v_sp, -0.5 * v_sn, p2_neg / p2_pos
 
 
-__all__ = ["benchmark_map", "equivalent_voltage"]
+@jit
+def table_voltage(v: float, pf: np.ndarray, at: int) -> float:
+    """``q(v)`` of the table packed in ``pf`` from index ``at`` (:meth:`ThrustTable.packed`):
+    linear between its points, and beyond its ends along its first and last segment, V."""
+    n = int(pf[at])
+    xs = at + 1
+    ys = at + 1 + MAX_TABLE_POINTS
+    i = 0
+    while i < n - 2 and pf[xs + i + 1] <= v:
+        i += 1
+    x0, x1 = pf[xs + i], pf[xs + i + 1]
+    y0, y1 = pf[ys + i], pf[ys + i + 1]
+    return y0 + (v - x0) * (y1 - y0) / (x1 - x0)
+
+
+@dataclass(frozen=True)
+class ThrustTable:
+    """A measured voltage-to-thrust map of one motor (both motors alike) as points: the
+    applied voltage ``voltage_V`` (strictly increasing, V per motor) and the equivalent
+    voltage ``equivalent_V`` there (V: the motor's thrust is ``K_f q``, so a thrust ``F_i``
+    measured in N at ``v_i`` is ``q_i = F_i / K_f``). 2 to :data:`MAX_TABLE_POINTS` points,
+    all finite; a bad table raises ``ValueError`` with one line."""
+
+    voltage_V: tuple[float, ...]
+    equivalent_V: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        v, q = self.voltage_V, self.equivalent_V
+        if len(v) != len(q):
+            raise ValueError(
+                f"voltage_V has {len(v)} points and the thrust column {len(q)}; "
+                "expected one value per voltage"
+            )
+        if not 2 <= len(v) <= MAX_TABLE_POINTS:
+            raise ValueError(f"{len(v)} points; expected 2 to {MAX_TABLE_POINTS}")
+        for name, column in (("voltage_V", v), ("thrust", q)):
+            for i, x in enumerate(column):
+                if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                    raise ValueError(f"{name}[{i}]: expected a finite number, got {x!r}")
+        for i in range(1, len(v)):
+            if not v[i] > v[i - 1]:
+                raise ValueError(
+                    f"voltage_V[{i}] = {v[i]!r} does not exceed voltage_V[{i - 1}] = "
+                    f"{v[i - 1]!r}; expected strictly increasing voltages"
+                )
+
+    def packed(self) -> np.ndarray:
+        """The table as the plants carry it: ``n``, then the voltages and the equivalent
+        voltages, each padded to :data:`MAX_TABLE_POINTS` (:data:`TABLE_BLOCK` floats)."""
+        out = np.zeros(TABLE_BLOCK)
+        n = len(self.voltage_V)
+        out[0] = n
+        out[1 : 1 + n] = self.voltage_V
+        out[1 + MAX_TABLE_POINTS : 1 + MAX_TABLE_POINTS + n] = self.equivalent_V
+        return out
+
+    def equivalent_voltage(self, v: float) -> float:
+        """``q(v)``, V (the plants' own compiled interpolation, :func:`table_voltage`)."""
+        return float(table_voltage(float(v), self.packed(), 0))
+
+
+__all__ = [
+    "MAX_TABLE_POINTS",
+    "TABLE_BLOCK",
+    "ThrustTable",
+    "benchmark_map",
+    "equivalent_voltage",
+    "table_voltage",
+]

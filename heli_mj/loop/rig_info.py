@@ -10,9 +10,11 @@ It describes the *nominal* rig, what a lab knows from its data sheet: a run's
 ``mismatch`` (the model error a study varies, ``heli_mj.plants.rig.Mismatch``) and its
 faults stay hidden from the controller, as they are on a real rig.
 
-New presets and effects slot in as fields with defaults: a thrust map that is not
-linear fills :attr:`ThrustMap.coefficients`, friction on a joint fills
-:attr:`RigInfo.friction_Nm`; a controller that ignores them keeps working.
+The rig's own effects (a preset's identified thrust map, friction and damping, or a rig
+file's) are what the lab knows, so they are told: :attr:`RigInfo.thrust` is the rig's map
+(linear, C1 or a table), :attr:`RigInfo.friction_Nm` and
+:attr:`RigInfo.damping_Nms_per_rad` its joints'. New effects slot in as fields with
+defaults; a controller that ignores them keeps working.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from heli_mj.actuation.thrust_map import ThrustTable, equivalent_voltage
 from heli_mj_controllers.params import HeliParams
 
 #: The three joints, in the order of every per-joint tuple below.
@@ -32,20 +35,37 @@ class ThrustMap:
     """Thrust of one motor, N, as a function of its applied voltage ``v``, V.
 
     ``kind = "linear"``: ``F = K_f_N_per_V * v`` on both motors (the paper's and
-    Quanser's model; negative volts push down). Another kind fills ``coefficients``:
-    per motor (front, back) the polynomial ``F = sum c_i v^i`` (N, from i = 0), and
-    ``K_f_N_per_V`` stays the slope at ``v = 0`` a linear design may use.
+    Quanser's model; negative volts push down). ``kind = "c1"``: the benchmark's C1
+    piecewise map, ``F = K_f_N_per_V * q(v)`` with the knees ``knee_V``,
+    ``knee_reverse_V`` and the reverse slope ratio ``reverse_ratio``
+    (:mod:`heli_mj.actuation.thrust_map`). ``kind = "table"``: a measured map, ``F =
+    K_f_N_per_V * q(v)`` with ``q`` interpolated in ``table``
+    (:class:`~heli_mj.actuation.thrust_map.ThrustTable`). ``kind = "polynomial"``: per
+    motor (front, back) ``F = sum c_i v^i`` (N, from i = 0) in ``coefficients``.
+    ``K_f_N_per_V`` is the slope of the linear part (above the knee, for ``c1``), the one a
+    linear design may use; ``scale`` is the rig's own ``thrust_scale``.
     """
 
     K_f_N_per_V: float
     kind: str = "linear"
     coefficients: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    knee_V: float = 0.0
+    knee_reverse_V: float = 0.0
+    reverse_ratio: float = 1.0
+    table: ThrustTable | None = None
+    scale: float = 1.0
 
     def thrust_N(self, v_V: float, motor: int = 0) -> float:
         """The thrust of ``motor`` (0 front, 1 back) at ``v_V`` volts, N."""
-        if self.coefficients is None:
-            return self.K_f_N_per_V * v_V
-        return sum(c * v_V**i for i, c in enumerate(self.coefficients[motor]))
+        if self.coefficients is not None:
+            return sum(c * v_V**i for i, c in enumerate(self.coefficients[motor]))
+        if self.table is not None:
+            q = self.table.equivalent_voltage(v_V)
+        else:
+            q = float(
+                equivalent_voltage(float(v_V), self.knee_V, self.knee_reverse_V, self.reverse_ratio)
+            )
+        return self.scale * self.K_f_N_per_V * q
 
 
 @dataclass(frozen=True)
@@ -140,6 +160,16 @@ class RigInfo:
                 "kind": self.thrust.kind,
                 "K_f_N_per_V": self.thrust.K_f_N_per_V,
                 "coefficients": self.thrust.coefficients,
+                "knee_V": self.thrust.knee_V,
+                "knee_reverse_V": self.thrust.knee_reverse_V,
+                "reverse_ratio": self.thrust.reverse_ratio,
+                "table": None
+                if self.thrust.table is None
+                else {
+                    "voltage_V": list(self.thrust.table.voltage_V),
+                    "equivalent_V": list(self.thrust.table.equivalent_V),
+                },
+                "scale": self.thrust.scale,
             },
             "encoder_counts": list(self.encoder_counts),
             "rig_encoder_counts": list(self.rig_encoder_counts),
@@ -169,25 +199,29 @@ def describe_rig(
     """
     from heli_mj.plants.analytic import NOMINAL_TRAVEL
     from heli_mj.plants.presets import get_preset
-    from heli_mj.plants.rig import NO_MISMATCH
+    from heli_mj.plants.rig import effective_mismatch
 
     preset = get_preset(preset)
     travel = preset.travel_inertia(params)
     if travel is None:
         travel = (NOMINAL_TRAVEL.J0, NOMINAL_TRAVEL.Jc, NOMINAL_TRAVEL.Js)
-    damping = getattr(preset, "joint_damping", None) or (
-        NO_MISMATCH.elev_damping,
-        NO_MISMATCH.pitch_damping,
-        NO_MISMATCH.travel_damping,
+    own = effective_mismatch(preset)  # the rig's own effects, without a run's mismatch
+    damping = (own.elev_damping, own.pitch_damping, own.travel_damping)
+    friction = (own.elev_friction, own.pitch_friction, own.travel_friction)
+    kind = "linear"
+    if preset.thrust_table is not None:
+        kind = "table"
+    elif not own.thrust_map_linear:
+        kind = "c1"
+    thrust = ThrustMap(
+        K_f_N_per_V=params.K_f,
+        kind=kind,
+        knee_V=own.thrust_knee_V,
+        knee_reverse_V=own.thrust_knee_reverse_V,
+        reverse_ratio=own.thrust_reverse_ratio,
+        table=preset.thrust_table,
+        scale=own.thrust_scale,
     )
-    friction = getattr(preset, "joint_friction", None) or (
-        NO_MISMATCH.elev_friction,
-        NO_MISMATCH.pitch_friction,
-        0.0,
-    )
-    thrust = getattr(preset, "thrust_map", None)
-    if not isinstance(thrust, ThrustMap):
-        thrust = ThrustMap(K_f_N_per_V=params.K_f)
     return RigInfo(
         preset=preset.name,
         plant=plant,

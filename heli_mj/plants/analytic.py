@@ -51,7 +51,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_mj.actuation.thrust_map import equivalent_voltage
+from heli_mj.actuation.thrust_map import (
+    TABLE_BLOCK,
+    ThrustTable,
+    equivalent_voltage,
+    table_voltage,
+)
 from heli_mj.plants.base import PlantKernel, divergence_code, full_state
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
@@ -92,8 +97,11 @@ from heli_mj_controllers.params import NOMINAL, HeliParams
     P_KNEE,
     P_KNEE_R,
     P_RATIO,
-    P_LEN,
+    P_TABLE,
 ) = range(33)
+P_LEN = P_TABLE + TABLE_BLOCK
+# P_TABLE: the control model's thrust map as a table (heli_mj.actuation.thrust_map), its
+# point count first (0: the C1 map of P_KNEE .. P_RATIO).
 
 
 @dataclass(frozen=True)
@@ -141,6 +149,8 @@ class ControlModel:
     knee: float = 0.0
     knee_reverse: float = 0.0
     reverse_ratio: float = 1.0
+    table: ThrustTable | None = None
+    """A measured map in place of the C1 one (its knees then 0 and its ratio 1)."""
 
 
 def apply_stops(x: np.ndarray, elev_limit: float, pitch_limit: float) -> tuple[bool, bool]:
@@ -289,8 +299,12 @@ def analytic_period(
     fs = 0.0
     fd = 0.0
     if pf[P_CM] != 0.0:  # the scaled forces of the control model, held over the period
-        fa = pf[P_FSLOPE] * equivalent_voltage(ua, pf[P_KNEE], pf[P_KNEE_R], pf[P_RATIO])
-        fb = pf[P_FSLOPE] * equivalent_voltage(ub, pf[P_KNEE], pf[P_KNEE_R], pf[P_RATIO])
+        if pf[P_TABLE] != 0.0:
+            fa = pf[P_FSLOPE] * table_voltage(ua, pf, P_TABLE)
+            fb = pf[P_FSLOPE] * table_voltage(ub, pf, P_TABLE)
+        else:
+            fa = pf[P_FSLOPE] * equivalent_voltage(ua, pf[P_KNEE], pf[P_KNEE_R], pf[P_RATIO])
+            fb = pf[P_FSLOPE] * equivalent_voltage(ub, pf[P_KNEE], pf[P_KNEE_R], pf[P_RATIO])
         fs = fa + fb
         fd = fa - fb
     for i in range(6):
@@ -374,6 +388,14 @@ def pack_params(
             cm.knee_reverse,
             cm.reverse_ratio,
         )
+        if cm.table is not None:
+            if (cm.knee, cm.knee_reverse, cm.reverse_ratio) != (0.0, 0.0, 1.0):
+                raise ValueError(
+                    "the rig's thrust map is a table (its [thrust_table]); "
+                    "thrust_knee_V, thrust_knee_reverse_V and thrust_reverse_ratio "
+                    "shape the other map and cannot be set with it"
+                )
+            pf[P_TABLE:] = cm.table.packed()
     return pf
 
 

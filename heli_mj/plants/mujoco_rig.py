@@ -34,15 +34,16 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from heli_mj.actuation.thrust_map import equivalent_voltage
+from heli_mj.actuation.thrust_map import TABLE_BLOCK, equivalent_voltage, table_voltage
 from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 # Offsets of the float parameters of mujoco_period.
-# Q_MAP: 1 when the thrust map is not linear (heli_mj.actuation.thrust_map), its knees
-# and reverse slope ratio after it.
+# Q_MAP: 1 when the thrust map is the C1 map (heli_mj.actuation.thrust_map), its knees
+# and reverse slope ratio after it; 2 when it is a table, packed from Q_TABLE on
+# (ThrustTable.packed, TABLE_BLOCK floats).
 (
     Q_DS,
     Q_SUB,
@@ -56,8 +57,9 @@ from heli_mj_controllers.params import NOMINAL, HeliParams
     Q_KNEE,
     Q_KNEE_R,
     Q_RATIO,
-    Q_LEN,
+    Q_TABLE,
 ) = range(13)
+Q_LEN = Q_TABLE + TABLE_BLOCK
 # Integer indices: qpos elevation, pitch, travel; qvel elevation, pitch, travel;
 # actuator front, back; sensordata elevation limit, pitch limit.
 I_QE, I_QP, I_QT, I_VE, I_VP, I_VT, I_AF, I_AB, I_LE, I_LP, I_LEN = range(11)
@@ -125,9 +127,12 @@ def mujoco_before(
     the applied (clamped) input into ``u_out``."""
     u_out[0] = min(max(v[0], pf[Q_LO0]), pf[Q_HI0])
     u_out[1] = min(max(v[1], pf[Q_LO1]), pf[Q_HI1])
-    if pf[Q_MAP] != 0.0:  # the equivalent voltage of the clamped input (MuJoCo's clamp: a no-op)
+    if pf[Q_MAP] == 1.0:  # the equivalent voltage of the clamped input (MuJoCo's clamp: a no-op)
         ctrl[ix[I_AF]] = equivalent_voltage(u_out[0], pf[Q_KNEE], pf[Q_KNEE_R], pf[Q_RATIO])
         ctrl[ix[I_AB]] = equivalent_voltage(u_out[1], pf[Q_KNEE], pf[Q_KNEE_R], pf[Q_RATIO])
+    elif pf[Q_MAP] == 2.0:
+        ctrl[ix[I_AF]] = table_voltage(u_out[0], pf, Q_TABLE)
+        ctrl[ix[I_AB]] = table_voltage(u_out[1], pf, Q_TABLE)
     else:
         ctrl[ix[I_AF]] = v[0]
         ctrl[ix[I_AB]] = v[1]
@@ -274,7 +279,19 @@ class MujocoPlant:
         pf[Q_LO0], pf[Q_HI0] = self.ctrlrange[0]
         pf[Q_LO1], pf[Q_HI1] = self.ctrlrange[1]
         pf[Q_GAIN0], pf[Q_GAIN1] = self.thrust_gain
-        if not mm.thrust_map_linear:
+        from heli_mj.plants.presets import get_preset
+
+        table = get_preset(preset).thrust_table
+        if table is not None:
+            if not mm.thrust_map_linear:
+                raise ValueError(
+                    "the rig's thrust map is a table (its [thrust_table]); "
+                    "thrust_knee_V, thrust_knee_reverse_V and thrust_reverse_ratio "
+                    "shape the other map and cannot be set with it"
+                )
+            pf[Q_MAP] = 2.0
+            pf[Q_TABLE:] = table.packed()
+        elif not mm.thrust_map_linear:
             pf[Q_MAP] = 1.0
             pf[Q_KNEE], pf[Q_KNEE_R] = mm.thrust_knee_V, mm.thrust_knee_reverse_V
             pf[Q_RATIO] = mm.thrust_reverse_ratio

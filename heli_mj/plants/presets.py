@@ -45,6 +45,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from heli_mj.actuation.thrust_map import ThrustTable
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 INCH = 0.0254  # m
@@ -192,12 +193,15 @@ class RigPreset:
     rig is (``heli_mj.plants.control_model``); empty: eq. (1) with travel."""
     force_scale: float = 1.0
     """N of thrust per scaled unit of force, for rigs whose map is in scaled units."""
+    thrust_table: ThrustTable | None = None
+    """A measured voltage-to-thrust map of the motors as a table (a rig file's
+    ``[thrust_table]``), in place of the linear or C1 map of :attr:`effects`."""
 
     def mismatch_defaults(self) -> dict[str, float]:
         """:attr:`effects` as a table."""
         return dict(self.effects)
 
-    def control_model_terms(self) -> dict[str, float] | None:
+    def control_model_terms(self) -> dict[str, Any] | None:
         """The fields of the analytic plant's :class:`heli_mj.plants.analytic.ControlModel`:
         the coefficients and this rig's thrust map (its effects); ``None``: eq. (1) with
         travel."""
@@ -210,6 +214,7 @@ class RigPreset:
             "knee": e.get("thrust_knee_V", 0.0),
             "knee_reverse": e.get("thrust_knee_reverse_V", 0.0),
             "reverse_ratio": e.get("thrust_reverse_ratio", 1.0),
+            "table": self.thrust_table,
         }
 
     # -- the model -------------------------------------------------------------
