@@ -43,6 +43,7 @@ from heli_mj.identify.data import load_steady
 from heli_mj.identify.job import IdentifyRequest, identify
 from heli_mj.identify.static_fit import fit_static
 from heli_mj.identify.thrust_map import BENCHMARK, PiecewiseThrustMap, scaled_thrust
+from heli_mj.plants.presets import PRESETS, get_preset
 
 ROOT = Path(__file__).resolve().parent.parent
 CTU = ROOT / "tests" / "data" / "ctu-static-thrust.csv"
@@ -296,6 +297,26 @@ def test_static_cli(tmp_path):
     assert main(["identify", "--steady", str(CTU), "--out", str(out)]) == 0
     text = (out / "report.md").read_text()
     assert "| v_sp |" in text and "benchmark" in text
+
+
+def test_static_fit_writes_the_maps_shape_into_a_rig_file_that_runs(tmp_path):
+    """The steady points alone give a rig file: the base rig with the fitted map's knees
+    and reverse ratio in [set] (per motor: half the total-voltage thresholds, and
+    p2- / p2+, written out here from the fit), which ``--rig FILE`` runs; its K_f stays
+    the base rig's (the slope is in sin(eps) units)."""
+    out = tmp_path / "static"
+    assert main(["identify", "--steady", str(CTU), "--rig", "quanser", "--out", str(out)]) == 0
+    rig = get_preset(str(out / "rig.toml"))
+    fit = fit_static(load_steady(CTU)).map
+    effects = dict(rig.effects)
+    assert effects["thrust_knee_V"] == pytest.approx(fit.v_sp / 2, rel=1e-12)
+    assert effects["thrust_knee_reverse_V"] == pytest.approx(-fit.v_sn / 2, rel=1e-12)
+    assert effects["thrust_reverse_ratio"] == pytest.approx(fit.p2_neg / fit.p2_pos, rel=1e-12)
+    assert rig.params.K_f == PRESETS["quanser"].params.K_f
+    run = tmp_path / "run"
+    args = ["run", "--rig", str(out / "rig.toml"), "--gains", "corrected-quanser"]
+    args += ["--duration", "0.5", "--no-video", "--no-mcap", "--no-plots", "--no-overlay-run"]
+    assert main([*args, "--out", str(run)]) == 0
 
 
 # -- bad data: one line naming the file, exit 2 ----------------------------------------------

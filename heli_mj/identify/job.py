@@ -208,6 +208,7 @@ def identify(
     if result is not None:
         files["figure"] = overlay_figure(req.out / "overlay.png", info.pop("_overlay"))
         info["figure"] = files["figure"].name
+    if result is not None or steady is not None:
         files["rig"] = _write(req.out / "rig.toml", _rig_text(req, info, pset, result))
     files["report"] = _write(req.out / "report.md", report_markdown(info))
     files["fit"] = _write(req.out / "fit.json", json.dumps(_jsonable(info), indent=2) + "\n")
@@ -289,29 +290,52 @@ def _fitted(
 
 
 def _rig_text(
-    req: IdentifyRequest, info: dict[str, Any], pset: P.ParameterSet, result: FitResult
+    req: IdentifyRequest,
+    info: dict[str, Any],
+    pset: P.ParameterSet | None,
+    result: FitResult | None,
 ) -> str:
+    """The rig file: the base rig with the fitted values, and the static map's shape.
+
+    The steady points give the thrust map's knees and reverse slope ratio in volts and as
+    a ratio, which need no force scale: they go into ``[set]`` as the plant's per-motor
+    ``thrust_knee_V``, ``thrust_knee_reverse_V`` and ``thrust_reverse_ratio``
+    (:meth:`~heli_mj.identify.thrust_map.PiecewiseThrustMap.motor_settings`). Its slope is
+    in the data's ``sin(eps)`` units, which only the base rig's statics would turn into
+    ``K_f``: the rig keeps its ``K_f`` unless ``--fit K_f`` identifies it (a value fitted or
+    fixed here wins over the static shape)."""
     today = _dt.date.today().isoformat()
-    data = ", ".join(Path(s).name for s in info["identification"])
+    data = [Path(s).name for s in info["identification"]]
+    static = info.get("static")
+    if static:
+        data.append(f"{Path(static['source']).name} (steady points)")
+    interrupted = result is not None and result.interrupted
     desc = (
-        f"identified by heli-mj identify from {data} on {today} ({req.plant} plant"
-        + ("; INTERRUPTED: best fit so far" if result.interrupted else "")
+        f"identified by heli-mj identify from {', '.join(data)} on {today} ({req.plant} plant"
+        + ("; INTERRUPTED: best fit so far" if interrupted else "")
         + ")"
     )
     fixed = {**req.fixed.get(P.PLANT, {}), **req.fixed.get(P.MISMATCH, {})}
-    values = {**fixed, **result.values}
+    shape = dict(static["motor_settings"]) if static else {}
+    values = {**shape, **fixed, **(result.values if result is not None else {})}
     intervals = {
         p["name"]: tuple(p["interval"])
-        for p in info["parameters"]
+        for p in info.get("parameters", [])
         if all(math.isfinite(x) for x in p["interval"])
     }
-    units = {p.name: p.unit for p in pset.parameters}
+    units = {p.name: p.unit for p in pset.parameters} if pset is not None else {}
     notes = [
         f"validation RMS (deg, elevation/pitch/travel): {r[0]:.3f} / {r[1]:.3f} / "
         f"{r[2]:.3f} ({exp})"
-        for s, exp, r in info["rms_rows"]
+        for s, exp, r in info.get("rms_rows", [])
         if s == "validation"
     ]
+    if static:
+        notes.append(
+            f"thrust map shape (thrust_knee_V, thrust_knee_reverse_V, thrust_reverse_ratio) "
+            f"from {static['points']} steady points: residual {static['rms_deg']:.3f} deg; "
+            "K_f is the base rig's unless fitted"
+        )
     return rig_file_text(
         req.name,
         desc,
@@ -319,7 +343,7 @@ def _rig_text(
         values,
         intervals,
         units,
-        interrupted=result.interrupted,
+        interrupted=interrupted,
         notes=notes,
     )
 
