@@ -278,3 +278,70 @@ def test_dm_control_options_and_a_quiet_nan(capfd):
         with pytest.raises(ConfigError) as exc:
             make_environment(**bad)
         _one_line(exc)
+
+
+def _chirp(t):
+    """A reference as a user writes one: elevation 5 sin(2 t) deg, travel 20 t deg, with
+    their exact rates."""
+    a, w = np.radians(5.0), 2.0
+    return np.array(
+        [a * np.sin(w * t), 0.0, a * w * np.cos(w * t), 0.0, np.radians(20) * t, np.radians(20)]
+    )
+
+
+def test_a_callable_reference_is_observed_each_period_and_changes_per_episode():
+    """The callable is sampled at the episode's periods: every observation's ``r`` is
+    ``f(t)`` at the observation's time (the formula above), in the compiled step; a reset
+    with another callable (or none) gives that episode's reference."""
+    env = Heli3DOFEnv(plant="analytic", case="case1", duration=0.5, action_period=0.01)
+    obs, _ = env.reset(seed=0, options={"reference": _chirp})
+    np.testing.assert_allclose(obs["r"], _chirp(0.0), atol=1e-15)
+    for _ in range(20):
+        obs, *_ = env.step(np.array([1.0, 1.0]))
+        np.testing.assert_allclose(obs["r"], _chirp(float(obs["t"][0])), rtol=1e-12, atol=1e-15)
+    assert float(obs["t"][0]) == pytest.approx(0.2)
+
+    def level(t):
+        return np.zeros(15)  # 15 values (derivatives to the 4th) are taken too
+
+    obs, _ = env.reset(seed=1, options={"reference": level})
+    obs, *_ = env.step(np.array([1.0, 1.0]))
+    np.testing.assert_array_equal(obs["r"], np.zeros(6))
+
+
+def test_a_callable_reference_equals_the_same_profile_given_as_a_table():
+    """Plumbing: a constant 5 deg elevation as a callable and as a scenario table give the
+    same observations and rewards (the two reference paths of the compiled observe)."""
+    got = []
+    for ref in (
+        {"elevation_deg": [[0.0, 5.0]]},
+        lambda t: np.array([np.radians(5.0), 0, 0, 0, 0, 0]),
+    ):
+        env = Heli3DOFEnv(plant="analytic", case="case1", duration=0.3, **RL)
+        obs, _ = env.reset(seed=3, options={"reference": ref})
+        rows = [obs]
+        for _ in range(30):
+            obs, rew, *_ = env.step(np.array([0.3, 0.2], dtype=np.float32))
+            rows.append(np.append(obs, rew))
+        got.append(np.concatenate(rows))
+    np.testing.assert_array_equal(got[0], got[1])
+
+
+def test_a_bad_callable_reference_is_one_line():
+    for bad in (lambda t: [0.0, 1.0], lambda t: np.full(6, np.nan)):
+        with pytest.raises(ConfigError) as exc:
+            env = Heli3DOFEnv(plant="analytic", duration=0.1)
+            env.reset(seed=0, options={"reference": bad})
+        assert "reference" in _one_line(exc)
+
+
+def test_the_dm_control_env_takes_a_callable_reference():
+    pytest.importorskip("dm_control")
+    from heli_mj.envs.dmc import make_environment
+
+    env = make_environment(duration=0.2, reference=_chirp)
+    ts = env.reset()
+    for _ in range(5):
+        ts = env.step(np.array([1.0, 1.0]))
+    t = float(ts.observation["t"][0])
+    np.testing.assert_allclose(ts.observation["r"], _chirp(t), rtol=1e-12, atol=1e-15)

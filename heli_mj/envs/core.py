@@ -237,22 +237,36 @@ def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) 
     return cfg
 
 
-def reference_table(option: Any, scenario_table: np.ndarray | None) -> np.ndarray | None:
+def reference_table(
+    option: Any, scenario_table: np.ndarray | None, Ts: float = 0.0, n: int = 0
+) -> np.ndarray | None:
     """The reference of an episode: the ``reference`` option or else the scenario's.
 
-    The option is a built-in profile's name (``"lab"``) or a scenario file's
-    ``[reference]`` table (``{"elevation_deg": [[t, deg], ...], ...}``).
+    The option is a built-in profile's name (``"lab"``), a scenario file's
+    ``[reference]`` table (``{"elevation_deg": [[t, deg], ...], ...}``), or a Python
+    callable ``f(t) -> (6,) or (15,)`` (docs/controllers.md, "The reference"), sampled at the
+    episode's ``n`` periods of ``Ts`` (:func:`heli_mj.tasks.reference.sampled`); ``n = 0``
+    checks the callable's value at ``t = 0`` only (the constructors' check).
     """
     from heli_mj.scenario import ReferenceEntry
     from heli_mj.settings import ConfigError
 
     if option is None:
         return scenario_table
+    if callable(option):
+        from heli_mj.tasks.derivatives import as_reference_function
+        from heli_mj.tasks.reference import sampled
+
+        try:
+            fn = as_reference_function(option)
+            return sampled(fn, Ts, n) if n else None
+        except ValueError as exc:
+            raise ConfigError(f"environment options: {exc}") from None
     entry = {"profile": option} if isinstance(option, str) else option
     if not isinstance(entry, dict):
         raise ConfigError(
-            "environment options: reference: expected a profile name or a "
-            f"[reference] table, got {type(option).__name__}"
+            "environment options: reference: expected a profile name, a "
+            f"[reference] table or a callable f(t), got {type(option).__name__}"
         )
     try:
         return ReferenceEntry.model_validate(entry).reference().table()

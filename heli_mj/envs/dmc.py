@@ -165,8 +165,10 @@ class HeliTask(base.Task):
             self.plant.data = physics.data.ptr  # the loop steps this Physics' own MjData
         self.cfg = cfg
         scenario = resolve_case(cfg.case, cfg)
-        ref = core.reference_table(self.options.get("reference"), scenario.reference_table())
         self.n = n = control_periods(cfg.dt_control, self.plant.dt_control, cfg.duration)
+        ref = core.reference_table(
+            self.options.get("reference"), scenario.reference_table(), cfg.dt_control, n + 1
+        )
         self.episode = ep = Episode(
             self.plant,
             scenario.faults,

@@ -138,12 +138,14 @@ class Heli3DOFEnv(gym.Env):
         cfg = cfg.replace(seed=self.noise_seed)
         self.config = cfg
         scenario = resolve_case(cfg.case, cfg)
-        ref = core.reference_table(merged.get("reference"), scenario.reference_table())
         key = json.dumps({k: getattr(cfg, k) for k in _PLANT_KEYS}, sort_keys=True)
         if key != self._plant_key:  # a new rig only when its settings change
             self._plant, self._plant_key = make_plant(cfg, cfg.plant_heli_params()), key
         plant = self._plant
         n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
+        ref = core.reference_table(
+            merged.get("reference"), scenario.reference_table(), cfg.dt_control, n + 1
+        )
         self._n = n  # one more row than periods: the observation after the last one
         self._episode = ep = Episode(
             plant,

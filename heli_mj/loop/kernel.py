@@ -56,9 +56,17 @@ def observe(
     y: np.ndarray,
     r: np.ndarray,
 ) -> None:
-    """The measurement ``y`` and the reference ``r`` of period ``k``."""
+    """The measurement ``y`` and the reference ``r`` of period ``k``: ``ref`` is a (K, 5)
+    segment table (:func:`heli_mj.tasks.reference.reference_at`) or, with 6 columns, the
+    reference sampled at every period (:func:`heli_mj.tasks.reference.sampled`; row ``k``,
+    the last row after the end)."""
     sense(k, t, x, sc, ss, noise, sfaults, burst, y)
-    reference_at(t, ref, r)
+    if ref.shape[1] == 6:
+        i = min(k, ref.shape[0] - 1)
+        for j in range(6):
+            r[j] = ref[i, j]
+    else:
+        reference_at(t, ref, r)
 
 
 # Scratch space of run_block (ws): y(6) r(6) x_next(6) u_ctrl(2) u0(2) u(2) extra(4) v(2),

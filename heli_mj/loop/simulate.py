@@ -165,7 +165,9 @@ class Episode:
         self.sft = np.ascontiguousarray(sft, dtype=np.float64).reshape(
             -1, sensor_faults_module.TABLE_COLUMNS
         )
-        self.ref = np.ascontiguousarray(ref, dtype=np.float64).reshape(-1, 5)
+        ref = np.asarray(ref, dtype=np.float64)
+        sampled = ref.ndim == 2 and ref.shape[1] == 6  # tasks.reference.sampled
+        self.ref = np.ascontiguousarray(ref if sampled else ref.reshape(-1, 5))
         self.Ts = float(Ts)
         self.n = int(n)
         self.layout = RecordLayout(signal_shapes or {}, plant.extra_signals)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +53,25 @@ def reference_at(t: float, table: np.ndarray, r: np.ndarray) -> None:
 
 def empty_table() -> np.ndarray:
     return np.zeros((0, 5))
+
+
+def sampled(fn: Any, Ts: float, n: int) -> np.ndarray:
+    """A Python reference ``fn(t) -> (6,) or (15,)`` (docs/controllers.md, "The reference")
+    sampled at the ``n`` periods ``t_k = k Ts``, ``k = 0 .. n - 1``: an (n, 6) array that the
+    compiled loop reads row by row (:func:`heli_mj.loop.kernel.observe`), so a callable
+    reference runs in an environment's compiled step. Entries beyond the 6th (higher
+    derivatives) are not kept: an environment observes ``r`` alone. ``ValueError`` (one
+    line) for a value that is not 6 or 15 finite numbers."""
+    out = np.empty((n, 6))
+    for k in range(n):
+        t = k * Ts
+        v = np.asarray(fn(t), dtype=np.float64)
+        if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
+            raise ValueError(
+                f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got shape {v.shape}"
+            )
+        out[k] = v[:6]
+    return out
 
 
 @dataclass(frozen=True)
