@@ -21,12 +21,19 @@ import hashlib
 import os
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-try:  # numba is a dependency of heli-mj; controllers/ alone also works without it
-    import numba as _numba
+# numba is a dependency of heli-mj; controllers/ alone also works without it. Held as a
+# plain module: numba's own annotations declare no ``config`` attributes and no ``njit``
+# overload for the keywords used below.
+_numba: ModuleType | None
+try:
+    import numba
+
+    _numba = numba
 except ImportError:  # pragma: no cover - exercised only without numba
     _numba = None
 
@@ -84,12 +91,12 @@ def stage(fn: F) -> F:
 
 def _compile(fn: F, inline: str) -> F:
     if _numba is None:  # pragma: no cover
-        fn.py_func = fn  # type: ignore[attr-defined]
+        setattr(fn, "py_func", fn)  # noqa: B010 - a function has no declared py_func
         return fn
-    compiled = _numba.njit(cache=True, inline=inline, error_model="numpy")(fn)
+    compiled: F = _numba.njit(cache=True, inline=inline, error_model="numpy")(fn)
     if compiled is fn:  # NUMBA_DISABLE_JIT=1: numba returns the function itself
-        fn.py_func = fn  # type: ignore[attr-defined]
-    return compiled  # type: ignore[return-value]
+        setattr(fn, "py_func", fn)  # noqa: B010 - a function has no declared py_func
+    return compiled
 
 
 def disabled() -> bool:

@@ -49,6 +49,7 @@ class GainsError(ValueError):
 
 
 def _matrix(rows: list[list[float]], info: ValidationInfo) -> list[list[float]]:
+    assert info.field_name is not None  # a field validator always knows its field
     shape = SHAPES[info.field_name]
     if len(rows) != shape[0] or any(len(r) != shape[1] for r in rows):
         found = (len(rows), *sorted({len(r) for r in rows})) if rows else (0,)
@@ -180,7 +181,10 @@ class Gains:
     ) -> Gains:
         """Gains whose M, N, G, L follow from H and L1 by eq. (11)."""
         model = model or design_model()
-        return cls(Kx=Kx, H=H, L1=L1, N1=N1, **observer_matrices(H, L1, model), **kwargs)
+        obs = observer_matrices(H, L1, model)
+        return cls(
+            Kx=Kx, H=H, L1=L1, N1=N1, M=obs["M"], N=obs["N"], G=obs["G"], L=obs["L"], **kwargs
+        )
 
     @property
     def K(self) -> np.ndarray:
@@ -216,8 +220,19 @@ class Gains:
         """Validate a gains file's content (:class:`GainsFile`) and eq. (11) consistency."""
         f = _validate(data, source)
         gains = cls(
-            **{key: np.array(getattr(f, key)) for key in MATRIX_KEYS},
-            **{key: getattr(f, key) for key in SCALAR_KEYS},
+            Kx=np.array(f.Kx),
+            H=np.array(f.H),
+            L1=np.array(f.L1),
+            N1=np.array(f.N1),
+            M=np.array(f.M),
+            N=np.array(f.N),
+            G=np.array(f.G),
+            L=np.array(f.L),
+            phi=f.phi,
+            varphi=f.varphi,
+            epsilon=f.epsilon,
+            sigma=f.sigma,
+            theta0=f.theta0,
             provenance=dict(f.provenance),
         )
         gains.check_consistency()

@@ -22,14 +22,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Annotated
 
 from pydantic.dataclasses import dataclass
 
-from heli_mj_controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
-
-
-def _positive(hi: float, unit: str) -> object:
-    return bounded(0.0, hi, lo_open=True, unit=unit)
+from heli_mj_controllers.validation import FINITE, STRICT_DATACLASS, bounds, one_line_errors
 
 
 @one_line_errors(ValueError)
@@ -49,25 +46,29 @@ class HeliParams:
     ``cos(eps)`` gravity torque instead, which eq. (1) leaves out.
     """
 
-    J_eps: _positive(100.0, "kg m^2") = 0.91
+    J_eps: Annotated[float, bounds(0.0, 100.0, lo_open=True, unit="kg m^2"), FINITE] = 0.91
     """Moment of inertia about the elevation axis."""
-    J_p: _positive(10.0, "kg m^2") = 0.0364
+    J_p: Annotated[float, bounds(0.0, 10.0, lo_open=True, unit="kg m^2"), FINITE] = 0.0364
     """Moment of inertia about the pitch axis."""
-    K_f: _positive(100.0, "N/V") = 0.5
+    K_f: Annotated[float, bounds(0.0, 100.0, lo_open=True, unit="N/V"), FINITE] = 0.5
     """Propeller force-thrust constant."""
-    m_h: bounded(0.0, 100.0, unit="kg") = 1.01
+    m_h: Annotated[float, bounds(0.0, 100.0, unit="kg"), FINITE] = 1.01
     """Pendulum mass of eq. (1)'s gravity term (0 on a rig whose masses lie on the arm line)."""
-    L_a: _positive(10.0, "m") = 0.66
+    L_a: Annotated[float, bounds(0.0, 10.0, lo_open=True, unit="m"), FINITE] = 0.66
     """Distance from the travel axis to the helicopter body."""
-    L_h: _positive(10.0, "m") = 0.177
+    L_h: Annotated[float, bounds(0.0, 10.0, lo_open=True, unit="m"), FINITE] = 0.177
     """Distance from the pitch axis to each motor."""
-    g: _positive(100.0, "m/s^2") = 9.81
+    g: Annotated[float, bounds(0.0, 100.0, lo_open=True, unit="m/s^2"), FINITE] = 9.81
     """Gravity."""
-    u_max: _positive(1000.0, "V") = 12.0
+    u_max: Annotated[float, bounds(0.0, 1000.0, lo_open=True, unit="V"), FINITE] = 12.0
     """Motor voltage limit (+-)."""
-    elev_limit_deg: bounded(0.0, 90.0, lo_open=True, hi_open=True, unit="deg") = 31.75
+    elev_limit_deg: Annotated[
+        float, bounds(0.0, 90.0, lo_open=True, hi_open=True, unit="deg"), FINITE
+    ] = 31.75
     """Mechanical stop of the elevation axis (+-), deg."""
-    pitch_limit_deg: bounded(0.0, 90.0, lo_open=True, hi_open=True, unit="deg") = 32.0
+    pitch_limit_deg: Annotated[
+        float, bounds(0.0, 90.0, lo_open=True, hi_open=True, unit="deg"), FINITE
+    ] = 32.0
     """Mechanical stop of the pitch axis (+-), deg."""
 
     @property

@@ -43,7 +43,7 @@ import functools
 import math
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -178,6 +178,21 @@ def _he(X: Any) -> Any:
 def _assemble(blocks: list[list[Any]], numeric: bool) -> Any:
     """np.block for numbers, cp.bmat for cvxpy expressions (same block layout)."""
     return np.block(blocks) if numeric else cp.bmat(blocks)
+
+
+def _values(variables: Mapping[str, cp.Variable]) -> dict[str, np.ndarray]:
+    """The values of the variables of a problem that :func:`_solve` returned from (solved)."""
+    out: dict[str, np.ndarray] = {}
+    for name, var in variables.items():
+        value = var.value
+        assert value is not None, f"{name} has no value after a successful solve"
+        out[name] = value
+    return out
+
+
+def _gamma2(g2: cp.Variable | float) -> float:
+    """gamma^2 of a solved problem: the variable's value, or the fixed number itself."""
+    return float(_values({"g2": g2})["g2"]) if isinstance(g2, cp.Variable) else g2
 
 
 def _resolve_y1(model: DesignModel, Y1: np.ndarray | None, Lambda: Any) -> np.ndarray:
@@ -581,15 +596,15 @@ def theorem2(
     Qs = cp.Variable((6, 6), symmetric=True)
     Ms1 = cp.Variable((6, 4))
     Ms2 = cp.Variable((6, 4))
-    g2 = cp.Variable(nonneg=True) if min_gamma else float(gamma_s1) ** 2
+    g2: cp.Variable | float = cp.Variable(nonneg=True) if min_gamma else float(gamma_s1) ** 2
     lmi = theorem2_lmi(Qs, Ms1, Ms2, g2, model, Cs1, numeric=False)
     PM = Qs @ model.Abar - Ms1 @ model.Cbar @ model.Abar - Ms2 @ model.Cbar
     cons = [_sym(lmi) << -delta * np.eye(16), Qs >> delta * np.eye(6)]
     cons += _region_constraints(PM, Qs, observer_region, 6, delta)
     prob = cp.Problem(cp.Minimize(g2 if min_gamma else 0), cons)
     status, elapsed = _solve(prob, "2", variant, info, structural)
-    v = {"Qs": Qs.value, "Ms1": Ms1.value, "Ms2": Ms2.value}
-    gamma2 = float(g2.value) if min_gamma else float(gamma_s1) ** 2
+    v = _values({"Qs": Qs, "Ms1": Ms1, "Ms2": Ms2})
+    gamma2 = _gamma2(g2)
     lmi_num = theorem2_lmi(v["Qs"], v["Ms1"], v["Ms2"], gamma2, model, Cs1, numeric=True)
     PMn = v["Qs"] @ model.Abar - v["Ms1"] @ model.Cbar @ model.Abar - v["Ms2"] @ model.Cbar
     lmi_max = _verify(
@@ -734,15 +749,15 @@ def theorem3(
     n = 14 if variant == "printed" else 10
     Ps = cp.Variable((4, 4), symmetric=True)
     Ms3 = cp.Variable((2, 4))
-    g2 = cp.Variable(nonneg=True) if min_gamma else float(gamma_s2) ** 2
+    g2: cp.Variable | float = cp.Variable(nonneg=True) if min_gamma else float(gamma_s2) ** 2
     lmi = theorem3_lmi(Ps, Ms3, g2, model, Theta, Cs2, variant, eps_s, numeric=False)
     AX = Theta @ model.A @ Ps - model.B @ Ms3
     cons = [_sym(lmi) << -delta * np.eye(n), Ps >> delta * np.eye(4)]
     cons += _region_constraints(AX, Ps, controller_region, 4, delta)
     prob = cp.Problem(cp.Minimize(g2 if min_gamma else 0), cons)
     status, elapsed = _solve(prob, "3", variant, info, structural)
-    v = {"Ps": Ps.value, "Ms3": Ms3.value}
-    gamma2 = float(g2.value) if min_gamma else float(gamma_s2) ** 2
+    v = _values({"Ps": Ps, "Ms3": Ms3})
+    gamma2 = _gamma2(g2)
     lmi_num = theorem3_lmi(
         v["Ps"], v["Ms3"], gamma2, model, Theta, Cs2, variant, eps_s, numeric=True
     )
@@ -835,8 +850,9 @@ def theorem4_lmi(
     A, B, C, D = model.A, model.B, model.C, model.D
     Lf = model.lipschitz
     Z, Q, R, M1, M2, M3, M4, M5 = (v[k] for k in ("Z", "Q", "R", "M1", "M2", "M3", "M4", "M5"))
-    hs = np.hstack if numeric else cp.hstack
-    vs = np.vstack if numeric else cp.vstack
+    # numpy arrays (numeric) or cvxpy expressions: one layout for both
+    hs: Callable[[list[Any]], Any] = np.hstack if numeric else cp.hstack
+    vs: Callable[[list[Any]], Any] = np.vstack if numeric else cp.vstack
     z = np.zeros
     # Pi_1: x-block, coupling [0, B] (the B K_f e_f term), observer block J_{2,2}.
     xi11 = _he(Theta @ A @ Z - B @ M1)
@@ -995,7 +1011,7 @@ def theorem4(
         "M4": cp.Variable((2, 4)),
         "M5": cp.Variable((2, 4)),
     }
-    g2 = cp.Variable(nonneg=True) if min_gamma else float(gamma) ** 2
+    g2: cp.Variable | float = cp.Variable(nonneg=True) if min_gamma else float(gamma) ** 2
     n = theorem4_lmi_size(variant)
     lmi = theorem4_lmi(v, g2, model, Theta, Cx, Ce, variant, eps1, eps2, eps3, numeric=False)
     cons = [_sym(lmi) << -delta * np.eye(n)]
@@ -1008,7 +1024,7 @@ def theorem4(
     prob = cp.Problem(cp.Minimize(g2 if min_gamma else 0), cons)
     status, elapsed = _solve(prob, "4", variant, info, structural)
     vn = {k: np.asarray(x.value, dtype=float) for k, x in v.items()}
-    gamma2 = float(g2.value) if min_gamma else float(gamma) ** 2
+    gamma2 = _gamma2(g2)
     lmi_num = theorem4_lmi(
         vn, gamma2, model, Theta, Cx, Ce, variant, eps1, eps2, eps3, numeric=True
     )

@@ -40,6 +40,8 @@ __all__ = [
     "Count",
     "Name",
     "bounded",
+    "bounds",
+    "FINITE",
 ]
 
 #: Model configuration of every input model.
@@ -92,6 +94,34 @@ def _name(text: str) -> str:
 Name = Annotated[str, Field(min_length=1, max_length=200), AfterValidator(_name)]
 
 
+def bounds(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    unit: str = "",
+) -> Any:
+    """The declared bounds (and unit) of a float field, as ``Annotated`` metadata.
+
+    Written before :data:`FINITE`, as in ``Annotated[float, bounds(0, 1, unit="s"), FINITE]``
+    (a type checker reads the field as a ``float``; pydantic checks the bounds, then
+    finiteness). Returns a ``pydantic.fields.FieldInfo`` (typed ``Any`` as pydantic's
+    ``Field`` is).
+    """
+    return Field(
+        gt=lo if lo_open else None,
+        ge=None if lo_open else lo,
+        lt=hi if hi_open else None,
+        le=None if hi_open else hi,
+        json_schema_extra={"unit": unit} if unit else None,
+    )
+
+
+#: ``Annotated`` metadata: a finite number of magnitude at most :data:`HUGE`.
+FINITE = AfterValidator(_finite)
+
+
 def bounded(
     lo: float | None = None,
     hi: float | None = None,
@@ -100,17 +130,12 @@ def bounded(
     hi_open: bool = False,
     unit: str = "",
 ) -> Any:
-    """A finite float with declared bounds, e.g. ``bounded(0, 1)`` or ``bounded(0, lo_open=True)``."""
-    kw: dict[str, float] = {}
-    if lo is not None:
-        kw["gt" if lo_open else "ge"] = lo
-    if hi is not None:
-        kw["lt" if hi_open else "le"] = hi
-    return Annotated[
-        float,
-        Field(**kw, json_schema_extra={"unit": unit} if unit else None),
-        AfterValidator(_finite),
-    ]
+    """A finite float with declared bounds, e.g. ``bounded(0, 1)`` or ``bounded(0, lo_open=True)``.
+
+    The same type as ``Annotated[float, bounds(...), FINITE]``; a type checker accepts only
+    that spelling in an annotation.
+    """
+    return Annotated[float, bounds(lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit), FINITE]
 
 
 def where(loc: Sequence[Any]) -> str:
@@ -262,10 +287,12 @@ def describe(err: Mapping[str, Any]) -> str:
 def one_line(
     exc: ValidationError,
     source: str = "",
-    model: type[BaseModel] | None = None,
+    model: object | None = None,
     prefix: Iterable[Any] = (),
 ) -> str:
     """``source: where: what`` for the first error of ``exc`` (one line).
+
+    ``model`` is what was validated: a model class, or an annotation such as a union of them.
 
     ``prefix`` is prepended to every location (a model validated inside a larger file).
     """

@@ -208,6 +208,7 @@ def identify(
     if result is not None:
         files["figure"] = overlay_figure(req.out / "overlay.png", info.pop("_overlay"))
         info["figure"] = files["figure"].name
+        assert pset is not None  # a fit ran, so its parameter set exists
         files["rig"] = _write(req.out / "rig.toml", _rig_text(req, info, pset, result))
     files["report"] = _write(req.out / "report.md", report_markdown(info))
     files["fit"] = _write(req.out / "fit.json", json.dumps(_jsonable(info), indent=2) + "\n")

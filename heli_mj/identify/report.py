@@ -37,12 +37,13 @@ BENCHMARK_RMS = {
 def rms_deg(sim: np.ndarray, meas: np.ndarray) -> tuple[float, float, float]:
     """RMS of simulated minus measured angle per DOF, deg (NaN where not measured)."""
     d = sim - meas
-    return tuple(
-        float(np.degrees(np.sqrt(np.mean(d[:, i] ** 2))))
-        if np.isfinite(d[:, i]).all()
-        else math.nan
-        for i in range(3)
-    )
+
+    def rms(i: int) -> float:
+        if not np.isfinite(d[:, i]).all():
+            return math.nan
+        return float(np.degrees(np.sqrt(np.mean(d[:, i] ** 2))))
+
+    return (rms(0), rms(1), rms(2))
 
 
 def noise_floor_deg(meas: np.ndarray) -> tuple[float, float, float]:
@@ -51,12 +52,13 @@ def noise_floor_deg(meas: np.ndarray) -> tuple[float, float, float]:
     differences of variance 6 s^2; a smooth motion sampled fast adds almost nothing). A
     model that explains the data leaves an RMS near this floor."""
     d2 = np.diff(meas, n=2, axis=0)
-    return tuple(
-        float(np.degrees(np.std(d2[:, i]) / math.sqrt(6.0)))
-        if np.isfinite(d2[:, i]).all()
-        else math.nan
-        for i in range(3)
-    )
+
+    def floor(i: int) -> float:
+        if not np.isfinite(d2[:, i]).all():
+            return math.nan
+        return float(np.degrees(np.std(d2[:, i]) / math.sqrt(6.0)))
+
+    return (floor(0), floor(1), floor(2))
 
 
 def rig_file_text(

@@ -30,6 +30,7 @@ import numpy as np
 
 from heli_mj.identify.data import ExperimentData
 from heli_mj.plants.analytic import analytic_period
+from heli_mj.plants.base import Plant
 from heli_mj.plants.mujoco_rig import mujoco_period
 from heli_mj_controllers._jit import stage
 
@@ -118,7 +119,7 @@ def simulate(
 
     try:
         cfg = run_config(spec, settings, exp.dt)
-        plant = make_plant(cfg, cfg.plant_heli_params())
+        plant: Plant = make_plant(cfg, cfg.plant_heli_params())
     except (ConfigError, ValueError):
         return np.full((exp.n, 3), math.pi)
     start = start_angles(exp)

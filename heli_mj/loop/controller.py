@@ -32,17 +32,44 @@ marked (:data:`heli_mj.loop.usercode.USER_CODE`), so that a signal ends even a h
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from heli_mj.loop.usercode import USER_CODE, SignalInterrupt, is_signal
 
+if TYPE_CHECKING:
+    from heli_mj.tasks.derivatives import ReferenceFunction
+
 #: Signal values a controller may declare in all: the log's ``/controller`` message
 #: holds ``t`` and one field per value, and a protobuf message of this encoding at
 #: most 2047 fields (a field number of two varint bytes).
 MAX_SIGNAL_VALUES = 2046
+
+
+class Controller(Protocol):
+    """The interface above as a type: what every controller has.
+
+    The optional members (``signal_shapes``, ``signals()``, ``kernel()``,
+    ``reference_order``, ``travel_free``, ``name``) are no part of it: the loop reads
+    them with ``getattr`` where present. :func:`check_controller` checks an object
+    against the interface at run time (user code is not type-checked).
+    """
+
+    @property
+    def Ts(self) -> float:
+        """Its sample time, s (the control period)."""
+        ...
+
+    def reset(self) -> None:
+        """Called once before a run."""
+        ...
+
+    def step(self, t: float, y: np.ndarray, r: np.ndarray) -> object:
+        """The command ``u0`` at ``t``: two real numbers, volts [front, back] (checked by
+        the loop)."""
+        ...
 
 
 class ControllerError(ValueError):
@@ -73,7 +100,7 @@ def user_code_error(
     return err
 
 
-def controller_name(controller: Any) -> str:
+def controller_name(controller: object) -> str:
     """How messages name a controller: its ``name`` attribute, else its class."""
     name = getattr(controller, "name", None)
     if isinstance(name, str) and name:
@@ -81,7 +108,7 @@ def controller_name(controller: Any) -> str:
     return type(controller).__qualname__
 
 
-def signal_shapes(controller: Any) -> dict[str, tuple[int, ...]]:
+def signal_shapes(controller: object) -> dict[str, tuple[int, ...]]:
     """The declared ``signal_shapes`` of a controller, checked ({} if none)."""
     shapes = getattr(controller, "signal_shapes", None) or {}
     name = controller_name(controller)
@@ -128,7 +155,7 @@ def signal_shapes(controller: Any) -> dict[str, tuple[int, ...]]:
     return out
 
 
-def check_controller(controller: Any, Ts: float) -> None:
+def check_controller(controller: object, Ts: float) -> None:
     """Raise :class:`ControllerError` unless ``controller`` has the interface and period ``Ts``."""
     name = controller_name(controller)
     if isinstance(controller, type):
@@ -158,7 +185,7 @@ def check_controller(controller: Any, Ts: float) -> None:
 class PythonTick:
     """A controller as a loop stage ``tick(t, y, r, cc, cs, u_out, sig_out)`` (plain loop)."""
 
-    def __init__(self, controller: Any, reference: Any = None) -> None:
+    def __init__(self, controller: Controller, reference: object = None) -> None:
         from heli_mj.tasks import derivatives
 
         self.controller = controller
@@ -177,7 +204,9 @@ class PythonTick:
             off += size
         self.width = off
         self._step = controller.step
-        self._signals = getattr(controller, "signals", None) if self.fields else None
+        self._signals: Callable[[], Mapping[str, Any]] | None = (
+            getattr(controller, "signals", None) if self.fields else None
+        )
         self._fast = (
             None
             if any(len(shape) > 1 for shape in self.shapes.values())
@@ -185,7 +214,7 @@ class PythonTick:
         )
         # a reference given as a Python callable (the plain loop only): it replaces the
         # table's r in place, so the record holds it too
-        self._reference = (
+        self._reference: ReferenceFunction | None = (
             None if reference is None else derivatives.as_reference_function(reference)
         )
         self._higher = np.zeros(self.width_r - 6)
@@ -209,12 +238,14 @@ class PythonTick:
     def _sample(
         self, t: float, y: np.ndarray, r: np.ndarray, u_out: np.ndarray, sig: np.ndarray
     ) -> None:
-        if self._reference is not None:
-            self._reference_into(t, r)
+        reference = self._reference
+        if reference is not None:
+            self._reference_into(reference, t, r)
         rr = r.copy() if self.order == 1 else np.concatenate((r, self._higher))
         try:
             with USER_CODE:
-                u = self._step(t, y.copy(), rr)
+                # what user code returned, of any type: examined by its type below
+                u: Any = self._step(t, y.copy(), rr)
         except BaseException as exc:  # noqa: BLE001 - any failure of user code is one line
             raise user_code_error(self.name, "step()", exc, t) from None
         tu = type(u)
@@ -230,11 +261,12 @@ class PythonTick:
             u_out[1] = u[1]
         else:
             self._convert_output(u, u_out)
-        if self._signals is not None:
-            self._copy_signals(t, sig)
+        signals = self._signals
+        if signals is not None:
+            self._copy_signals(signals, t, sig)
 
-    def _reference_into(self, t: float, r: np.ndarray) -> None:
-        v = np.asarray(self._reference(t), dtype=np.float64)
+    def _reference_into(self, reference: ReferenceFunction, t: float, r: np.ndarray) -> None:
+        v = np.asarray(reference(t), dtype=np.float64)
         if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
             raise ValueError(
                 f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got shape {v.shape}"
@@ -256,10 +288,12 @@ class PythonTick:
         u_out[0] = a[0]
         u_out[1] = a[1]
 
-    def _copy_signals(self, t: float, sig: np.ndarray) -> None:
+    def _copy_signals(
+        self, signals: Callable[[], Mapping[str, Any]], t: float, sig: np.ndarray
+    ) -> None:
         try:
             with USER_CODE:
-                values = self._signals()
+                values = signals()
                 missing = [key for key, *_ in self.fields if key not in values]
         except BaseException as exc:  # noqa: BLE001
             raise user_code_error(self.name, "signals()", exc, t) from None

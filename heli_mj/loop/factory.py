@@ -31,7 +31,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from heli_mj.loop.controller import ControllerError, check_controller, user_code_error
+from heli_mj.loop.controller import (
+    Controller,
+    ControllerError,
+    check_controller,
+    user_code_error,
+)
 from heli_mj.loop.usercode import USER_CODE
 
 
@@ -158,7 +163,7 @@ def load_controller(
     base: Path | None = None,
     rig: Any = None,
     controller_params: dict[str, float] | None = None,
-) -> Any:
+) -> Controller:
     """Build the controller of ``spec`` for ``params`` and ``Ts`` (checked, not yet reset).
 
     ``rig``: the :class:`~heli_mj.loop.rig_info.RigInfo` handed to a factory that asks for
@@ -174,15 +179,15 @@ def load_controller(
     if kind == "fmu":
         from heli_mj.loop.fmu_controller import FmuController
 
-        controller = FmuController(_fmu_path(spec, base), Ts, controller_params, spec=spec)
-        check_controller(controller, Ts)
-        return controller
+        fmu = FmuController(_fmu_path(spec, base), Ts, controller_params, spec=spec)
+        check_controller(fmu, Ts)
+        return fmu
     if kind == "lockstep":
         from heli_mj.loop.lockstep import LockstepController
 
-        controller = LockstepController(spec, Ts)
-        check_controller(controller, Ts)
-        return controller
+        lockstep = LockstepController(spec, Ts)
+        check_controller(lockstep, Ts)
+        return lockstep
     module, _ = load_module(spec, base)
     _, factory_name = split_spec(spec)
     factory = getattr(module, factory_name, None)
@@ -238,11 +243,11 @@ def source_info(spec: str, base: Path | None = None) -> dict[str, Any]:
         from heli_mj.loop.lockstep import lockstep_identity
 
         return lockstep_identity(spec)
-    _, path = load_module(spec, base)
+    _, source = load_module(spec, base)
     info: dict[str, Any] = {"spec": spec}
-    if path is not None and path.is_file():
-        info["file"] = path.name
-        info["sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    if source is not None and source.is_file():
+        info["file"] = source.name
+        info["sha256"] = hashlib.sha256(source.read_bytes()).hexdigest()
     return info
 
 

@@ -18,8 +18,9 @@ linear fills :attr:`ThrustMap.coefficients`, friction on a joint fills
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from heli_mj_controllers.params import HeliParams
 
@@ -197,17 +198,26 @@ def describe_rig(
         arm_moment_kg_m=preset.arm_moment,
         J_eps_kg_m2=params.J_eps,
         J_p_kg_m2=params.J_p,
-        travel_inertia_kg_m2=tuple(float(v) for v in travel),
-        damping_Nms_per_rad=tuple(float(v) for v in damping),
+        travel_inertia_kg_m2=_per_joint(float, travel),
+        damping_Nms_per_rad=_per_joint(float, damping),
         u_max_V=params.u_max,
         thrust=thrust,
-        encoder_counts=tuple(int(c) for c in encoder_counts),
-        rig_encoder_counts=tuple(int(c) for c in preset.encoder_counts),
+        encoder_counts=_per_joint(int, encoder_counts),
+        rig_encoder_counts=_per_joint(int, preset.encoder_counts),
         command_limit_V=command_limit_V,
         lab_sample_rate_hz=preset.sample_rate_hz,
-        friction_Nm=tuple(float(v) for v in friction),
+        friction_Nm=_per_joint(float, friction),
         gravity_m_s2=params.g,
     )
+
+
+T = TypeVar("T")
+
+
+def _per_joint(kind: Callable[[Any], T], values: Iterable[Any]) -> tuple[T, T, T]:
+    """Three values, one per joint, each converted by ``kind`` (``float`` or ``int``)."""
+    a, b, c = values
+    return (kind(a), kind(b), kind(c))
 
 
 __all__ = ["JOINTS", "RigInfo", "ThrustMap", "describe_rig"]

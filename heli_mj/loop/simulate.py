@@ -24,6 +24,7 @@ import numpy as np
 from heli_mj.actuation.command import PAPER as NO_COMMAND_PATH
 from heli_mj.actuation.command import CommandPath
 from heli_mj.loop.controller import (
+    Controller,
     ControllerError,
     PythonTick,
     check_controller,
@@ -54,12 +55,13 @@ from heli_mj.loop.kernel import (
     plain_run_block,
 )
 from heli_mj.loop.usercode import USER_CODE, SignalInterrupt
-from heli_mj.plants.base import divergence_reason
+from heli_mj.plants.base import Plant, divergence_reason
 from heli_mj.records.trajectory import RecordLayout, Trajectory
 from heli_mj.sensing import faults as sensor_faults_module
 from heli_mj.sensing.chain import PAPER as PAPER_SENSOR
 from heli_mj.sensing.chain import SensorChain
 from heli_mj.tasks import reference as reference_module
+from heli_mj_controllers.faults import Scenario
 
 LOOPS = ("auto", "compiled", "plain")
 BlockCallback = Callable[[Trajectory, int, int], None]
@@ -75,7 +77,7 @@ def control_periods(Ts: float, plant_dt: float, duration: float) -> int:
 
 
 def _controller_stage(
-    controller: Any, loop: str, reference: Any = None
+    controller: Controller, loop: str, reference: object = None
 ) -> tuple[Any, np.ndarray, np.ndarray, bool]:
     """``(tick, constants, state, compiled)`` for ``loop``.
 
@@ -145,8 +147,8 @@ class Episode:
 
     def __init__(
         self,
-        plant: Any,
-        faults: Any,
+        plant: Plant,
+        faults: Scenario,
         x0: np.ndarray,
         n: int,
         *,
@@ -333,9 +335,9 @@ class _BlockAhead:
 
 
 def simulate(
-    plant: Any,
-    controller: Any,
-    faults: Any,
+    plant: Plant,
+    controller: Controller,
+    faults: Scenario,
     x0: np.ndarray,
     duration: float,
     *,

@@ -23,6 +23,9 @@ class SignalInterrupt(KeyboardInterrupt):
     (a request to stop, raised because user code was running), else a later one (give
     up at once)."""
 
+    #: The time (s) of the control period it interrupted, set by the loop (None: before it).
+    t: float | None = None
+
     def __init__(self, signum: int, first: bool) -> None:
         super().__init__(f"signal {signum}")
         self.signum = signum

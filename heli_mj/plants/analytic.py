@@ -48,11 +48,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from heli_mj.actuation.thrust_map import equivalent_voltage
-from heli_mj.plants.base import PlantKernel, divergence_code, full_state
+from heli_mj.plants.base import Plant, PlantKernel, divergence_code, full_state
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
@@ -428,7 +429,7 @@ class AnalyticPlant:
         self._x_next = np.zeros(6)
         self._u = np.zeros(2)
         self._contact = np.zeros(2, dtype=np.bool_)
-        self._mj = None
+        self._mj: tuple | None = None
 
     def reset(self, x0: np.ndarray) -> None:
         self.x = full_state(x0)
@@ -473,3 +474,9 @@ class AnalyticPlant:
 
     def extras(self) -> dict[str, np.ndarray]:
         return {}
+
+
+if TYPE_CHECKING:  # mypy checks here that the class is a Plant
+
+    def _is_plant(plant: AnalyticPlant) -> Plant:
+        return plant

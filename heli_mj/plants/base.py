@@ -108,21 +108,43 @@ class PlantKernel:
 
 
 class Plant(Protocol):
-    name: str
-    dt_control: float
-    extra_signals: Mapping[str, tuple[int, ...]]  # name -> trailing shape, recorded each period
+    """What the loop and the environments use of a plant (the analytic and the MuJoCo
+    plant are both one; mypy checks it where they are built)."""
+
+    @property
+    def name(self) -> str:
+        """``"analytic"`` or ``"mujoco"``."""
+        ...
+
+    @property
+    def dt_control(self) -> float:
+        """The control period, s."""
+        ...
+
+    @property
+    def extra_signals(self) -> Mapping[str, tuple[int, ...]]:
+        """Name -> trailing shape of the signals it records each period."""
+        ...
 
     def reset(self, x0: np.ndarray) -> None:
         """Start at ``x0`` (4 or 6 entries; travel 0 if absent), t = 0."""
+        ...
 
     def state(self) -> np.ndarray:
         """The true state (6,) now."""
+        ...
 
     def kernel(self) -> PlantKernel:
         """The arrays the loop's period function uses (valid until the next reset)."""
+        ...
+
+    def step(self, t: float, v: np.ndarray) -> None:
+        """Advance one control period with ``v`` held (the loop's own period function)."""
+        ...
 
     def contact(self) -> np.ndarray:
         """Bool (2,): elevation / pitch at a stop now (before the first period: at reset)."""
+        ...
 
 
 def full_state(x0: np.ndarray) -> np.ndarray:

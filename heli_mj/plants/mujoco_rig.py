@@ -25,8 +25,9 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -35,7 +36,13 @@ from numba import types
 from numba.extending import intrinsic
 
 from heli_mj.actuation.thrust_map import equivalent_voltage
-from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
+from heli_mj.plants.base import (
+    Plant,
+    PlantKernel,
+    divergence_code,
+    divergence_reason,
+    full_state,
+)
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
@@ -72,14 +79,16 @@ def mj_step_c() -> int:
     library), so the model and data addresses of the Python objects are valid for it.
     """
     lib = ctypes.CDLL(str(_libmujoco()))
-    return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+    address = ctypes.cast(lib.mj_step, ctypes.c_void_p).value
+    if address is None:  # pragma: no cover - a loaded library has its symbols
+        raise RuntimeError(f"{_libmujoco()} has no mj_step")
+    return int(address)
 
 
-@intrinsic
-def _call_mj_step(typingctx, fn, m, d):  # type: ignore[no-untyped-def]
+def _mj_step_intrinsic(typingctx, fn, m, d):
     """``((void (*)(void*, void*)) fn)(m, d)`` from compiled code (all three are addresses)."""
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context, builder, signature, args):
         ptr = ir.IntType(8).as_pointer()
         fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
         f = builder.inttoptr(args[0], fnty.as_pointer())
@@ -89,12 +98,21 @@ def _call_mj_step(typingctx, fn, m, d):  # type: ignore[no-untyped-def]
     return types.void(types.int64, types.int64, types.int64), codegen
 
 
-if jit_disabled():  # NUMBA_DISABLE_JIT=1: the period functions run as Python, and so does this
-    _MJ_STEP_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+_MJ_STEP_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
-    def _call_mj_step(fn: int, m: int, d: int) -> None:  # type: ignore[no-redef]
-        """The same call as the intrinsic above, through ctypes."""
-        _MJ_STEP_TYPE(int(fn))(int(m), int(d))
+
+def _mj_step_ctypes(fn: int, m: int, d: int) -> None:
+    """The same call as the intrinsic above, through ctypes."""
+    _MJ_STEP_TYPE(int(fn))(int(m), int(d))
+
+
+_call_mj_step: Callable[[int, int, int], None]
+if jit_disabled():  # NUMBA_DISABLE_JIT=1: the period functions run as Python, and so does this
+    _call_mj_step = _mj_step_ctypes
+else:
+    # numba types an intrinsic's call with its typing context as the first argument,
+    # which compiled callers never pass
+    _call_mj_step = intrinsic(_mj_step_intrinsic)  # type: ignore[assignment]
 
 
 def _libmujoco() -> Path:
@@ -369,3 +387,9 @@ class MujocoPlant:
 
     def extras(self) -> dict[str, np.ndarray]:
         return {"actuator_force": self._extra[0:2].copy(), "limit_force": self._extra[2:4].copy()}
+
+
+if TYPE_CHECKING:  # mypy checks here that the class is a Plant
+
+    def _is_plant(plant: MujocoPlant) -> Plant:
+        return plant

@@ -172,8 +172,9 @@ class RigPreset:
     name: str
     params: HeliParams
     """The nominal plant in eq. (1)'s terms (what ``heli-mj synth --rig NAME`` designs on)."""
-    layout: ArmLayout | None
-    """Masses on the arm line; ``None``: the paper rig (counterweight hanging, solved)."""
+    layout: ArmLayout | LumpedLayout | None
+    """Masses on the arm line (or the Trento point masses); ``None``: the paper rig
+    (counterweight hanging, solved)."""
     encoder_counts: tuple[int, int, int]
     """Counts per revolution, elevation, pitch, travel (0: exact)."""
     command_limit_V: float | None
@@ -261,18 +262,21 @@ class RigPreset:
         if self.layout is None:
             return {"J_eps": p.J_eps, "J_p": p.J_p}
         if isinstance(self.layout, LumpedLayout):
-            lay = self.layout
+            lumped = self.layout
             J_travel = (
-                YOKE_IZZ + lay.m1 * lay.l1**2 + (lay.m2 + lay.m3) * lay.l2**2 + lay.m3 * lay.l3**2
+                YOKE_IZZ
+                + lumped.m1 * lumped.l1**2
+                + (lumped.m2 + lumped.m3) * lumped.l2**2
+                + lumped.m3 * lumped.l3**2
             )
             return {
-                "J_eps": lay.elevation_inertia(),
-                "J_p": lay.pitch_inertia(),
+                "J_eps": lumped.elevation_inertia(),
+                "J_p": lumped.pitch_inertia(),
                 "J_travel": J_travel,
             }
-        lay = self.layout
-        J_eps = lay.point_inertia(p.L_a)
-        J_p = lay.m_heli * p.L_h**2
+        arm = self.layout
+        J_eps = arm.point_inertia(p.L_a)
+        J_p = arm.m_heli * p.L_h**2
         return {"J_eps": J_eps, "J_p": J_p, "J_travel": J_eps + J_p}
 
     def travel_inertia(self, params: HeliParams | None = None) -> tuple[float, float, float] | None:

@@ -42,14 +42,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass as plain_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import mujoco
 import numpy as np
 from pydantic.dataclasses import dataclass
 
 from heli_mj_controllers.params import NOMINAL, HeliParams
-from heli_mj_controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
+from heli_mj_controllers.validation import FINITE, STRICT_DATACLASS, bounds, one_line_errors
 
 
 def _assets(package: Path | None = None) -> Path:
@@ -81,43 +81,43 @@ class Mismatch:
     number within its declared range (validated on construction, one line otherwise).
     """
 
-    motor_lag_s: bounded(0.0, 1.0, unit="s") = 0.0
+    motor_lag_s: Annotated[float, bounds(0.0, 1.0, unit="s"), FINITE] = 0.0
     """First-order lag of each motor, s (0: none)."""
-    elev_friction: bounded(0.0, 100.0, unit="N m") = 0.0
+    elev_friction: Annotated[float, bounds(0.0, 100.0, unit="N m"), FINITE] = 0.0
     """Dry friction (frictionloss) of the elevation hinge, N m."""
-    pitch_friction: bounded(0.0, 100.0, unit="N m") = 0.0
+    pitch_friction: Annotated[float, bounds(0.0, 100.0, unit="N m"), FINITE] = 0.0
     """Dry friction of the pitch hinge, N m."""
-    elev_damping: bounded(0.0, 100.0, unit="N m s/rad") = 0.0
+    elev_damping: Annotated[float, bounds(0.0, 100.0, unit="N m s/rad"), FINITE] = 0.0
     """Viscous damping of the elevation hinge, N m s/rad."""
-    pitch_damping: bounded(0.0, 100.0, unit="N m s/rad") = 0.0
+    pitch_damping: Annotated[float, bounds(0.0, 100.0, unit="N m s/rad"), FINITE] = 0.0
     """Viscous damping of the pitch hinge, N m s/rad."""
-    rotor_torque_ratio: bounded(-1.0, 1.0, unit="N m/N") = 0.0
+    rotor_torque_ratio: Annotated[float, bounds(-1.0, 1.0, unit="N m/N"), FINITE] = 0.0
     """Reaction torque per N of thrust, +front / -back, N m/N."""
-    counterweight_offset: bounded(-1.0, 1.0, unit="m") = 0.0
+    counterweight_offset: Annotated[float, bounds(-1.0, 1.0, unit="m"), FINITE] = 0.0
     """Counterweight moved towards the pivot (+: nose heavy), m."""
-    travel_damping: bounded(0.0, 100.0, unit="N m s/rad") = 0.1
+    travel_damping: Annotated[float, bounds(0.0, 100.0, unit="N m s/rad"), FINITE] = 0.1
     """Viscous damping of the travel hinge, N m s/rad."""
-    travel_friction: bounded(0.0, 100.0, unit="N m") = 0.0
+    travel_friction: Annotated[float, bounds(0.0, 100.0, unit="N m"), FINITE] = 0.0
     """Dry friction (frictionloss) of the travel hinge, N m."""
-    drag_torque_front: bounded(-1.0, 1.0, unit="N m/N") = 0.0
+    drag_torque_front: Annotated[float, bounds(-1.0, 1.0, unit="N m/N"), FINITE] = 0.0
     """Front propeller's drag torque about its axis per N of thrust (sign: handedness), N m/N."""
-    drag_torque_back: bounded(-1.0, 1.0, unit="N m/N") = 0.0
+    drag_torque_back: Annotated[float, bounds(-1.0, 1.0, unit="N m/N"), FINITE] = 0.0
     """Back propeller's drag torque per N of thrust (same sign as front: they add), N m/N."""
-    thrust_knee_V: bounded(0.0, 100.0, unit="V") = 0.0
+    thrust_knee_V: Annotated[float, bounds(0.0, 100.0, unit="V"), FINITE] = 0.0
     """Knee of the thrust map per motor: quadratic below, linear above (0: linear), V."""
-    thrust_knee_reverse_V: bounded(0.0, 100.0, unit="V") = 0.0
+    thrust_knee_reverse_V: Annotated[float, bounds(0.0, 100.0, unit="V"), FINITE] = 0.0
     """Knee of the thrust map in reverse per motor (0: linear in reverse), V."""
-    thrust_reverse_ratio: bounded(0.0, 1.0, lo_open=True) = 1.0
+    thrust_reverse_ratio: Annotated[float, bounds(0.0, 1.0, lo_open=True), FINITE] = 1.0
     """Slope of the reverse thrust over the forward slope (1: symmetric)."""
-    thrust_scale: bounded(0.0, 10.0, lo_open=True) = 1.0
+    thrust_scale: Annotated[float, bounds(0.0, 10.0, lo_open=True), FINITE] = 1.0
     """Thrust of both motors over the nominal map (1: the map as identified)."""
-    counterweight_drop: bounded(-1.0, 1.0, unit="m") = 0.0
+    counterweight_drop: Annotated[float, bounds(-1.0, 1.0, unit="m"), FINITE] = 0.0
     """Counterweight moved below the elevation axis (+: down, a pendulum), m."""
-    helicopter_drop: bounded(-1.0, 1.0, unit="m") = 0.0
+    helicopter_drop: Annotated[float, bounds(-1.0, 1.0, unit="m"), FINITE] = 0.0
     """Helicopter centre of mass moved below the pitch axis (+: down), m."""
-    stop_timeconst: bounded(0.0, 1.0, lo_open=True, unit="s") = 0.002
+    stop_timeconst: Annotated[float, bounds(0.0, 1.0, lo_open=True, unit="s"), FINITE] = 0.002
     """solreflimit time constant of both stops, s."""
-    stop_dampratio: bounded(0.0, 10.0, lo_open=True) = 1.0
+    stop_dampratio: Annotated[float, bounds(0.0, 10.0, lo_open=True), FINITE] = 1.0
     """solreflimit damping ratio of both stops."""
 
     @property

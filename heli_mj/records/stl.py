@@ -148,7 +148,8 @@ def _import_rtamt() -> Any:
 
 def _identifiers(text: str) -> list[str]:
     """The identifiers of ``text`` as rtamt's own lexer reads them (keywords excluded)."""
-    from antlr4 import InputStream
+    # antlr4 (rtamt's parser runtime) ships no type information
+    from antlr4 import InputStream  # type: ignore[import-untyped]
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -223,7 +224,8 @@ def _convert(n: Any, unit: str, scale: Mapping[str, int]) -> Node:
     arity = _VALUE_OPS.get(op, _FORMULA_OPS.get(op))
     args = tuple(_convert(c, unit, scale) for c in list(n.children)[:arity])
     if op == "cmp":
-        name = _CMP.get(getattr(n.operator, "value", None))
+        code = getattr(n.operator, "value", None)
+        name = _CMP.get(code) if isinstance(code, int) else None
         if name is None:
             raise STLError(f"unknown comparison {n.operator}")
         return Node("cmp", args, name=name)
@@ -285,11 +287,17 @@ def samples(seconds: float, dt: float) -> int:
     return int(round(k))
 
 
+def window_samples(node: Node, dt: float) -> tuple[int, int]:
+    """The bounds of a bounded timed ``node`` as whole numbers of periods ``dt``."""
+    if node.lo is None or node.hi is None:
+        raise STLError(f"{node.op}: a bounded operator needs both bounds")
+    return samples(node.lo, dt), samples(node.hi, dt)
+
+
 def check_sampling(node: Node, dt: float) -> None:
     """STLError if a bound of ``node`` is not a whole number of periods ``dt``."""
     if node.op in _TIMED and node.hi is not None:
-        samples(node.lo, dt)
-        samples(node.hi, dt)
+        window_samples(node, dt)
     for a in node.args:
         check_sampling(a, dt)
 
@@ -443,14 +451,15 @@ def robustness_signal(node: Node, env: Mapping[str, np.ndarray], dt: float, n: i
             future = op in ("always", "eventually")
             if node.hi is None:
                 return acc(x[::-1])[::-1] if future else acc(x)
-            a, b = samples(node.lo, dt), samples(node.hi, dt)
+            lo_k, hi_k = window_samples(node, dt)
             window = _future_window if future else _past_window
-            return window(x, a, b, pad, acc, red)
+            return window(x, lo_k, hi_k, pad, acc, red)
         if op in ("until", "since"):
             l, r = ev(0), ev(1)
-            a = samples(node.lo, dt) if node.hi is not None else 0
-            b = samples(node.hi, dt) if node.hi is not None else None
-            return (_until if op == "until" else _since)(l, r, a, b)
+            span: tuple[int, int | None] = (
+                window_samples(node, dt) if node.hi is not None else (0, None)
+            )
+            return (_until if op == "until" else _since)(l, r, span[0], span[1])
         if op == "prev":
             return _shift(ev(0), -1, _INF)
         if op == "next":
@@ -481,8 +490,8 @@ def robustness(node: Node, env: Mapping[str, np.ndarray], dt: float, n: int) -> 
             pad = _INF if op == "always" else -_INF
             if node.hi is None:
                 return float(red(x))
-            a, b = samples(node.lo, dt), samples(node.hi, dt)
-            window = x[a : b + 1]
+            lo_k, hi_k = window_samples(node, dt)
+            window = x[lo_k : hi_k + 1]
             return float(red(window)) if window.size else pad
         if op in ("and", "or", "implies", "iff", "xor", "not"):
             vals = [robustness(a, env, dt, n) for a in node.args]

@@ -59,11 +59,11 @@ _S = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], dtype=np.float64)  # as
 def _poly_derivatives(tau: float) -> tuple[float, float, float, float, float]:
     """``s(tau)`` and its first four derivatives in tau (closed form, module docstring)."""
     out = []
-    c = _S
+    c: np.ndarray = _S
     for _ in range(5):
         out.append(float(np.polynomial.polynomial.polyval(tau, c)))
         c = np.polynomial.polynomial.polyder(c)
-    return tuple(out)  # type: ignore[return-value]
+    return (out[0], out[1], out[2], out[3], out[4])
 
 
 @dataclass(frozen=True)
@@ -99,7 +99,7 @@ class SmoothProfile:
         r = np.zeros(width(MAX_ORDER))
         for axis, knots in self.knots:
             a = AXES.index(axis)
-            d = (knots[0][1], 0.0, 0.0, 0.0, 0.0)
+            d: tuple[float, ...] = (knots[0][1], 0.0, 0.0, 0.0, 0.0)
             if t >= knots[-1][0]:
                 d = (knots[-1][1], 0.0, 0.0, 0.0, 0.0)
             else:
@@ -129,7 +129,7 @@ def as_reference_function(reference: object) -> ReferenceFunction:
             f"reference: f(0) has shape {probe.shape}; expected (6,) or "
             f"({width(MAX_ORDER)},) (docs/controllers.md, 'The reference')"
         )
-    return reference  # type: ignore[return-value]
+    return reference
 
 
 __all__ = [
