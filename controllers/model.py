@@ -116,34 +116,6 @@ def sliding_motion_matrix(B: np.ndarray, Y1: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
-def params_vector(params: HeliParams) -> np.ndarray:
-    """Pack the parameters used by :func:`xdot` into an array (fast loops use it)."""
-    return np.array(
-        [params.J_eps, params.J_p, params.K_f, params.m_h, params.L_a, params.L_h, params.g],
-        dtype=np.float64,
-    )
-
-
-def xdot(x: np.ndarray, u: np.ndarray, w: np.ndarray, pv: np.ndarray) -> np.ndarray:
-    """Right-hand side of eq. (1): x = [eps, p, eps', p'], u = applied volts, w = torques (N m)."""
-    J_eps, J_p, K_f, m_h, L_a, L_h, g = pv[0], pv[1], pv[2], pv[3], pv[4], pv[5], pv[6]
-    out = np.empty(4)
-    out[0] = x[2]
-    out[1] = x[3]
-    out[2] = (
-        K_f * L_a * math.cos(x[1]) * (u[0] + u[1]) - m_h * g * L_a * math.sin(x[0]) + w[0]
-    ) / J_eps
-    out[3] = (K_f * L_h * (u[0] - u[1]) + w[1]) / J_p
-    return out
-
-
-def g_nonlinear(x: np.ndarray, pv: np.ndarray) -> np.ndarray:
-    """g(x) of eq. (5): [0, 0, -m_h g L_a sin(x1) / J_eps, 0]."""
-    out = np.zeros(4)
-    out[2] = -pv[3] * pv[6] * pv[4] * math.sin(x[0]) / pv[0]
-    return out
-
-
 def disturbance(t: float, amplitude: float = 1.0) -> np.ndarray:
     """The paper's external torques w_eps = 0.01 sin(10 t), w_p = 0.01 sin(5 t) (N m), scaled."""
     out = np.empty(2)

@@ -28,12 +28,20 @@ import numpy as np
 from heli_mj_controllers._jit import jit
 
 
+def smooth_sign_pair(s0: float, s1: float, theta0: float) -> tuple[float, float]:
+    """:func:`smooth_sign` of ``s = [s0, s1]`` as two numbers (no array: what
+    :func:`smc_law` computes each sample)."""
+    den = math.sqrt(s0 * s0 + s1 * s1) + theta0
+    return s0 / den, s1 / den
+
+
+smooth_sign_pair = jit(smooth_sign_pair)
+
+
 def smooth_sign(s: np.ndarray, theta0: float) -> np.ndarray:
     """``s / (||s|| + theta0)``, the differentiable sign of eq. (15)."""
-    den = math.sqrt(s[0] * s[0] + s[1] * s[1]) + theta0
     out = np.empty(2)
-    out[0] = s[0] / den
-    out[1] = s[1] / den
+    out[0], out[1] = smooth_sign_pair(s[0], s[1], theta0)
     return out
 
 
@@ -74,9 +82,9 @@ def smc_law(
             u_out[r] -= fhat[r]
     if switching:
         rho = eta_hat + varphi + epsilon
-        den = math.sqrt(s0 * s0 + s1 * s1) + theta0
-        u_out[0] -= rho * (s0 / den)
-        u_out[1] -= rho * (s1 / den)
+        sign0, sign1 = smooth_sign_pair(s0, s1, theta0)
+        u_out[0] -= rho * sign0
+        u_out[1] -= rho * sign1
     s_out[0] = s0
     s_out[1] = s1
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers.oracles import params_vector, xdot
 from scipy.integrate import solve_ivp
 
 from heli_mj.loop.simulate import simulate
@@ -16,7 +17,7 @@ from heli_mj.sensing.chain import SensorChain, filter_coefficient
 from heli_mj_controllers.designs import SIGNAL_SHAPES, make_controller
 from heli_mj_controllers.faults import FaultComponent, Scenario, builtin_scenario
 from heli_mj_controllers.gains import paper_gains
-from heli_mj_controllers.model import design_model, disturbance, params_vector, xdot
+from heli_mj_controllers.model import design_model, disturbance
 from heli_mj_controllers.nuio import NUIO, discretize
 from heli_mj_controllers.params import NOMINAL, initial_state
 from heli_mj_controllers.smc import smooth_sign

@@ -1,7 +1,7 @@
 """Eq. (1) in both of its homes against truths that do not share their code.
 
-Eq. (1) is written twice by design: ``heli_mj_controllers.model.xdot`` (the design model, used
-by the analysis) and ``heli_mj.plants.analytic.accelerations`` (the plant the loop
+Eq. (1) is written twice by design: ``helpers.oracles.xdot`` (written from the paper, the
+tests' oracle) and ``heli_mj.plants.analytic.accelerations`` (the plant the loop
 integrates, with the travel equation). Every test here checks one or both against
 something independent of them: MuJoCo's own dynamics of the rig (generalised forces
 and finite differences of ``qacc``), closed-form solutions, or ``solve_ivp``. The
@@ -26,6 +26,7 @@ import re
 import mujoco
 import numpy as np
 import pytest
+from helpers import oracles
 from scipy.integrate import solve_ivp
 
 from heli_mj.plants import rig
@@ -42,7 +43,7 @@ from heli_mj_controllers import model as design
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
 P = NOMINAL
-PV = design.params_vector(P)
+PV = oracles.params_vector(P)
 PF = pack_params(P, NOMINAL_TRAVEL, 1e-3, 1, 1.0)
 PF_QUIET = pack_params(P, NOMINAL_TRAVEL, 1e-3, 1, 0.0)  # disturbance off
 
@@ -61,7 +62,7 @@ def _states(n: int, seed: int) -> np.ndarray:
 
 
 def _xdot(eps: float, p: float, u0: float, u1: float) -> np.ndarray:
-    return design.xdot(np.array([eps, p, 0.0, 0.0]), np.array([u0, u1]), np.zeros(2), PV)[2:]
+    return oracles.xdot(np.array([eps, p, 0.0, 0.0]), np.array([u0, u1]), np.zeros(2), PV)[2:]
 
 
 def _plant(eps: float, p: float, u0: float, u1: float, lam_rate: float = 0.0) -> np.ndarray:
@@ -349,9 +350,9 @@ def test_elevation_swing_conserves_its_energy_at_nonzero_pitch():
     assert np.ptp(E) < 1e-9 and abs(E[0] - energy(-0.2, 0.0)) < 1e-9
     # the rates first (a NaN there keeps solve_ivp refining its step for minutes)
     x1 = np.array([-0.2, p0, 0.3, -0.1])
-    np.testing.assert_array_equal(design.xdot(x1, np.array([u, u]), np.zeros(2), PV)[:2], x1[2:])
+    np.testing.assert_array_equal(oracles.xdot(x1, np.array([u, u]), np.zeros(2), PV)[:2], x1[2:])
     sol = solve_ivp(
-        lambda t, x: design.xdot(x, np.array([u, u]), np.zeros(2), PV),
+        lambda t, x: oracles.xdot(x, np.array([u, u]), np.zeros(2), PV),
         (0, 3),
         [-0.2, p0, 0.0, 0.0],
         rtol=1e-11,
@@ -385,7 +386,7 @@ def test_pitch_follows_its_closed_form_with_the_paper_disturbance():
         ps.append(plant.state()[1])
     np.testing.assert_allclose(ps, closed(ts), rtol=0, atol=1e-10)
     sol = solve_ivp(
-        lambda t, x: design.xdot(x, np.array([u0, u1]), design.disturbance(t), PV),
+        lambda t, x: oracles.xdot(x, np.array([u0, u1]), design.disturbance(t), PV),
         (0, 0.5),
         [0.2, p0, 0.0, dp0],
         rtol=1e-12,
@@ -404,8 +405,8 @@ def test_disturbance_torques_are_the_papers():
         np.testing.assert_allclose(design.disturbance(t), w, rtol=0, atol=1e-16)
         np.testing.assert_allclose(design.disturbance(t, amplitude=2.0), 2 * w, rtol=0, atol=1e-16)
         x = np.array([0.1, 0.2, 0.0, 0.0])
-        with_w = design.xdot(x, np.array([1.0, 2.0]), w, PV)[2:]
-        without = design.xdot(x, np.array([1.0, 2.0]), np.zeros(2), PV)[2:]
+        with_w = oracles.xdot(x, np.array([1.0, 2.0]), w, PV)[2:]
+        without = oracles.xdot(x, np.array([1.0, 2.0]), np.zeros(2), PV)[2:]
         np.testing.assert_allclose(with_w - without, [w[0] / P.J_eps, w[1] / P.J_p], atol=1e-15)
         a = np.array(accelerations(0.1, 0.2, 0.0, 0.0, 1.0, 2.0, t, pf_half))
         a0 = np.array(accelerations(0.1, 0.2, 0.0, 0.0, 1.0, 2.0, t, PF_QUIET))
@@ -423,9 +424,9 @@ def test_xdot_integrates_the_rates_and_g_is_the_gravity_term():
     for _ in range(20):
         x = rng.uniform(-1, 1, 4)
         u = rng.uniform(-12, 12, 2)
-        out = design.xdot(x, u, np.zeros(2), PV)
+        out = oracles.xdot(x, u, np.zeros(2), PV)
         np.testing.assert_array_equal(out[:2], x[2:])
-        g = design.g_nonlinear(x, PV)
+        g = oracles.g_nonlinear(x, PV)
         np.testing.assert_allclose(
             g, [0, 0, -P.m_h * P.g * P.L_a * math.sin(x[0]) / P.J_eps, 0], rtol=0, atol=1e-15
         )
@@ -433,8 +434,8 @@ def test_xdot_integrates_the_rates_and_g_is_the_gravity_term():
         m = design.design_model(P)
         x[1] = 0.0
         np.testing.assert_allclose(
-            design.xdot(x, u, np.zeros(2), PV),
-            m.A @ x + m.B @ u + design.g_nonlinear(x, PV),
+            oracles.xdot(x, u, np.zeros(2), PV),
+            m.A @ x + m.B @ u + oracles.g_nonlinear(x, PV),
             atol=1e-13,
         )
 
@@ -446,7 +447,7 @@ def test_params_vector_follows_the_parameters():
     u = np.array([5.0, 2.0])
     for name in ("J_eps", "J_p", "K_f", "m_h", "L_a", "L_h", "g"):
         q = P.replace(**{name: 2 * getattr(P, name)})
-        acc = design.xdot(x, u, np.zeros(2), design.params_vector(q))[2:]
+        acc = oracles.xdot(x, u, np.zeros(2), oracles.params_vector(q))[2:]
         expected = [
             (q.K_f * q.L_a * math.cos(0.4) * 7.0 - q.m_h * q.g * q.L_a * math.sin(0.3)) / q.J_eps,
             q.K_f * q.L_h * 3.0 / q.J_p,
@@ -522,10 +523,10 @@ def test_perturbed_parameters_reach_the_plant():
     plant.step(0.0, np.array([4.0, 2.5]))
     # the rates first (a NaN there keeps solve_ivp at rtol 1e-12 refining its step)
     np.testing.assert_array_equal(
-        design.xdot(x0, np.array([4.0, 2.5]), np.zeros(2), design.params_vector(q))[:2], x0[2:]
+        oracles.xdot(x0, np.array([4.0, 2.5]), np.zeros(2), oracles.params_vector(q))[:2], x0[2:]
     )
     ref = solve_ivp(
-        lambda t, x: design.xdot(x, np.array([4.0, 2.5]), np.zeros(2), design.params_vector(q)),
+        lambda t, x: oracles.xdot(x, np.array([4.0, 2.5]), np.zeros(2), oracles.params_vector(q)),
         (0, 1e-2),
         x0,
         rtol=1e-12,

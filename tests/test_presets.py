@@ -18,6 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from helpers import oracles
 
 from heli_mj.plants import rig
 from heli_mj.plants.presets import PAPER, QUANSER, PresetError, get_preset
@@ -163,7 +164,7 @@ def test_quanser_gravity_torque_is_the_nose_heavy_cosine(quanser, p_deg):
     eps = np.radians(np.linspace(-31.75, 31.75, 13))
     closed = -G * abs(M_X_PUB) * np.cos(eps)
     assert closed.min() == pytest.approx(-1.170, abs=5e-4)
-    mj = np.array([rig.gravity_torque_elevation(quanser, e, math.radians(p_deg)) for e in eps])
+    mj = np.array([oracles.gravity_torque_elevation(quanser, e, math.radians(p_deg)) for e in eps])
     np.testing.assert_allclose(mj, closed, rtol=0, atol=1e-12 * np.abs(closed).max())
     np.testing.assert_allclose([QUANSER.gravity_torque(e) for e in eps], closed, rtol=1e-13)
     index = rig.RigIndex.of(quanser)
@@ -187,7 +188,7 @@ def test_quanser_trim_voltage(quanser):
     mujoco.mj_forward(quanser, data)
     # the closed form: eps'' = -g |M_x| / J_eps at level, J_eps with the own inertias
     assert data.qacc[index.elevation] == pytest.approx(
-        -G * abs(M_X_PUB) / rig.joint_inertia(quanser)[0], rel=1e-12
+        -G * abs(M_X_PUB) / oracles.joint_inertia(quanser)[0], rel=1e-12
     )
 
 
@@ -238,7 +239,8 @@ def test_quanser_counterweight_offset_moves_the_fitted_counterweight(quanser):
     eps = np.radians(np.linspace(-31.75, 31.75, 9))
     extra = np.array(
         [
-            rig.gravity_torque_elevation(moved, e) - rig.gravity_torque_elevation(quanser, e)
+            oracles.gravity_torque_elevation(moved, e)
+            - oracles.gravity_torque_elevation(quanser, e)
             for e in eps
         ]
     )

@@ -13,9 +13,9 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from helpers import oracles
 
 from heli_mj.plants import rig
-from heli_mj_controllers import model as analytic
 from heli_mj_controllers.params import NOMINAL, HeliParams, initial_state
 
 RTOL = 0.02  # the brief's 2 %
@@ -138,12 +138,12 @@ def test_builder_nominal_equals_xml(nominal: mujoco.MjModel) -> None:
 
 
 def test_joint_inertia_table2(nominal: mujoco.MjModel) -> None:
-    J_eps, J_p = rig.joint_inertia(nominal)
+    J_eps, J_p = oracles.joint_inertia(nominal)
     assert J_eps == pytest.approx(NOMINAL.J_eps, rel=RTOL)
     assert J_p == pytest.approx(NOMINAL.J_p, rel=RTOL)
     # the same from the XML compiled directly
     direct = mujoco.MjModel.from_xml_path(str(rig.MODEL_XML))
-    assert rig.joint_inertia(direct) == pytest.approx((J_eps, J_p), rel=1e-6)
+    assert oracles.joint_inertia(direct) == pytest.approx((J_eps, J_p), rel=1e-6)
 
 
 def test_mass_matrix_decoupled_at_zero(nominal: mujoco.MjModel, index: rig.RigIndex) -> None:
@@ -158,11 +158,11 @@ def test_mass_matrix_decoupled_at_zero(nominal: mujoco.MjModel, index: rig.RigIn
 def test_gravity_torque_is_sine(nominal: mujoco.MjModel) -> None:
     lim = NOMINAL.elev_limit
     eps = np.linspace(-lim, lim, 41)
-    torque = np.array([rig.gravity_torque_elevation(nominal, e) for e in eps])
+    torque = np.array([oracles.gravity_torque_elevation(nominal, e) for e in eps])
     expected = -NOMINAL.m_h * NOMINAL.g * NOMINAL.L_a * np.sin(eps)
     err = np.max(np.abs(torque - expected)) / np.max(np.abs(expected))
     assert err < RTOL
-    assert abs(rig.gravity_torque_elevation(nominal, 0.0)) < 1e-6  # balanced arm
+    assert abs(oracles.gravity_torque_elevation(nominal, 0.0)) < 1e-6  # balanced arm
 
 
 def test_pitch_gravity_torque_zero(nominal: mujoco.MjModel, index: rig.RigIndex) -> None:
@@ -192,13 +192,13 @@ def _mujoco_jacobian(model: mujoco.MjModel) -> np.ndarray:
 
 def _analytic_jacobian(params: HeliParams) -> np.ndarray:
     """The same differences of eq. (1), ``heli_mj_controllers.model.xdot``."""
-    pv = analytic.params_vector(params)
+    pv = oracles.params_vector(params)
     J = np.zeros((2, 4))
     for k in range(4):
         z = np.zeros(4)
         z[k] = _H[k]
-        fp = analytic.xdot(np.array([z[0], z[1], 0, 0]), z[2:], np.zeros(2), pv)[2:]
-        fm = analytic.xdot(np.array([-z[0], -z[1], 0, 0]), -z[2:], np.zeros(2), pv)[2:]
+        fp = oracles.xdot(np.array([z[0], z[1], 0, 0]), z[2:], np.zeros(2), pv)[2:]
+        fm = oracles.xdot(np.array([-z[0], -z[1], 0, 0]), -z[2:], np.zeros(2), pv)[2:]
         J[:, k] = (fp - fm) / (2 * _H[k])
     return J
 
@@ -335,13 +335,13 @@ def test_stop_stiffness_is_a_knob() -> None:
 @pytest.mark.parametrize("scale", [0.8, 1.2])
 def test_perturbed_inertias(scale: float) -> None:
     m = rig.build_model(NOMINAL.replace(J_eps=scale * NOMINAL.J_eps, J_p=scale * NOMINAL.J_p))
-    J_eps, J_p = rig.joint_inertia(m)
+    J_eps, J_p = oracles.joint_inertia(m)
     assert J_eps == pytest.approx(scale * NOMINAL.J_eps, rel=RTOL)
     assert J_p == pytest.approx(scale * NOMINAL.J_p, rel=RTOL)
     # still a balanced pendulum of moment m_h L_a
-    assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-6)
+    assert oracles.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-6)
     e = math.radians(20.0)
-    assert rig.gravity_torque_elevation(m, e) == pytest.approx(
+    assert oracles.gravity_torque_elevation(m, e) == pytest.approx(
         -NOMINAL.m_h * NOMINAL.g * NOMINAL.L_a * math.sin(e), rel=RTOL
     )
 
@@ -449,11 +449,14 @@ def test_counterweight_offset_gives_cosine(nominal: mujoco.MjModel) -> None:
     m_cw = m.body("counterweight").mass[0]
     eps = np.radians(np.linspace(-31.75, 31.75, 9))
     extra = np.array(
-        [rig.gravity_torque_elevation(m, e) - rig.gravity_torque_elevation(nominal, e) for e in eps]
+        [
+            oracles.gravity_torque_elevation(m, e) - oracles.gravity_torque_elevation(nominal, e)
+            for e in eps
+        ]
     )
     # nose heavy: a torque -m_cw g delta cos(eps) that needs trim thrust
     np.testing.assert_allclose(extra, -m_cw * NOMINAL.g * delta * np.cos(eps), rtol=1e-9)
-    assert rig.gravity_torque_elevation(m, 0.0) < -0.1
+    assert oracles.gravity_torque_elevation(m, 0.0) < -0.1
 
 
 def test_rotor_reaction_torque() -> None:
@@ -566,11 +569,11 @@ def test_builder_realises_the_parameters_exactly(change: dict[str, float]) -> No
     params = NOMINAL.replace(**change)
     spec = rig.build_spec(params)
     m = spec.compile()
-    J_eps, J_p = rig.joint_inertia(m)
+    J_eps, J_p = oracles.joint_inertia(m)
     assert J_eps == pytest.approx(params.J_eps, rel=1e-9)
     assert J_p == pytest.approx(params.J_p, rel=1e-12)
-    assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
-    assert rig.gravity_torque_elevation(m, 0.3, 0.2) == pytest.approx(
+    assert oracles.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
+    assert oracles.gravity_torque_elevation(m, 0.3, 0.2) == pytest.approx(
         -params.m_h * params.g * params.L_a * math.sin(0.3), rel=1e-9
     )
     heli = spec.body("helicopter")
@@ -675,8 +678,8 @@ def test_set_state_and_the_named_read_outs(nominal: mujoco.MjModel, index: rig.R
         s = nominal.sensor(i)
         assert index.read(d, s.name).shape == (int(s.dim[0]),)
     np.testing.assert_array_equal(index.read(d, "front_force"), [12.0])
-    assert rig.joint_inertia(nominal) == rig.joint_inertia(nominal, 0.0, 0.0)
-    assert rig.gravity_torque_elevation(nominal, 0.2) == rig.gravity_torque_elevation(
+    assert oracles.joint_inertia(nominal) == oracles.joint_inertia(nominal, 0.0, 0.0)
+    assert oracles.gravity_torque_elevation(nominal, 0.2) == oracles.gravity_torque_elevation(
         nominal, 0.2, 0.0
     )
 
@@ -719,12 +722,12 @@ def test_builder_realises_the_parameters_off_the_arm_line(
     params = NOMINAL.replace(**change)
     m = rig.build_model(params)
     assert float(m.body("arm").ipos[2]) == 0.015 and float(m.body("helicopter").pos[2]) == -0.02
-    J_eps, J_p = rig.joint_inertia(m)
+    J_eps, J_p = oracles.joint_inertia(m)
     assert J_eps == pytest.approx(params.J_eps, rel=1e-9)
     assert J_p == pytest.approx(params.J_p, rel=1e-12)
-    assert rig.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
+    assert oracles.gravity_torque_elevation(m, 0.0) == pytest.approx(0.0, abs=1e-12)
     for eps, p in ((0.3, 0.2), (-0.25, -0.4)):
-        assert rig.gravity_torque_elevation(m, eps, p) == pytest.approx(
+        assert oracles.gravity_torque_elevation(m, eps, p) == pytest.approx(
             -params.m_h * params.g * params.L_a * math.sin(eps), rel=1e-9
         )
 

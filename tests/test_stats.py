@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
+from helpers.oracles import rate_text
 from scipy.stats import binomtest, norm
 
-from heli_mj.jobs.study.stats import ci_text, clopper_pearson, interval, rate_text, wilson
+from heli_mj.jobs.study.stats import ci_text, clopper_pearson, interval, wilson
 
 
 def _wilson_closed_form(k: int, n: int, conf: float) -> tuple[float, float]:

@@ -4,12 +4,10 @@ It runs the main job's closed loop once (MuJoCo rig, case 3, 20 s, compiled), th
 that trajectory with every :class:`~heli_mj.records.mcap_log.RunLogger` write path and
 compression. Rows go in blocks of 1000, as the loop streams them, with the rig model's
 ``/tf`` and ``/scene`` and the controller's ``/controller``. For each it prints the time
-per message (best of ``--repeat``). It then times, in the same process, the bare
-``mj_step`` loop, the closed loop without logging, and the closed loop logging at full
-rate with the default path and each compression. The ratios are the one of
-``heli-mj bench`` ("closed loop, full-rate MCAP logging / bare mj_step"). Times are
-process CPU time (``--wall`` for wall-clock time), which other jobs on a shared machine
-disturb less; still, compare only numbers printed by one run.
+per message (best of ``--repeat``). The closed loop's ratios to the bare ``mj_step`` loop
+(without logging and with full-rate logging) are ``heli-mj bench``'s, which times that
+loop itself. Times are process CPU time (``--wall`` for wall-clock time), which other
+jobs on a shared machine disturb less; still, compare only numbers printed by one run.
 """
 
 from __future__ import annotations
@@ -50,10 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     global _clock
     _clock = time.perf_counter if args.wall else time.process_time
 
-    import mujoco
-
     from heli_mj.jobs.experiment import RunConfig, run_experiment
-    from heli_mj.plants.rig import build_model
     from heli_mj.records.mcap_log import RunLogger, default_metadata, read_summary
 
     duration = 2.0 if args.quick else 20.0
@@ -97,35 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{1e6 * wall / count:>11.2f} {out.stat().st_size / 1e6:>6.1f}"
         )
 
-    rig = build_model()
-    data = mujoco.MjData(rig)
-    steps = int(round(duration / rig.opt.timestep))
-    home = rig.keyframe("home").id
-
-    def bare() -> None:
-        mujoco.mj_resetDataKeyframe(rig, data, home)
-        for _ in range(steps):
-            mujoco.mj_step(rig, data)
-
-    def logged(compression: str) -> None:
-        with RunLogger(
-            tmp / "loop.mcap",
-            metadata=default_metadata(),
-            model=model,
-            signal_shapes=shapes,
-            compression=compression,
-        ) as log:
-            run_experiment(cfg, model=model, on_block=log.write)
-
-    t_bare = _best(bare, args.repeat)
-    t_loop = _best(lambda: run_experiment(cfg, model=model), args.repeat)
-    print(f"bare mj_step {t_bare:.4f} s; closed loop {t_loop:.4f} s (ratio {t_bare / t_loop:.2f})")
-    for compression in ("zstd", "lz4", "none"):
-        t_logged = _best(lambda c=compression: logged(c), args.repeat)
-        print(
-            f"  with full-rate logging ({compression}): {t_logged:.4f} s, ratio "
-            f"{t_bare / t_logged:.2f} (target >= 0.70); logging {t_logged - t_loop:.4f} s"
-        )
+    print("the closed loop's ratios to bare mj_step, with and without logging: heli-mj bench")
     return 0
 
 

@@ -42,10 +42,6 @@ class CommandPath:
     slew_V_per_s: float = math.inf
     delay_periods: int = 0
 
-    @property
-    def is_identity(self) -> bool:
-        return math.isinf(self.limit_V) and math.isinf(self.slew_V_per_s) and not self.delay_periods
-
     def constants(self, Ts: float) -> np.ndarray:
         c = np.zeros(MC_LEN)
         c[MC_LIMIT], c[MC_SLEW], c[MC_DELAY], c[MC_TS] = (

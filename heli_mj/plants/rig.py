@@ -562,21 +562,3 @@ def set_state(
     data.qvel[index.qvel["pitch"]] = dp
     data.qvel[index.qvel["travel"]] = dtravel
     mujoco.mj_forward(model, data)
-
-
-def joint_inertia(model: mujoco.MjModel, eps: float = 0.0, p: float = 0.0) -> tuple[float, float]:
-    """(J_eps, J_p): the elevation and pitch diagonal entries of mj_fullM at (eps, p), kg m^2."""
-    index = RigIndex.of(model)
-    data = mujoco.MjData(model)
-    set_state(model, data, index, eps, p)
-    M = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, M)
-    return float(M[index.elevation, index.elevation]), float(M[index.pitch, index.pitch])
-
-
-def gravity_torque_elevation(model: mujoco.MjModel, eps: float, p: float = 0.0) -> float:
-    """Gravity torque on the elevation hinge at rest, N m: ``-qfrc_bias`` (compare -m_h g L_a sin eps)."""
-    index = RigIndex.of(model)
-    data = mujoco.MjData(model)
-    set_state(model, data, index, eps, p)
-    return float(-data.qfrc_bias[index.elevation])

@@ -521,10 +521,6 @@ def _bin(values: np.ndarray, edges: np.ndarray, centres: np.ndarray | None) -> n
     return i
 
 
-def _cell_value(rows: Sequence[Mapping[str, Any]], opts: ReportOptions) -> float:
-    return _cell(rows, opts)[0]
-
-
 def _cell(
     rows: Sequence[Mapping[str, Any]], opts: ReportOptions
 ) -> tuple[float, int, int, float, float]:

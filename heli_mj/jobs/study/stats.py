@@ -78,13 +78,3 @@ def ci_text(k: int, n: int, method: str = "wilson", confidence: float = 0.95) ->
     """``81.5-94.8 %`` (``-`` without runs)."""
     lo, hi = interval(k, n, method, confidence)
     return "-" if n == 0 else f"{percent(lo)}-{percent(hi)} %"
-
-
-def rate_text(k: int, n: int, method: str = "wilson", confidence: float = 0.95) -> str:
-    """``90.0 % (72/80; 95 % CI 81.5-94.8 %)``."""
-    if n == 0:
-        return "no runs"
-    return (
-        f"{percent(k / n)} % ({k}/{n}; {100 * confidence:g} % CI "
-        f"{ci_text(k, n, method, confidence)})"
-    )
