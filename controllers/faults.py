@@ -34,9 +34,14 @@ table (:meth:`Scenario.to_array`) written in the subset of Python that ``numba.n
 compiles; :meth:`Scenario.apply` calls it, so both give the same numbers bit for bit.
 
 Saturation: :func:`sat` is the exact saturation of Section 2 and :func:`satbar` the
-differentiable approximation of eq. (6).  ``satbar`` is C1, ``|satbar - sat| <= eps0 / 2``
-and ``0 <= d satbar / dv <= 1`` (Section 3.1; checked in ``tests/test_faults.py``).  Note
-that ``satbar`` reaches ``u_max + eps0 / 2``, i.e. it overshoots the voltage limit.
+differentiable approximation of eq. (6), in :mod:`heli_mj_controllers.saturation` and
+re-exported here.
+
+Why one module of about 650 lines: the kind codes, the compiled table evaluation, the
+file schema of a ``[[fault]]`` table, :class:`FaultComponent` and :class:`Scenario` are
+one concept, a fault scenario, and lean on each other both ways (a component validates
+itself as the table entry it would be in a file, a scenario writes the table the
+compiled loop evaluates); split, each part would import the others.
 
 The built-in scenarios ``case1``-``case3`` are the three fault cases of Section 6; user
 scenarios are TOML files (see ``examples/scenarios``) read by :func:`heli_mj.scenario.load_scenario`,
@@ -63,7 +68,14 @@ from pydantic import (
 )
 
 from heli_mj_controllers._jit import jit
-from heli_mj_controllers.validation import Finite, Model, Name, _finite, one_line
+from heli_mj_controllers.saturation import (
+    sat,
+    sat_scalar,
+    satbar,
+    satbar_derivative,
+    satbar_scalar,
+)
+from heli_mj_controllers.validation import FINITE, Finite, Model, Name, one_line
 
 __all__ = [
     "BUILTIN",
@@ -110,101 +122,6 @@ BUILTIN: tuple[str, ...] = ("case1", "case2", "case3")
 
 class ScenarioError(ValueError):
     """An invalid fault scenario; the message is one line naming source, fault and field."""
-
-
-# ---------------------------------------------------------------------------------------
-# Saturation: Section 2 and eq. (6)
-# ---------------------------------------------------------------------------------------
-
-
-def sat_scalar(v: float, u_max: float) -> float:
-    """Exact saturation of Section 2 for one float (numba-compatible).
-
-    Args:
-        v: Actuator input, V.
-        u_max: Voltage limit ``u_bar > 0``, V.
-
-    Returns:
-        ``sign(v) u_max`` if ``|v| >= u_max``, else ``v``.
-    """
-    if v >= u_max:
-        return u_max
-    if v <= -u_max:
-        return -u_max
-    return v
-
-
-def satbar_scalar(v: float, u_max: float, eps0: float) -> float:
-    """Smooth saturation of eq. (6) for one float (numba-compatible).
-
-    Args:
-        v: Actuator input, V.
-        u_max: Voltage limit ``u_bar > 0``, V.
-        eps0: Width ``epsilon_0 > 0`` of the quadratic blend, V.
-
-    Returns:
-        ``satbar(v)`` as printed in eq. (6).
-    """
-    a = abs(v)
-    if a <= u_max:
-        return v
-    s = 1.0 if v > 0.0 else -1.0
-    if a <= u_max + eps0:
-        d = v - u_max * s
-        return v - d * d * s / (2.0 * eps0)
-    return (u_max + 0.5 * eps0) * s
-
-
-def sat(v: np.ndarray | float, u_max: float) -> np.ndarray:
-    """Exact saturation of Section 2, elementwise.
-
-    Args:
-        v: Actuator input(s), V.
-        u_max: Voltage limit ``u_bar > 0``, V.
-
-    Returns:
-        Array of ``sign(v) u_max`` where ``|v| >= u_max`` and ``v`` elsewhere.
-    """
-    return np.clip(np.asarray(v, dtype=np.float64), -u_max, u_max)
-
-
-def satbar(v: np.ndarray | float, u_max: float, eps0: float) -> np.ndarray:
-    """Smooth saturation of eq. (6), elementwise.
-
-    ``v`` for ``|v| <= u_max``; ``v - (v - u_max sign v)^2 sign(v) / (2 eps0)`` for
-    ``u_max <= |v| <= u_max + eps0``; ``(u_max + eps0 / 2) sign v`` beyond.
-
-    Args:
-        v: Actuator input(s), V.
-        u_max: Voltage limit ``u_bar > 0``, V.
-        eps0: Width ``epsilon_0 > 0`` of the quadratic blend, V.
-
-    Returns:
-        Array of ``satbar(v)``, same shape as ``v``.
-    """
-    v = np.asarray(v, dtype=np.float64)
-    a = np.abs(v)
-    s = np.sign(v)
-    d = v - u_max * s
-    blend = v - d * d * s / (2.0 * eps0)
-    return np.where(a <= u_max, v, np.where(a <= u_max + eps0, blend, (u_max + 0.5 * eps0) * s))
-
-
-def satbar_derivative(v: np.ndarray | float, u_max: float, eps0: float) -> np.ndarray:
-    """Analytic derivative ``d satbar / dv`` of eq. (6), elementwise.
-
-    ``1`` inside, ``1 - (|v| - u_max) / eps0`` on the blend, ``0`` beyond.
-
-    Args:
-        v: Actuator input(s), V.
-        u_max: Voltage limit ``u_bar > 0``, V.
-        eps0: Width ``epsilon_0 > 0`` of the quadratic blend, V.
-
-    Returns:
-        Array of slopes in ``[0, 1]``, same shape as ``v``.
-    """
-    a = np.abs(np.asarray(v, dtype=np.float64))
-    return np.clip(1.0 - (a - u_max) / eps0, 0.0, 1.0)
 
 
 # ---------------------------------------------------------------------------------------
@@ -302,7 +219,7 @@ def _not_nan(x: float) -> float:
     return x
 
 
-Onset = Annotated[float, AfterValidator(_finite), AfterValidator(_onset)]
+Onset = Annotated[float, FINITE, AfterValidator(_onset)]
 End = Annotated[float, Field(allow_inf_nan=True), AfterValidator(_not_nan)]
 
 
@@ -369,7 +286,7 @@ class LoeEntry(_Entry):
     """Loss of effectiveness: the designed input times ``effectiveness`` in [0, 1]."""
 
     kind: Literal["loe"]
-    effectiveness: Annotated[float, AfterValidator(_finite), AfterValidator(_unit_interval)]
+    effectiveness: Annotated[float, FINITE, AfterValidator(_unit_interval)]
 
 
 FaultEntry = Annotated[

@@ -54,8 +54,7 @@ from heli_mj_controllers.faults import (
 )
 from heli_mj_controllers.params import NOMINAL
 from heli_mj_controllers.tomlfile import read_toml
-from heli_mj_controllers.validation import Finite, Model, Name, NonNegative, one_line
-from heli_mj_controllers.validation import _finite as finite
+from heli_mj_controllers.validation import FINITE, Finite, Model, Name, NonNegative, one_line
 
 __all__ = ["RunScenario", "ScenarioError", "SensorFault", "load_scenario", "resolve_scenario"]
 
@@ -76,7 +75,7 @@ def _end(x: float) -> float:
 
 class _SensorEntry(Model):
     channel: Literal[CHANNELS]  # type: ignore[valid-type]
-    onset: Annotated[float, AfterValidator(finite), AfterValidator(_onset)] = 0.0
+    onset: Annotated[float, FINITE, AfterValidator(_onset)] = 0.0
     end: Annotated[float, Field(allow_inf_nan=True), AfterValidator(_end)] = math.inf
 
     @field_validator("end")

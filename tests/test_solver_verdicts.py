@@ -13,13 +13,14 @@ import json
 import pytest
 
 from heli_mj.jobs import paper
+from heli_mj_controllers import lmi as lmi_blocks
 from heli_mj_controllers import synthesis as S
 
 
 @pytest.fixture
 def failing_solver(monkeypatch):
     monkeypatch.setattr(
-        S, "_solve_once", lambda problem, options: "error: Solver 'CLARABEL' failed."
+        lmi_blocks, "solve_once", lambda problem, options: "error: Solver 'CLARABEL' failed."
     )
 
 

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from heli_mj_controllers import lmi
 from heli_mj_controllers import synthesis as S
 from heli_mj_controllers.gains import Gains, observer_matrices, paper_gains
 from heli_mj_controllers.model import (
@@ -393,9 +394,9 @@ def test_synthesize_entry_point():
 
 def test_verification_rejects_a_non_negative_lmi():
     with pytest.raises(S.SynthesisError, match=r"re-verified largest eigenvalue \+1\.0e\+00 >= 0"):
-        S._verify("4", "matched", {"gamma": 1.0}, np.diag([-1.0, 1.0]), {}, {})
+        lmi.verify("4", "matched", {"gamma": 1.0}, np.diag([-1.0, 1.0]), {}, {})
     with pytest.raises(S.SynthesisError, match="Z smallest eigenvalue"):
-        S._verify("4", "matched", {}, -np.eye(2), {"Z": np.diag([1.0, -1e-3])}, {})
+        lmi.verify("4", "matched", {}, -np.eye(2), {"Z": np.diag([1.0, -1e-3])}, {})
 
 
 # -- the printed gains (Section 6) -----------------------------------------------
@@ -579,7 +580,7 @@ def _failing_solver(monkeypatch, calls: list | None = None):
             calls.append(dict(options))
         return "error: Solver 'CLARABEL' failed."
 
-    monkeypatch.setattr(S, "_solve_once", fail)
+    monkeypatch.setattr(lmi, "solve_once", fail)
 
 
 def test_a_solver_crash_is_solver_failed_not_infeasible(monkeypatch):
@@ -613,13 +614,13 @@ def test_the_retry_settings_find_the_certificate_the_fixed_settings_miss(monkeyp
     import cvxpy as cp
 
     statuses = []
-    orig = S._solve_once
+    orig = lmi.solve_once
 
     def spy(problem, options):
         statuses.append(orig(problem, options))
         return statuses[-1]
 
-    monkeypatch.setattr(S, "_solve_once", spy)
+    monkeypatch.setattr(lmi, "solve_once", spy)
     with pytest.raises(S.SynthesisError) as info:
         S.theorem4(variant="matched", min_gamma=True, eps1=25.0)
     assert info.value.verdict == S.INFEASIBLE

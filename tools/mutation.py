@@ -38,18 +38,19 @@ SCOPE: dict[str, tuple[str, ...]] = {
     "heli_mj_controllers.nuio": ("*",),
     "heli_mj_controllers.smc": ("*",),
     "heli_mj_controllers.faults": ("*",),
+    "heli_mj_controllers.saturation": ("*",),
     # the LMI assembly and the structural facts; the solve wrappers around them are not
     # scored (each mutant there costs several LMI solves)
-    "heli_mj_controllers.synthesis": (
-        "_sym",
-        "_he",
-        "_assemble",
+    "heli_mj_controllers.lmi": ("sym", "he", "assemble"),
+    "heli_mj_controllers.lmi_bounds": (
         "printed_structural_bound",
         "printed_x_block",
         "structural_infeasibility",
         "observer_dc_gain",
         "gamma_lower_bound",
-        "_paper_ce",
+        "paper_ce",
+    ),
+    "heli_mj_controllers.theorems": (
         "theorem2_lmi",
         "theorem3_lmi",
         "observer_lyapunov_product",
@@ -65,10 +66,11 @@ SCOPE: dict[str, tuple[str, ...]] = {
 
 #: Mutants that mutmut's operators do not make but that a reader of the paper would
 #: (issue "What a reader sees is true"): label and edits (file, text, replacement).
-#: Eq. (1) lives in two places (docs/testing.md); the first mutant drops ``cos p`` from
-#: both at once, which a test comparing one with the other cannot see.
+#: Eq. (1) lives in two places (docs/testing.md): the plant and the tests' oracle; the
+#: first mutant drops ``cos p`` from both at once, which a test comparing one with the
+#: other cannot see.
 _COS_MODEL = (
-    "controllers/model.py",
+    "tests/helpers/oracles.py",
     "K_f * L_a * math.cos(x[1]) * (u[0] + u[1])",
     "K_f * L_a * (u[0] + u[1])",
 )
@@ -81,7 +83,7 @@ _XI23 = "xi23 = Q @ B - M2 @ C @ B - A.T @ C.T @ M4.T - C.T @ M5.T"
 
 
 def _xi23(flipped: str) -> tuple[str, str, str]:
-    return ("controllers/synthesis.py", _XI23, f"xi23 = {flipped}")
+    return ("controllers/theorems.py", _XI23, f"xi23 = {flipped}")
 
 
 NAMED: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (

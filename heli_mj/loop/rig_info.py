@@ -117,10 +117,8 @@ class RigInfo:
 
     def encoder_resolution_rad(self) -> tuple[float, float, float]:
         """One count of each encoder of the run, rad (0.0: exact)."""
-        return tuple(
-            0.0 if c == 0 else 2.0 * math.pi / c  # type: ignore[return-value]
-            for c in self.encoder_counts
-        )
+        e, p, t = (0.0 if c == 0 else 2.0 * math.pi / c for c in self.encoder_counts)
+        return (e, p, t)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (``config.json``, logs)."""
