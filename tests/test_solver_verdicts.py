@@ -15,13 +15,14 @@ import pytest
 from heli_mj.jobs import paper_checks
 from heli_mj.jobs.paper_report_sections import floor_lines
 from heli_mj.jobs.report_text import lmi_text
+from heli_mj_controllers import lmi as lmi_blocks
 from heli_mj_controllers import synthesis as S
 
 
 @pytest.fixture
 def failing_solver(monkeypatch):
     monkeypatch.setattr(
-        S, "_solve_once", lambda problem, options: "error: Solver 'CLARABEL' failed."
+        lmi_blocks, "solve_once", lambda problem, options: "error: Solver 'CLARABEL' failed."
     )
 
 
