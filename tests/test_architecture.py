@@ -223,3 +223,20 @@ def test_no_module_imports_a_private_name_of_another():
                             rel = path.relative_to(ROOT)
                             found.append(f"{rel}:{node.lineno}: {node.module}.{alias.name}")
     assert not found, "\n".join(found)
+
+
+def test_a_module_over_600_lines_says_why_in_its_docstring():
+    """Giants are split along their seams; a module that stays over 600 lines says why in
+    its docstring (a sentence such as "one concept over 600 lines: ...")."""
+    import re
+
+    found = []
+    for folder in ("heli_mj", "controllers"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            text = path.read_text()
+            if text.count("\n") <= 600:
+                continue
+            doc = ast.get_docstring(ast.parse(text)) or ""
+            if not re.search(r"\b(over|about) \d{3,} lines\b", doc):
+                found.append(f"{path.relative_to(ROOT)}: {text.count(chr(10))} lines")
+    assert not found, "\n".join(found)
