@@ -28,6 +28,8 @@ from mcap.records import (
 )
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
+from heli_mj.errors import one_line
+
 from .topics import channel_units
 
 __all__ = ["McapSummary", "check_crcs", "read_messages", "read_summary"]
@@ -145,7 +147,7 @@ def check_crcs(path: str | Path) -> list[str]:
                 break
             except _READ_ERRORS as exc:
                 problems.append(
-                    f"a record after chunk {chunks} cannot be read ({_one_line_error(exc)})"
+                    f"a record after chunk {chunks} cannot be read ({one_line(exc, limit=160)})"
                 )
                 break
             if isinstance(rec, Chunk):
@@ -157,14 +159,9 @@ def check_crcs(path: str | Path) -> list[str]:
                         f"chunk {chunks} (messages at t = "
                         f"{rec.message_start_time / 1e9:.3f} .. "
                         f"{rec.message_end_time / 1e9:.3f} s) is damaged "
-                        f"({_one_line_error(exc)})"
+                        f"({one_line(exc, limit=160)})"
                     )
     return problems
-
-
-def _one_line_error(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text[:120]}" if text else type(exc).__name__
 
 
 def _whole_records(f: IO[bytes]) -> Iterator[tuple[McapRecord, list[McapRecord]]]:
