@@ -295,23 +295,26 @@ class PythonTick:
         try:
             with USER_CODE:
                 values = signals()
-                missing = [key for key, *_ in self.fields if key not in values]
         except BaseException as exc:  # noqa: BLE001
             raise user_code_error(self.name, "signals()", exc, t) from None
-        if missing:
-            raise ControllerError(
-                f"controller {self.name}: signals() has no {missing[0]!r} "
-                "(declared in signal_shapes)"
-            )
-        if self._fast is not None:
-            try:  # the common case: real numbers and float vectors of the declared lengths
+        fast = self._fast
+        if fast is not None:
+            # the common case, each value checked by its type without a conversion: real
+            # numbers, and float vectors (arrays or lists of real numbers) of the declared
+            # lengths; anything else (a missing key too) goes to the checked path below,
+            # which says what is wrong
+            try:
                 flat: list = []
-                for key, size, vector in self._fast:
+                for key, size, vector in fast:
                     v = values[key]
                     if vector:
                         if type(v) is np.ndarray and v.dtype.kind in "fiu" and v.ndim == 1:
                             v = v.tolist()
-                        elif not (type(v) is list and all(type(x) in _REAL_TYPES for x in v)):
+                        elif type(v) is list:
+                            for x in v:
+                                if type(x) not in _REAL_TYPES:
+                                    raise ValueError
+                        else:
                             raise ValueError
                         if len(v) != size:
                             raise ValueError
@@ -324,6 +327,16 @@ class PythonTick:
                 return
             except Exception:  # noqa: BLE001 - the checked path below says what is wrong
                 pass
+        try:
+            with USER_CODE:
+                missing = [key for key, *_ in self.fields if key not in values]
+        except BaseException as exc:  # noqa: BLE001 - a mapping of the user's own type
+            raise user_code_error(self.name, "signals()", exc, t) from None
+        if missing:
+            raise ControllerError(
+                f"controller {self.name}: signals() has no {missing[0]!r} "
+                "(declared in signal_shapes)"
+            )
         for key, off, size, shape in self.fields:
             v = _real_numbers(values[key])
             if v is None:
