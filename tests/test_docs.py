@@ -13,7 +13,7 @@ modules exist, and the study key tables list what the study validator accepts.
   (``heli_mj.x.y``, ``heli_mj_controllers.x``, optionally ending in an attribute)
   imports and has that attribute.
 * **Study keys.** The tables of docs/studies.md list every key of the pydantic schema
-  in ``heli_mj/jobs/study/spec.py`` (top level, ``[base]``, ``[report]``) and every
+  in ``heli_mj/jobs/study/schema.py`` (top level, ``[base]``, ``[report]``) and every
   variable name the validator accepts under ``[vary]``.
 """
 
@@ -162,18 +162,20 @@ def _first_column(section: str) -> set[str]:
 
 
 def test_the_study_key_tables_list_every_key_the_validator_accepts():
-    from heli_mj.jobs.study import spec
+    from heli_mj.jobs.study import schema, variables
 
     text = (ROOT / "docs" / "studies.md").read_text(encoding="utf-8")
     top = _first_column(_section(text, "### Top-level keys"))
-    assert set(spec.StudyFile.model_fields) <= top, set(spec.StudyFile.model_fields) - top
-    assert top <= set(spec.StudyFile.model_fields), top - set(spec.StudyFile.model_fields)
+    assert set(schema.StudyFile.model_fields) <= top, set(schema.StudyFile.model_fields) - top
+    assert top <= set(schema.StudyFile.model_fields), top - set(schema.StudyFile.model_fields)
 
     base = set(re.findall(r"`(\w+)`", _section(text, "### `[base]`")))
-    assert set(spec.BaseSpec.model_fields) <= base, set(spec.BaseSpec.model_fields) - base
+    assert set(schema.BaseSpec.model_fields) <= base, set(schema.BaseSpec.model_fields) - base
 
     report = _first_column(_section(text, "### `[report]`"))
-    assert set(spec.ReportSpec.model_fields) <= report, set(spec.ReportSpec.model_fields) - report
+    assert set(schema.ReportSpec.model_fields) <= report, (
+        set(schema.ReportSpec.model_fields) - report
+    )
 
     vary = _section(text, "### `[vary]`")
     rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| (.+?) \| (.+?) \|", vary, re.M)}
@@ -185,6 +187,6 @@ def test_the_study_key_tables_list_every_key_the_validator_accepts():
                 listed |= {f"{group.group(1)}.{f}" for f in re.findall(r"`(\w+)`", what)}
             else:
                 listed.add(name)
-    accepted = set(spec.variable_names("mujoco"))
+    accepted = set(variables.variable_names("mujoco"))
     assert accepted <= listed, sorted(accepted - listed)
     assert listed <= accepted, sorted(listed - accepted)

@@ -256,13 +256,13 @@ def test_fuzz_study_files(capsys, pytestconfig, doc):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "s.toml"
         path.write_text(text)
-        from heli_mj.jobs.study import spec
+        from heli_mj.jobs.study import study as study_module
 
-        old, spec.MAX_RUNS = spec.MAX_RUNS, 20  # a valid mutant stays small
+        old, study_module.MAX_RUNS = study_module.MAX_RUNS, 20  # a valid mutant stays small
         try:
             check_cli(capsys, ["study", str(path), "--jobs", "1", "--out", str(Path(d) / "o")])
         finally:
-            spec.MAX_RUNS = old
+            study_module.MAX_RUNS = old
 
 
 @FUZZ

@@ -339,8 +339,7 @@ def test_quanser_rig_runs_under_random_controls(quanser):
 def test_bad_rig_names_give_one_line(capsys, tmp_path):
     from heli_mj.cli import main
     from heli_mj.envs.core import run_config
-    from heli_mj.jobs.study import StudyError
-    from heli_mj.jobs.study.spec import Study
+    from heli_mj.jobs.study import Study, StudyError
 
     known = r"unknown rig 'lab'; expected one of paper, quanser, trento or a rig file \(\.toml\)"
     with pytest.raises(PresetError, match=rf"^{known}$"):
@@ -517,7 +516,7 @@ def test_synth_on_the_quanser_model_writes_what_corrected_quanser_runs(capsys, t
 
 
 def test_a_study_on_the_quanser_rig():
-    from heli_mj.jobs.study.spec import Study, run_id
+    from heli_mj.jobs.study import Study, run_id
 
     d = {
         "plant": "analytic",
@@ -537,8 +536,7 @@ def test_a_study_on_the_quanser_rig():
 
 
 def test_a_study_refuses_a_fixed_quanser_parameter():
-    from heli_mj.jobs.study import StudyError
-    from heli_mj.jobs.study.spec import Study
+    from heli_mj.jobs.study import Study, StudyError
 
     d = {
         "plant": "analytic",

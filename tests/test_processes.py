@@ -503,7 +503,7 @@ def _store(tmp_path: Path):
 
 def test_a_full_store_is_a_failure_of_the_machine_exit_1(tmp_path):
     from heli_mj.cli.errors import classify
-    from heli_mj.jobs.study.spec import StudyFailure
+    from heli_mj.jobs.study.errors import StudyFailure
 
     store, out = _store(tmp_path)
     with store:
@@ -522,7 +522,7 @@ def test_a_lock_on_the_store_is_one_line_at_start_and_a_failure_mid_study(
 ):
     from heli_mj.cli.errors import classify
     from heli_mj.jobs.study import store as store_module
-    from heli_mj.jobs.study.spec import StudyFailure
+    from heli_mj.jobs.study.errors import StudyFailure
 
     monkeypatch.setattr(store_module, "WRITE_TIMEOUT_S", 0.5)
     store, out = _store(tmp_path)
@@ -560,7 +560,7 @@ def test_the_error_handler_imports_nothing_heavy():
 def test_the_exit_codes_of_the_machines_failures_and_of_bad_input():
     """Plumbing: the table of heli_mj/cli/errors.py, case by case."""
     from heli_mj.cli.errors import classify
-    from heli_mj.jobs.study.spec import StudyError, StudyFailure
+    from heli_mj.jobs.study.errors import StudyError, StudyFailure
     from heli_mj.loop.controller import ControllerError
 
     assert classify(StudyFailure("a worker process died"))[0] == 1
@@ -577,13 +577,13 @@ def test_the_exit_codes_of_the_machines_failures_and_of_bad_input():
 def test_a_dask_scheduler_without_workers_fails_in_time_with_a_message(monkeypatch):
     distributed = pytest.importorskip("distributed")
     from heli_mj.jobs.study import executors
-    from heli_mj.jobs.study.spec import StudyFailure
+    from heli_mj.jobs.study.errors import StudyFailure
 
     monkeypatch.setattr(executors, "DASK_WORKER_WAIT_S", 1.0)
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as c:
         t0 = time.monotonic()
         with pytest.raises(StudyFailure, match="no worker joined the scheduler within 1 s"):
-            executors._Dask(c.scheduler_address, 1)
+            executors.DaskExecutor(c.scheduler_address, 1)
         assert time.monotonic() - t0 < 15
 
 
@@ -592,13 +592,13 @@ def test_a_lost_dask_scheduler_fails_the_study_instead_of_waiting_forever(monkey
     DASK_LOST_S is a StudyFailure (exit 1); a lost scheduler's futures never finish."""
     from heli_mj.cli.errors import classify
     from heli_mj.jobs.study import executors
-    from heli_mj.jobs.study.spec import StudyFailure
+    from heli_mj.jobs.study.errors import StudyFailure
 
     class LostClient:
         status = "connecting"
 
     monkeypatch.setattr(executors, "DASK_LOST_S", 0.2)
-    dask = executors._Dask.__new__(executors._Dask)
+    dask = executors.DaskExecutor.__new__(executors.DaskExecutor)
     dask.client = LostClient()
     assert dask.done(set(), 0.0) == set()  # lost since now: not yet a failure
     time.sleep(0.3)

@@ -532,7 +532,7 @@ def test_replay_command_reproduces_the_run(tmp_path):
     import shlex
 
     from heli_mj.jobs.experiment import run_experiment
-    from heli_mj.jobs.study.report import replay_command
+    from heli_mj.jobs.study.summary import replay_command
 
     cfg = RunConfig(
         plant="analytic",

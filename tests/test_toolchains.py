@@ -369,8 +369,8 @@ def test_no_listener_and_bad_addresses_are_one_line(tmp_path):
 def test_a_study_runs_fmu_and_lockstep_controllers(fmus, python_server, tmp_path):
     """Both kinds in a study of two workers: every row ok, and the FMU's and the
     process's rows equal the Python law's (the same law three ways)."""
+    from heli_mj.jobs.study import load_study
     from heli_mj.jobs.study.runner import run_study
-    from heli_mj.jobs.study.spec import load_study
     from heli_mj.jobs.study.store import Store
 
     s = python_server()

@@ -961,7 +961,7 @@ def cmd_falsify(args: argparse.Namespace, interrupt: Interrupt) -> int:
         for p in a.counterexamples[:1] or ([least] if least is not None else []):
             path = result.replays.get(p.run_id)
             if path is not None:
-                from heli_mj.jobs.study.report import replay_command
+                from heli_mj.jobs.study.summary import replay_command
 
                 print(f"    replay: {replay_command(p.run_id, path)}")
     print(_runs_line(result))

@@ -36,7 +36,7 @@ _USAGE = {
 }
 #: failures of the work or the machine (exit 1), with the prefix of their line
 _FAILURE = {
-    "heli_mj.jobs.study.spec.StudyFailure": "heli-mj: error: ",
+    "heli_mj.jobs.study.errors.StudyFailure": "heli-mj: error: ",
     "heli_mj_controllers.synthesis.SynthesisError": "heli-mj: synthesis failed: ",
     "heli_mj.records.video.RenderError": "heli-mj: error: ",
 }

@@ -229,7 +229,7 @@ def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) 
     cfg = RunConfig.from_dict(d, "environment options")
     vary = options.get("randomize")
     if vary:
-        from heli_mj.jobs.study.spec import apply_values, parse_variables
+        from heli_mj.jobs.study.variables import apply_values, parse_variables
 
         variables = parse_variables(vary, cfg, "environment options: randomize")
         rng = rng or np.random.default_rng()

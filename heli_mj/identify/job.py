@@ -167,9 +167,9 @@ def identify(
             if prepare is not None:
                 prepare()
             if req.jobs > 1:
-                from heli_mj.jobs.study.executors import _make_executor
+                from heli_mj.jobs.study.executors import make_executor
 
-                executor = _make_executor(req.jobs, None, worker_init)
+                executor = make_executor(req.jobs, None, worker_init)
             obj = Objective(
                 spec, pset, ident, dofs, executor=executor, stop_requested=stop, progress=progress
             )

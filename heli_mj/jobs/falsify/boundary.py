@@ -44,7 +44,8 @@ import numpy as np
 
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, ask_tell, rho_of
 from heli_mj.jobs.falsify.space import Arm, Dimension, SearchSpace
-from heli_mj.jobs.study.spec import Study, StudyError
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.study import Study
 from heli_mj.records.files import atomic_write
 
 FAR = 4.0  # unit-box distance beyond any edge (the box diagonal is sqrt(2))
@@ -331,7 +332,7 @@ class BoundaryResult:
 
 
 def _verdict(row: Mapping[str, Any], requirement: str | None, success_deg: float) -> bool:
-    from heli_mj.jobs.study.report import is_success
+    from heli_mj.jobs.study.summary import is_success
 
     if requirement is None:
         return is_success(row, success_deg)
@@ -606,7 +607,7 @@ def _fmt(v: float, digits: int = 4) -> str:
 
 
 def _unit(name: str) -> str:
-    from heli_mj.jobs.study.report import UNITS
+    from heli_mj.jobs.study.figures import UNITS
 
     return UNITS.get(name, "")
 
@@ -665,9 +666,9 @@ def write_report(
     grid_info: Mapping[str, Any] | None = None,
 ) -> Path:
     """``boundary_<x>[__<y>].md``, ``.json`` and ``.png`` in the search folder."""
-    from heli_mj.jobs.study.report import _safe
+    from heli_mj.jobs.study.figures import file_safe
 
-    stem = "boundary_" + "__".join(_safe(n) for n in result.variables)
+    stem = "boundary_" + "__".join(file_safe(n) for n in result.variables)
     out = result.out
     figure = draw(result, space, out / f"{stem}.png", grid_rows, grid_info)
     L = [
@@ -811,7 +812,7 @@ def draw(
     import matplotlib
 
     matplotlib.use("Agg")
-    from heli_mj.jobs.study.report import robustness_map, save_figure
+    from heli_mj.jobs.study.figures import robustness_map, save_figure
 
     by_key = {(a.arm.design, a.arm.gains, a.arm.case_label): a for a in result.arms}
     dims = space.dims
@@ -907,7 +908,7 @@ def draw(
         else f"{result.study}: traced boundary ({result.runs} runs)"
     )
     if grid_rows is not None and grid_info is not None:
-        from heli_mj.jobs.study.spec import ReportOptions
+        from heli_mj.jobs.study.study import ReportOptions
 
         opts = ReportOptions.from_dict(grid_info.get("report", {}))
         opts = ReportOptions(opts.success_deg, (), "success", opts.worst, opts.interval)

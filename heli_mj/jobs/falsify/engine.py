@@ -25,18 +25,20 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from heli_mj.jobs.study.executors import _make_executor, default_jobs
+from heli_mj.jobs.study.errors import StudyError, StudyFailure
+from heli_mj.jobs.study.executors import default_jobs, make_executor
+from heli_mj.jobs.study.expansion import RunSpec
 from heli_mj.jobs.study.runner import (
-    _drive,
-    _full_row,
     batch_size,
+    drive,
     executor_failed,
+    full_row,
     resolve_study_gains,
     run_identity,
     tasks_of,
 )
-from heli_mj.jobs.study.spec import RunSpec, Study, StudyError, StudyFailure
-from heli_mj.jobs.study.store import Store, _folder_lock, rho_column
+from heli_mj.jobs.study.store import Store, folder_lock, rho_column
+from heli_mj.jobs.study.study import Study
 
 ORIGIN = ("origin", "TEXT")
 
@@ -91,7 +93,7 @@ class Evaluator:
     def __enter__(self) -> Evaluator:
         self.gains = resolve_study_gains(self.study)
         try:
-            self._stack.enter_context(_folder_lock(self.out, "search"))
+            self._stack.enter_context(folder_lock(self.out, "search"))
             self.store = self._stack.enter_context(
                 Store.open_for(
                     self.out, self.study, run_identity(self.gains), kind="search", extra=[ORIGIN]
@@ -145,7 +147,7 @@ class Evaluator:
 
     def _run(self, pending: Sequence[tuple[RunSpec, str]]) -> None:
         if self._executor is None:
-            self._executor = _make_executor(self.jobs, self.scheduler, self.worker_init, self.stop)
+            self._executor = make_executor(self.jobs, self.scheduler, self.worker_init, self.stop)
             self.executor_name = self._executor.name
         ex = self._executor
         by_id = {s.run_id: (s, o) for s, o in pending}
@@ -156,14 +158,14 @@ class Evaluator:
             full = []
             for r in rows:
                 spec, origin = by_id[r["run_id"]]
-                row = _full_row(spec, r, self.study.plant)
+                row = full_row(spec, r, self.study.plant)
                 row["origin"] = origin
                 full.append(row)
             self.ran += self.store.insert(full)
             self._report()
 
         try:
-            _drive(ex, tasks, 2 * ex.workers + 1, self.stop, store_rows)
+            drive(ex, tasks, 2 * ex.workers + 1, self.stop, store_rows)
         except (StudyError, StudyFailure, KeyboardInterrupt):
             raise
         except Exception as exc:  # a worker process died (segfault, out of memory)

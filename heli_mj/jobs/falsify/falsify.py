@@ -26,7 +26,8 @@ import numpy as np
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, ask_tell, rho_of
 from heli_mj.jobs.falsify.optimise import CMASearch
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
-from heli_mj.jobs.study.spec import Study, StudyError
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.study import Study
 from heli_mj.records.files import atomic_write
 
 MAX_BUDGET = 100_000
@@ -259,7 +260,7 @@ def _box_text(space: Sequence[dict[str, Any]]) -> str:
 
 def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> Path:
     """``falsify-<requirement>.md`` and ``.json``, and the replay configurations."""
-    from heli_mj.jobs.study.report import replay_command
+    from heli_mj.jobs.study.summary import replay_command
 
     out = result.out
     name = result.requirement["name"]
@@ -403,7 +404,7 @@ def _figure(result: FalsifyResult, path: Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from heli_mj.jobs.study.report import save_figure
+    from heli_mj.jobs.study.figures import save_figure
 
     arms = [a for a in result.arms if a.applicable]
     if not arms:

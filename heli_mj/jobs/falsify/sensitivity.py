@@ -33,7 +33,8 @@ import numpy as np
 
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, rho_of
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
-from heli_mj.jobs.study.spec import Study, StudyError
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.study import Study
 from heli_mj.records.files import atomic_write
 
 METHODS = ("sobol", "morris")
@@ -430,7 +431,7 @@ def _figure(result: SensitivityResult, path: Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from heli_mj.jobs.study.report import save_figure
+    from heli_mj.jobs.study.figures import save_figure
 
     arms = [a for a in result.arms if a.indices is not None]
     if not arms:

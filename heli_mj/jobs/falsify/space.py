@@ -29,16 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from heli_mj.jobs.study.spec import (
-    RunSpec,
-    Study,
-    StudyError,
-    Variable,
-    _base_value,
-    _label,
-    _value_problem,
-    controller_label,
-)
+from heli_mj import settings
+from heli_mj.jobs.study import variables as study_variables
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.expansion import RunSpec, controller_label
+from heli_mj.jobs.study.study import Study
+from heli_mj.jobs.study.variables import Variable, value_problem
 
 NORMAL_SPAN = 3.0  # a normal variable is searched over mean +- 3 std
 
@@ -149,10 +145,10 @@ class SearchSpace:
                     f"{study.source}: vary.{name}: a search needs an interval, "
                     f"got the single value {lo!r}"
                 )
-            base_value = _base_value(name, base)
+            base_value = study_variables.base_value(name, base)
             for end in (lo, hi):
                 actual = end * base_value if v.relative else end
-                problem = _value_problem(name, actual, base, study.cases)
+                problem = value_problem(name, actual, base, study.cases)
                 if problem:
                     raise StudyError(
                         f"{study.source}: vary.{name}: the search interval "
@@ -190,8 +186,8 @@ class SearchSpace:
             for arm in self.study.arms:
                 label, design, gains = arm
                 d = design if design is not None else controller_label(label)
-                g = _label(gains) if gains else "-"
-                c = _label(case)
+                g = settings.label(gains) if gains else "-"
+                c = settings.label(case)
                 several = len(self.study.cases) > 1 or len(self.study.gains) > 1
                 text = f"{d} ({g} gains, {c})" if several else d
                 out.append(Arm(len(out), case, arm, text, d, g, c))

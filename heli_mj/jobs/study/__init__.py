@@ -22,18 +22,13 @@ from the study seed and the sample's draw index, never from a worker or the
 clock), and the gains are resolved once in the parent and shipped to workers.
 """
 
+from heli_mj.jobs.study.columns import TIMING_FIELDS
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.expansion import RunSpec, run_id
 from heli_mj.jobs.study.runner import StudyResult, bench_study, benchmark_study, run_study
-from heli_mj.jobs.study.spec import (
-    TIMING_FIELDS,
-    RunSpec,
-    Study,
-    StudyError,
-    Variable,
-    load_study,
-    run_id,
-    variable_names,
-)
 from heli_mj.jobs.study.store import Store
+from heli_mj.jobs.study.study import Study, load_study
+from heli_mj.jobs.study.variables import Variable, variable_names
 
 __all__ = [
     "RunSpec",

@@ -17,7 +17,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from heli_mj.jobs.study.spec import STORED_METRICS, StudyError, StudyFailure
+from heli_mj.jobs.study.columns import STORED_METRICS
+from heli_mj.jobs.study.errors import StudyError, StudyFailure
 from heli_mj.jobs.study.supervisor import default_limit_s, die_with_parent, supervised_rows
 from heli_mj.settings import RunConfig
 
@@ -26,7 +27,8 @@ from heli_mj.settings import RunConfig
 # ---------------------------------------------------------------------------
 
 
-def _one_line(exc: BaseException) -> str:
+def error_line(exc: BaseException) -> str:
+    """``exc`` as one line of at most 300 characters: its type and its message."""
     text = " ".join(str(exc).split()) or "(no message)"
     text = f"{type(exc).__name__}: {text}"
     return text if len(text) <= 300 else text[:297] + "..."
@@ -59,6 +61,8 @@ def run_one(
                 gains=gains,
                 replace=True,
             )
+            if result.experiment is None:  # record_run keeps the experiment of every run it made
+                raise RuntimeError("the run recorded no experiment")
             exp = result.experiment
         else:
             exp = run_experiment(cfg, gains=gains)
@@ -69,7 +73,7 @@ def run_one(
 
             rho = evaluate(requirements, experiment_signals(exp))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a failed study
-        row: dict[str, Any] = {"status": "error", "error": _one_line(exc)}
+        row: dict[str, Any] = {"status": "error", "error": error_line(exc)}
         if machine_failure(exc):
             row[MACHINE_FAILURE] = True  # not the run's fault: never stored, redone on resume
         return row
@@ -150,7 +154,8 @@ def run_batch(
     return out
 
 
-def _gains_key(source: str, design: str) -> str:
+def gains_key(source: str, design: str) -> str:
+    """The key of the gains of ``design`` from ``source`` in a task's table of gains."""
     return f"{source}|{design}"
 
 
@@ -158,7 +163,7 @@ def gains_key_of(config: Mapping[str, Any]) -> str | None:
     """The key of a run's gains in a task, None for a user controller's run."""
     if config.get("controller"):
         return None
-    return _gains_key(config["gains"], config["design"])
+    return gains_key(config["gains"], config["design"])
 
 
 def _pool_init(worker_init: Callable[[], None] | None) -> None:
@@ -172,7 +177,9 @@ def _pool_init(worker_init: Callable[[], None] | None) -> None:
 # ---------------------------------------------------------------------------
 
 
-class _InProcess:
+class InProcessExecutor:
+    """Runs each batch in this process when it is submitted (``jobs=1``)."""
+
     name = "in-process"
     workers = 1
 
@@ -280,7 +287,9 @@ DASK_WORKER_WAIT_S = 30.0
 DASK_LOST_S = 30.0
 
 
-class _Dask:
+class DaskExecutor:
+    """Runs batches on the workers of a Dask scheduler (``--scheduler``)."""
+
     def __init__(
         self, scheduler: str, jobs: int, worker_init: Callable[[], None] | None = None
     ) -> None:
@@ -312,7 +321,7 @@ class _Dask:
                 self.client = distributed.Client(scheduler, timeout=10)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise StudyError(
-                    f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})"
+                    f"--scheduler {scheduler}: cannot connect ({error_line(exc)})"
                 ) from None
             n = len(self.client.scheduler_info().get("workers", {}))
             if n == 0:
@@ -354,9 +363,10 @@ class _Dask:
         if getattr(self.client, "status", "running") == "running":
             self._lost_since = None
             return
-        if getattr(self, "_lost_since", None) is None:
+        lost_since = getattr(self, "_lost_since", None)
+        if lost_since is None:
             self._lost_since = time.monotonic()
-        elif time.monotonic() - self._lost_since > DASK_LOST_S:
+        elif time.monotonic() - lost_since > DASK_LOST_S:
             raise StudyFailure(
                 f"lost the Dask scheduler (client {self.client.status} for {DASK_LOST_S:g} s)"
             )
@@ -384,16 +394,19 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def _make_executor(
+def make_executor(
     jobs: int,
     scheduler: str | None,
     worker_init: Callable[[], None] | None = None,
     stop: Callable[[], bool] | None = None,
 ) -> Any:
+    """The executor of a study or a search: Dask when ``scheduler`` is given, else in
+    process for ``jobs == 1``, else a pool of ``jobs`` processes; ``stop`` polled between
+    runs in process, ``worker_init`` run in each worker."""
     if scheduler:
-        return _Dask(scheduler, jobs, worker_init)
+        return DaskExecutor(scheduler, jobs, worker_init)
     if jobs == 1:
-        return _InProcess(stop)
+        return InProcessExecutor(stop)
     return _Pool(jobs, worker_init)
 
 
@@ -401,7 +414,7 @@ def submit_call(executor: Any, fn: Callable[[Any], Any], arg: Any) -> Any:
     """``fn(arg)`` on ``executor`` (``fn`` a module-level function, ``arg`` picklable): a
     future its ``done``/``result``/``cancel`` take; in process, the result itself. For
     work that is not a study batch but shares its workers (``heli-mj identify``)."""
-    if isinstance(executor, _InProcess):
+    if isinstance(executor, InProcessExecutor):
         return fn(arg)
     if isinstance(executor, _Pool):
         return executor.ex.submit(fn, arg)

@@ -13,18 +13,20 @@ from typing import Any
 
 from heli_mj.jobs.resources import check as check_resources
 from heli_mj.jobs.resources import study_needs
+from heli_mj.jobs.study.errors import StudyError, StudyFailure
 from heli_mj.jobs.study.executors import (
     MACHINE_FAILURE,
-    _Dask,
-    _gains_key,
-    _InProcess,
-    _make_executor,
-    _one_line,
+    DaskExecutor,
+    InProcessExecutor,
     default_jobs,
+    error_line,
+    gains_key,
     gains_key_of,
+    make_executor,
 )
-from heli_mj.jobs.study.spec import RunSpec, Study, StudyError, StudyFailure, _canonical
-from heli_mj.jobs.study.store import Store, _folder_lock
+from heli_mj.jobs.study.expansion import RunSpec, canonical_json
+from heli_mj.jobs.study.store import Store, folder_lock
+from heli_mj.jobs.study.study import Study
 
 # Rough cost of one 20 s run on one core (s), used only to size batches.
 _RUN_COST_S = {"analytic": 0.015, "mujoco": 1.0, "logged": 2.0}
@@ -80,7 +82,7 @@ def run_identity(gains: Mapping[str, Any]) -> dict[str, Any]:
     def digest(g: Any) -> str:
         data = {k: getattr(g, k).tolist() for k in MATRIX_KEYS}
         data.update({k: getattr(g, k) for k in SCALAR_KEYS})
-        return hashlib.sha256(_canonical(data).encode()).hexdigest()[:16]
+        return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:16]
 
     return {
         "gains": {k: digest(g) for k, g in sorted(gains.items())},
@@ -92,7 +94,7 @@ def resolve_study_gains(study: Study) -> dict[str, Any]:
     """Every (gain source, design) of the study resolved once (synthesis where needed)."""
     from heli_mj.jobs.experiment import resolve_gains
 
-    return {_gains_key(g, d): resolve_gains(g, d) for g in study.gains for d in study.designs}
+    return {gains_key(g, d): resolve_gains(g, d) for g in study.gains for d in study.designs}
 
 
 def run_study(
@@ -163,7 +165,7 @@ def run_study(
     )
     specs = study.runs()
     gains = resolve_study_gains(study)  # once, in the parent; workers never synthesise
-    with _folder_lock(out), Store.open_for(out, study, run_identity(gains)) as store:
+    with folder_lock(out), Store.open_for(out, study, run_identity(gains)) as store:
         done_ids = store.done_ids()
         resumed = len(done_ids & {s.run_id for s in specs})
         pending = [s for s in specs if s.run_id not in done_ids]
@@ -174,7 +176,7 @@ def run_study(
         executor_name = "none (all runs stored)"
         setup_s = time.perf_counter() - t0
         if pending and not stop():
-            executor = _make_executor(jobs, scheduler, worker_init, stop)
+            executor = make_executor(jobs, scheduler, worker_init, stop)
             workers = executor.workers
             executor_name = executor.name
             abort = True
@@ -193,7 +195,7 @@ def run_study(
                         nonlocal ran
                         machine.extend(r["error"] for r in rows if r.get(MACHINE_FAILURE))
                         full = [
-                            _full_row(by_id[r["run_id"]], r, study.plant)
+                            full_row(by_id[r["run_id"]], r, study.plant)
                             for r in rows
                             if not r.get(MACHINE_FAILURE)
                         ]
@@ -201,7 +203,7 @@ def run_study(
                         if progress is not None:
                             progress(resumed + ran, len(specs))
 
-                    interrupted = _drive(executor, tasks, 2 * workers + 1, stop, store_rows)
+                    interrupted = drive(executor, tasks, 2 * workers + 1, stop, store_rows)
                 except (StudyError, StudyFailure, KeyboardInterrupt):
                     raise
                 except Exception as exc:  # a worker process died (segfault, out of memory)
@@ -236,7 +238,7 @@ def executor_failed(exc: BaseException) -> str:
     name = type(exc).__name__
     if name == "BrokenProcessPool":
         return "a worker process died (killed, out of memory or crashed) and took the pool with it"
-    return f"the executor failed ({_one_line(exc)})"
+    return f"the executor failed ({error_line(exc)})"
 
 
 def tasks_of(
@@ -251,7 +253,7 @@ def tasks_of(
     use (user controllers' runs need none), what a worker evaluates on every run and the
     wall-clock limit of a user controller's run (None: from its duration)."""
     for chunk in _chunks(specs, size):
-        keys = {gains_key_of(s.config) for s in chunk} - {None}
+        keys = {k for s in chunk if (k := gains_key_of(s.config)) is not None}
         yield {
             "runs": [(s.run_id, s.config) for s in chunk],
             "gains": {k: gains[k] for k in keys},
@@ -266,14 +268,15 @@ def _chunks(items: Sequence[RunSpec], size: int) -> Iterator[Sequence[RunSpec]]:
         yield items[i : i + size]
 
 
-def _drive(
+def drive(
     ex: Any,
     tasks: Iterator[dict[str, Any]],
     window: int,
     stop: Callable[[], bool],
     on_result: Callable[[list[dict[str, Any]]], None],
 ) -> bool:
-    """Keep ``window`` tasks in flight, hand each result to ``on_result``; True if stopped.
+    """Keep ``window`` tasks in flight on the executor ``ex`` (of :func:`make_executor`),
+    hand each result to ``on_result``; True if stopped.
 
     Once stopped, the tasks in flight get :data:`STOP_GRACE_S` to finish (their rows are
     stored); then they are abandoned (the caller stops the executor), and a task that
@@ -289,7 +292,7 @@ def _drive(
             if task is None:
                 return
             fut = ex.submit(task)
-            if isinstance(ex, _InProcess):
+            if isinstance(ex, InProcessExecutor):
                 on_result(ex.result(fut))
             else:
                 pending.add(fut)
@@ -314,14 +317,16 @@ def _drive(
                 return True
             stopped = True
             for fut in list(pending):  # what has not started is dropped; the rest is stored
-                if ex.cancel(fut) and (fut.cancelled() or isinstance(ex, _Dask)):
+                if ex.cancel(fut) and (fut.cancelled() or isinstance(ex, DaskExecutor)):
                     pending.discard(fut)
         else:
             fill()
     return stopped or stop()
 
 
-def _full_row(spec: RunSpec, result: Mapping[str, Any], plant: str) -> dict[str, Any]:
+def full_row(spec: RunSpec, result: Mapping[str, Any], plant: str) -> dict[str, Any]:
+    """The stored row of one run: its place in the study, its labels and values, the
+    worker's ``result`` (status and metrics) and its configuration as JSON."""
     row: dict[str, Any] = {
         "ordinal": spec.ordinal,
         "run_id": spec.run_id,

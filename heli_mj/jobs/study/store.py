@@ -13,17 +13,10 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from heli_mj.jobs.study.spec import (
-    _BOOL_METRICS,
-    _TEXT_METRICS,
-    SCHEMA,
-    STATUSES,
-    STORED_METRICS,
-    Study,
-    StudyError,
-    StudyFailure,
-    _canonical,
-)
+from heli_mj.jobs.study.columns import BOOL_METRICS, STATUSES, STORED_METRICS, TEXT_METRICS
+from heli_mj.jobs.study.errors import StudyError, StudyFailure
+from heli_mj.jobs.study.expansion import SCHEMA, canonical_json
+from heli_mj.jobs.study.study import Study
 from heli_mj.records.files import atomic_write
 
 DB_NAME = "study.sqlite"
@@ -81,7 +74,7 @@ def row_columns(
     cols += [("status", "TEXT"), ("error", "TEXT")]
     for k in STORED_METRICS:
         cols.append(
-            (k, "TEXT" if k in _TEXT_METRICS else "INTEGER" if k in _BOOL_METRICS else "REAL")
+            (k, "TEXT" if k in TEXT_METRICS else "INTEGER" if k in BOOL_METRICS else "REAL")
         )
     cols += [(rho_column(r), "REAL") for r in requirements]
     cols += list(extra)
@@ -172,7 +165,7 @@ class Store:
         conn = cls._connect(path)
         h = study.semantic_hash()
         if identity:
-            h = hashlib.sha256(f"{h}/{_canonical(dict(identity))}".encode()).hexdigest()
+            h = hashlib.sha256(f"{h}/{canonical_json(dict(identity))}".encode()).hexdigest()
         if kind != "study":
             h = hashlib.sha256(f"{h}/{kind}".encode()).hexdigest()
         try:
@@ -211,7 +204,7 @@ class Store:
                 conn.execute(
                     "INSERT INTO study VALUES ('semantic_hash', ?), ('semantic', ?), "
                     "('schema', ?), ('created', ?), ('kind', ?)",
-                    (h, _canonical(study.semantic()), str(SCHEMA), str(time.time()), kind),
+                    (h, canonical_json(study.semantic()), str(SCHEMA), str(time.time()), kind),
                 )
             # Not part of the hash: refreshed on every (re)start.
             conn.executemany(
@@ -314,7 +307,7 @@ class Store:
             rid = r.get("run_id")
             for c in numeric:
                 v = r.get(c)
-                if v is None or (isinstance(v, bool) and c in _BOOL_METRICS):
+                if v is None or (isinstance(v, bool) and c in BOOL_METRICS):
                     continue
                 if isinstance(v, bool) or not isinstance(v, int | float):
                     raise StudyError(
@@ -395,7 +388,7 @@ class Store:
         out = []
         for r in cur:
             row = dict(zip(names, r, strict=True))
-            for k in _BOOL_METRICS:
+            for k in BOOL_METRICS:
                 if row.get(k) is not None:
                     row[k] = bool(row[k])
             out.append(row)
@@ -432,7 +425,7 @@ def export_parquet(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
 
 
 @contextlib.contextmanager
-def _folder_lock(out: Path, command: str = "study") -> Iterator[None]:
+def folder_lock(out: Path, command: str = "study") -> Iterator[None]:
     """One process per folder (released by the OS even after ``kill -9``), and only a
     folder that ``command`` made (``records/folders.py``): a folder of unrelated files
     is refused, never written into."""
