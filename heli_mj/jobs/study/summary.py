@@ -26,7 +26,7 @@ from heli_mj.records.metrics import success
 
 
 def is_success(row: Mapping[str, Any], threshold_deg: float) -> bool:
-    """A stored row is a success (see the module docstring)."""
+    """A stored row is a success (see :mod:`heli_mj.jobs.study.report`)."""
     return row.get("status") != "error" and success(dict(row), threshold_deg)
 
 
