@@ -527,7 +527,7 @@ def _copy_controller(spec: str, out: Path) -> str | None:
     """Copy the file of a ``path/file.py:factory`` controller, or an FMU with its sidecar,
     into the run folder (once); its name there, or None for a controller imported as a
     module or served by another process."""
-    from heli_mj.loop.factory import _is_path, external_kind, load_module, split_spec
+    from heli_mj.loop.factory import is_path, external_kind, load_module, split_spec
 
     kind = external_kind(spec)
     if kind == "lockstep":
@@ -543,7 +543,7 @@ def _copy_controller(spec: str, out: Path) -> str | None:
                     out / sidecar_path(Path(FMU_COPY)).name, sidecar_path(fmu).read_bytes()
                 )
         return FMU_COPY
-    if not _is_path(split_spec(spec)[0]):
+    if not is_path(split_spec(spec)[0]):
         return None
     _, path = load_module(spec)
     if path is None or not path.is_file():

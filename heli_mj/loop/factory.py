@@ -70,7 +70,7 @@ def split_spec(spec: str) -> tuple[str, str]:
     return target, factory
 
 
-def _is_path(target: str) -> bool:
+def is_path(target: str) -> bool:
     return target.endswith(".py") or "/" in target or "\\" in target
 
 
@@ -82,7 +82,7 @@ def _module_name(path: Path) -> str:
 def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
     """The module of ``spec`` (imported once per process) and its file."""
     target, _ = split_spec(spec)
-    if _is_path(target):
+    if is_path(target):
         path = Path(target)
         if not path.is_absolute() and base is not None:
             path = base / path

@@ -60,7 +60,8 @@ from heli_mj.jobs.falsify.boundary_result import (
 from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, ask_tell
 from heli_mj.jobs.falsify.rays import Ray, RaySearch, trace
 from heli_mj.jobs.falsify.space import SearchSpace
-from heli_mj.jobs.study.spec import Study, StudyError
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.study import Study
 
 __all__ = [
     "ArmBoundary",

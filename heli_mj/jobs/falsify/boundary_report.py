@@ -31,7 +31,7 @@ from heli_mj.jobs.falsify.space import SearchSpace
 
 
 def _unit(name: str) -> str:
-    from heli_mj.jobs.study.report import UNITS
+    from heli_mj.jobs.study.figures import UNITS
 
     return UNITS.get(name, "")
 
@@ -92,9 +92,9 @@ def write_report(
 ) -> BoundaryResult:
     """``boundary_<x>[__<y>].md``, ``.json`` and ``.png`` in the search folder; returns
     ``result`` with ``report`` and ``figure`` set to the files written."""
-    from heli_mj.jobs.study.report import _safe
+    from heli_mj.jobs.study.figures import file_safe
 
-    stem = "boundary_" + "__".join(_safe(n) for n in result.variables)
+    stem = "boundary_" + "__".join(file_safe(n) for n in result.variables)
     out = result.out
     figure = draw(result, space, out / f"{stem}.png", grid_rows, grid_info)
     L = [
@@ -222,7 +222,7 @@ def draw(
     from heli_mj.records.figures import pyplot
 
     pyplot()  # the Agg backend, before the study's map imports pyplot
-    from heli_mj.jobs.study.report import robustness_map
+    from heli_mj.jobs.study.figures import robustness_map
 
     by_key = {(a.arm.design, a.arm.gains, a.arm.case_label): a for a in result.arms}
     dims = space.dims
@@ -318,7 +318,7 @@ def draw(
         else f"{result.study}: traced boundary ({result.runs} runs)"
     )
     if grid_rows is not None and grid_info is not None:
-        from heli_mj.jobs.study.spec import ReportOptions
+        from heli_mj.jobs.study.study import ReportOptions
 
         opts = ReportOptions.from_dict(grid_info.get("report", {}))
         opts = ReportOptions(opts.success_deg, (), "success", opts.worst, opts.interval)

@@ -73,7 +73,7 @@ class BoundaryResult(SearchResult[ArmBoundary]):
 def verdict(row: Mapping[str, Any], requirement: str | None, success_deg: float) -> bool:
     """Whether a stored run works: ``requirement``'s robustness >= 0 or, without one, the
     study's success criterion (both RMS below ``success_deg``)."""
-    from heli_mj.jobs.study.report import is_success
+    from heli_mj.jobs.study.summary import is_success
 
     if requirement is None:
         return is_success(row, success_deg)

@@ -36,7 +36,8 @@ from heli_mj.jobs.falsify.report import (
 )
 from heli_mj.jobs.falsify.result import SearchResult
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
-from heli_mj.jobs.study.spec import Study, StudyError
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.study import Study
 from heli_mj.records.files import atomic_write
 
 MAX_BUDGET = 100_000
@@ -240,7 +241,7 @@ def _values_text(values: dict[str, float]) -> str:
 def write_report(result: FalsifyResult, space: SearchSpace | None = None) -> FalsifyResult:
     """``falsify-<requirement>.md``, ``.json`` and ``.png``, and the replay configurations;
     returns ``result`` with ``report``, ``data`` and ``replays`` set to the files written."""
-    from heli_mj.jobs.study.report import replay_command
+    from heli_mj.jobs.study.summary import replay_command
 
     out = result.out
     name = result.requirement["name"]

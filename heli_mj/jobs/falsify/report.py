@@ -113,7 +113,7 @@ def box_axes(ax: Axes, x: BoxAxis, y: BoxAxis | None = None) -> None:
 
 def save(fig: Figure, path: Path, title: str | None = None) -> Path:
     """``fig`` (with ``title`` above its panels, if given) as the PNG ``path``; closed."""
-    from heli_mj.jobs.study.report import save_figure
+    from heli_mj.jobs.study.figures import save_figure
 
     if title is not None:
         fig.suptitle(title)

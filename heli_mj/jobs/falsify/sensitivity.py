@@ -34,7 +34,8 @@ from heli_mj.jobs.falsify.engine import Evaluator, Interrupted, rho_of
 from heli_mj.jobs.falsify.report import box_text, fixed, panels, save, write_files
 from heli_mj.jobs.falsify.result import SearchResult
 from heli_mj.jobs.falsify.space import Arm, SearchSpace
-from heli_mj.jobs.study.spec import Study, StudyError
+from heli_mj.jobs.study.errors import StudyError
+from heli_mj.jobs.study.study import Study
 
 METHODS = ("sobol", "morris")
 RESAMPLES = 1000  # bootstrap resamples of the intervals
