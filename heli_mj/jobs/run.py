@@ -527,7 +527,7 @@ def _copy_controller(spec: str, out: Path) -> str | None:
     """Copy the file of a ``path/file.py:factory`` controller, or an FMU with its sidecar,
     into the run folder (once); its name there, or None for a controller imported as a
     module or served by another process."""
-    from heli_mj.loop.factory import is_path, external_kind, load_module, split_spec
+    from heli_mj.loop.factory import external_kind, is_path, load_module, split_spec
 
     kind = external_kind(spec)
     if kind == "lockstep":
