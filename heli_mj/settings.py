@@ -21,10 +21,18 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    Field,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from heli_mj.actuation.command import CommandPath
-from heli_mj.plants.presets import RIGS, get_preset
+from heli_mj.plants.base import ANALYTIC_STEP_S, steps_per_period
+from heli_mj.plants.presets import RIGS, RigPreset, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
 from heli_mj_controllers.designs import DESIGNS
 from heli_mj_controllers.params import INITIAL_STATE_DEG, HeliParams
@@ -42,7 +50,7 @@ class ConfigError(ValueError):
     """A run configuration that cannot run (one-line message)."""
 
 
-def analytic_step(dt_control: float, nominal: float = 1e-3) -> float:
+def analytic_step(dt_control: float, nominal: float = ANALYTIC_STEP_S) -> float:
     """The largest RK4 step <= ``nominal`` that divides the control period."""
     return dt_control / math.ceil(dt_control / nominal - 1e-9)
 
@@ -108,7 +116,8 @@ class RunConfig(Model):
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     dt_control: bounded(0.0, 1.0, lo_open=True, unit="s") = 1e-3
     dt_plant: bounded(0.0, 1.0, lo_open=True, unit="s") | None = None
-    """Plant step; None: analytic 1e-3, MuJoCo the model's 5e-4."""
+    """Plant step; None: analytic 1e-3 (``ANALYTIC_STEP_S``), MuJoCo the MJCF's own
+    (``heli_mj.plants.rig.mjcf_timestep``, 5e-4)."""
     noise_std: bounded(0.0, 10.0, unit="rad") = 0.001
     filter_hz: bounded(0.0, 1e5, unit="Hz") = 7.0
     """Measurement low-pass corner; 0: no filter."""
@@ -125,6 +134,8 @@ class RunConfig(Model):
     command: CommandSettings = CommandSettings()
     loop: Literal[LOOPS] = "auto"  # type: ignore[valid-type]
     """How the loop runs: auto (compiled when the controller has a kernel), compiled, plain."""
+    _preset: RigPreset | None = PrivateAttr(default=None)
+    """The rig, looked up once on validation (and handed on by :meth:`replace`)."""
 
     @field_validator("x0_deg", mode="before")
     @classmethod
@@ -151,9 +162,14 @@ class RunConfig(Model):
 
     @field_validator("rig")
     @classmethod
-    def _rig(cls, rig: str) -> str:
+    def _rig(cls, rig: str, info: ValidationInfo) -> str:
+        known = info.context.get("preset") if isinstance(info.context, dict) else None
+        if known is not None and known[0] == rig:
+            return rig  # :meth:`replace` of the same rig: already looked up
         if rig not in RIGS:
-            get_preset(rig)  # a rig file that reads, else one line naming it
+            preset = get_preset(rig)  # a rig file that reads, else one line naming it
+            if isinstance(info.context, dict):
+                info.context["preset"] = (rig, preset)
         return rig
 
     @field_validator("controller")
@@ -178,7 +194,7 @@ class RunConfig(Model):
         return spec
 
     @model_validator(mode="after")
-    def _consistent(self) -> RunConfig:
+    def _consistent(self, info: ValidationInfo) -> RunConfig:
         if self.controller_params and not (self.controller or "").lower().endswith(".fmu"):
             raise ValueError(
                 "controller_params: parameters are for an FMU controller "
@@ -186,7 +202,9 @@ class RunConfig(Model):
             )
         if self.mismatch and self.plant != "mujoco":
             raise ValueError("mismatch: options need plant = mujoco (the analytic model has none)")
-        params = self.plant_heli_params()
+        known = info.context.get("preset") if isinstance(info.context, dict) else None
+        self._preset = known[1] if known is not None and known[0] == self.rig else None
+        params = self.plant_heli_params()  # looks the rig up, unless already looked up
         if self.plant == "mujoco":
             from heli_mj.plants.rig import Mismatch
 
@@ -207,23 +225,37 @@ class RunConfig(Model):
                 f"duration: {self.duration} s is shorter than one control period "
                 f"({self.dt_control} s)"
             )
-        step = self.dt_plant or (1e-3 if self.plant == "analytic" else 5e-4)
-        ratio = self.dt_control / step
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(
-                f"dt_control: control period {self.dt_control} s must be a whole "
-                f"number of plant steps of {step} s"
-            )
+        try:
+            steps_per_period(self.dt_control, self.plant_step())
+        except ValueError as exc:
+            raise ValueError(f"dt_control: {exc}") from None
         return self
 
     # -- derived ---------------------------------------------------------------
 
+    def rig_preset(self) -> RigPreset:
+        """The rig (a preset or a rig file's), looked up once: on validation."""
+        if self._preset is None:
+            self._preset = get_preset(self.rig)
+        return self._preset
+
     def plant_heli_params(self) -> HeliParams:
         """The plant's parameters: the rig's nominal ones with ``plant_params``."""
         try:
-            return get_preset(self.rig).plant_params(self.plant_params)
+            return self.rig_preset().plant_params(self.plant_params)
         except ValueError as exc:
             raise ValueError(f"plant_params: {exc}") from None
+
+    def plant_step(self) -> float:
+        """The plant's step (s): ``dt_plant``, else the plant's own default (the analytic
+        plant's ``ANALYTIC_STEP_S``, the MJCF's timestep)."""
+        if self.dt_plant is not None:
+            return self.dt_plant
+        if self.plant == "analytic":
+            return ANALYTIC_STEP_S
+        from heli_mj.plants.rig import mjcf_timestep
+
+        return mjcf_timestep()
 
     def x0(self) -> Any:
         import numpy as np
@@ -245,8 +277,9 @@ class RunConfig(Model):
         return self.command.command_path()
 
     def replace(self, **changes: Any) -> RunConfig:
-        """A validated copy with some settings changed."""
-        return RunConfig.from_dict({**self.to_dict(), **changes})
+        """A validated copy with some settings changed (the same rig is not looked up again)."""
+        context = {"preset": (self.rig, self._preset)} if self._preset is not None else None
+        return RunConfig.from_dict({**self.to_dict(), **changes}, context=context)
 
     def reference(self) -> RunConfig:
         """The same run on the analytic model (for overlays and ``heli-mj compare``)."""
@@ -258,12 +291,15 @@ class RunConfig(Model):
         return self.model_dump(mode="json")
 
     @classmethod
-    def from_dict(cls, d: Any, source: str = "config") -> RunConfig:
-        """Validate plain data; :class:`ConfigError` (one line naming ``source``) if bad."""
+    def from_dict(
+        cls, d: Any, source: str = "config", context: dict[str, Any] | None = None
+    ) -> RunConfig:
+        """Validate plain data; :class:`ConfigError` (one line naming ``source``) if bad.
+        ``context`` (:meth:`replace`): ``{"preset": (rig, preset)}``, a rig already looked up."""
         if not isinstance(d, dict):
             raise ConfigError(f"{source}: expected a table of settings")
         try:
-            return cls.model_validate(d)
+            return cls.model_validate(d, context=dict(context or {}))
         except ValidationError as exc:
             raise ConfigError(one_line(exc, source, cls)) from None
 

@@ -139,6 +139,73 @@ def test_no_import_circles():
     assert not cycles, [" -> ".join(c) for c in cycles[:5]]
 
 
+def _package(module: str) -> str:
+    """The room of a module: its subpackage of heli_mj (``heli_mj.jobs``), else the
+    module itself (``heli_mj.settings``, a top-level module, is a room of its own)."""
+    parts = module.split(".")
+    if parts[0] == "heli_mj" and len(parts) > 2:
+        return ".".join(parts[:2])
+    if parts[0] == "heli_mj" and len(parts) == 2 and MODULES[module].name == "__init__.py":
+        return module
+    return module if parts[0] == "heli_mj" else parts[0]
+
+
+#: Package circles that other parts of issue 20 end (each with what ends it); this list
+#: only shrinks.
+PENDING_PACKAGE_CIRCLES = {
+    # heli_mj.envs.core's domain randomisation uses the study's variable catalogue
+    # (jobs/study/spec.py: parse_variables, apply_values), which the study part of
+    # issue 20 splits into its own module; it moves below jobs then.
+    frozenset({"heli_mj.envs", "heli_mj.jobs"}),
+    # heli_mj.identify runs its fits on the study executors (jobs/study/executors.py:
+    # submit_call, _make_executor) while jobs/bench.py times identify's rollout.
+    frozenset({"heli_mj.identify", "heli_mj.jobs"}),
+    # heli_mj.records.folders derives FolderError from heli_mj.settings.ConfigError while
+    # settings checks a controller spec with heli_mj.loop, which records trajectories:
+    # the one exception base of issue 20 (its own module) ends it.
+    frozenset({"heli_mj.records", "heli_mj.settings"}),
+}
+
+
+def test_no_package_circles():
+    """No two rooms of heli_mj import each other (lazy imports count), e.g. ``envs`` and
+    ``jobs``: one of them is the lower floor."""
+    edges: dict[tuple[str, str], str] = {}
+    for name, path in MODULES.items():
+        if not name.startswith("heli_mj."):
+            continue
+        for target in _imports(name, path):
+            a, b = _package(name), _package(target)
+            if a != b and b.startswith("heli_mj"):
+                edges.setdefault((a, b), f"{name} -> {target}")
+    graph: dict[str, set[str]] = {}
+    for a, b in edges:
+        if not any(frozenset({a, b}) <= pending for pending in PENDING_PACKAGE_CIRCLES):
+            graph.setdefault(a, set()).add(b)
+    circles: list[str] = []
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> None:
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph.get(n, ())):
+            if state.get(m) == 1:
+                ring = stack[stack.index(m) :] + [m]
+                circles.append(
+                    "; ".join(edges[x, y] for x, y in zip(ring[:-1], ring[1:], strict=True))
+                )
+            elif m not in state:
+                visit(m)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
+    assert not circles, circles
+
+
 def test_a_run_without_plots_imports_neither_cvxpy_nor_matplotlib(tmp_path):
     """Issue 11 item 6 (plumbing): the solver and the plotting library load only where
     used, so the first result does not wait for them."""

@@ -452,7 +452,8 @@ def _chain_settings(args: argparse.Namespace) -> dict[str, Any]:
 def load_config_file(path: Path):
     """A RunConfig from JSON: a study's ``replay/<run_id>.json`` (a bare RunConfig) or a
     run's ``config.json``, whose ``replay`` block points at the ``scenario.toml`` and
-    ``gains.json`` written beside it (paths are taken relative to the file)."""
+    ``gains.json`` written beside it (paths are taken relative to the file); the run comes
+    back resolved (:class:`heli_mj.resolved.ResolvedRun`, its scenario parsed)."""
     from heli_mj.settings import ConfigError, RunConfig
     from heli_mj_controllers.tomlfile import read_json
 
@@ -482,13 +483,12 @@ def load_config_file(path: Path):
     if not isinstance(data, dict):
         raise ConfigError(f"--config: {path} does not hold a run configuration")
     cfg = RunConfig.from_dict(data, f"--config {path}")
-    from heli_mj.jobs.experiment import resolve_case
+    from heli_mj.resolved import resolve_run
 
-    try:  # the scenario it names, scaled and shifted as it says, exists
-        resolve_case(cfg.case, cfg)
+    try:  # the scenario it names, scaled and shifted as it says, exists: the run's one parse
+        return resolve_run(cfg, with_gains=False)
     except ConfigError as exc:
         raise ConfigError(f"--config {path}: {exc}") from None
-    return cfg
 
 
 def _check_controller_file(config: Path, file: Path, recorded: Any) -> None:
@@ -558,7 +558,8 @@ def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
         return _list_settings(args.rig)
     from heli_mj.jobs.run import record_run
 
-    cfg = load_config_file(args.config) if args.config else _config_from_args(args)
+    run = load_config_file(args.config) if args.config else _config_from_args(args)
+    cfg = getattr(run, "config", run)  # a --config run comes resolved
     out = args.out or _default_out(cfg)
     if interrupt():
         print(
@@ -571,7 +572,7 @@ def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
     bars = PhaseBars(f"{cfg.plant} {cfg.case}")
     try:
         result = record_run(
-            cfg,
+            run,
             out,
             video=not args.no_video,
             mcap=not args.no_mcap,

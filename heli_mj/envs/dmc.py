@@ -111,11 +111,12 @@ def _model(cfg: Any) -> Any:
     from heli_mj.plants.rig import build_model, effective_mismatch
 
     # the rig's own effects (the trento preset's friction, drag, thrust map) under the run's
+    preset = cfg.rig_preset()
     return build_model(
         cfg.plant_heli_params(),
-        effective_mismatch(cfg.rig, cfg.mismatch),
+        effective_mismatch(preset, cfg.mismatch),
         timestep=cfg.dt_plant,
-        preset=cfg.rig,
+        preset=preset,
     )
 
 
@@ -151,8 +152,8 @@ class HeliTask(base.Task):
     # -- episode ------------------------------------------------------------------
 
     def initialize_episode(self, physics: HeliPhysics) -> None:
-        from heli_mj.jobs.experiment import make_plant, resolve_case
         from heli_mj.loop.simulate import Episode, control_periods
+        from heli_mj.resolved import make_plant, resolve_run
 
         rng = np.random.default_rng(self.random.randint(2**31 - 1))
         cfg = core.run_config(self.options, rng) if self.options.get("randomize") else self.cfg
@@ -160,11 +161,12 @@ class HeliTask(base.Task):
         if _plant_key(cfg) != self.key:  # randomised rig: a new model in the same Physics
             physics._reload_from_model(wrapper.MjModel(_model(cfg)))
             self.key, self.plant = _plant_key(cfg), None
+        run = resolve_run(cfg, with_gains=False)  # the agent is the controller: no gains
         if self.plant is None or self.plant.data is not physics.data.ptr:
-            self.plant = make_plant(cfg, cfg.plant_heli_params(), model=physics.model.ptr)
+            self.plant = make_plant(cfg, run.params, model=physics.model.ptr)
             self.plant.data = physics.data.ptr  # the loop steps this Physics' own MjData
         self.cfg = cfg
-        scenario = resolve_case(cfg.case, cfg)
+        scenario = run.scenario
         ref = core.reference_table(self.options.get("reference"), scenario.reference_table())
         self.n = n = control_periods(cfg.dt_control, self.plant.dt_control, cfg.duration)
         self.episode = ep = Episode(
@@ -181,9 +183,7 @@ class HeliTask(base.Task):
         )
         self._tuple = episode_tuple(ep, n, self.reward_fn.weights())
         self._list = typed_list([self._tuple])
-        self._scale = (
-            cfg.plant_heli_params().u_max if self.spaces.action_space == "normalized" else 1.0
-        )
+        self._scale = run.params.u_max if self.spaces.action_space == "normalized" else 1.0
         self._out[:] = 0.0
         self.code = 0
         ep.observe(0)

@@ -16,13 +16,16 @@ per step at the simulated rate, so ``RecordVideo`` plays in real time.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from heli_mj.envs import core
+
+if TYPE_CHECKING:
+    from heli_mj.resolved import ResolvedRun
 from heli_mj.envs.stepping import (
     O_CODE,
     O_LEN,
@@ -97,14 +100,16 @@ class Heli3DOFEnv(gym.Env):
         self._seeded = False
         self._out = np.zeros(O_LEN)
         self.config: Any = None
+        self.run: ResolvedRun | None = None
+        """The episode's run, resolved once at reset."""
 
     # -- episode --------------------------------------------------------------------
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        from heli_mj.jobs.experiment import make_plant, resolve_case
         from heli_mj.loop.simulate import Episode, control_periods
+        from heli_mj.resolved import resolve_run
         from heli_mj.settings import ConfigError
 
         options = dict(options or {})
@@ -137,11 +142,14 @@ class Heli3DOFEnv(gym.Env):
         self.noise_seed = int(self.np_random.integers(2**31 - 1))
         cfg = cfg.replace(seed=self.noise_seed)
         self.config = cfg
-        scenario = resolve_case(cfg.case, cfg)
+        run = resolve_run(cfg, with_gains=False)  # the agent is the controller: no gains
+        self.run = run
+        self._u_max_run = run.params.u_max
+        scenario = run.scenario
         ref = core.reference_table(merged.get("reference"), scenario.reference_table())
         key = json.dumps({k: getattr(cfg, k) for k in _PLANT_KEYS}, sort_keys=True)
         if key != self._plant_key:  # a new rig only when its settings change
-            self._plant, self._plant_key = make_plant(cfg, cfg.plant_heli_params()), key
+            self._plant, self._plant_key = run.make_plant(), key
         plant = self._plant
         n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
         self._n = n  # one more row than periods: the observation after the last one
@@ -162,7 +170,7 @@ class Heli3DOFEnv(gym.Env):
         self._list = typed_list([self._tuple])
         self._kk = self._tuple[0]
         self._scale = float(
-            cfg.plant_heli_params().u_max if self.spec_options.action_space == "normalized" else 1.0
+            run.params.u_max if self.spec_options.action_space == "normalized" else 1.0
         )
         self._flat = self.spec_options.observation == "flat"
         self._full = self.spec_options.info == "full"
@@ -231,7 +239,7 @@ class Heli3DOFEnv(gym.Env):
                 fault=(v - u0).copy(),
                 command=u0.copy(),
                 applied=u.copy(),
-                saturated=np.abs(u) >= self.config.plant_heli_params().u_max - 1e-9,
+                saturated=np.abs(u) >= self._u_max_run - 1e-9,
                 at_stop=ep.contact[last].copy(),
             )
         return info
@@ -252,8 +260,12 @@ class Heli3DOFEnv(gym.Env):
             from heli_mj.plants.rig import build_model
 
             # the rig of the first rendered episode (its geometry; the pose comes from x)
-            rig = self.config.rig if self.config is not None else self.defaults.get("rig", "paper")
-            self._render_model = build_model(get_preset(rig).params, scene=True, preset=rig)
+            preset = (
+                self.run.preset
+                if self.run is not None
+                else get_preset(self.defaults.get("rig", "paper"))
+            )
+            self._render_model = build_model(preset.params, scene=True, preset=preset)
             self._render_model.vis.global_.offwidth = max(self.width, 640)
             self._render_model.vis.global_.offheight = max(self.height, 480)
             self._render_data = mujoco.MjData(self._render_model)

@@ -21,7 +21,16 @@ from heli_mj.loop.simulate import simulate
 from heli_mj.records.files import atomic_write
 from heli_mj.records.metrics import compute_metrics
 from heli_mj.records.trajectory import Trajectory
-from heli_mj.scenario import RunScenario, resolve_scenario
+from heli_mj.resolved import (
+    ResolvedRun,
+    make_plant,
+    make_run_controller,
+    resolve_case,
+    resolve_gains,
+    resolve_run,
+    rig_info,
+)
+from heli_mj.scenario import RunScenario
 from heli_mj.settings import (
     GAIN_SOURCES,
     PLANTS,
@@ -30,10 +39,7 @@ from heli_mj.settings import (
     analytic_step,
     label,
 )
-from heli_mj_controllers.designs import TravelLoop, make_controller
-from heli_mj_controllers.faults import ScenarioError
-from heli_mj_controllers.gains import Gains, GainsError, paper_gains
-from heli_mj_controllers.params import HeliParams
+from heli_mj_controllers.gains import Gains
 
 __all__ = [
     "ConfigError",
@@ -42,151 +48,19 @@ __all__ = [
     "PLANTS",
     "RunConfig",
     "analytic_step",
+    "ResolvedRun",
     "make_plant",
+    "make_run_controller",
     "resolve_case",
     "resolve_gains",
+    "resolve_run",
+    "rig_info",
     "run_experiment",
     "write_outputs",
 ]
-
-
-def resolve_gains(source: str, design: str) -> Gains:
-    """Gains for ``design`` from ``source``: ``paper``, ``corrected`` (designed on Table 2),
-    ``corrected-quanser`` (the same design on the quanser preset's model) or a JSON file."""
-    if source == "paper":
-        if design == "separated":
-            raise ConfigError(
-                "the paper prints no gains for the separated design (Theorems 2-3); "
-                "use --gains corrected or --gains FILE.json"
-            )
-        return paper_gains()
-    if source in ("corrected", "corrected-quanser", "corrected-trento"):
-        from heli_mj_controllers.gains import corrected_gains
-
-        return corrected_gains(
-            design, source.removeprefix("corrected-") if source != "corrected" else "paper"
-        )
-    path = Path(source)
-    if path.suffix != ".json":
-        raise ConfigError(
-            f"--gains: expected paper, corrected, corrected-quanser, "
-            f"corrected-trento or a .json "
-            f"file, got {source!r}"
-        )
-    try:
-        return Gains.load(path)
-    except GainsError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def resolve_case(case: str, cfg: RunConfig | None = None) -> RunScenario:
-    """The scenario of ``case`` (a built-in or a file), scaled and shifted as ``cfg`` says."""
-    try:
-        scenario = resolve_scenario(case)
-    except (ScenarioError, ValueError) as exc:
-        raise ConfigError(str(exc)) from None
-    for name, op in (("fault_scale", "scaled"), ("fault_shift_s", "shifted")):
-        value = getattr(cfg, name, None)
-        if value is None or value == (1.0 if name == "fault_scale" else 0.0):
-            continue
-        try:
-            scenario = getattr(scenario, op)(value)
-        except (ScenarioError, ValueError) as exc:
-            raise ConfigError(f"{name}: {exc} (of {case})") from None
-    return scenario
-
-
-def make_plant(cfg: RunConfig, params: HeliParams, model: Any = None):
-    """The plant of ``cfg`` with ``params``, built as ``cfg.rig``."""
-    from heli_mj.plants.presets import get_preset
-
-    preset = get_preset(cfg.rig)
-    if cfg.plant == "analytic":
-        from heli_mj.plants.analytic import NOMINAL_TRAVEL, AnalyticPlant, ControlModel, TravelModel
-
-        terms = preset.control_model_terms()
-        coefficients = preset.travel_inertia(params)
-        travel = NOMINAL_TRAVEL if coefficients is None else TravelModel(*coefficients)
-        try:
-            return AnalyticPlant(
-                params,
-                dt_control=cfg.dt_control,
-                dt=cfg.dt_plant or 1e-3,
-                disturbance_scale=cfg.disturbance_scale,
-                travel=travel,
-                arm_moment=preset.arm_moment,
-                control_model=None if terms is None else ControlModel(**terms),
-            )
-        except ValueError as exc:
-            raise ConfigError(str(exc)) from None
-    from heli_mj.plants.mujoco_rig import MujocoPlant
-
-    try:
-        return MujocoPlant(
-            params,
-            mismatch=cfg.mismatch,
-            dt_control=cfg.dt_control,
-            timestep=cfg.dt_plant,
-            disturbance_scale=cfg.disturbance_scale,
-            model=model,
-            preset=preset,
-        )
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def rig_info(cfg: RunConfig) -> Any:
-    """The rig of ``cfg`` as a user controller's factory sees it
-    (:class:`heli_mj.loop.rig_info.RigInfo`): the preset's nominal rig with the parameters a
-    user controller is given, the control period, the encoders and the command limit the
-    run applies. Nothing of the run's mismatch or faults."""
-    from heli_mj.loop.rig_info import describe_rig
-    from heli_mj.plants.presets import get_preset
-
-    preset = get_preset(cfg.rig)
-    return describe_rig(
-        preset,
-        preset.params,
-        cfg.dt_control,
-        plant=cfg.plant,
-        encoder_counts=tuple(cfg.sensor.encoder_counts),
-        command_limit_V=cfg.command.limit_V,
-    )
-
-
-def make_run_controller(
-    cfg: RunConfig,
-    gains: Gains | None = None,
-    base: Path | None = None,
-    scenario: RunScenario | None = None,
-) -> tuple[Any, Gains | None]:
-    """The controller of ``cfg``: its user controller, else its design with its gains.
-
-    A built-in design runs on the model its gains were designed on
-    (:meth:`~heli_mj_controllers.gains.Gains.design_params`: Table 2 unless the gains say
-    otherwise); a user controller is given the nominal parameters of the rig. A built-in
-    design steers travel through its pitch reference (its travel loop) when the
-    scenario's reference has a travel profile, and leaves travel free otherwise (the
-    paper's task).
-    """
-    if cfg.controller is not None:
-        from heli_mj.loop.factory import load_controller
-        from heli_mj.plants.presets import get_preset
-
-        return load_controller(
-            cfg.controller,
-            get_preset(cfg.rig).params,
-            cfg.dt_control,
-            base,
-            rig=rig_info(cfg),
-            controller_params=cfg.controller_params,
-        ), None
-    gains = gains if gains is not None else resolve_gains(cfg.gains, cfg.design)
-    scenario = scenario if scenario is not None else resolve_case(cfg.case, cfg)
-    travel = scenario.reference is not None and scenario.reference.has_axis("travel")
-    return make_controller(
-        cfg.design, gains, gains.design_params(), cfg.dt_control, TravelLoop() if travel else None
-    ), gains
+# make_plant, make_run_controller, resolve_case, resolve_gains and rig_info live in
+# heli_mj.resolved (below the jobs, for the environments too); they are named here as
+# well, where docs/controllers.md and the examples have always found them.
 
 
 @dataclass
@@ -196,6 +70,8 @@ class Experiment:
     scenario: RunScenario
     trajectory: Trajectory
     metrics: dict[str, Any]
+    run: ResolvedRun
+    """The run as resolved once (its rig, parameters, model)."""
     plant: Any = None
     controller: Any = None
 
@@ -206,7 +82,7 @@ def design_label(cfg: RunConfig, controller: Any = None) -> str:
 
 
 def run_experiment(
-    cfg: RunConfig,
+    cfg: RunConfig | ResolvedRun,
     *,
     gains: Gains | None = None,
     model: Any = None,
@@ -215,15 +91,21 @@ def run_experiment(
 ) -> Experiment:
     """Build everything ``cfg`` names and run it (see the module docstring).
 
-    ``model`` is a prebuilt MuJoCo model for the MuJoCo plant (default: built from
-    ``cfg``); ``controller`` replaces the one ``cfg`` names; ``simulate_kw`` go to
-    :func:`heli_mj.loop.simulate.simulate` (streaming, stop).
+    ``cfg`` is a run's settings or the run already resolved
+    (:func:`heli_mj.resolved.resolve_run`, which then is not repeated); ``gains`` are its
+    gains already resolved; ``model`` is a prebuilt MuJoCo model for the MuJoCo plant
+    (default: the resolved run's, else built from ``cfg``); ``controller`` replaces the
+    one ``cfg`` names; ``simulate_kw`` go to :func:`heli_mj.loop.simulate.simulate`
+    (streaming, stop).
     """
-    params = cfg.plant_heli_params()
-    scenario = resolve_case(cfg.case, cfg)
+    run = resolve_run(cfg, gains=gains, with_gains=controller is None)
     if controller is None:
-        controller, gains = make_run_controller(cfg, gains, scenario=scenario)
-    plant = make_plant(cfg, params, model)
+        run = run.with_gains(gains)
+    cfg, params, scenario = run.config, run.params, run.scenario
+    gains = run.gains
+    if controller is None:
+        controller = run.make_controller()
+    plant = make_plant(cfg, params, model if model is not None else run.model)
     simulate_kw.setdefault("loop", cfg.loop)
     try:
         traj = simulate(
@@ -260,21 +142,19 @@ def run_experiment(
 
         metrics["tracking"] = tracking_metrics(traj, scenario.reference, cfg.duration)
     if cfg.rig != "paper":
-        metrics.update(trim_metrics(cfg, params, traj))
-    return Experiment(cfg, gains, scenario, traj, metrics, plant, controller)
+        metrics.update(trim_metrics(run, traj))
+    return Experiment(cfg, gains, scenario, traj, metrics, run, plant, controller)
 
 
-def trim_metrics(cfg: RunConfig, params: HeliParams, traj: Trajectory) -> dict[str, Any]:
+def trim_metrics(run: ResolvedRun, traj: Trajectory) -> dict[str, Any]:
     """What a rig that needs trim reports beside the metrics (the paper rig reports none,
     so its metrics stay as they were): the closed-form trim voltage per motor at
     elevation = pitch = 0 and the mean applied input over the last 5 s."""
-    from heli_mj.plants.presets import get_preset
-
     tail = traj.u[traj.t >= traj.t[-1] - 5.0] if traj.n else traj.u
     mean = [float(v) for v in tail.mean(axis=0)] if len(tail) else None
     return {
-        "rig": cfg.rig,
-        "trim_V": get_preset(cfg.rig).trim_voltage(0.0, params),
+        "rig": run.config.rig,
+        "trim_V": run.preset.trim_voltage(0.0, run.params),
         "mean_input_last5_V": mean,
     }
 

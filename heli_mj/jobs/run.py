@@ -45,11 +45,8 @@ from pathlib import Path
 from typing import Any
 
 from heli_mj.jobs.experiment import (
-    ConfigError,
     Experiment,
     RunConfig,
-    make_run_controller,
-    resolve_case,
     run_experiment,
     write_outputs,
 )
@@ -57,6 +54,7 @@ from heli_mj.jobs.resources import check as check_resources
 from heli_mj.jobs.resources import run_needs
 from heli_mj.records.files import atomic_write
 from heli_mj.records.folders import FolderClaim, FolderError, claim_folder
+from heli_mj.resolved import ResolvedRun, resolve_run
 
 PHASES = ("setup", "simulate", "outputs", "plots", "overlay", "video")
 #: The files a run writes (what ``replace`` removes, never anything else).
@@ -122,34 +120,7 @@ def prepare_folder(out: Path, replace: bool = False) -> FolderClaim:
     return claim
 
 
-def _rig_model(cfg: RunConfig) -> tuple[Any, str | None]:
-    """The MuJoCo model the run will use, built once (also the MCAP's /tf geometry and
-    attachment, so the attached MJCF is the model that ran)."""
-    if cfg.plant != "mujoco":
-        return None, None
-    from heli_mj.plants.rig import build_spec, effective_mismatch
-
-    try:
-        spec = build_spec(
-            cfg.plant_heli_params(),
-            effective_mismatch(cfg.rig, cfg.mismatch),
-            timestep=cfg.dt_plant,
-            preset=cfg.rig,
-        )
-        return spec.compile(), spec.to_xml()
-    except ValueError as exc:  # MuJoCo's compiler: "Error: ... Element name 'x', id 6, line 84"
-        what = " ".join(str(exc).split()).removeprefix("Error: ")
-        if "inertia must satisfy" in what:
-            what = (
-                "the inertias J_eps, J_p, J_lambda do not make a rigid body: each principal "
-                "moment of a body must be at most the sum of the other two"
-            )
-        raise ConfigError(
-            f"plant_params/mismatch: MuJoCo cannot build the rig with these values ({what})"
-        ) from None
-
-
-def record_run(cfg: RunConfig, out: str | Path, **options: Any) -> RunResult:
+def record_run(cfg: RunConfig | ResolvedRun, out: str | Path, **options: Any) -> RunResult:
     """:func:`_record_run` holding the claim of ``out`` (``records/folders.py``) for its
     whole life: a second run on the same folder is refused while this one writes."""
     held: list[FolderClaim] = []
@@ -161,7 +132,7 @@ def record_run(cfg: RunConfig, out: str | Path, **options: Any) -> RunResult:
 
 
 def _record_run(
-    cfg: RunConfig,
+    cfg: RunConfig | ResolvedRun,
     out: str | Path,
     *,
     video: bool = True,
@@ -181,7 +152,8 @@ def _record_run(
     """Run ``cfg`` and write everything a researcher opens afterwards into ``out``.
 
     Args:
-        cfg: The run.
+        cfg: The run, or the run already resolved (:func:`heli_mj.resolved.resolve_run`:
+            then nothing of it is parsed or looked up again).
         out: The run folder (new or empty unless ``replace``).
         video, mcap, overlay, plots: Write the video (MuJoCo), the MCAP log, the analytic
             overlay, the plots.
@@ -218,9 +190,11 @@ def _record_run(
 
     # -- setup: everything that can be refused is refused before a file is written
     report("setup", 0, 1)
-    resolve_case(cfg.case, cfg)
-    controller, gains = make_run_controller(cfg, gains)
-    model, xml = _rig_model(cfg)
+    # the scenario parsed, the rig looked up, the gains resolved: once
+    run = resolve_run(cfg, gains=gains).with_gains(gains)
+    cfg, gains = run.config, run.gains
+    controller = run.make_controller()
+    run = run.with_model()  # the MuJoCo model, built once (also the MCAP's and video's)
     from heli_mj.loop.controller import signal_shapes
 
     check_resources(
@@ -246,15 +220,13 @@ def _record_run(
     logger = None
     if mcap:
         try:
-            logger = _open_log(cfg, out, gains, model, xml, controller)
+            logger = _open_log(run, out, controller)
         except OSError as exc:
             with contextlib.suppress(OSError):
                 (out / "run.mcap.partial").unlink()
             raise _naming(exc, out / "run.mcap.partial") from None
         result.files["mcap"] = out / "run.mcap"
-    live_log = (
-        None if live is None else _open_log(cfg, out, gains, model, xml, controller, live=live)
-    )
+    live_log = None if live is None else _open_log(run, out, controller, live=live)
     sinks = [log for log in (logger, live_log) if log is not None]
 
     def on_block(traj: Any, start: int, stop_row: int) -> None:
@@ -276,9 +248,7 @@ def _record_run(
             report("simulate", done, total)
 
         exp = run_experiment(
-            cfg,
-            gains=gains,
-            model=model,
+            run,
             controller=controller,
             on_block=on_block if sinks else None,
             progress=on_progress,
@@ -293,7 +263,7 @@ def _record_run(
         phase = "outputs"
         result.files.update(_write_outputs(exp, out, cfg, result))
         # -- plots, overlay, video: each skipped once a stop is requested
-        video_phase = functools.partial(_video, xml=xml, worker_init=worker_init)
+        video_phase = functools.partial(_video, worker_init=worker_init)
         for phase, fn in (("plots", _plots), ("overlay", _overlay), ("video", video_phase)):
             if result.interrupted:
                 break
@@ -348,25 +318,17 @@ def _record_run(
     return result
 
 
-def _open_log(
-    cfg: RunConfig,
-    out: Path,
-    gains: Any,
-    model: Any,
-    xml: str | None,
-    controller: Any,
-    live: Any = None,
-) -> Any:
+def _open_log(run: ResolvedRun, out: Path, controller: Any, live: Any = None) -> Any:
     """The run's MCAP log (``run.mcap.partial``), or with ``live`` its live view."""
     from heli_mj.records.mcap_log import RunLogger, default_metadata
 
+    cfg = run.config
     attachments: dict[str, str | bytes] = {"config.json": json.dumps(cfg.to_dict(), indent=2)}
-    if gains is not None:
-        attachments["gains.json"] = json.dumps(gains.to_dict(), indent=2)
-    if xml is not None:
-        attachments["heli3dof.xml"] = xml
-    with contextlib.suppress(ConfigError):
-        attachments["scenario.toml"] = resolve_case(cfg.case, cfg).to_toml()
+    if run.gains is not None:
+        attachments["gains.json"] = json.dumps(run.gains.to_dict(), indent=2)
+    if run.xml is not None:
+        attachments["heli3dof.xml"] = run.xml
+    attachments["scenario.toml"] = run.scenario.to_toml()
     from heli_mj.loop.controller import signal_shapes
 
     kwargs = {
@@ -378,7 +340,7 @@ def _open_log(
             gains=cfg.gains,
         ),
         "attachments": attachments,
-        "model": model,
+        "model": run.model,
         "signal_shapes": signal_shapes(controller),
     }
     if live is not None:
@@ -483,9 +445,7 @@ def _finish_log(
         result.files["layout"] = write_layout(result.out / LAYOUT_FILE, layout)
     logger.attach_layout(layout)
     if traj.n:
-        logger.log_events(
-            run_events(traj, exp.scenario.faults, u_max=cfg.plant_heli_params().u_max)
-        )
+        logger.log_events(run_events(traj, exp.scenario.faults, u_max=exp.run.params.u_max))
     t_end = float(traj.t[-1]) if traj.n else 0.0
     if result.interrupted:
         logger.log(
@@ -566,7 +526,7 @@ def _plots(
         cfg.plant,
         title=f"{cfg.case}, {who}, {cfg.plant} plant",
         scenario=exp.scenario.faults,
-        u_max=cfg.plant_heli_params().u_max,
+        u_max=exp.run.params.u_max,
     )
 
 
@@ -575,7 +535,7 @@ def _overlay(
 ) -> dict[str, Path] | None:
     from heli_mj.records.plots import plot_angles
 
-    ref = run_experiment(exp.config.reference(), gains=gains, stop_requested=stop)
+    ref = run_experiment(exp.run.reference(), stop_requested=stop)
     if ref.trajectory.interrupted:
         return None
     path = plot_angles(
@@ -595,19 +555,19 @@ def _video(
     stop: Callable[[], bool],
     report: Progress,
     *,
-    xml: str | None = None,
     worker_init: Callable[[], None] | None = None,
 ) -> dict[str, Path] | None:
     """The video of the run's own rig in the scene; None if a stop request cut it short
     (then no video file exists: render_video writes it under a temporary name)."""
     from heli_mj.records.video import render_video, scene_model
 
+    xml = exp.run.xml
     model = scene_model(xml) if xml is not None else exp.plant.model
     info = render_video(
         model,
         exp.trajectory,
         out / "video.mp4",
-        u_max=exp.config.plant_heli_params().u_max,
+        u_max=exp.run.params.u_max,
         on_frame=logger.write_camera_h264 if logger is not None else None,
         stop_requested=stop,
         worker_init=worker_init,

@@ -52,7 +52,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_mj.actuation.thrust_map import equivalent_voltage
-from heli_mj.plants.base import PlantKernel, divergence_code, full_state
+from heli_mj.plants.base import (
+    ANALYTIC_STEP_S,
+    PlantKernel,
+    divergence_code,
+    full_state,
+    steps_per_period,
+)
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
 
@@ -394,23 +400,19 @@ class AnalyticPlant:
         self,
         params: HeliParams = NOMINAL,
         dt_control: float = 1e-3,
-        dt: float = 1e-3,
+        dt: float = ANALYTIC_STEP_S,
         disturbance_scale: float = 1.0,
         stops: bool = True,
         travel: TravelModel = NOMINAL_TRAVEL,
         arm_moment: float = 0.0,
         control_model: ControlModel | None = None,
     ) -> None:
-        substeps = dt_control / dt if dt > 0 else 0.0  # dt <= 0 (or NaN): refused below
-        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
-            raise ValueError(
-                f"control period {dt_control} s must be a whole number of plant steps of {dt} s"
-            )
+        substeps = steps_per_period(dt_control, dt)
         self.params = params
         self.travel = travel
         self.dt_control = float(dt_control)
         self.dt = float(dt)
-        self.substeps = int(round(substeps))
+        self.substeps = substeps
         self.disturbance_scale = float(disturbance_scale)
         self.stops = stops
         self.arm_moment = float(arm_moment)

@@ -22,6 +22,24 @@ import numpy as np
 
 from heli_mj_controllers._jit import jit
 
+#: The analytic plant's nominal RK4 step (s): its default, and the largest step
+#: :func:`heli_mj.settings.analytic_step` picks. (The MuJoCo rig's is the MJCF's own,
+#: :func:`heli_mj.plants.rig.mjcf_timestep`.)
+ANALYTIC_STEP_S = 1e-3
+
+
+def steps_per_period(period: float, step: float, what: str = "plant") -> int:
+    """The whole number of plant steps of ``step`` s in a control period of ``period`` s:
+    the one rule of step consistency (settings, both plants); ``ValueError`` naming both
+    if ``period`` is not such a whole number (or ``step`` is not positive)."""
+    ratio = period / step if step > 0 else 0.0  # step <= 0 (or NaN): refused below
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ValueError(
+            f"control period {period} s must be a whole number of {what} steps of {step} s"
+        )
+    return int(round(ratio))
+
+
 RATE_LIMIT = 100.0  # rad/s: beyond this a run is declared diverged (runaway)
 #: Travel, the axis without stops, runs away at a lower rate or after a few turns: an arm
 #: turning at 2 turns/s (720 deg/s), or 3 whole turns (1080 deg) away from travel 0,

@@ -35,7 +35,13 @@ from numba import types
 from numba.extending import intrinsic
 
 from heli_mj.actuation.thrust_map import equivalent_voltage
-from heli_mj.plants.base import PlantKernel, divergence_code, divergence_reason, full_state
+from heli_mj.plants.base import (
+    PlantKernel,
+    divergence_code,
+    divergence_reason,
+    full_state,
+    steps_per_period,
+)
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
@@ -236,14 +242,10 @@ class MujocoPlant:
         self.data = mujoco.MjData(model)
         self.params = params
         h = float(model.opt.timestep)
-        substeps = dt_control / h
-        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
-            raise ValueError(
-                f"control period {dt_control} s must be a whole number of physics steps of {h} s"
-            )
+        substeps = steps_per_period(dt_control, h, "physics")
         self.dt_control = float(dt_control)
         self.h = h
-        self.substeps = int(round(substeps))
+        self.substeps = substeps
         self.disturbance_scale = float(disturbance_scale)
         j = {name: model.joint(name) for name in ("travel", "elevation", "pitch")}
         self.qadr = {name: int(jt.qposadr[0]) for name, jt in j.items()}

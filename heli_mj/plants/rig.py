@@ -38,6 +38,7 @@ Reading the plant (for the MuJoCo ``Plant``):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass as plain_dataclass
@@ -66,6 +67,19 @@ def _assets(package: Path | None = None) -> Path:
 ASSETS: Path = _assets()
 MODEL_XML: Path = ASSETS / "heli3dof.xml"
 SCENE_XML: Path = ASSETS / "scene.xml"
+
+
+@functools.cache
+def mjcf_timestep() -> float:
+    """The physics timestep written in ``assets/heli3dof.xml`` (s): the MuJoCo plant's
+    default step, read from its one source."""
+    import xml.etree.ElementTree as ET
+
+    option = ET.parse(MODEL_XML).getroot().find("option")
+    if option is None or option.get("timestep") is None:
+        raise ValueError(f"{MODEL_XML.name}: no <option timestep=...>")
+    return float(option.get("timestep", ""))
+
 
 JOINTS = ("travel", "elevation", "pitch")
 ACTUATORS = ("front", "back")
@@ -347,7 +361,7 @@ def build_spec(
         params: the plant's parameters (Table 2 and the limits of Section 6, or a
             preset's: ``get_preset(preset).plant_params(...)``).
         mismatch: model mismatch; the default has none.
-        timestep: physics timestep in s; ``None`` keeps the XML's 0.0005 s.
+        timestep: physics timestep in s; ``None`` keeps the XML's (:func:`mjcf_timestep`).
         scene: load ``assets/scene.xml`` (floor, light, sky) instead of the bare rig.
         preset: the rig (:mod:`heli_mj.plants.presets`, a name or a ``RigPreset``):
             ``paper`` solves the hanging counterweight for ``params``; a preset with a
