@@ -50,6 +50,12 @@ class ConfigError(ValueError):
     """A run configuration that cannot run (one-line message)."""
 
 
+def takes_mismatch(plant: str) -> bool:
+    """Whether ``plant`` takes MuJoCo mismatch options (the analytic model has none): the
+    one rule, which :class:`RunConfig` applies and the CLI's ``--set`` words its own way."""
+    return plant == "mujoco"
+
+
 def analytic_step(dt_control: float, nominal: float = ANALYTIC_STEP_S) -> float:
     """The largest RK4 step <= ``nominal`` that divides the control period."""
     return dt_control / math.ceil(dt_control / nominal - 1e-9)
@@ -200,7 +206,7 @@ class RunConfig(Model):
                 "controller_params: parameters are for an FMU controller "
                 "(controller = path/to/controller.fmu)"
             )
-        if self.mismatch and self.plant != "mujoco":
+        if self.mismatch and not takes_mismatch(self.plant):
             raise ValueError("mismatch: options need plant = mujoco (the analytic model has none)")
         known = info.context.get("preset") if isinstance(info.context, dict) else None
         self._preset = known[1] if known is not None and known[0] == self.rig else None
@@ -330,4 +336,5 @@ __all__ = [
     "SensorSettings",
     "analytic_step",
     "label",
+    "takes_mismatch",
 ]

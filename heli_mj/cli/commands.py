@@ -375,11 +375,11 @@ def _parse_controller_params(items: list[str]) -> dict[str, float]:
 
 
 def _config_from_args(args: argparse.Namespace, plant: str | None = None):
-    from heli_mj.settings import RunConfig
+    from heli_mj.settings import RunConfig, takes_mismatch
 
     plant = plant or getattr(args, "plant", "mujoco")
     params, mismatch = _parse_sets(args.set)
-    if mismatch and plant != "mujoco":
+    if mismatch and not takes_mismatch(plant):
         raise UsageError(
             f"heli-mj: --set {', '.join(mismatch)}: a MuJoCo mismatch option, "
             "not a Table 2 parameter (mismatch options need --plant mujoco)"
