@@ -65,15 +65,17 @@ def test_a_replay_with_config_parses_its_scenario_once(tmp_path, counts):
     """``--config`` reads the run's ``config.json`` and checks its scenario file when it
     loads it: that parse is the run's one (the run is handed on resolved)."""
     first = tmp_path / "first"
-    assert main(["run", "--duration", "0.1", "--no-plots", "--out", str(first)]) == 0
+    assert main(["run", "--duration", "0.1", "--no-plots", "--no-video", "--out", str(first)]) == 0
     counts.clear()
     again = tmp_path / "again"
-    argv = ["run", "--config", str(first / "config.json"), "--no-plots", "--out", str(again)]
+    argv = ["run", "--config", str(first / "config.json"), "--no-plots", "--no-video"]
+    argv += ["--out", str(again)]
     assert main(argv) == 0
     assert counts == {"scenario": 1, "rig": 1}
     a = json.loads((first / "metrics.json").read_text())
     b = json.loads((again / "metrics.json").read_text())
-    a.pop("wall_s"), b.pop("wall_s")
+    for key in ("wall_s", "case", "gains"):  # the labels name the replay's files
+        a.pop(key), b.pop(key)
     assert a == b  # the replay is the same run
 
 

@@ -42,6 +42,7 @@ from heli_mj.plants.base import (
     full_state,
     steps_per_period,
 )
+from heli_mj.plants.presets import PAPER, RigPreset
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.params import NOMINAL, HeliParams
@@ -231,7 +232,7 @@ class MujocoPlant:
         timestep: float | None = None,
         disturbance_scale: float = 1.0,
         model: mujoco.MjModel | None = None,
-        preset: Any = "paper",
+        preset: RigPreset | str = PAPER,
     ) -> None:
         from heli_mj.plants.rig import build_model, effective_mismatch
 

@@ -49,6 +49,7 @@ import mujoco
 import numpy as np
 from pydantic.dataclasses import dataclass
 
+from heli_mj.plants.presets import PAPER, RigPreset
 from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj_controllers.validation import STRICT_DATACLASS, bounded, one_line_errors
 
@@ -353,7 +354,7 @@ def build_spec(
     timestep: float | None = None,
     *,
     scene: bool = False,
-    preset: Any = "paper",
+    preset: RigPreset | str = PAPER,
 ) -> mujoco.MjSpec:
     """The rig's ``MjSpec`` for ``params`` and ``mismatch``.
 
@@ -452,7 +453,7 @@ def build_model(
     mismatch: Mismatch = NO_MISMATCH,
     timestep: float | None = None,
     scene: bool = False,
-    preset: Any = "paper",
+    preset: RigPreset | str = PAPER,
 ) -> mujoco.MjModel:
     """The compiled rig; see :func:`build_spec`."""
     return build_spec(params, mismatch, timestep, scene=scene, preset=preset).compile()
