@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
 from pydantic import (
     Field,
@@ -44,6 +44,30 @@ LOOPS = ("auto", "compiled", "plain")
 MAX_DURATION_S = 86_400.0  # a day of simulated time: far beyond any study, far below overflow
 MAX_RATE_DEG_S = 5000.0  # initial rates; the runaway limit is 100 rad/s = 5730 deg/s
 MAX_DELAY_PERIODS = 1000
+
+
+# The bounded numbers of the settings. To a type checker each is a float; pydantic reads
+# the bounds (and the refusal of non-finite numbers) from the annotated type at run time.
+if TYPE_CHECKING:
+    RateFilterHz: TypeAlias = float
+    LimitV: TypeAlias = float
+    SlewVPerS: TypeAlias = float
+    DurationS: TypeAlias = float
+    StepS: TypeAlias = float
+    NoiseRad: TypeAlias = float
+    FilterHz: TypeAlias = float
+    Scale: TypeAlias = float
+    ShiftS: TypeAlias = float
+else:
+    RateFilterHz = bounded(0.0, 1e4, lo_open=True, unit="Hz")
+    LimitV = bounded(0.0, 1e4, lo_open=True, unit="V")
+    SlewVPerS = bounded(0.0, 1e9, lo_open=True, unit="V/s")
+    DurationS = bounded(0.0, MAX_DURATION_S, lo_open=True, unit="s")
+    StepS = bounded(0.0, 1.0, lo_open=True, unit="s")
+    NoiseRad = bounded(0.0, 10.0, unit="rad")
+    FilterHz = bounded(0.0, 1e5, unit="Hz")
+    Scale = bounded(0.0, 1e3)
+    ShiftS = bounded(-3600.0, 3600.0, unit="s")
 
 
 class ConfigError(ValueError):
@@ -73,7 +97,7 @@ class SensorSettings(Model):
     encoder_counts: Annotated[list[int], Field(min_length=3, max_length=3)] = [0, 0, 0]
     """Counts per revolution of the elevation, pitch and travel encoders (0: exact)."""
     rate_source: Literal[RATE_SOURCES] = "true"  # type: ignore[valid-type]
-    rate_filter_hz: bounded(0.0, 1e4, lo_open=True, unit="Hz") = 20.0
+    rate_filter_hz: RateFilterHz = 20.0
     delay_periods: Annotated[int, Field(ge=0, le=MAX_DELAY_PERIODS)] = 0
 
     @field_validator("encoder_counts")
@@ -87,8 +111,8 @@ class SensorSettings(Model):
 class CommandSettings(Model):
     """The command path (:mod:`heli_mj.actuation.command`); ``None``: no limit."""
 
-    limit_V: bounded(0.0, 1e4, lo_open=True, unit="V") | None = None
-    slew_V_per_s: bounded(0.0, 1e9, lo_open=True, unit="V/s") | None = None
+    limit_V: LimitV | None = None
+    slew_V_per_s: SlewVPerS | None = None
     delay_periods: Annotated[int, Field(ge=0, le=MAX_DELAY_PERIODS)] = 0
 
     def command_path(self) -> CommandPath:
@@ -118,24 +142,24 @@ class RunConfig(Model):
     an FMU ``path/controller.fmu`` or a controller in another process ``tcp://HOST:PORT``."""
     controller_params: dict[str, float] = {}
     """Parameters of an FMU controller for this run (FMU parameter name -> value)."""
-    duration: bounded(0.0, MAX_DURATION_S, lo_open=True, unit="s") = 20.0
+    duration: DurationS = 20.0
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
-    dt_control: bounded(0.0, 1.0, lo_open=True, unit="s") = 1e-3
-    dt_plant: bounded(0.0, 1.0, lo_open=True, unit="s") | None = None
+    dt_control: StepS = 1e-3
+    dt_plant: StepS | None = None
     """Plant step; None: analytic 1e-3 (``ANALYTIC_STEP_S``), MuJoCo the MJCF's own
     (``heli_mj.plants.rig.mjcf_timestep``, 5e-4)."""
-    noise_std: bounded(0.0, 10.0, unit="rad") = 0.001
-    filter_hz: bounded(0.0, 1e5, unit="Hz") = 7.0
+    noise_std: NoiseRad = 0.001
+    filter_hz: FilterHz = 7.0
     """Measurement low-pass corner; 0: no filter."""
-    disturbance_scale: bounded(0.0, 1e3) = 1.0
+    disturbance_scale: Scale = 1.0
     x0_deg: Annotated[list[float], Field(min_length=4, max_length=4)] = list(INITIAL_STATE_DEG)
     plant_params: dict[str, float] = {}
     """HeliParams overrides of the rig's nominal parameters for the plant (the controller
     keeps its design)."""
     mismatch: dict[str, float] = {}
     """MuJoCo rig options (heli_mj.plants.rig.Mismatch)."""
-    fault_scale: bounded(0.0, 1e3) = 1.0
-    fault_shift_s: bounded(-3600.0, 3600.0, unit="s") = 0.0
+    fault_scale: Scale = 1.0
+    fault_shift_s: ShiftS = 0.0
     sensor: SensorSettings = SensorSettings()
     command: CommandSettings = CommandSettings()
     loop: Literal[LOOPS] = "auto"  # type: ignore[valid-type]
@@ -270,10 +294,11 @@ class RunConfig(Model):
 
     def sensor_chain(self) -> SensorChain:
         s = self.sensor
+        counts = s.encoder_counts  # three, validated
         return SensorChain(
             noise_std=self.noise_std,
             filter_hz=self.filter_hz,
-            encoder_counts=tuple(s.encoder_counts),
+            encoder_counts=(counts[0], counts[1], counts[2]),
             rate_source=s.rate_source,
             rate_filter_hz=s.rate_filter_hz,
             delay_periods=s.delay_periods,

@@ -10,6 +10,8 @@ mean the same on any machine; the absolute figures do not. Nothing here prints:
 
 from __future__ import annotations
 
+import functools
+import importlib
 import json
 import os
 import subprocess
@@ -119,7 +121,11 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
         with RunLogger(
             tmp / "bench.mcap", metadata=default_metadata(), attachments={}, model=plant.model
         ) as log:
-            simulate(plant, ctrl, sc.faults, x0, duration, on_block=log.write, **kw)
+
+            def write(traj: Any, start: int, stop: int) -> None:
+                log.write(traj, start, stop)
+
+            simulate(plant, ctrl, sc.faults, x0, duration, on_block=write, **kw)
 
     row = Row(
         "MuJoCo closed loop, full-rate MCAP logging",
@@ -267,13 +273,14 @@ def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
     if shutil.which("gcc") is None or not (examples / "fmu" / "build.py").is_file():
         return [Row("toolchain controllers", 0.0, note="skipped: needs gcc and a checkout")]
     sys.path.insert(0, str(examples / "fmu"))
-    try:
-        import build as fmu_build
-        import pid as fmu_pid
+    try:  # the example's own modules (build.py, pid.py), not installed packages
+        fmu_build = importlib.import_module("build")
+        fmu_pid = importlib.import_module("pid")
     finally:
         sys.path.pop(0)
     cfg, plant, _, sc = _case3("mujoco", duration)
-    x0, kw = cfg.x0(), {"loop": "plain"}
+    x0 = cfg.x0()
+    kw: dict[str, Any] = {"loop": "plain"}
     rows = []
 
     simulate(plant, fmu_pid.PID(cfg.dt_control), sc.faults, x0, 0.1, **kw)  # warm up
@@ -445,10 +452,10 @@ def identification(duration: float, repeat: int) -> list[Row]:
     for plant in ("analytic", "mujoco"):
         spec = ModelSpec(plant, "paper")
         simulate(spec, {}, exp)  # build and load once
-        t_roll = _best(lambda spec=spec: simulate(spec, {}, exp), repeat)
+        t_roll = _best(functools.partial(simulate, spec, {}, exp), repeat)
         cfg = RunConfig(plant=plant, duration=duration)
         run_experiment(cfg)
-        t_run = _best(lambda cfg=cfg: run_experiment(cfg), repeat)
+        t_run = _best(functools.partial(run_experiment, cfg), repeat)
         row = Row(
             f"identify rollout, {plant}, {duration:g} s",
             t_roll,

@@ -25,7 +25,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-RL_OPTIONS = {
+RL_OPTIONS: dict[str, Any] = {
     "plant": "mujoco",
     "case": "case1",
     "action_space": "normalized",
@@ -78,7 +78,11 @@ def gymnasium_overhead(steps: int = 4000, repeat: int = 3) -> dict[str, float]:
     import gymnasium
 
     out: dict[str, float] = {}
+    from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
     ip = gymnasium.make("InvertedPendulum-v5").unwrapped
+    if not isinstance(ip, MujocoEnv):  # gymnasium's own MuJoCo environment, always
+        raise TypeError(f"InvertedPendulum-v5 is a {type(ip).__name__}, not a MujocoEnv")
     ip.reset(seed=0)
     start = mujoco.MjData(ip.model)
     mujoco.mj_copyData(start, ip.model, ip.data)

@@ -331,21 +331,25 @@ def _open_log(run: ResolvedRun, out: Path, controller: Any, live: Any = None) ->
     attachments["scenario.toml"] = run.scenario.to_toml()
     from heli_mj.loop.controller import signal_shapes
 
-    kwargs = {
-        "metadata": default_metadata(
-            seed=str(cfg.seed),
-            plant=cfg.plant,
-            case=cfg.case,
-            design=cfg.controller or cfg.design,
-            gains=cfg.gains,
-        ),
-        "attachments": attachments,
-        "model": run.model,
-        "signal_shapes": signal_shapes(controller),
-    }
+    metadata = default_metadata(
+        seed=str(cfg.seed),
+        plant=cfg.plant,
+        case=cfg.case,
+        design=cfg.controller or cfg.design,
+        gains=cfg.gains,
+    )
+    shapes = signal_shapes(controller)
     if live is not None:
-        return live.logger(**kwargs)
-    return RunLogger(out / "run.mcap.partial", **kwargs)
+        return live.logger(
+            metadata=metadata, attachments=attachments, model=run.model, signal_shapes=shapes
+        )
+    return RunLogger(
+        out / "run.mcap.partial",
+        metadata=metadata,
+        attachments=attachments,
+        model=run.model,
+        signal_shapes=shapes,
+    )
 
 
 def _naming(exc: BaseException, path: Path | None) -> BaseException:
