@@ -736,8 +736,8 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             _check_gains(g, design)
     cases = []
     for c in f.cases:
-        from heli_mj.scenario import load_scenario
-        from heli_mj_controllers.faults import BUILTIN, ScenarioError
+        from heli_mj.resolved import resolve_case
+        from heli_mj_controllers.faults import BUILTIN
 
         if c in BUILTIN:
             cases.append(c)
@@ -748,9 +748,9 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
                 f"unknown case {c!r}; expected {', '.join(BUILTIN)} or a scenario .toml file",
             )
         path = (base_dir / c).resolve()
-        try:
-            load_scenario(path)
-        except ScenarioError as exc:
+        try:  # the one parser of scenarios (heli_mj.resolved), as each run will parse it
+            resolve_case(str(path))
+        except ConfigError as exc:
             raise _Bad("cases", str(exc).replace(str(path), c)) from None
         fingerprints[str(path)] = _fingerprint(path)
         cases.append(str(path))
@@ -803,9 +803,12 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         except RigFileError as exc:
             raise _Bad("rig", str(exc)) from None
     elif rig not in RIGS:
-        raise _Bad(
-            "rig", f"unknown rig {rig!r}; expected one of {', '.join(RIGS)} or a rig file (.toml)"
-        )
+        from heli_mj.plants.presets import PresetError, get_preset
+
+        try:  # the one look-up of rigs: its line names the presets
+            get_preset(rig)
+        except PresetError as exc:
+            raise _Bad("rig", str(exc)) from None
     try:
         base_cfg = RunConfig.from_dict(
             {
