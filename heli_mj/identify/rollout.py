@@ -1,7 +1,7 @@
 """The experiment model: recorded voltages replayed open loop through a plant.
 
 A rollout builds the plant of a run (the analytic model or the MuJoCo rig, as the base
-preset, with the candidate ``--set`` values; :func:`heli_mj.jobs.experiment.make_plant`,
+preset, with the candidate ``--set`` values; :func:`heli_mj.resolved.make_plant`,
 the same constructor every run uses), starts it at rest at the first measured angles
 (:func:`start_angles`: the experiment must start at rest, ``docs/identify.md``), and steps it one sample period at a time with the recorded
 voltages held (zero-order hold: the plant's own period function, which saturates them as
@@ -99,7 +99,7 @@ def run_config(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float
 def check_buildable(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float) -> None:
     """:class:`IdentifyError` (the plant's own line) if the start cannot be built."""
     from heli_mj.identify.errors import IdentifyError
-    from heli_mj.jobs.experiment import make_plant
+    from heli_mj.resolved import make_plant
     from heli_mj.settings import ConfigError
 
     try:
@@ -113,7 +113,7 @@ def simulate(
     spec: ModelSpec, settings: dict[str, dict[str, float]], exp: ExperimentData
 ) -> np.ndarray:
     """The plant's [elevation, pitch, travel] at each sample of ``exp``, rad, (n, 3)."""
-    from heli_mj.jobs.experiment import make_plant
+    from heli_mj.resolved import make_plant
     from heli_mj.settings import ConfigError
 
     try:

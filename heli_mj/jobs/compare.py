@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from heli_mj.jobs.experiment import RunConfig, resolve_case, resolve_gains, run_experiment  # noqa: E402
+from heli_mj.jobs.experiment import RunConfig, resolve_run, run_experiment  # noqa: E402
 from heli_mj.records.files import atomic_file, atomic_write  # noqa: E402
 from heli_mj.records.trajectory import Trajectory  # noqa: E402
 
@@ -120,10 +120,7 @@ def compare_plants(
     """
     from heli_mj.records.folders import claim_folder
 
-    mj_cfg = cfg.replace(plant="mujoco")
-    an_cfg = mj_cfg.reference()
-    resolve_case(cfg.case, cfg)
-    gains = resolve_gains(cfg.gains, cfg.design) if cfg.controller is None else None
+    mj_run = resolve_run(cfg.replace(plant="mujoco"))  # both runs share its resolution
     stop = stop_requested or (lambda: False)
     out = Path(out)
     with claim_folder(out, "compare"):
@@ -131,10 +128,10 @@ def compare_plants(
             prepare()
         if stop():
             return None
-        mj = run_experiment(mj_cfg, gains=gains, stop_requested=stop)
+        mj = run_experiment(mj_run, stop_requested=stop)
         if mj.trajectory.interrupted or stop():
             return None
-        an = run_experiment(an_cfg, gains=gains, stop_requested=stop)
+        an = run_experiment(mj_run.reference(), stop_requested=stop)
         if an.trajectory.interrupted or stop():
             return None
         return _write_comparison(cfg, out, mj, an)
