@@ -51,13 +51,12 @@ def counts(monkeypatch):
 def test_one_mujoco_run_parses_its_scenario_once_and_looks_its_rig_up_once(tmp_path, counts):
     """1 and 1: the command line's RunConfig looks the rig up when it is validated (the
     pose is checked against the rig's stops), and setup parses the scenario when it
-    resolves the run; the MCAP, the simulation, the plots and the overlay's analytic run
-    (a ``.replace()`` of the same rig) take both from the resolved run."""
+    resolves the run; the MCAP, the simulation, the plots, the overlay's analytic run
+    (a ``.replace()`` of the same rig) and the video take both from the resolved run."""
     out = tmp_path / "run"
-    argv = ["run", "--plant", "mujoco", "--duration", "0.2", "--no-video", "--out", str(out)]
-    assert main(argv) == 0
-    assert (out / "overlay_mujoco_vs_analytic.png").is_file()  # the overlay ran too
-    assert (out / "run.mcap").is_file()
+    assert main(["run", "--plant", "mujoco", "--duration", "0.2", "--out", str(out)]) == 0
+    for name in ("run.mcap", "angles.png", "overlay_mujoco_vs_analytic.png", "video.mp4"):
+        assert (out / name).is_file(), name  # every phase ran
     assert counts == {"scenario": 1, "rig": 1}
 
 
