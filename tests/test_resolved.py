@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import sys
 from collections import Counter
+from pathlib import Path
 
 import pytest
 
@@ -48,13 +49,21 @@ def counts(monkeypatch):
     return seen
 
 
-def test_one_mujoco_run_parses_its_scenario_once_and_looks_its_rig_up_once(tmp_path, counts):
+RIG_FILE = Path(__file__).resolve().parents[1] / "examples" / "rigs" / "trento.toml"
+
+
+@pytest.mark.parametrize(
+    "rig", [[], ["--rig", str(RIG_FILE), "--gains", "corrected-trento"]], ids=["paper", "file"]
+)
+def test_one_mujoco_run_parses_its_scenario_once_and_looks_its_rig_up_once(tmp_path, counts, rig):
     """1 and 1: the command line's RunConfig looks the rig up when it is validated (the
     pose is checked against the rig's stops), and setup parses the scenario when it
     resolves the run; the MCAP, the simulation, the plots, the overlay's analytic run
-    (a ``.replace()`` of the same rig) and the video take both from the resolved run."""
+    (a ``.replace()`` of the same rig) and the video take both from the resolved run. A
+    rig file is read once too (its flattened copy for ``rig.toml`` is a record of its
+    text, not a look-up)."""
     out = tmp_path / "run"
-    assert main(["run", "--plant", "mujoco", "--duration", "0.2", "--out", str(out)]) == 0
+    assert main(["run", "--plant", "mujoco", *rig, "--duration", "0.2", "--out", str(out)]) == 0
     for name in ("run.mcap", "angles.png", "overlay_mujoco_vs_analytic.png", "video.mp4"):
         assert (out / name).is_file(), name  # every phase ran
     assert counts == {"scenario": 1, "rig": 1}
