@@ -30,7 +30,9 @@ import numpy as np
 
 from heli_mj.identify.data import ExperimentData
 from heli_mj.plants.analytic import analytic_period
+from heli_mj.plants.base import ANALYTIC_STEP_S
 from heli_mj.plants.mujoco_rig import mujoco_period
+from heli_mj.plants.rig import mjcf_timestep
 from heli_mj_controllers._jit import stage
 
 #: The longest start of an experiment averaged for the initial angles, s.
@@ -39,8 +41,9 @@ START_WINDOW_S = 0.1
 START_DV = 1e-3
 #: A rate beyond this, rad/s, ends a replay as diverged.
 RATE_LIMIT = 1e3
-#: Plant steps: the analytic plant at most 1 ms, MuJoCo at most 0.5 ms (the run defaults).
-MAX_STEP = {"analytic": 1e-3, "mujoco": 5e-4}
+#: Plant steps: the analytic plant at most 1 ms, MuJoCo at most 0.5 ms (the run defaults,
+#: from their one source each).
+MAX_STEP = {"analytic": ANALYTIC_STEP_S, "mujoco": mjcf_timestep()}
 
 
 @dataclass(frozen=True)
