@@ -31,7 +31,7 @@ from pydantic import (
 )
 
 from heli_mj.actuation.command import CommandPath
-from heli_mj.plants.base import ANALYTIC_STEP_S, steps_per_period
+from heli_mj.plants.base import ANALYTIC_STEP_S, largest_step, steps_per_period
 from heli_mj.plants.presets import RIGS, RigPreset, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
 from heli_mj_controllers.designs import DESIGNS
@@ -82,7 +82,7 @@ def takes_mismatch(plant: str) -> bool:
 
 def analytic_step(dt_control: float, nominal: float = ANALYTIC_STEP_S) -> float:
     """The largest RK4 step <= ``nominal`` that divides the control period."""
-    return dt_control / math.ceil(dt_control / nominal - 1e-9)
+    return largest_step(dt_control, nominal)
 
 
 def _counts(value: int) -> int:

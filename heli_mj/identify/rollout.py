@@ -30,7 +30,7 @@ import numpy as np
 
 from heli_mj.identify.data import ExperimentData
 from heli_mj.plants.analytic import analytic_period
-from heli_mj.plants.base import ANALYTIC_STEP_S
+from heli_mj.plants.base import ANALYTIC_STEP_S, largest_step
 from heli_mj.plants.mujoco_rig import mujoco_period
 from heli_mj.plants.rig import mjcf_timestep
 from heli_mj_controllers._jit import stage
@@ -58,7 +58,7 @@ class ModelSpec:
 
 def plant_step(plant: str, dt: float) -> float:
     """The plant's step for a sample period ``dt``: a whole fraction of it."""
-    return dt / math.ceil(dt / MAX_STEP[plant] - 1e-9)
+    return largest_step(dt, MAX_STEP[plant])
 
 
 def start_angles(exp: ExperimentData) -> np.ndarray:

@@ -28,6 +28,11 @@ from heli_mj_controllers._jit import jit
 ANALYTIC_STEP_S = 1e-3
 
 
+def largest_step(period: float, at_most: float) -> float:
+    """The largest step <= ``at_most`` that divides ``period`` into whole steps (s)."""
+    return period / math.ceil(period / at_most - 1e-9)
+
+
 def steps_per_period(period: float, step: float, what: str = "plant") -> int:
     """The whole number of plant steps of ``step`` s in a control period of ``period`` s:
     the one rule of step consistency (settings, both plants); ``ValueError`` naming both
