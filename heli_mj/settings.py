@@ -19,14 +19,22 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    Field,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from heli_mj.actuation.command import CommandPath
 from heli_mj.errors import InputError
 from heli_mj.loop.modes import LOOPS, LoopMode
-from heli_mj.plants.presets import RIGS, get_preset
+from heli_mj.plants.base import ANALYTIC_STEP_S, largest_step, steps_per_period
+from heli_mj.plants.presets import RIGS, RigPreset, get_preset
 from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
 from heli_mj_controllers.designs import DESIGNS
 from heli_mj_controllers.params import INITIAL_STATE_DEG, HeliParams
@@ -39,13 +47,43 @@ MAX_RATE_DEG_S = 5000.0  # initial rates; the runaway limit is 100 rad/s = 5730 
 MAX_DELAY_PERIODS = 1000
 
 
+# The bounded numbers of the settings. To a type checker each is a float; pydantic reads
+# the bounds (and the refusal of non-finite numbers) from the annotated type at run time.
+if TYPE_CHECKING:
+    RateFilterHz: TypeAlias = float
+    LimitV: TypeAlias = float
+    SlewVPerS: TypeAlias = float
+    DurationS: TypeAlias = float
+    StepS: TypeAlias = float
+    NoiseRad: TypeAlias = float
+    FilterHz: TypeAlias = float
+    Scale: TypeAlias = float
+    ShiftS: TypeAlias = float
+else:
+    RateFilterHz = bounded(0.0, 1e4, lo_open=True, unit="Hz")
+    LimitV = bounded(0.0, 1e4, lo_open=True, unit="V")
+    SlewVPerS = bounded(0.0, 1e9, lo_open=True, unit="V/s")
+    DurationS = bounded(0.0, MAX_DURATION_S, lo_open=True, unit="s")
+    StepS = bounded(0.0, 1.0, lo_open=True, unit="s")
+    NoiseRad = bounded(0.0, 10.0, unit="rad")
+    FilterHz = bounded(0.0, 1e5, unit="Hz")
+    Scale = bounded(0.0, 1e3)
+    ShiftS = bounded(-3600.0, 3600.0, unit="s")
+
+
 class ConfigError(ValueError, InputError):
     """A run configuration that cannot run (one-line message)."""
 
 
-def analytic_step(dt_control: float, nominal: float = 1e-3) -> float:
+def takes_mismatch(plant: str) -> bool:
+    """Whether ``plant`` takes MuJoCo mismatch options (the analytic model has none): the
+    one rule, which :class:`RunConfig` applies and the CLI's ``--set`` words its own way."""
+    return plant == "mujoco"
+
+
+def analytic_step(dt_control: float, nominal: float = ANALYTIC_STEP_S) -> float:
     """The largest RK4 step <= ``nominal`` that divides the control period."""
-    return dt_control / math.ceil(dt_control / nominal - 1e-9)
+    return largest_step(dt_control, nominal)
 
 
 def _counts(value: int) -> int:
@@ -60,7 +98,7 @@ class SensorSettings(Model):
     encoder_counts: Annotated[list[int], Field(min_length=3, max_length=3)] = [0, 0, 0]
     """Counts per revolution of the elevation, pitch and travel encoders (0: exact)."""
     rate_source: Literal[RATE_SOURCES] = "true"  # type: ignore[valid-type]
-    rate_filter_hz: bounded(0.0, 1e4, lo_open=True, unit="Hz") = 20.0
+    rate_filter_hz: RateFilterHz = 20.0
     delay_periods: Annotated[int, Field(ge=0, le=MAX_DELAY_PERIODS)] = 0
 
     @field_validator("encoder_counts")
@@ -74,8 +112,8 @@ class SensorSettings(Model):
 class CommandSettings(Model):
     """The command path (:mod:`heli_mj.actuation.command`); ``None``: no limit."""
 
-    limit_V: bounded(0.0, 1e4, lo_open=True, unit="V") | None = None
-    slew_V_per_s: bounded(0.0, 1e9, lo_open=True, unit="V/s") | None = None
+    limit_V: LimitV | None = None
+    slew_V_per_s: SlewVPerS | None = None
     delay_periods: Annotated[int, Field(ge=0, le=MAX_DELAY_PERIODS)] = 0
 
     def command_path(self) -> CommandPath:
@@ -105,27 +143,30 @@ class RunConfig(Model):
     an FMU ``path/controller.fmu`` or a controller in another process ``tcp://HOST:PORT``."""
     controller_params: dict[str, float] = {}
     """Parameters of an FMU controller for this run (FMU parameter name -> value)."""
-    duration: bounded(0.0, MAX_DURATION_S, lo_open=True, unit="s") = 20.0
+    duration: DurationS = 20.0
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
-    dt_control: bounded(0.0, 1.0, lo_open=True, unit="s") = 1e-3
-    dt_plant: bounded(0.0, 1.0, lo_open=True, unit="s") | None = None
-    """Plant step; None: analytic 1e-3, MuJoCo the model's 5e-4."""
-    noise_std: bounded(0.0, 10.0, unit="rad") = 0.001
-    filter_hz: bounded(0.0, 1e5, unit="Hz") = 7.0
+    dt_control: StepS = 1e-3
+    dt_plant: StepS | None = None
+    """Plant step; None: analytic 1e-3 (``ANALYTIC_STEP_S``), MuJoCo the MJCF's own
+    (``heli_mj.plants.rig.mjcf_timestep``, 5e-4)."""
+    noise_std: NoiseRad = 0.001
+    filter_hz: FilterHz = 7.0
     """Measurement low-pass corner; 0: no filter."""
-    disturbance_scale: bounded(0.0, 1e3) = 1.0
+    disturbance_scale: Scale = 1.0
     x0_deg: Annotated[list[float], Field(min_length=4, max_length=4)] = list(INITIAL_STATE_DEG)
     plant_params: dict[str, float] = {}
     """HeliParams overrides of the rig's nominal parameters for the plant (the controller
     keeps its design)."""
     mismatch: dict[str, float] = {}
     """MuJoCo rig options (heli_mj.plants.rig.Mismatch)."""
-    fault_scale: bounded(0.0, 1e3) = 1.0
-    fault_shift_s: bounded(-3600.0, 3600.0, unit="s") = 0.0
+    fault_scale: Scale = 1.0
+    fault_shift_s: ShiftS = 0.0
     sensor: SensorSettings = SensorSettings()
     command: CommandSettings = CommandSettings()
     loop: LoopMode = "auto"
     """How the loop runs: auto (compiled when the controller has a kernel), compiled, plain."""
+    _preset: RigPreset | None = PrivateAttr(default=None)
+    """The rig, looked up once on validation (and handed on by :meth:`replace`)."""
 
     @field_validator("x0_deg", mode="before")
     @classmethod
@@ -152,9 +193,14 @@ class RunConfig(Model):
 
     @field_validator("rig")
     @classmethod
-    def _rig(cls, rig: str) -> str:
+    def _rig(cls, rig: str, info: ValidationInfo) -> str:
+        known = info.context.get("preset") if isinstance(info.context, dict) else None
+        if known is not None and known[0] == rig:
+            return rig  # :meth:`replace` of the same rig: already looked up
         if rig not in RIGS:
-            get_preset(rig)  # a rig file that reads, else one line naming it
+            preset = get_preset(rig)  # a rig file that reads, else one line naming it
+            if isinstance(info.context, dict):
+                info.context["preset"] = (rig, preset)
         return rig
 
     @field_validator("controller")
@@ -179,15 +225,17 @@ class RunConfig(Model):
         return spec
 
     @model_validator(mode="after")
-    def _consistent(self) -> RunConfig:
+    def _consistent(self, info: ValidationInfo) -> RunConfig:
         if self.controller_params and not (self.controller or "").lower().endswith(".fmu"):
             raise ValueError(
                 "controller_params: parameters are for an FMU controller "
                 "(controller = path/to/controller.fmu)"
             )
-        if self.mismatch and self.plant != "mujoco":
+        if self.mismatch and not takes_mismatch(self.plant):
             raise ValueError("mismatch: options need plant = mujoco (the analytic model has none)")
-        params = self.plant_heli_params()
+        known = info.context.get("preset") if isinstance(info.context, dict) else None
+        self._preset = known[1] if known is not None and known[0] == self.rig else None
+        params = self.plant_heli_params()  # looks the rig up, unless already looked up
         if self.plant == "mujoco":
             from heli_mj.plants.rig import Mismatch
 
@@ -208,23 +256,37 @@ class RunConfig(Model):
                 f"duration: {self.duration} s is shorter than one control period "
                 f"({self.dt_control} s)"
             )
-        step = self.dt_plant or (1e-3 if self.plant == "analytic" else 5e-4)
-        ratio = self.dt_control / step
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(
-                f"dt_control: control period {self.dt_control} s must be a whole "
-                f"number of plant steps of {step} s"
-            )
+        try:
+            steps_per_period(self.dt_control, self.plant_step())
+        except ValueError as exc:
+            raise ValueError(f"dt_control: {exc}") from None
         return self
 
     # -- derived ---------------------------------------------------------------
 
+    def rig_preset(self) -> RigPreset:
+        """The rig (a preset or a rig file's), looked up once: on validation."""
+        if self._preset is None:
+            self._preset = get_preset(self.rig)
+        return self._preset
+
     def plant_heli_params(self) -> HeliParams:
         """The plant's parameters: the rig's nominal ones with ``plant_params``."""
         try:
-            return get_preset(self.rig).plant_params(self.plant_params)
+            return self.rig_preset().plant_params(self.plant_params)
         except ValueError as exc:
             raise ValueError(f"plant_params: {exc}") from None
+
+    def plant_step(self) -> float:
+        """The plant's step (s): ``dt_plant``, else the plant's own default (the analytic
+        plant's ``ANALYTIC_STEP_S``, the MJCF's timestep)."""
+        if self.dt_plant is not None:
+            return self.dt_plant
+        if self.plant == "analytic":
+            return ANALYTIC_STEP_S
+        from heli_mj.plants.rig import mjcf_timestep
+
+        return mjcf_timestep()
 
     def x0(self) -> Any:
         import numpy as np
@@ -233,10 +295,11 @@ class RunConfig(Model):
 
     def sensor_chain(self) -> SensorChain:
         s = self.sensor
+        counts = s.encoder_counts  # three, validated
         return SensorChain(
             noise_std=self.noise_std,
             filter_hz=self.filter_hz,
-            encoder_counts=tuple(s.encoder_counts),
+            encoder_counts=(counts[0], counts[1], counts[2]),
             rate_source=s.rate_source,
             rate_filter_hz=s.rate_filter_hz,
             delay_periods=s.delay_periods,
@@ -246,8 +309,9 @@ class RunConfig(Model):
         return self.command.command_path()
 
     def replace(self, **changes: Any) -> RunConfig:
-        """A validated copy with some settings changed."""
-        return RunConfig.from_dict({**self.to_dict(), **changes})
+        """A validated copy with some settings changed (the same rig is not looked up again)."""
+        context = {"preset": (self.rig, self._preset)} if self._preset is not None else None
+        return RunConfig.from_dict({**self.to_dict(), **changes}, context=context)
 
     def reference(self) -> RunConfig:
         """The same run on the analytic model (for overlays and ``heli-mj compare``)."""
@@ -259,12 +323,15 @@ class RunConfig(Model):
         return self.model_dump(mode="json")
 
     @classmethod
-    def from_dict(cls, d: Any, source: str = "config") -> RunConfig:
-        """Validate plain data; :class:`ConfigError` (one line naming ``source``) if bad."""
+    def from_dict(
+        cls, d: Any, source: str = "config", context: dict[str, Any] | None = None
+    ) -> RunConfig:
+        """Validate plain data; :class:`ConfigError` (one line naming ``source``) if bad.
+        ``context`` (:meth:`replace`): ``{"preset": (rig, preset)}``, a rig already looked up."""
         if not isinstance(d, dict):
             raise ConfigError(f"{source}: expected a table of settings")
         try:
-            return cls.model_validate(d)
+            return cls.model_validate(d, context=dict(context or {}))
         except ValidationError as exc:
             raise ConfigError(one_line(exc, source, cls)) from None
 
@@ -295,4 +362,5 @@ __all__ = [
     "SensorSettings",
     "analytic_step",
     "label",
+    "takes_mismatch",
 ]

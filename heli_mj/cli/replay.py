@@ -13,13 +13,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from heli_mj.settings import RunConfig
+    from heli_mj.resolved import ResolvedRun
 
 
-def load_config_file(path: Path) -> RunConfig:
-    """A RunConfig from JSON: a study's ``replay/<run_id>.json`` (a bare RunConfig) or a
+def load_config_file(path: Path) -> ResolvedRun:
+    """A run from JSON: a study's ``replay/<run_id>.json`` (a bare RunConfig) or a
     run's ``config.json``, whose ``replay`` block points at the ``scenario.toml`` and
-    ``gains.json`` written beside it (paths are taken relative to the file)."""
+    ``gains.json`` written beside it (paths are taken relative to the file); the run comes
+    back resolved (:class:`heli_mj.resolved.ResolvedRun`, its scenario parsed)."""
     from heli_mj.settings import ConfigError, RunConfig
     from heli_mj_controllers.tomlfile import read_json
 
@@ -49,13 +50,12 @@ def load_config_file(path: Path) -> RunConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"--config: {path} does not hold a run configuration")
     cfg = RunConfig.from_dict(data, f"--config {path}")
-    from heli_mj.jobs.experiment import resolve_case
+    from heli_mj.resolved import resolve_run
 
-    try:  # the scenario it names, scaled and shifted as it says, exists
-        resolve_case(cfg.case, cfg)
+    try:  # the scenario it names, scaled and shifted as it says, exists: the run's one parse
+        return resolve_run(cfg, with_gains=False)
     except ConfigError as exc:
         raise ConfigError(f"--config {path}: {exc}") from None
-    return cfg
 
 
 def _check_controller_file(config: Path, file: Path, recorded: Any) -> None:

@@ -21,8 +21,10 @@ def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
     if args.list_settings:
         return list_settings(args.rig)
     from heli_mj.jobs.run import record_run
+    from heli_mj.resolved import ResolvedRun
 
-    cfg = load_config_file(args.config) if args.config else config_from_args(args)
+    run = load_config_file(args.config) if args.config else config_from_args(args)
+    cfg = run.config if isinstance(run, ResolvedRun) else run  # a --config run comes resolved
     out = args.out or default_out(cfg)
     if interrupt():
         print(
@@ -35,7 +37,7 @@ def cmd_run(args: argparse.Namespace, interrupt: Interrupt) -> int:
     bars = PhaseBars(f"{cfg.plant} {cfg.case}")
     try:
         result = record_run(
-            cfg,
+            run,
             out,
             video=not args.no_video,
             mcap=not args.no_mcap,

@@ -1,7 +1,7 @@
 """The experiment model: recorded voltages replayed open loop through a plant.
 
 A rollout builds the plant of a run (the analytic model or the MuJoCo rig, as the base
-preset, with the candidate ``--set`` values; :func:`heli_mj.jobs.experiment.make_plant`,
+preset, with the candidate ``--set`` values; :func:`heli_mj.resolved.make_plant`,
 the same constructor every run uses), starts it at rest at the first measured angles
 (:func:`start_angles`: the experiment must start at rest, ``docs/identify.md``), and steps it one sample period at a time with the recorded
 voltages held (zero-order hold: the plant's own period function, which saturates them as
@@ -30,8 +30,9 @@ import numpy as np
 
 from heli_mj.identify.data import ExperimentData
 from heli_mj.plants.analytic import analytic_period
-from heli_mj.plants.base import Plant
+from heli_mj.plants.base import ANALYTIC_STEP_S, Plant, largest_step
 from heli_mj.plants.mujoco_rig import mujoco_period
+from heli_mj.plants.rig import mjcf_timestep
 from heli_mj_controllers._jit import stage
 
 #: The longest start of an experiment averaged for the initial angles, s.
@@ -40,8 +41,9 @@ START_WINDOW_S = 0.1
 START_DV = 1e-3
 #: A rate beyond this, rad/s, ends a replay as diverged.
 RATE_LIMIT = 1e3
-#: Plant steps: the analytic plant at most 1 ms, MuJoCo at most 0.5 ms (the run defaults).
-MAX_STEP = {"analytic": 1e-3, "mujoco": 5e-4}
+#: Plant steps: the analytic plant at most 1 ms, MuJoCo at most 0.5 ms (the run defaults,
+#: from their one source each).
+MAX_STEP = {"analytic": ANALYTIC_STEP_S, "mujoco": mjcf_timestep()}
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class ModelSpec:
 
 def plant_step(plant: str, dt: float) -> float:
     """The plant's step for a sample period ``dt``: a whole fraction of it."""
-    return dt / math.ceil(dt / MAX_STEP[plant] - 1e-9)
+    return largest_step(dt, MAX_STEP[plant])
 
 
 def start_angles(exp: ExperimentData) -> np.ndarray:
@@ -100,7 +102,7 @@ def run_config(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float
 def check_buildable(spec: ModelSpec, settings: dict[str, dict[str, float]], dt: float) -> None:
     """:class:`IdentifyError` (the plant's own line) if the start cannot be built."""
     from heli_mj.identify.errors import IdentifyError
-    from heli_mj.jobs.experiment import make_plant
+    from heli_mj.resolved import make_plant
     from heli_mj.settings import ConfigError
 
     try:
@@ -114,7 +116,7 @@ def simulate(
     spec: ModelSpec, settings: dict[str, dict[str, float]], exp: ExperimentData
 ) -> np.ndarray:
     """The plant's [elevation, pitch, travel] at each sample of ``exp``, rad, (n, 3)."""
-    from heli_mj.jobs.experiment import make_plant
+    from heli_mj.resolved import make_plant
     from heli_mj.settings import ConfigError
 
     try:

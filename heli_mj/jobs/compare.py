@@ -16,7 +16,11 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from heli_mj.jobs.experiment import RunConfig, resolve_case, resolve_gains, run_experiment
+from heli_mj.jobs.experiment import (
+    RunConfig,
+    resolve_run,
+    run_experiment,
+)
 from heli_mj.records.figures import pyplot
 from heli_mj.records.files import atomic_file, atomic_write
 from heli_mj.records.trajectory import Trajectory
@@ -128,10 +132,7 @@ def compare_plants(
     """
     from heli_mj.records.folders import claim_folder
 
-    mj_cfg = cfg.replace(plant="mujoco")
-    an_cfg = mj_cfg.reference()
-    resolve_case(cfg.case, cfg)
-    gains = resolve_gains(cfg.gains, cfg.design) if cfg.controller is None else None
+    mj_run = resolve_run(cfg.replace(plant="mujoco"))  # both runs share its resolution
     stop = stop_requested or (lambda: False)
     out = Path(out)
     with claim_folder(out, "compare"):
@@ -139,10 +140,10 @@ def compare_plants(
             prepare()
         if stop():
             return None
-        mj = run_experiment(mj_cfg, gains=gains, stop_requested=stop)
+        mj = run_experiment(mj_run, stop_requested=stop)
         if mj.trajectory.interrupted or stop():
             return None
-        an = run_experiment(an_cfg, gains=gains, stop_requested=stop)
+        an = run_experiment(mj_run.reference(), stop_requested=stop)
         if an.trajectory.interrupted or stop():
             return None
         return _write_comparison(cfg, out, mj, an)

@@ -41,7 +41,9 @@ from heli_mj.plants.base import (
     divergence_code,
     divergence_reason,
     full_state,
+    steps_per_period,
 )
+from heli_mj.plants.presets import PAPER, RigPreset
 from heli_mj_controllers._jit import disabled as jit_disabled
 from heli_mj_controllers._jit import jit
 from heli_mj_controllers.model import disturbance_torques
@@ -249,7 +251,7 @@ class MujocoPlant:
         timestep: float | None = None,
         disturbance_scale: float = 1.0,
         model: mujoco.MjModel | None = None,
-        preset: Any = "paper",
+        preset: RigPreset | str = PAPER,
     ) -> None:
         from heli_mj.plants.rig import build_model, effective_mismatch
 
@@ -260,14 +262,10 @@ class MujocoPlant:
         self.data = mujoco.MjData(model)
         self.params = params
         h = float(model.opt.timestep)
-        substeps = dt_control / h
-        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
-            raise ValueError(
-                f"control period {dt_control} s must be a whole number of physics steps of {h} s"
-            )
+        substeps = steps_per_period(dt_control, h, "physics")
         self.dt_control = float(dt_control)
         self.h = h
-        self.substeps = int(round(substeps))
+        self.substeps = substeps
         self.disturbance_scale = float(disturbance_scale)
         j = {name: model.joint(name) for name in ("travel", "elevation", "pitch")}
         self.qadr = {name: int(jt.qposadr[0]) for name, jt in j.items()}
