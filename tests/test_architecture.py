@@ -150,21 +150,9 @@ def _package(module: str) -> str:
     return module if parts[0] == "heli_mj" else parts[0]
 
 
-#: Package circles that other parts of issue 20 end (each with what ends it); this list
-#: only shrinks.
-PENDING_PACKAGE_CIRCLES = {
-    # heli_mj.envs.core's domain randomisation uses the study's variable catalogue
-    # (jobs/study/spec.py: parse_variables, apply_values), which the study part of
-    # issue 20 splits into its own module; it moves below jobs then.
-    frozenset({"heli_mj.envs", "heli_mj.jobs"}),
-    # heli_mj.identify runs its fits on the study executors (jobs/study/executors.py:
-    # submit_call, _make_executor) while jobs/bench.py times identify's rollout.
-    frozenset({"heli_mj.identify", "heli_mj.jobs"}),
-    # heli_mj.records.folders derives FolderError from heli_mj.settings.ConfigError while
-    # settings checks a controller spec with heli_mj.loop, which records trajectories:
-    # the one exception base of issue 20 (its own module) ends it.
-    frozenset({"heli_mj.records", "heli_mj.settings"}),
-}
+#: Package circles still to end (each with what ends it); this list only shrinks. Empty:
+#: heli_mj has none.
+PENDING_PACKAGE_CIRCLES: set[frozenset[str]] = set()
 
 
 def test_no_package_circles():

@@ -66,7 +66,7 @@ def cmd_lab(args: argparse.Namespace, interrupt: Interrupt) -> int:
 
 
 def cmd_bench(args: argparse.Namespace, interrupt: Interrupt) -> int:
-    from heli_mj.jobs.bench import run_bench
+    from heli_mj.bench import run_bench
 
     prepare_loop(interrupt)
     report = run_bench(

@@ -12,7 +12,8 @@ first, and holds the claim for its whole life. The rule is the same for all:
   commands started together on one folder cannot both write; the second is refused
   with one line.
 
-A refusal is bad input (:class:`FolderError`, a ``ConfigError``: exit 2) and writes
+A refusal is bad input (:class:`FolderError`, an ``InputError`` and a ``ValueError``, as a
+``ConfigError`` is: exit 2) and writes
 nothing into the folder (a lock file it had to create is removed again).
 """
 
@@ -27,8 +28,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import IO
 
+from heli_mj.errors import InputError
 from heli_mj.records.files import atomic_write
-from heli_mj.settings import ConfigError
 
 #: The marker a command leaves in a folder it made: ``{"command": NAME}``.
 MARKER = ".heli-mj.json"
@@ -38,7 +39,7 @@ LOCK = ".heli-mj.lock"
 LEGACY_LOCK = ".lock"
 
 
-class FolderError(ConfigError):
+class FolderError(ValueError, InputError):
     """An output folder that this command may not write into (one line)."""
 
 

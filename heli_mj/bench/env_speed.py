@@ -13,7 +13,7 @@ bench reads compare measurements taken minutes apart on the same machine:
 - :func:`vector_rates`: physics steps per second of the native vector environment of
   ``n`` rigs, of ``SyncVectorEnv`` over ``n`` single ones, and of bare ``mj_step``.
 
-Nothing here prints; :mod:`heli_mj.jobs.bench` turns the figures into rows.
+Nothing here prints; :mod:`heli_mj.bench` turns the figures into rows.
 """
 
 from __future__ import annotations

@@ -207,7 +207,7 @@ def _user_controller(cfg: Any) -> Any:
 def environments(duration: float, bare: Row) -> list[Row]:
     """The environments against Gymnasium's InvertedPendulum-v5 and dm_control's cartpole."""
     try:
-        from heli_mj.jobs import env_speed as speed
+        from heli_mj.bench import env_speed as speed
     except ImportError:
         return []
     quick = duration < 10
