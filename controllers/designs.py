@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -46,7 +47,9 @@ from heli_mj_controllers.nuio import NUIO, nuio_estimate, nuio_update
 from heli_mj_controllers.params import NOMINAL, HeliParams
 from heli_mj_controllers.smc import eta_update, smc_law
 
-DESIGNS = ("nominal", "separated", "integrated")
+DesignName = Literal["nominal", "separated", "integrated"]
+"""A design's name (the paper's three, Sec. 5)."""
+DESIGNS: tuple[DesignName, ...] = get_args(DesignName)
 
 # Offsets in the packed constants of ftc_tick.
 C_PHI, C_GAM, C_G, C_N, C_L, C_H, C_KX, C_N1 = 0, 36, 72, 84, 120, 144, 168, 176

@@ -40,7 +40,7 @@ import numpy as np
 import tomli_w
 from pydantic import AfterValidator, Field, ValidationError, ValidationInfo, field_validator
 
-from heli_mj.sensing.chain import CHANNELS
+from heli_mj.sensing.chain import CHANNELS, ChannelName
 from heli_mj.sensing.faults import KINDS as SENSOR_KINDS
 from heli_mj.sensing.faults import TABLE_COLUMNS
 from heli_mj.tasks.reference import AXES, Reference, builtin_profile, builtin_profiles
@@ -74,7 +74,7 @@ def _end(x: float) -> float:
 
 
 class _SensorEntry(Model):
-    channel: Literal[CHANNELS]  # type: ignore[valid-type]
+    channel: ChannelName
     onset: Annotated[float, FINITE, AfterValidator(_onset)] = 0.0
     end: Annotated[float, Field(allow_inf_nan=True), AfterValidator(_end)] = math.inf
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias, get_args
 
 from pydantic import (
     Field,
@@ -35,12 +35,14 @@ from heli_mj.errors import InputError
 from heli_mj.loop.modes import LOOPS, LoopMode
 from heli_mj.plants.base import ANALYTIC_STEP_S, largest_step, steps_per_period
 from heli_mj.plants.presets import RIGS, RigPreset, get_preset
-from heli_mj.sensing.chain import RATE_SOURCES, SensorChain
-from heli_mj_controllers.designs import DESIGNS
+from heli_mj.sensing.chain import RateSource, SensorChain
+from heli_mj_controllers.designs import DesignName
 from heli_mj_controllers.params import INITIAL_STATE_DEG, HeliParams
 from heli_mj_controllers.validation import Model, NonNegative, bounded, one_line
 
-PLANTS = ("analytic", "mujoco")
+PlantName = Literal["analytic", "mujoco"]
+"""The two plants: eq. (1) with travel, or the MuJoCo rig."""
+PLANTS: tuple[PlantName, ...] = get_args(PlantName)
 GAIN_SOURCES = ("paper", "corrected", "corrected-quanser", "corrected-trento")
 MAX_DURATION_S = 86_400.0  # a day of simulated time: far beyond any study, far below overflow
 MAX_RATE_DEG_S = 5000.0  # initial rates; the runaway limit is 100 rad/s = 5730 deg/s
@@ -97,7 +99,7 @@ class SensorSettings(Model):
 
     encoder_counts: Annotated[list[int], Field(min_length=3, max_length=3)] = [0, 0, 0]
     """Counts per revolution of the elevation, pitch and travel encoders (0: exact)."""
-    rate_source: Literal[RATE_SOURCES] = "true"  # type: ignore[valid-type]
+    rate_source: RateSource = "true"
     rate_filter_hz: RateFilterHz = 20.0
     delay_periods: Annotated[int, Field(ge=0, le=MAX_DELAY_PERIODS)] = 0
 
@@ -127,14 +129,14 @@ class CommandSettings(Model):
 class RunConfig(Model):
     """A fully resolved run (see the module docstring); JSON round-trips."""
 
-    plant: Literal[PLANTS] = "analytic"  # type: ignore[valid-type]
+    plant: PlantName = "analytic"
     rig: Annotated[str, Field(min_length=1)] = "paper"
     """The rig both plants are built as: a preset (``paper``: Table 2, ``quanser``: its
     published figures, ``trento``: the identified benchmark rig) or a rig file (.toml,
     docs/rigs.md); ``plant_params`` override the rig's nominal parameters."""
     case: Annotated[str, Field(min_length=1)] = "case3"
     """A built-in case (case1-case3) or a scenario .toml file."""
-    design: Literal[DESIGNS] = "integrated"  # type: ignore[valid-type]
+    design: DesignName = "integrated"
     gains: Annotated[str, Field(min_length=1)] = "corrected"
     """paper, corrected, corrected-quanser (the corrected design on the quanser preset's
     nominal model) or a gains .json file (built-in designs)."""

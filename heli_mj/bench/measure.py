@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from heli_mj.loop.modes import LoopMode
+from heli_mj.settings import PlantName
 
 
 @dataclass
@@ -61,7 +62,7 @@ def _best(fn: Callable[[], Any], repeat: int) -> float:
     return min(times)
 
 
-def _case3(plant_name: str, duration: float, loop: LoopMode = "auto"):
+def _case3(plant_name: PlantName, duration: float, loop: LoopMode = "auto"):
     from heli_mj.jobs.experiment import RunConfig, make_plant, make_run_controller, resolve_case
 
     cfg = RunConfig(plant=plant_name, duration=duration, loop=loop)

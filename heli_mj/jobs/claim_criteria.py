@@ -41,7 +41,6 @@ NO_DIFFERENCE = "no practical difference"
 OUTCOMES = (REPRODUCED, NOT_REPRODUCED, NOT_DISTINGUISHABLE, PARTLY, NOT_APPLICABLE, NO_DIFFERENCE)
 
 SOURCES = ("paper", "corrected")
-DESIGNS = ("nominal", "separated", "integrated")
 CASES = ("case1", "case2", "case3")
 UNITS = {
     "rms_elev_last10_deg": "deg",

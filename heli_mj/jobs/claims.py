@@ -24,7 +24,6 @@ from typing import Any
 
 from heli_mj.jobs.claim_criteria import (
     CASES,
-    DESIGNS,
     LABELS,
     NOT_APPLICABLE,
     NOT_DISTINGUISHABLE,
@@ -57,6 +56,7 @@ from heli_mj.jobs.claim_stats import (
 )
 from heli_mj.jobs.report_text import fmt_value
 from heli_mj.jobs.seed_samples import SAMPLE_KEYS, Samples
+from heli_mj_controllers.designs import DESIGNS
 
 
 @dataclass(frozen=True)

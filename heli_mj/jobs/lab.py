@@ -17,10 +17,10 @@ from typing import Any
 
 from heli_mj.jobs.experiment import RunConfig, run_experiment
 from heli_mj.records.files import atomic_write
+from heli_mj.settings import PLANTS, PlantName
+from heli_mj_controllers.designs import DESIGNS, DesignName
 
 CASES = {"case1": "lab", "case2": "lab-case2", "case3": "lab-case3"}
-DESIGNS = ("nominal", "separated", "integrated")
-PLANTS = ("analytic", "mujoco")
 
 
 def _scenario(examples: Path, case: str) -> str:
@@ -34,9 +34,9 @@ LAB_X0_DEG = (0.0, 0.0, 0.0, 0.0)
 
 
 def lab_config(
-    plant: str,
+    plant: PlantName,
     case: str,
-    design: str,
+    design: DesignName,
     *,
     duration: float = 60.0,
     seed: int = 0,

@@ -45,6 +45,7 @@ from heli_mj.jobs.paper_results import RUNS, PaperResults, PaperRun
 from heli_mj.jobs.seed_samples import sample, seed_settings
 from heli_mj.records.trajectory import Trajectory
 from heli_mj_controllers import analysis, synthesis
+from heli_mj_controllers.designs import DesignName
 from heli_mj_controllers.faults import BUILTIN
 from heli_mj_controllers.gains import Gains, GainsError, corrected_gains, paper_gains
 
@@ -59,10 +60,10 @@ class _Stopped(Exception):
 
 
 def _run_all(
-    todo: list[tuple[str, str, str]],
-    extra_seeds: list[tuple[str, str, str, int]],
-    literal: list[tuple[str, str, str]],
-    boundary: Sequence[tuple[str, str]],
+    todo: list[tuple[str, str, DesignName]],
+    extra_seeds: list[tuple[str, str, DesignName, int]],
+    literal: list[tuple[str, str, DesignName]],
+    boundary: Sequence[tuple[str, DesignName]],
     gains: dict[str, dict[str, Gains]],
     corrected: dict[str, Gains],
     duration: float,
@@ -241,7 +242,8 @@ def compute(
     seeds = list(range(seed, seed + max(1, n_seeds)))
     extra_seeds = [(c, s, d, k) for c, s, d in todo for k in seeds if k != seed]
     literal = list(todo)
-    boundary = [(c, d) for c in BUILTIN for d in ("integrated", "separated") if d in corrected]
+    pair: tuple[DesignName, DesignName] = ("integrated", "separated")
+    boundary = [(c, d) for c in BUILTIN for d in pair if d in corrected]
     total = len(todo) + len(extra_seeds) + len(literal) + len(boundary)
     done = 0
     stop = stop_requested or (lambda: False)

@@ -220,8 +220,8 @@ def render(results: PaperResults, figures: Figures) -> str:
         )
     L.append("")
     L.extend(corrected_design_lines(results.corrected_design))
-    for design, err in results.corrected_errors.items():
-        L.append(f"- corrected {design} design could not be synthesised: {err}")
+    for failed, err in results.corrected_errors.items():
+        L.append(f"- corrected {failed} design could not be synthesised: {err}")
     L.extend(floor_lines(results.gamma_floor, results.lmi))
     L.extend(boundary_lines(results.boundary_linear, results.boundary_runs, reports))
     L.extend(literal_lines(results))

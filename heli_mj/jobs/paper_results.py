@@ -16,10 +16,11 @@ from heli_mj.jobs.claim_stats import INTERVAL, PRACTICAL_ABS, PRACTICAL_REL, SAT
 from heli_mj.jobs.claims import Claim
 from heli_mj.jobs.seed_samples import SEED_VARIATION
 from heli_mj.records.trajectory import Trajectory
+from heli_mj_controllers.designs import DesignName
 
 #: (gain source, design) of every run of the report, in its order; the paper prints no
 #: separated gains.
-RUNS = (
+RUNS: tuple[tuple[str, DesignName], ...] = (
     ("paper", "nominal"),
     ("paper", "integrated"),
     ("corrected", "nominal"),

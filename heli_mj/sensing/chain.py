@@ -36,17 +36,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
 from heli_mj.sensing.faults import apply_sensor_faults
 from heli_mj_controllers._jit import jit
 
-CHANNELS = ("elevation", "pitch", "elevation_rate", "pitch_rate", "travel", "travel_rate")
+ChannelName = Literal["elevation", "pitch", "elevation_rate", "pitch_rate", "travel", "travel_rate"]
+CHANNELS: tuple[ChannelName, ...] = get_args(ChannelName)
 """The six measured channels, in the order of the state."""
 ANGLE_CHANNELS = (0, 1, 4)
 RATE_CHANNELS = (2, 3, 5)
-RATE_SOURCES = ("true", "estimated")
+RateSource = Literal["true", "estimated"]
+RATE_SOURCES: tuple[RateSource, ...] = get_args(RateSource)
 #: Second word of the seed of the noise-burst draws (ASCII "burs"): their own stream,
 #: apart from the additive noise (:meth:`SensorChain.burst`).
 BURST_STREAM = 0x62757273

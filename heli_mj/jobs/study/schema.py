@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
 from pydantic import Field, field_validator, model_validator
 
-from heli_mj.settings import MAX_DURATION_S, PLANTS
-from heli_mj_controllers.designs import DESIGNS
+from heli_mj.settings import MAX_DURATION_S, PlantName
+from heli_mj_controllers.designs import DesignName
 from heli_mj_controllers.validation import Finite, Model, Name, bounded
 
 MAX_GRID = 100_000  # points of one grid variable
@@ -124,10 +124,10 @@ class StudyFile(Model):
 
     name: Name = "study"
     description: str = ""
-    plant: Literal[PLANTS]  # type: ignore[valid-type]  # Literal of a tuple: pydantic reads it, mypy cannot
+    plant: PlantName
     rig: Annotated[str, Field(min_length=1)] = "paper"
     """A preset name or a rig file (.toml, relative to the study file)."""
-    designs: list[Literal[DESIGNS]] = []  # type: ignore[valid-type]  # as plant, of DESIGNS
+    designs: list[DesignName] = []
     controllers: list[Annotated[str, Field(min_length=1)]] = []
     gains: Names = ["corrected"]
     cases: Names
