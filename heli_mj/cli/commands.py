@@ -4,7 +4,7 @@ its exit code and one line.
 Each family lives in its own module and calls its job with typed arguments and
 callbacks, then prints the job's summary: ``run_commands`` (run, its replay with
 ``--config``, compare), ``study_commands`` (study, falsify, boundary, sensitivity),
-``report_commands`` (paper, lab, bench, inspect), ``synth`` and ``identify``; the bars
+``report_commands`` (paper, lab, bench, inspect), ``synth``, ``identify`` and ``export_commands`` (export-fmu); the bars
 are in ``progress``, a run's settings from the command line in ``run_config``, the
 replay's path rewriting in ``replay``.
 """
@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from heli_mj.cli.errors import UsageError, classify
+from heli_mj.cli.export_commands import cmd_export_fmu
 from heli_mj.cli.identify import cmd_identify
 from heli_mj.cli.parser import build_parser
 from heli_mj.cli.report_commands import cmd_bench, cmd_inspect, cmd_lab, cmd_paper
@@ -56,4 +57,5 @@ COMMANDS: dict[str, Callable[[argparse.Namespace, Interrupt], int]] = {
     "bench": cmd_bench,
     "inspect": cmd_inspect,
     "identify": cmd_identify,
+    "export-fmu": cmd_export_fmu,
 }

@@ -427,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="an .mcap file, or a run folder (its run.mcap, else run.mcap.partial)",
     )
     _add_search_parsers(sub)
+    _add_export_parser(sub)
     from heli_mj.cli.identify import add_parser as _add_identify_parser
 
     _add_identify_parser(sub)
@@ -622,3 +623,32 @@ def _add_search_parsers(sub: argparse._SubParsersAction) -> None:
         help="seed of the sample and the bootstrap (default: the study's seed)",
     )
     _add_executor_options(p, "sensitivity")
+
+
+def _add_export_parser(sub: argparse._SubParsersAction) -> None:
+    """export-fmu: the rig as an FMU for another tool's model (docs/controllers.md)."""
+    p = sub.add_parser(
+        "export-fmu",
+        help="the rig as an FMI 2.0 co-simulation FMU (motor voltages in, angles and rates out)",
+    )
+    p.add_argument(
+        "--rig",
+        default="paper",
+        metavar="RIG",
+        help="paper (default), quanser, trento or a rig FILE.toml (copied into the FMU)",
+    )
+    p.add_argument(
+        "--plant",
+        choices=("mujoco", "analytic"),
+        default="mujoco",
+        help="the MuJoCo rig (default) or the paper's analytic model",
+    )
+    p.add_argument(
+        "--dt-control",
+        type=positive_float,
+        default=1e-3,
+        metavar="S",
+        help="control period, s (default 0.001); every step of the FMU is whole periods",
+    )
+    p.add_argument("--out", type=out_folder, required=True, help="the .fmu file to write")
+    p.add_argument("--replace", action="store_true", help="replace an existing --out file")
