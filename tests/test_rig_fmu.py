@@ -188,6 +188,8 @@ def test_model_description_names_units_and_the_period(tmp_path):
     assert {u.get("name") for u in root.iter("Unit")} == {"V", "rad", "rad/s", "s"}
     assert float(root.find("DefaultExperiment").get("stepSize")) == TS
     assert all(v.get("description") for v in root.iter("ScalarVariable"))
+    cosim = root.find("CoSimulation")
+    assert cosim.get("canBeInstantiatedOnlyOncePerProcess") == "true"  # pythonfmu 0.7
 
 
 def test_a_step_of_no_whole_periods_is_refused(tmp_path):

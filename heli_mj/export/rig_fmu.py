@@ -131,7 +131,11 @@ def _build(script: Path, dest: Path, files: list[Path]) -> None:
 
     path, loaded = list(sys.path), sys.modules.pop(SLAVE_MODULE, None)
     try:
-        FmuBuilder.build_FMU(script, dest=dest, project_files=files)
+        # pythonfmu 0.7's library cannot instantiate a slave again in a process once one
+        # was freed there (docs/controllers.md): the FMU says so to its importer
+        FmuBuilder.build_FMU(
+            script, dest=dest, project_files=files, canBeInstantiatedOnlyOncePerProcess=True
+        )
     finally:
         sys.path[:] = path
         sys.modules.pop(SLAVE_MODULE, None)

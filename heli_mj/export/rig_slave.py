@@ -106,7 +106,7 @@ def read_settings(resources: str | None) -> dict[str, Any]:
     return settings
 
 
-class HeliMjRig(Fmi2Slave):  # type: ignore[misc]  # pythonfmu's base class is Any to mypy
+class HeliMjRig(Fmi2Slave):
     """heli-mj's rig as an FMI 2.0 co-simulation slave (see the module docstring)."""
 
     author = "heli-mj"
