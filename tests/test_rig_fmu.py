@@ -138,14 +138,14 @@ def in_a_fresh_process(call: str, tmp: Path) -> subprocess.CompletedProcess:
     return proc
 
 
-def heli_mj_trajectory(plant_name: str, periods: int) -> np.ndarray:
+def heli_mj_trajectory(plant_name: str, periods: int, rig: str = "paper") -> np.ndarray:
     """heli-mj's own closed loop of the rig with :class:`PD`: the states x_0 .. x_N."""
     from heli_mj.export.rig_slave import build_plant
     from heli_mj.loop.simulate import simulate
     from heli_mj.sensing.chain import SensorChain
     from heli_mj_controllers.faults import Scenario
 
-    plant = build_plant("paper", plant_name, TS, 1.0, None)
+    plant = build_plant(rig, plant_name, TS, 1.0, None)
     x0 = np.array([X0[0], X0[1], 0.0, 0.0, X0[2], 0.0])
     traj = simulate(
         plant,
@@ -167,8 +167,29 @@ def test_fmu_under_a_pd_is_heli_mjs_own_closed_loop(tmp_path, plant):
     in_a_fresh_process(call, tmp_path)
     fmu = np.load(tmp_path / "fmu.npy")
     ours = heli_mj_trajectory(plant, periods)
-    assert np.abs(fmu[:, 0]).max() > 0.05  # the loop moves the rig
+    assert abs(fmu[-1, 0] - fmu[0, 0]) > 0.1  # the loop moves the rig (0.35 rad)
     np.testing.assert_allclose(fmu, ours, rtol=0, atol=1e-12)
+
+
+def test_a_rig_file_travels_inside_the_fmu(tmp_path):
+    """--rig FILE: the file is copied into the FMU (the FMU runs with the original gone)."""
+    source = Path(__file__).parents[1] / "examples" / "rigs" / "trento.toml"
+    rig = tmp_path / "gone" / "myrig.toml"
+    rig.parent.mkdir()
+    rig.write_text(source.read_text())
+    path = export(tmp_path, "--plant", "analytic", "--rig", str(rig))
+    rig.unlink()
+    periods = 300
+    call = f"np.save(tmp / 'fmu.npy', drive(pathlib.Path({str(path)!r}), tmp, {periods}))"
+    in_a_fresh_process(call, tmp_path)
+    with zipfile.ZipFile(path) as z:
+        assert z.read("resources/myrig.toml").decode() == source.read_text()
+    np.testing.assert_allclose(
+        np.load(tmp_path / "fmu.npy"),
+        heli_mj_trajectory("analytic", periods, rig=str(source)),
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_model_description_names_units_and_the_period(tmp_path):
