@@ -108,17 +108,21 @@ def drive(path: Path, tmp: Path, periods: int) -> np.ndarray:
     return np.array(xs)
 
 
-def bad_step(path: Path, tmp: Path) -> str:
-    """A step of 2.5 periods after one of 5: what fmpy raises."""
+def bad_steps(path: Path, tmp: Path) -> list[str]:
+    """After a step of 5 periods, one of 2.5 periods and one from a time that is not the
+    rig's: what fmpy raises for each (the FMU's log lines go to stdout)."""
     rig = RigFMU(path, tmp)
     rig.step(0.0, 5 * TS, np.zeros(2))  # whole periods: fine
-    try:
-        rig.step(5 * TS, 2.5 * TS, np.zeros(2))
-    except FMICallException as exc:
-        return str(exc)
-    finally:
-        rig.close()
-    return "accepted"
+    raised = []
+    for t, h in ((5 * TS, 2.5 * TS), (7 * TS, TS)):
+        try:
+            rig.step(t, h, np.zeros(2))
+            raised.append("accepted")
+        except FMICallException as exc:
+            raised.append(str(exc))
+    rig.step(5 * TS, TS, np.zeros(2))  # the rig's own time: fine again
+    rig.close()
+    return raised
 
 
 def in_a_fresh_process(call: str, tmp: Path) -> subprocess.CompletedProcess:
@@ -213,11 +217,12 @@ def test_model_description_names_units_and_the_period(tmp_path):
     assert cosim.get("canBeInstantiatedOnlyOncePerProcess") == "true"  # pythonfmu 0.7
 
 
-def test_a_step_of_no_whole_periods_is_refused(tmp_path):
+def test_a_step_of_no_whole_periods_or_off_the_rigs_time_is_refused(tmp_path):
     path = export(tmp_path, "--plant", "analytic")
-    proc = in_a_fresh_process(f"print(bad_step(pathlib.Path({str(path)!r}), tmp))", tmp_path)
-    assert "fmi2DoStep failed with status 2 (discard)" in proc.stdout
-    assert "is not a whole number of control periods of 0.001 s" in proc.stdout
+    proc = in_a_fresh_process(f"print(bad_steps(pathlib.Path({str(path)!r}), tmp))", tmp_path)
+    assert proc.stdout.count("fmi2DoStep failed with status 2 (discard)") == 2
+    assert "a step of 0.0025 s is not a whole number of control periods of 0.001 s" in (proc.stdout)
+    assert "communication point 0.007 s is not the rig's time 0.005 s" in proc.stdout
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):

@@ -4,9 +4,9 @@ its exit code and one line.
 Each family lives in its own module and calls its job with typed arguments and
 callbacks, then prints the job's summary: ``run_commands`` (run, its replay with
 ``--config``, compare), ``study_commands`` (study, falsify, boundary, sensitivity),
-``report_commands`` (paper, lab, bench, inspect), ``synth``, ``identify`` and ``export_commands`` (export-fmu); the bars
-are in ``progress``, a run's settings from the command line in ``run_config``, the
-replay's path rewriting in ``replay``.
+``report_commands`` (paper, lab, bench, inspect), ``synth``, ``identify`` and
+``export_commands`` (export-fmu); the bars are in ``progress``, a run's settings from
+the command line in ``run_config``, the replay's path rewriting in ``replay``.
 """
 
 from __future__ import annotations
