@@ -36,6 +36,7 @@ from heli_mj.cli import main  # noqa: E402
 TS = 1e-3  # s, the control period of the PD and of the FMU
 X0 = (-0.25, 0.1, 0.05)  # rad: elevation, pitch, travel
 STATE = ("elevation", "pitch", "elevation_rate", "pitch_rate", "travel", "travel_rate")
+MEASURED = ("elevation_measured", "pitch_measured", "travel_measured")
 
 
 def pd(t: float, x: np.ndarray) -> np.ndarray:
@@ -80,7 +81,8 @@ class RigFMU:
         self.fmu.exitInitializationMode()
 
     def state(self) -> np.ndarray:
-        return np.array(self.fmu.getReal([self.vr[n] for n in STATE]))
+        """The six states, then the three encoder readings."""
+        return np.array(self.fmu.getReal([self.vr[n] for n in STATE + MEASURED]))
 
     def step(self, t: float, h: float, v: np.ndarray) -> None:
         self.fmu.setReal([self.vr["v_front"], self.vr["v_back"]], [float(v[0]), float(v[1])])
@@ -98,7 +100,8 @@ def export(tmp_path: Path, *args: str) -> Path:
 
 
 def drive(path: Path, tmp: Path, periods: int) -> np.ndarray:
-    """The FMU under :func:`pd` for ``periods`` periods: the states x_0 .. x_N."""
+    """The FMU under :func:`pd` for ``periods`` periods: the states x_0 .. x_N (then
+    the encoder readings)."""
     rig = RigFMU(path, tmp, elevation_0=X0[0], pitch_0=X0[1], travel_0=X0[2])
     xs = [rig.state()]
     for k in range(periods):
@@ -126,14 +129,20 @@ def bad_steps(path: Path, tmp: Path) -> list[str]:
 
 
 def in_a_fresh_process(call: str, tmp: Path) -> subprocess.CompletedProcess:
-    """``call`` (an expression of this module's names, ``tmp``) run in a new Python."""
+    """``call`` (an expression of this module's names, ``tmp``) run in a new Python.
+
+    The process ends with ``os._exit`` once the result is written: one such process
+    in about twenty crashed in the interpreter's finalisation ("corrupted double-linked
+    list", after the FMU was freed and the result saved), pythonfmu 0.7's library
+    releasing the slave once too often, as its emptied module suggests.
+    """
     code = (
-        "import sys, pathlib, numpy as np; sys.path.insert(0, sys.argv[1]); "
+        "import os, sys, pathlib, numpy as np; sys.path.insert(0, sys.argv[1]); "
         "from test_rig_fmu import *; tmp = pathlib.Path(sys.argv[2]); "
-        f"result = {call}"
+        f"result = {call}; sys.stdout.flush(); os._exit(0)"
     )
     proc = subprocess.run(
-        [sys.executable, "-c", code, str(Path(__file__).parent), str(tmp)],
+        [sys.executable, "-X", "faulthandler", "-c", code, str(Path(__file__).parent), str(tmp)],
         capture_output=True,
         text=True,
         timeout=300,
@@ -172,7 +181,8 @@ def test_fmu_under_a_pd_is_heli_mjs_own_closed_loop(tmp_path, plant):
     fmu = np.load(tmp_path / "fmu.npy")
     ours = heli_mj_trajectory(plant, periods)
     assert abs(fmu[-1, 0] - fmu[0, 0]) > 0.1  # the loop moves the rig (0.35 rad)
-    np.testing.assert_allclose(fmu, ours, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fmu[:, :6], ours, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(fmu[:, 6:], fmu[:, [0, 1, 4]])  # the paper: no encoders
 
 
 def test_a_rig_file_travels_inside_the_fmu(tmp_path):
@@ -188,8 +198,12 @@ def test_a_rig_file_travels_inside_the_fmu(tmp_path):
     in_a_fresh_process(call, tmp_path)
     with zipfile.ZipFile(path) as z:
         assert z.read("resources/myrig.toml").decode() == source.read_text()
+    fmu = np.load(tmp_path / "fmu.npy")
+    q = 2 * np.pi / 4189  # the trento rig's encoders, counts per revolution (docs/rigs.md)
+    np.testing.assert_allclose(fmu[:, 6:], np.floor(fmu[:, [0, 1, 4]] / q) * q, rtol=0, atol=1e-15)
+    assert np.abs(fmu[:, 6:] - fmu[:, [0, 1, 4]]).max() > q / 10  # the readings are steps
     np.testing.assert_allclose(
-        np.load(tmp_path / "fmu.npy"),
+        fmu[:, :6],
         heli_mj_trajectory("analytic", periods, rig=str(source)),
         rtol=0,
         atol=1e-12,

@@ -19,13 +19,16 @@ Variables (units in ``modelDescription.xml``):
 - outputs ``elevation``, ``pitch``, ``travel`` (rad), ``elevation_rate``,
   ``pitch_rate``, ``travel_rate`` (rad/s): the true state; ``v_front_applied``,
   ``v_back_applied`` (V): the voltages the plant applied in the last period (after its
-  saturation).
+  saturation); ``elevation_measured``, ``pitch_measured``, ``travel_measured`` (rad):
+  the angles as the rig's encoders read them (the preset's or rig file's counts per
+  revolution, :func:`heli_mj.sensing.chain.quantise`; the exact angle where a rig has
+  none, as the paper's).
 
 ``do_step(t, h)`` refuses (``fmi2Discard`` with an error in the FMU's log) a step that
 is not a whole number of control periods, a communication point that is not the
 slave's own time (the slave cannot roll back), and any step after the rig diverged.
-The measurement chain (noise, filter, encoders) is the importing model's: the outputs
-are the true angles and rates.
+The rest of the measurement chain (noise, filter, rate estimation, delay) is the
+importing model's.
 
 The build-time settings come from ``heli_mj_rig.json`` in the FMU's resources
 (:data:`SETTINGS_FILE`, written by :mod:`heli_mj.export.rig_fmu`).
@@ -130,6 +133,7 @@ class HeliMjRig(Fmi2Slave):
         self._x = np.zeros(6)
         self._x[[0, 1, 4]] = (self.elevation_0, self.pitch_0, self.travel_0)
         self._applied = np.zeros(2)
+        self._counts: tuple[int, int, int] = (0, 0, 0)
         self._plant: Any = None
         self._periods = 0
         self._failed = False
@@ -197,6 +201,23 @@ class HeliMjRig(Fmi2Slave):
                 "V",
             )
 
+        for i, (name, desc) in enumerate(
+            (
+                ("elevation_measured", "elevation as the rig's encoder reads it"),
+                ("pitch_measured", "pitch as the rig's encoder reads it"),
+                ("travel_measured", "travel as the rig's encoder reads it"),
+            )
+        ):
+            self._register(
+                Real(
+                    name,
+                    causality=Fmi2Causality.output,
+                    description=desc,
+                    getter=self._measured_getter(i),
+                ),
+                "rad",
+            )
+
     # -- variables -----------------------------------------------------------------
 
     def _register(self, var: Any, unit: str = "") -> None:
@@ -209,6 +230,12 @@ class HeliMjRig(Fmi2Slave):
 
     def _applied_getter(self, i: int) -> Any:
         return lambda: float(self._applied[i])
+
+    def _measured_getter(self, i: int) -> Any:
+        from heli_mj.sensing.chain import ANGLE_CHANNELS, quantise
+
+        j = ANGLE_CHANNELS[i]
+        return lambda: float(quantise(float(self._x[j]), float(self._counts[i])))
 
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         """pythonfmu's model description with each variable's unit and their definitions."""
@@ -228,10 +255,13 @@ class HeliMjRig(Fmi2Slave):
 
     def exit_initialization_mode(self) -> None:
         """Build the plant of the parameters as set, and put it at the initial angles."""
+        from heli_mj.plants.presets import get_preset
+
         try:
             self._plant = build_plant(
                 self.rig, self.plant, self.dt_control, self.disturbance_scale, self.resources
             )
+            self._counts = get_preset(rig_path(self.rig, self.resources)).encoder_counts
         except Exception as exc:
             self._fail(f"the rig cannot be built: {exc}")
             raise
@@ -276,6 +306,13 @@ class HeliMjRig(Fmi2Slave):
         return False
 
 
+def rig_path(rig: str, resources: str | None) -> str:
+    """``rig`` as heli-mj reads it: a relative ``.toml`` file is in ``resources``."""
+    if rig.lower().endswith(".toml") and resources and not Path(rig).is_absolute():
+        return str(Path(resources) / rig)
+    return rig
+
+
 def build_plant(
     rig: str,
     plant: str,
@@ -286,18 +323,17 @@ def build_plant(
 ) -> Any:
     """heli-mj's plant of these settings, as ``heli-mj run`` builds it.
 
-    A rig that names a relative ``.toml`` file is read from ``resources`` (the FMU's).
+    A rig that names a relative ``.toml`` file is read from ``resources`` (the FMU's,
+    :func:`rig_path`).
     Raises :class:`heli_mj.settings.ConfigError` (one line naming ``source``) for
     settings that do not make a rig.
     """
     from heli_mj.jobs.experiment import make_plant
     from heli_mj.settings import RunConfig
 
-    if rig.lower().endswith(".toml") and resources and not Path(rig).is_absolute():
-        rig = str(Path(resources) / rig)
     cfg = RunConfig.make(
         source,
-        rig=rig,
+        rig=rig_path(rig, resources),
         plant=plant,
         dt_control=dt_control,
         disturbance_scale=disturbance_scale,
