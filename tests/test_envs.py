@@ -40,8 +40,12 @@ class DmControlEnvironmentTest(dm_env_test.EnvironmentTestMixin, absltest.TestCa
 
 
 def test_gymnasium_check_env_passes():
+    """The default (raw volts) space passes; Gymnasium's one recommendation for an
+    unnormalised Box is the only warning (the normalised option has none: test_envs_options)."""
     env = gymnasium.make("heli_mj/Heli3DOF-v0", duration=0.2, render_mode="rgb_array")
-    check_env(env.unwrapped, skip_render_check=False)
+    with pytest.warns(UserWarning, match="symmetric and normalized") as caught:
+        check_env(env.unwrapped, skip_render_check=False)
+    assert len(caught) == 1, [str(w.message) for w in caught]
 
 
 def test_make_by_module_and_id_and_bad_options_are_one_line():
@@ -154,14 +158,16 @@ def test_record_video_writes_a_non_blank_mp4(tmp_path: Path):
     env = gymnasium.make(
         "heli_mj/Heli3DOF-v0", duration=0.3, render_mode="rgb_array", width=320, height=240
     )
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    env = RecordVideo(
+        env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True
+    )
     env.reset(seed=0)
     done = False
     while not done:
         _, _, term, trunc, _ = env.step(np.array([4.0, 3.0]))
         done = term or trunc
     env.close()
-    videos = sorted(tmp_path.glob("*.mp4"))
+    videos = sorted((tmp_path / "videos").glob("*.mp4"))
     assert videos
     with av.open(str(videos[0])) as c:
         frames = [f.to_ndarray(format="rgb24") for f in c.decode(c.streams.video[0])]

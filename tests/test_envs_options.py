@@ -207,14 +207,16 @@ def test_record_video_plays_at_the_simulated_rate(tmp_path):
         height=120,
         action_period=0.02,
     )
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    env = RecordVideo(
+        env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True
+    )
     env.reset(seed=0)
     done = False
     while not done:
         *_, term, trunc, _ = env.step(np.array([4.0, 3.0]))
         done = term or trunc
     env.close()
-    (video,) = sorted(tmp_path.glob("*.mp4"))
+    (video,) = sorted((tmp_path / "videos").glob("*.mp4"))
     with av.open(str(video)) as c:
         s = c.streams.video[0]
         frames = sum(1 for _ in c.decode(s))
