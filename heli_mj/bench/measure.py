@@ -151,35 +151,9 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     row.ratio = bare.wall_s / row.wall_s
     rows.append(row)
 
-    class Zero:
-        Ts = cfg.dt_control
-
-        def reset(self) -> None:
-            pass
-
-        def step(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
-            return np.zeros(2)
-
-    row = Row(
-        "MuJoCo plain loop, a Python controller doing nothing",
-        _best(lambda: simulate(plant, Zero(), sc.faults, x0, duration, **kw), 1),
-        duration,
-        "the plain loop's own cost per period",
-    )
-    row.ratio = bare.wall_s / row.wall_s
-    rows.append(row)
-
     user = _user_controller(cfg)
     if user is not None:
-        simulate(plant, user, sc.faults, x0, 0.1, **kw)  # warm: first calls, caches
-        row = Row(
-            "Python controller (LQR example) in the plain loop / bare mj_step",
-            _best(lambda: simulate(plant, user, sc.faults, x0, duration, **kw), max(repeat, 2)),
-            duration,
-            "examples/controllers/lqr.py: its own code plus the loop",
-        )
-        row.ratio, row.target = bare.wall_s / row.wall_s, (">=", 0.6)
-        rows.append(row)
+        rows += _python_controller_rows(plant, user, sc.faults, x0, duration, kw, bare, repeat)
 
     _, aplant, actrl, asc = _case3("analytic", duration)
     simulate(aplant, actrl, asc.faults, x0, 0.1, **kw)
@@ -193,6 +167,89 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     arow.note = f"{1e3 * per20:.1f} ms per 20 s run"
     rows.append(arow)
     return rows, (plant.model, traj)
+
+
+def _python_controller_rows(
+    plant: Any,
+    user: Any,
+    faults: Any,
+    x0: np.ndarray,
+    duration: float,
+    kw: dict[str, Any],
+    bare: Row,
+    repeat: int,
+) -> list[Row]:
+    """The LQR example in the plain loop, and its profile on the very same trajectory:
+    the loop replaying the example's own commands (one list lookup a period: the loop's
+    own cost), then with the example's signals as well (their copy). Every run is checked
+    to simulate the whole duration: a run that ends early would read as fast."""
+    from heli_mj.loop.simulate import simulate
+
+    simulate(plant, user, faults, x0, 0.1, **kw)  # warm: first calls, caches
+    reference = simulate(plant, user, faults, x0, duration, **kw)
+    commands = reference.u_ctrl.tolist()
+    q, e = list(user.signals()["integral"]), list(user.signals()["error"])
+
+    class Replay:
+        """The example's commands, replayed: the same trajectory at no cost of its own."""
+
+        name = "replay"
+        Ts = user.Ts
+
+        def reset(self) -> None:
+            self.k = 0
+
+        def step(self, t: float, y: np.ndarray, r: np.ndarray) -> list[float]:
+            u = commands[self.k]
+            self.k += 1
+            return u
+
+    class ReplayWithSignals(Replay):
+        signal_shapes = user.signal_shapes
+
+        def signals(self) -> dict[str, list[float]]:
+            return {"integral": q, "error": e}
+
+    same = [True]
+
+    def timed(controller: Any) -> float:
+        def one() -> None:
+            traj = simulate(plant, controller, faults, x0, duration, **kw)
+            same[0] = same[0] and traj.n == reference.n and np.array_equal(traj.x, reference.x)
+
+        simulate(plant, controller, faults, x0, 0.1, **kw)
+        return _best(one, max(repeat, 2))
+
+    whole = reference.n == int(round(duration / user.Ts))
+    rows = []
+    for name, controller, note in (
+        (
+            "MuJoCo plain loop, the LQR example's commands replayed",
+            Replay(),
+            "the plain loop's own cost: the same trajectory, a list lookup a period",
+        ),
+        (
+            "MuJoCo plain loop, replayed with the LQR example's signals",
+            ReplayWithSignals(),
+            "the same, plus the copy of its 6 signals a period",
+        ),
+        (
+            "Python controller (LQR example) in the plain loop / bare mj_step",
+            user,
+            "examples/controllers/lqr.py: its own code plus the loop (the two rows above)",
+        ),
+    ):
+        same[0] = True
+        row = Row(name, timed(controller), duration, note)
+        if whole and same[0]:
+            row.ratio = bare.wall_s / row.wall_s
+        else:  # a shorter or another run is no measure of the loop
+            row.note = "not comparable: the run " + (
+                "ended early" if not whole else "left the example's trajectory"
+            )
+        rows.append(row)
+    rows[-1].target = (">=", 0.6)
+    return rows
 
 
 def _user_controller(cfg: Any) -> Any:
