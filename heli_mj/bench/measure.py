@@ -19,47 +19,16 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
+from heli_mj.bench.python_controller import lqr_example, python_controller_rows
+from heli_mj.bench.rows import Row, best
 from heli_mj.loop.modes import LoopMode
 from heli_mj.settings import PlantName
-
-
-@dataclass
-class Row:
-    """One measurement: ``value`` against ``reference`` (both in the unit of ``what``)."""
-
-    name: str
-    wall_s: float
-    sim_s: float = 0.0
-    note: str = ""
-    ratio: float | None = None  # the figure a target reads
-    target: tuple[str, float] | None = None  # (">=" or "<=", value)
-
-    @property
-    def rtf(self) -> float:
-        return self.sim_s / self.wall_s if self.wall_s > 0 and self.sim_s else float("nan")
-
-    @property
-    def met(self) -> bool | None:
-        if self.target is None or self.ratio is None:
-            return None
-        op, value = self.target
-        return self.ratio >= value if op == ">=" else self.ratio <= value
-
-
-def _best(fn: Callable[[], Any], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def _case3(plant_name: PlantName, duration: float, loop: LoopMode = "auto"):
@@ -93,11 +62,11 @@ def bare_mj_step(duration: float, repeat: int) -> tuple[Row, Row]:
     return (
         Row(
             "bare mj_step (rig, Python loop of single steps)",
-            _best(python_loop, repeat),
+            best(python_loop, repeat),
             duration,
             note,
         ),
-        Row("bare mj_step (rig, one C call for all steps)", _best(c_loop, repeat), duration, note),
+        Row("bare mj_step (rig, one C call for all steps)", best(c_loop, repeat), duration, note),
     )
 
 
@@ -116,7 +85,7 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
         traj = simulate(plant, ctrl, sc.faults, x0, duration, **kw)
 
     rows = []
-    nolog = Row("MuJoCo closed loop, no logging (compiled)", _best(compiled, repeat), duration)
+    nolog = Row("MuJoCo closed loop, no logging (compiled)", best(compiled, repeat), duration)
     nolog.ratio, nolog.target = bare.wall_s / nolog.wall_s, (">=", 0.90)
     rows.append(nolog)
 
@@ -132,7 +101,7 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
 
     row = Row(
         "MuJoCo closed loop, full-rate MCAP logging",
-        _best(logged, repeat),
+        best(logged, repeat),
         duration,
         f"{(tmp / 'bench.mcap').stat().st_size / 1e6:.1f} MB",
     )
@@ -144,22 +113,22 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
 
     row = Row(
         "MuJoCo closed loop, plain loop, built-in design",
-        _best(plain_builtin, 1),
+        best(plain_builtin, 1),
         duration,
         "the loop of Python controllers, with the built-in one in it",
     )
     row.ratio = bare.wall_s / row.wall_s
     rows.append(row)
 
-    user = _user_controller(cfg)
+    user = lqr_example(cfg)
     if user is not None:
-        rows += _python_controller_rows(plant, user, sc.faults, x0, duration, kw, bare, repeat)
+        rows += python_controller_rows(plant, user, sc.faults, x0, duration, kw, bare, repeat)
 
     _, aplant, actrl, asc = _case3("analytic", duration)
     simulate(aplant, actrl, asc.faults, x0, 0.1, **kw)
     arow = Row(
         "analytic closed loop (compiled)",
-        _best(lambda: simulate(aplant, actrl, asc.faults, x0, duration, **kw), max(repeat, 5)),
+        best(lambda: simulate(aplant, actrl, asc.faults, x0, duration, **kw), max(repeat, 5)),
         duration,
     )
     per20 = arow.wall_s * 20.0 / duration
@@ -167,99 +136,6 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     arow.note = f"{1e3 * per20:.1f} ms per 20 s run"
     rows.append(arow)
     return rows, (plant.model, traj)
-
-
-def _python_controller_rows(
-    plant: Any,
-    user: Any,
-    faults: Any,
-    x0: np.ndarray,
-    duration: float,
-    kw: dict[str, Any],
-    bare: Row,
-    repeat: int,
-) -> list[Row]:
-    """The LQR example in the plain loop, and its profile on the very same trajectory:
-    the loop replaying the example's own commands (one list lookup a period: the loop's
-    own cost), then with the example's signals as well (their copy). Every run is checked
-    to simulate the whole duration: a run that ends early would read as fast."""
-    from heli_mj.loop.simulate import simulate
-
-    simulate(plant, user, faults, x0, 0.1, **kw)  # warm: first calls, caches
-    reference = simulate(plant, user, faults, x0, duration, **kw)
-    commands = reference.u_ctrl.tolist()
-    q, e = list(user.signals()["integral"]), list(user.signals()["error"])
-
-    class Replay:
-        """The example's commands, replayed: the same trajectory at no cost of its own."""
-
-        name = "replay"
-        Ts = user.Ts
-
-        def reset(self) -> None:
-            self.k = 0
-
-        def step(self, t: float, y: np.ndarray, r: np.ndarray) -> list[float]:
-            u = commands[self.k]
-            self.k += 1
-            return u
-
-    class ReplayWithSignals(Replay):
-        signal_shapes = user.signal_shapes
-
-        def signals(self) -> dict[str, list[float]]:
-            return {"integral": q, "error": e}
-
-    same = [True]
-
-    def timed(controller: Any) -> float:
-        def one() -> None:
-            traj = simulate(plant, controller, faults, x0, duration, **kw)
-            same[0] = same[0] and traj.n == reference.n and np.array_equal(traj.x, reference.x)
-
-        simulate(plant, controller, faults, x0, 0.1, **kw)
-        return _best(one, max(repeat, 2))
-
-    whole = reference.n == int(round(duration / user.Ts))
-    rows = []
-    for name, controller, note in (
-        (
-            "MuJoCo plain loop, the LQR example's commands replayed",
-            Replay(),
-            "the plain loop's own cost: the same trajectory, a list lookup a period",
-        ),
-        (
-            "MuJoCo plain loop, replayed with the LQR example's signals",
-            ReplayWithSignals(),
-            "the same, plus the copy of its 6 signals a period",
-        ),
-        (
-            "Python controller (LQR example) in the plain loop / bare mj_step",
-            user,
-            "examples/controllers/lqr.py: its own code plus the loop (the two rows above)",
-        ),
-    ):
-        same[0] = True
-        row = Row(name, timed(controller), duration, note)
-        if whole and same[0]:
-            row.ratio = bare.wall_s / row.wall_s
-        else:  # a shorter or another run is no measure of the loop
-            row.note = "not comparable: the run " + (
-                "ended early" if not whole else "left the example's trajectory"
-            )
-        rows.append(row)
-    rows[-1].target = (">=", 0.6)
-    return rows
-
-
-def _user_controller(cfg: Any) -> Any:
-    path = Path(__file__).resolve().parents[2] / "examples" / "controllers" / "lqr.py"
-    if not path.is_file():
-        return None
-    from heli_mj.loop.factory import load_controller
-    from heli_mj_controllers.params import NOMINAL
-
-    return load_controller(f"{path}:make", NOMINAL, cfg.dt_control)
 
 
 def environments(duration: float, bare: Row) -> list[Row]:
@@ -346,7 +222,7 @@ def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
     simulate(plant, fmu_pid.PID(cfg.dt_control), sc.faults, x0, 0.1, **kw)  # warm up
 
     def row(name: str, controller: Any) -> None:
-        wall = _best(lambda: simulate(plant, controller, sc.faults, x0, duration, **kw), 1)
+        wall = best(lambda: simulate(plant, controller, sc.faults, x0, duration, **kw), 1)
         r = Row(name, wall, duration, f"{duration / cfg.dt_control / wall:,.0f} periods/s")
         r.ratio = bare.wall_s / wall
         rows.append(r)
@@ -512,10 +388,10 @@ def identification(duration: float, repeat: int) -> list[Row]:
     for plant in ("analytic", "mujoco"):
         spec = ModelSpec(plant, "paper")
         simulate(spec, {}, exp)  # build and load once
-        t_roll = _best(functools.partial(simulate, spec, {}, exp), repeat)
+        t_roll = best(functools.partial(simulate, spec, {}, exp), repeat)
         cfg = RunConfig(plant=plant, duration=duration)
         run_experiment(cfg)
-        t_run = _best(functools.partial(run_experiment, cfg), repeat)
+        t_run = best(functools.partial(run_experiment, cfg), repeat)
         row = Row(
             f"identify rollout, {plant}, {duration:g} s",
             t_roll,
