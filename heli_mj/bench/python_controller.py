@@ -5,6 +5,7 @@ itself (``docs/controllers.md``, "A fast Python controller")."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -25,14 +26,15 @@ def python_controller_rows(
 ) -> list[Row]:
     """The LQR example in the plain loop, and its profile on the very same trajectory:
     the loop replaying the example's own commands (one list lookup a period: the loop's
-    own cost), then with the example's signals as well (their copy). Every run is checked
-    to simulate the whole duration: a run that ends early would read as fast."""
+    own cost), then with the example's last signals as well (their copy). Each
+    controller's first whole run warms it and is checked to be the example's whole
+    trajectory: a run that ended early, or another run, would read as fast."""
     from heli_mj.loop.simulate import simulate
 
     simulate(plant, user, faults, x0, 0.1, **kw)  # warm: first calls, caches
     reference = simulate(plant, user, faults, x0, duration, **kw)
     commands = reference.u_ctrl.tolist()
-    q, e = list(user.signals()["integral"]), list(user.signals()["error"])
+    last_signals = {key: list(value) for key, value in user.signals().items()}
 
     class Replay:
         """The example's commands, replayed: the same trajectory at no cost of its own."""
@@ -52,17 +54,7 @@ def python_controller_rows(
         signal_shapes = user.signal_shapes
 
         def signals(self) -> dict[str, list[float]]:
-            return {"integral": q, "error": e}
-
-    same = [True]
-
-    def timed(controller: Any) -> float:
-        def one() -> None:
-            traj = simulate(plant, controller, faults, x0, duration, **kw)
-            same[0] = same[0] and traj.n == reference.n and np.array_equal(traj.x, reference.x)
-
-        simulate(plant, controller, faults, x0, 0.1, **kw)
-        return best(one, max(repeat, 2))
+            return last_signals
 
     whole = reference.n == int(round(duration / user.Ts))
     rows = []
@@ -83,9 +75,12 @@ def python_controller_rows(
             "examples/controllers/lqr.py: its own code plus the loop (the two rows above)",
         ),
     ):
-        same[0] = True
-        row = Row(name, timed(controller), duration, note)
-        if whole and same[0]:
+        traj = simulate(plant, controller, faults, x0, duration, **kw)  # warms, is checked
+        same = traj.n == reference.n and np.array_equal(traj.x, reference.x)
+        run = functools.partial(simulate, plant, controller, faults, x0, duration, **kw)
+        wall = best(run, max(repeat, 2))
+        row = Row(name, wall, duration, note)
+        if whole and same:
             row.ratio = bare.wall_s / row.wall_s
         else:  # a shorter or another run is no measure of the loop
             row.note = "not comparable: the run " + (

@@ -11,7 +11,8 @@ from typing import Any
 
 @dataclass
 class Row:
-    """One measurement: ``value`` against ``reference`` (both in the unit of ``what``)."""
+    """One row: its wall time (s) for ``sim_s`` simulated seconds, and the ``ratio`` its
+    ``target`` reads (against a reference measured in the same run)."""
 
     name: str
     wall_s: float
@@ -33,6 +34,7 @@ class Row:
 
 
 def best(fn: Callable[[], Any], repeat: int) -> float:
+    """The least wall time (s) of ``repeat`` calls of ``fn``."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
