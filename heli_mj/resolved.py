@@ -240,11 +240,6 @@ class ResolvedRun:
     xml: str | None = None
     """The MJCF text of ``model`` (the MCAP's attachment, the video's scene)."""
 
-    @property
-    def plant_step(self) -> float:
-        """The plant's step (s)."""
-        return self.config.plant_step()
-
     def with_model(self) -> ResolvedRun:
         """The same run with its MuJoCo model built (a no-op for the analytic plant)."""
         if self.config.plant != "mujoco" or self.model is not None:
@@ -271,10 +266,6 @@ class ResolvedRun:
         controller, _ = make_run_controller(self.config, self.gains, base, self.scenario)
         return controller
 
-    def rig_info(self) -> RigInfo:
-        """The rig as a user controller's factory sees it (:func:`rig_info`)."""
-        return rig_info(self.config)
-
     def reference(self) -> ResolvedRun:
         """The same run on the analytic model (the overlay, ``heli-mj compare``): the same
         scenario, rig, parameters and gains, nothing resolved again."""
@@ -288,7 +279,9 @@ def resolve_run(
     scenario: RunScenario | None = None,
     with_gains: bool = True,
 ) -> ResolvedRun:
-    """``cfg`` resolved (module docstring); a :class:`ResolvedRun` is returned as it is.
+    """``cfg`` resolved (module docstring); a :class:`ResolvedRun` is returned as it is,
+    with ``gains`` (or its design's, resolved now if it holds none) unless ``with_gains``
+    is false.
 
     ``gains``: already resolved gains of ``cfg`` (a study ships them to its workers);
     ``scenario``: its already resolved scenario; ``with_gains=False`` leaves a built-in
@@ -296,7 +289,7 @@ def resolve_run(
     :class:`ConfigError` (one line).
     """
     if isinstance(cfg, ResolvedRun):
-        return cfg
+        return cfg.with_gains(gains) if with_gains else cfg
     scenario = scenario if scenario is not None else resolve_case(cfg.case, cfg)
     if cfg.controller is not None:
         gains = None

@@ -20,24 +20,26 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
 from heli_mj.bench.python_controller import lqr_example, python_controller_rows
 from heli_mj.bench.rows import Row, best
-from heli_mj.loop.modes import LoopMode
 from heli_mj.settings import PlantName
 
+if TYPE_CHECKING:
+    from heli_mj.resolved import ResolvedRun
 
-def _case3(plant_name: PlantName, duration: float, loop: LoopMode = "auto"):
-    from heli_mj.jobs.experiment import RunConfig, make_plant, make_run_controller, resolve_case
 
-    cfg = RunConfig(plant=plant_name, duration=duration, loop=loop)
-    plant = make_plant(cfg, cfg.plant_heli_params())
-    controller, _ = make_run_controller(cfg)
-    return cfg, plant, controller, resolve_case(cfg.case, cfg)
+def _case3(plant_name: PlantName, duration: float) -> ResolvedRun:
+    """The paper's Case 3 (integrated design, corrected gains) on ``plant_name``,
+    resolved once (:func:`heli_mj.resolved.resolve_run`)."""
+    from heli_mj.jobs.experiment import RunConfig
+    from heli_mj.resolved import resolve_run
+
+    return resolve_run(RunConfig(plant=plant_name, duration=duration))
 
 
 def bare_mj_step(duration: float, repeat: int) -> tuple[Row, Row]:
@@ -74,9 +76,10 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     from heli_mj.loop.simulate import simulate
     from heli_mj.records.mcap import RunLogger, default_metadata
 
-    cfg, plant, ctrl, sc = _case3("mujoco", duration)
+    run = _case3("mujoco", duration).with_model()  # the model the MCAP attaches too
+    cfg, plant, ctrl, sc = run.config, run.make_plant(), run.make_controller(), run.scenario
     x0 = cfg.x0()
-    kw = {"sensor": cfg.sensor_chain(), "seed": 0}
+    kw: dict[str, Any] = {"sensor": cfg.sensor_chain(), "seed": 0}
     simulate(plant, ctrl, sc.faults, x0, 0.1, **kw)  # compile or load
     traj = None
 
@@ -91,7 +94,7 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
 
     def logged() -> None:
         with RunLogger(
-            tmp / "bench.mcap", metadata=default_metadata(), attachments={}, model=plant.model
+            tmp / "bench.mcap", metadata=default_metadata(), attachments={}, model=run.model
         ) as log:
 
             def write(traj: Any, start: int, stop: int) -> None:
@@ -124,7 +127,8 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     if user is not None:
         rows += python_controller_rows(plant, user, sc.faults, x0, duration, kw, bare, repeat)
 
-    _, aplant, actrl, asc = _case3("analytic", duration)
+    arun = _case3("analytic", duration)
+    aplant, actrl, asc = arun.make_plant(), arun.make_controller(), arun.scenario
     simulate(aplant, actrl, asc.faults, x0, 0.1, **kw)
     arow = Row(
         "analytic closed loop (compiled)",
@@ -135,7 +139,7 @@ def closed_loops(duration: float, repeat: int, tmp: Path, bare: Row) -> tuple[li
     # an absolute time, not a ratio: a figure to read, never a target (machines differ)
     arow.note = f"{1e3 * per20:.1f} ms per 20 s run"
     rows.append(arow)
-    return rows, (plant.model, traj)
+    return rows, traj
 
 
 def environments(duration: float, bare: Row) -> list[Row]:
@@ -214,7 +218,8 @@ def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
         fmu_pid = importlib.import_module("pid")
     finally:
         sys.path.pop(0)
-    cfg, plant, _, sc = _case3("mujoco", duration)
+    run = _case3("mujoco", duration)
+    cfg, plant, sc = run.config, run.make_plant(), run.scenario
     x0 = cfg.x0()
     kw: dict[str, Any] = {"loop": "plain"}
     rows = []
@@ -272,7 +277,7 @@ def toolchains(duration: float, bare: Row, tmp: Path) -> list[Row]:
     return rows
 
 
-def video(model: Any, traj: Any, tmp: Path) -> Row:
+def video(traj: Any, tmp: Path) -> Row:
     from heli_mj.plants.rig import build_spec
     from heli_mj.records.video import render_video, scene_model
 
@@ -421,7 +426,7 @@ def run_bench(
         bare, bare_c = bare_mj_step(duration, repeat)
         rows += [bare, bare_c]
         say("bench: closed loops")
-        loops, (model, traj) = closed_loops(duration, repeat, tmp, bare)
+        loops, traj = closed_loops(duration, repeat, tmp, bare)
         rows += loops
         if not stop():
             say("bench: environments")
@@ -432,7 +437,7 @@ def run_bench(
         if not stop():
             say("bench: video")
             try:
-                rows.append(video(model, traj, tmp))
+                rows.append(video(traj, tmp))
             except Exception as exc:  # noqa: BLE001 - a machine without EGL still gets the rest
                 rows.append(Row("video render + H.264 encode", 0.0, note=f"skipped: {exc}"))
         if not stop():

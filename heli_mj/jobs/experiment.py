@@ -99,8 +99,6 @@ def run_experiment(
     (streaming, stop).
     """
     run = resolve_run(cfg, gains=gains, with_gains=controller is None)
-    if controller is None:
-        run = run.with_gains(gains)
     cfg, params, scenario = run.config, run.params, run.scenario
     gains = run.gains
     if controller is None:

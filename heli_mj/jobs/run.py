@@ -191,7 +191,7 @@ def _record_run(
     # -- setup: everything that can be refused is refused before a file is written
     report("setup", 0, 1)
     # the scenario parsed, the rig looked up, the gains resolved: once
-    run = resolve_run(cfg, gains=gains).with_gains(gains)
+    run = resolve_run(cfg, gains=gains)
     cfg, gains = run.config, run.gains
     controller = run.make_controller()
     run = run.with_model()  # the MuJoCo model, built once (also the MCAP's and video's)
