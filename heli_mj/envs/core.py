@@ -182,17 +182,18 @@ class Spaces:
 
     def periods(self, Ts: float) -> int:
         """Control periods per environment step (the action is held over them)."""
+        from heli_mj.plants.base import steps_per_period
         from heli_mj.settings import ConfigError
 
         if self.action_period is None:
             return 1
-        m = self.action_period / Ts
-        if abs(m - round(m)) > 1e-9 or round(m) < 1:
+        try:
+            return steps_per_period(self.action_period, Ts)
+        except ValueError:
             raise ConfigError(
                 f"environment options: action_period: {self.action_period:g} s is "
                 f"not a whole number of control periods of {Ts:g} s"
-            )
-        return int(round(m))
+            ) from None
 
 
 def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) -> RunConfig:

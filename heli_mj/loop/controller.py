@@ -188,6 +188,7 @@ class PythonTick:
 
     def __init__(self, controller: Controller, reference: object = None) -> None:
         from heli_mj.tasks import derivatives
+        from heli_mj.tasks.reference import reference_value
 
         self.controller = controller
         self.name = controller_name(controller)
@@ -219,6 +220,7 @@ class PythonTick:
             None if reference is None else derivatives.as_reference_function(reference)
         )
         self._higher = np.zeros(self.width_r - 6)
+        self._reference_value = reference_value  # checks each value
 
     def __call__(
         self,
@@ -267,11 +269,7 @@ class PythonTick:
             self._copy_signals(signals, t, sig)
 
     def _reference_into(self, reference: ReferenceFunction, t: float, r: np.ndarray) -> None:
-        v = np.asarray(reference(t), dtype=np.float64)
-        if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
-            raise ValueError(
-                f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got shape {v.shape}"
-            )
+        v = self._reference_value(reference, t)
         r[:] = v[:6]
         self._higher[:] = v[6 : self.width_r] if v.shape[0] > 6 else 0.0
 

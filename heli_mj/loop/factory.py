@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from heli_mj.errors import one_line
 from heli_mj.loop.controller import (
     Controller,
     ControllerError,
@@ -105,7 +106,7 @@ def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
                 user_code_error(spec, "", exc)  # re-raises a real signal
                 raise ControllerError(
                     f"controller {spec}: importing {target} failed: "
-                    f"{type(exc).__name__}: {_short(exc)}"
+                    f"{type(exc).__name__}: {one_line(exc, limit=200, with_type=False)}"
                 ) from None
         return module, path
     try:
@@ -114,7 +115,7 @@ def load_module(spec: str, base: Path | None = None) -> tuple[Any, Path | None]:
     except BaseException as exc:  # noqa: BLE001 - user code: one line
         user_code_error(spec, "", exc)  # re-raises a real signal
         raise ControllerError(
-            f"controller {spec}: cannot import {target}: {type(exc).__name__}: {_short(exc)}"
+            f"controller {spec}: cannot import {target}: {type(exc).__name__}: {one_line(exc, limit=200, with_type=False)}"
         ) from None
     file = getattr(module, "__file__", None)
     return module, Path(file) if file else None
@@ -210,7 +211,7 @@ def load_controller(
         user_code_error(spec, "", exc)  # re-raises a real signal
         call = "(params, Ts)" if how is None else "(params, Ts, rig)"
         raise ControllerError(
-            f"controller {spec}: {factory_name}{call} raised {type(exc).__name__}: {_short(exc)}"
+            f"controller {spec}: {factory_name}{call} raised {type(exc).__name__}: {one_line(exc, limit=200, with_type=False)}"
         ) from None
     try:
         check_controller(controller, Ts)
@@ -249,8 +250,3 @@ def source_info(spec: str, base: Path | None = None) -> dict[str, Any]:
         info["file"] = source.name
         info["sha256"] = hashlib.sha256(source.read_bytes()).hexdigest()
     return info
-
-
-def _short(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or "(no message)"
-    return text if len(text) <= 200 else text[:197] + "..."

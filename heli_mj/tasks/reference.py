@@ -55,6 +55,18 @@ def empty_table() -> np.ndarray:
     return np.zeros((0, 5))
 
 
+def reference_value(fn: Any, t: float) -> np.ndarray:
+    """A Python reference's value ``fn(t)`` as a float array, checked: 6 numbers (values
+    and rates) or 15 (up to the 4th derivative, :mod:`heli_mj.tasks.derivatives`), all
+    finite; ``ValueError`` (one line) otherwise."""
+    v = np.asarray(fn(t), dtype=np.float64)
+    if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
+        raise ValueError(
+            f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got shape {v.shape}"
+        )
+    return v
+
+
 def sampled(fn: Any, Ts: float, n: int) -> np.ndarray:
     """A Python reference ``fn(t) -> (6,) or (15,)`` (docs/controllers.md, "The reference")
     sampled at the ``n`` periods ``t_k = k Ts``, ``k = 0 .. n - 1``: an (n, 6) array that the
@@ -64,13 +76,7 @@ def sampled(fn: Any, Ts: float, n: int) -> np.ndarray:
     line) for a value that is not 6 or 15 finite numbers."""
     out = np.empty((n, 6))
     for k in range(n):
-        t = k * Ts
-        v = np.asarray(fn(t), dtype=np.float64)
-        if v.shape not in ((6,), (15,)) or not np.all(np.isfinite(v)):
-            raise ValueError(
-                f"reference: f({t:.4f}) must be 6 or 15 finite numbers, got shape {v.shape}"
-            )
-        out[k] = v[:6]
+        out[k] = reference_value(fn, k * Ts)[:6]
     return out
 
 

@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from heli_mj.errors import one_line
 from heli_mj.processes import die_with_parent
 
 #: s; how often the supervisor looks at its child
@@ -62,12 +63,6 @@ def _context(start_method: str, preload: Sequence[str]) -> Any:
     return mp.get_context("spawn")  # pragma: no cover - no forkserver
 
 
-def _short(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or "(no message)"
-    text = f"{type(exc).__name__}: {text}"
-    return text if len(text) <= 300 else text[:297] + "..."
-
-
 def _child(
     conn: Any,
     runs: Sequence[tuple[str, Mapping[str, Any], Any, str | None]],
@@ -90,7 +85,7 @@ def _child(
             try:
                 row = run(config, gains, log_dir, requirements)
             except BaseException as exc:  # noqa: BLE001 - sys.exit() of user code too
-                row = {"status": "error", "error": _short(exc)}
+                row = {"status": "error", "error": one_line(exc)}
             conn.send(("row", rid, row))
         conn.close()
     finally:
