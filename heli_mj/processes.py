@@ -1,4 +1,5 @@
-"""The lifetime of the helper processes heli-mj starts: each ends with its parent.
+"""The helper processes heli-mj starts: each ends with its parent, and how many cores
+they may use.
 
 Study workers, the process pool's forkserver, the supervised child of a user
 controller's runs (``jobs/study``) and video render workers (``records/video``) call
@@ -34,3 +35,12 @@ def die_with_parent() -> None:
         return
     if os.getppid() != parent or parent == 1:
         os._exit(1)
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its affinity; all of the machine's elsewhere):
+    a study's default workers and the video's render processes count them."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1

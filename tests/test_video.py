@@ -299,13 +299,13 @@ def test_workers_make_the_same_video(gl: None, model: mujoco.MjModel, tmp_path: 
 
 
 def test_auto_workers(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(video_workers, "_cores", lambda: 2)
+    monkeypatch.setattr(video_workers, "available_cores", lambda: 2)
     assert video_workers.auto_workers(600) == 1  # two cores: render here, encode in a thread
-    monkeypatch.setattr(video_workers, "_cores", lambda: 4)
+    monkeypatch.setattr(video_workers, "available_cores", lambda: 4)
     assert video_workers.auto_workers(60) == 1  # too short to pay for a process
     assert video_workers.auto_workers(200) == 2
     assert video_workers.auto_workers(600) == 3  # a core left for the encoder
-    monkeypatch.setattr(video_workers, "_cores", lambda: 16)
+    monkeypatch.setattr(video_workers, "available_cores", lambda: 16)
     assert video_workers.auto_workers(6000) == 4
 
 

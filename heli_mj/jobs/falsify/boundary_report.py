@@ -219,9 +219,6 @@ def draw(
     grid_info: Mapping[str, Any] | None = None,
 ) -> Path | None:
     """The traced boundary of each design, over the grid map when there is one."""
-    from heli_mj.records.figures import pyplot
-
-    pyplot()  # the Agg backend, before the study's map imports pyplot
     from heli_mj.jobs.study.figures import robustness_map
 
     by_key = {(a.arm.design, a.arm.gains, a.arm.case_label): a for a in result.arms}

@@ -21,7 +21,7 @@ from heli_mj.errors import one_line
 from heli_mj.jobs.study.columns import STORED_METRICS
 from heli_mj.jobs.study.errors import StudyError, StudyFailure
 from heli_mj.jobs.study.supervisor import default_limit_s, supervised_rows
-from heli_mj.processes import die_with_parent
+from heli_mj.processes import available_cores, die_with_parent
 from heli_mj.settings import RunConfig
 
 # ---------------------------------------------------------------------------
@@ -382,11 +382,8 @@ class DaskExecutor:
 
 
 def default_jobs() -> int:
-    """All cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    """All cores this process may use (:func:`heli_mj.processes.available_cores`)."""
+    return available_cores()
 
 
 def make_executor(

@@ -17,6 +17,7 @@ import numpy as np
 from heli_mj.jobs.study.stats import interval
 from heli_mj.jobs.study.study import ReportOptions
 from heli_mj.jobs.study.summary import fmt, groups, is_success
+from heli_mj.records.figures import pyplot
 from heli_mj.records.files import atomic_file, atomic_write
 
 UNITS = {
@@ -175,7 +176,7 @@ def robustness_map(
     ``overlay(ax, design, gains, case)`` draws on each panel after the map (a failure
     boundary); ``path`` and ``title`` replace the default file name and title.
     """
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.ticker import NullFormatter
 
     var = {v["name"]: v for v in info["variables"]}
@@ -357,7 +358,7 @@ def robustness_map(
 
 def save_figure(fig: Any, path: Path, dpi: int = 110) -> Path:
     """Save a matplotlib figure as PNG through a temporary name, then close it."""
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     try:
         with atomic_file(path, "wb") as f:
@@ -374,7 +375,7 @@ def distribution_plot(
     rows: Sequence[Mapping[str, Any]], info: Mapping[str, Any], opts: ReportOptions, path: Path
 ) -> Path | None:
     """ECDFs of the RMS metrics and the fault-estimate RMS, one line per design (x gains x case)."""
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ran = [r for r in rows if r["status"] != "error"]
     if not ran:

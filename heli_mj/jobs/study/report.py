@@ -69,9 +69,6 @@ def write_report(out: str | Path) -> dict[str, Any]:
     info = meta["info"]
     opts = ReportOptions.from_dict(info.get("report", {}))
     paths: dict[str, Any] = {"parquet": export_parquet(rows, out / PARQUET_NAME)}
-    from heli_mj.records.figures import pyplot
-
-    pyplot()  # the Agg backend, before the figures import pyplot
     maps = []
     for x, y in _map_pairs(info, opts):
         maps.append(robustness_map(rows, info, x, y, opts, out))

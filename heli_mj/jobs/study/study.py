@@ -27,7 +27,6 @@ from pydantic import ValidationError
 
 from heli_mj.jobs.study.columns import NUMERIC_METRICS
 from heli_mj.jobs.study.errors import BadField, StudyError
-from heli_mj.jobs.study.errors import BadField as _Bad  # _build's name for it (see there)
 from heli_mj.jobs.study.expansion import (
     SCHEMA,
     Arm,
@@ -40,8 +39,7 @@ from heli_mj.jobs.study.expansion import (
     spec_for,
 )
 from heli_mj.jobs.study.schema import BaseSpec, ReportSpec, RequirementsFile, StudyFile
-from heli_mj.jobs.study.variables import Variable, heli_param_names, mismatch_names
-from heli_mj.jobs.study.variables import parse_vary as _parse_vary  # _build's name for it
+from heli_mj.jobs.study.variables import Variable, heli_param_names, mismatch_names, parse_vary
 from heli_mj.plants.presets import RIGS
 from heli_mj.settings import GAIN_SOURCES, ConfigError, RunConfig, label
 from heli_mj_controllers.tomlfile import read_toml
@@ -310,8 +308,6 @@ def _fingerprint(path: Path) -> str:
     return hashlib.sha256(read_text(path, "input", StudyError).encode()).hexdigest()
 
 
-# _build reads _Bad and _parse_vary by the names it had in spec.py: its body is kept as it
-# was, so that a change to it carries over unchanged.
 def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
     fingerprints: dict[str, str] = {}
     gains = []
@@ -320,14 +316,14 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             gains.append(g)
             continue
         if not g.endswith(".json"):
-            raise _Bad(
+            raise BadField(
                 "gains",
                 f"unknown gain source {g!r}; expected paper, corrected, "
                 "corrected-quanser, corrected-trento or a gains .json file",
             )
         path = (base_dir / g).resolve()
         if not path.is_file():
-            raise _Bad("gains", f"gains file {g!r} not found (relative to the study file)")
+            raise BadField("gains", f"gains file {g!r} not found (relative to the study file)")
         fingerprints[str(path)] = _fingerprint(path)
         gains.append(str(path))
     for g in gains:  # cheap checks only (no synthesis): paper x separated, file contents
@@ -342,7 +338,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             cases.append(c)
             continue
         if not c.endswith(".toml"):
-            raise _Bad(
+            raise BadField(
                 "cases",
                 f"unknown case {c!r}; expected {', '.join(BUILTIN)} or a scenario .toml file",
             )
@@ -350,7 +346,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         try:  # the one parser of scenarios (heli_mj.resolved), as each run will parse it
             resolve_case(str(path))
         except ConfigError as exc:
-            raise _Bad("cases", str(exc).replace(str(path), c)) from None
+            raise BadField("cases", str(exc).replace(str(path), c)) from None
         fingerprints[str(path)] = _fingerprint(path)
         cases.append(str(path))
     controllers = []
@@ -361,7 +357,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         try:
             check_spec(spec)
         except ControllerError as exc:
-            raise _Bad("controllers", str(exc)) from None
+            raise BadField("controllers", str(exc)) from None
         kind = external_kind(spec)
         if kind == "lockstep":  # another process: nothing to fingerprint but the address
             fingerprints[spec] = spec
@@ -370,7 +366,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         if kind == "fmu":
             path = (base_dir / spec).resolve()
             if not path.is_file():
-                raise _Bad("controllers", f"{spec}: no such file (relative to the study file)")
+                raise BadField("controllers", f"{spec}: no such file (relative to the study file)")
             fingerprints[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
             controllers.append(str(path))
             continue
@@ -379,35 +375,35 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         if target.endswith(".py") or "/" in target:
             path = (base_dir / target).resolve()
             if not path.is_file():
-                raise _Bad("controllers", f"{spec}: no such file (relative to the study file)")
+                raise BadField("controllers", f"{spec}: no such file (relative to the study file)")
             resolved = f"{path}:{factory}"
             fingerprints[resolved] = _fingerprint(path)
         else:
             try:
                 fingerprints[resolved] = source_info(spec).get("sha256", "")
             except ControllerError as exc:
-                raise _Bad("controllers", str(exc)) from None
+                raise BadField("controllers", str(exc)) from None
         controllers.append(resolved)
     base = _parse_base(f.base, f.plant)
     rig = f.rig
     if rig.endswith(".toml"):
         path = (base_dir / rig).resolve()
         if not path.is_file():
-            raise _Bad("rig", f"{rig}: no such rig file (relative to the study file)")
+            raise BadField("rig", f"{rig}: no such rig file (relative to the study file)")
         rig = str(path)
         from heli_mj.plants.rigfile import RigFileError, flattened_text
 
         try:  # the rig the runs see, its chain of bases included
             fingerprints[rig] = hashlib.sha256(flattened_text(path).encode()).hexdigest()
         except RigFileError as exc:
-            raise _Bad("rig", str(exc)) from None
+            raise BadField("rig", str(exc)) from None
     elif rig not in RIGS:
         from heli_mj.plants.presets import PresetError, get_preset
 
         try:  # the one look-up of rigs: its line names the presets
             get_preset(rig)
         except PresetError as exc:
-            raise _Bad("rig", str(exc)) from None
+            raise BadField("rig", str(exc)) from None
     try:
         base_cfg = RunConfig.from_dict(
             {
@@ -422,11 +418,13 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
             "base",
         )
     except ConfigError as exc:
-        raise _Bad("base", str(exc).removeprefix("base: ")) from None
-    variables = _parse_vary(f.vary, f.plant, base_cfg, cases)
+        raise BadField("base", str(exc).removeprefix("base: ")) from None
+    variables = parse_vary(f.vary, f.plant, base_cfg, cases)
     has_random = any(v.dist is not None for v in variables)
     if f.samples is None and has_random:
-        raise _Bad("samples", "missing: random variables need samples = N (draws per grid point)")
+        raise BadField(
+            "samples", "missing: random variables need samples = N (draws per grid point)"
+        )
     samples = f.samples or 1
     requirements = _parse_requirements(f.requirements, base_dir, base_cfg)
     report = _parse_report(f.report, variables, requirements)
@@ -451,7 +449,7 @@ def _build(f: StudyFile, source: str, base_dir: Path, text: str) -> Study:
         requirements=requirements,
     )
     if study.n_runs > MAX_RUNS:
-        raise _Bad(
+        raise BadField(
             "study",
             f"{study.n_runs} runs is more than the limit of {MAX_RUNS}; split "
             "the study, or raise the limit with HELI_MJ_MAX_STUDY_RUNS",

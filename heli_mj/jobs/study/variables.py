@@ -363,15 +363,6 @@ class Variable:
             d.update({"dist": self.dist, lo: self.a, hi: self.b, "seed": self.seed})
         return d
 
-    def describe(self) -> str:
-        """A short human description, e.g. ``grid of 7 in [0.4, 0.6]``."""
-        rel = " (x nominal)" if self.relative else ""
-        if self.dist is None:
-            v = self.values
-            return f"grid of {len(v)} in [{min(v):.4g}, {max(v):.4g}]{rel}"
-        lo, hi = DISTRIBUTIONS[self.dist]
-        return f"{self.dist}({lo}={self.a:.4g}, {hi}={self.b:.4g}){rel}"
-
 
 # ---------------------------------------------------------------------------
 # The [vary] table

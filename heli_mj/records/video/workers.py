@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from heli_mj.processes import die_with_parent
+from heli_mj.processes import available_cores, die_with_parent
 
 from .frames import FrameJob, Painter
 from .gl import RenderError
@@ -140,7 +140,7 @@ class WorkerFrames:
         self.slots = np.frombuffer(memoryview(self.shared), dtype=np.uint8).reshape(
             workers, _SLOTS, job.height, job.width, 3
         )
-        cores = _cores()
+        cores = available_cores()
         threads = cores // workers if cores // workers > 1 else 0
         self.conns: list[Connection] = []
         self.procs: list[multiprocessing.process.BaseProcess] = []
@@ -226,13 +226,6 @@ def _main_not_rerun() -> Iterator[None]:
         main.__dict__.update(saved)
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
-
-
 def auto_workers(frames: int) -> int:
     """Rendering processes for ``frames`` frames: one per core but the encoder's, up to 4,
     each with at least 90 frames; 1 (render in this process) on up to two cores.
@@ -244,7 +237,7 @@ def auto_workers(frames: int) -> int:
     """
     if multiprocessing.current_process().daemon:
         return 1  # a daemonic process may not start children
-    cores = _cores()
+    cores = available_cores()
     if cores <= 2:
         return 1
     return max(1, min(cores - 1, _MAX_WORKERS, frames // _MIN_FRAMES_PER_WORKER))
