@@ -412,6 +412,22 @@ def theorem4_lmi_size(variant: str) -> int:
     return 36 if variant == "printed" else 32
 
 
+def _observer_lyapunov(v: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Theorem 4's observer Lyapunov matrix P1 = diag(Q, R) of solved values (6x6)."""
+    P1 = np.zeros((6, 6))
+    P1[:4, :4] = v["Q"]
+    P1[4:, 4:] = v["R"]
+    return P1
+
+
+def _observer_gains(v: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Theorem 4's observer gains of solved values: H = P1^-1 [M2; M4] and
+    L1 = P1^-1 [M3; M5], block by block."""
+    H = np.vstack([np.linalg.solve(v["Q"], v["M2"]), np.linalg.solve(v["R"], v["M4"])])
+    L1 = np.vstack([np.linalg.solve(v["Q"], v["M3"]), np.linalg.solve(v["R"], v["M5"])])
+    return H, L1
+
+
 def theorem4_proof_matrix(
     v: Mapping[str, np.ndarray],
     gamma2: float,
@@ -433,12 +449,9 @@ def theorem4_proof_matrix(
     A, B, D = model.A, model.B, model.D
     Lf = model.lipschitz
     Z = v["Z"]
-    P1 = np.zeros((6, 6))
-    P1[:4, :4] = v["Q"]
-    P1[4:, 4:] = v["R"]
+    P1 = _observer_lyapunov(v)
     Kx = v["M1"] @ np.linalg.inv(Z)
-    H = np.vstack([np.linalg.solve(v["Q"], v["M2"]), np.linalg.solve(v["R"], v["M4"])])
-    L1 = np.vstack([np.linalg.solve(v["Q"], v["M3"]), np.linalg.solve(v["R"], v["M5"])])
+    H, L1 = _observer_gains(v)
     Xi = np.eye(6) - H @ model.Cbar
     J11 = he((Theta @ A - B @ Kx) @ Z)
     if variant == "printed":
@@ -544,13 +557,12 @@ def theorem4(
     cons += region_constraints(P1M, P1, observer_region, 6, delta)
     prob = cp.Problem(cp.Minimize(g2 if min_gamma else 0), cons)
     status, elapsed = solve(prob, "4", variant, info, structural)
-    vn = {k: np.asarray(x.value, dtype=float) for k, x in v.items()}
+    vn = solved_values(v)
     gamma2 = solved_gamma2(g2)
     lmi_num = theorem4_lmi(
         vn, gamma2, model, Theta, Cx, Ce, variant, eps1, eps2, eps3, numeric=True
     )
-    P1n = np.zeros((6, 6))
-    P1n[:4, :4], P1n[4:, 4:] = vn["Q"], vn["R"]
+    P1n = _observer_lyapunov(vn)
     AZn = Theta @ model.A @ vn["Z"] - model.B @ vn["M1"]
     P1Mn = observer_lyapunov_product(vn, model, numeric=True)
     lmi_max = verify(
@@ -565,8 +577,7 @@ def theorem4(
         },
     )
     Kx = np.linalg.solve(vn["Z"].T, vn["M1"].T).T  # Kx = M1 Z^-1 (Z symmetric)
-    H = np.vstack([np.linalg.solve(vn["Q"], vn["M2"]), np.linalg.solve(vn["R"], vn["M4"])])
-    L1 = np.vstack([np.linalg.solve(vn["Q"], vn["M3"]), np.linalg.solve(vn["R"], vn["M5"])])
+    H, L1 = _observer_gains(vn)
     gamma_val = math.sqrt(gamma2)
     prov = {
         "theorem": 4,
