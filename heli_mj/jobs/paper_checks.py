@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_mj.jobs.claim_criteria import NOT_REPRODUCED, REPRODUCED
+from heli_mj.jobs.claim_criteria import NOT_REPRODUCED, REPRODUCED, verdict_text
 from heli_mj.jobs.claims import Claim
 from heli_mj.jobs.report_text import eigs_text, fmt_value, lmi_text
 from heli_mj_controllers import analysis, synthesis
@@ -304,7 +304,7 @@ def lmi_claims(lmi, consistency, reports, floor) -> list[Claim]:
                 criterion,
                 numbers,
                 outcome,
-                "reproduced" if ok else "**not reproduced**",
+                verdict_text(outcome, ""),
             )
         )
 
