@@ -9,6 +9,9 @@ r"""The LMIs of Theorems 2, 3 and 4 of the paper, built and solved
 Each ``theoremN_lmi`` builds the inequality in cvxpy or numpy from the same code; each
 ``theoremN`` solves it (:func:`heli_mj_controllers.lmi.solve`) and re-verifies the
 solution in numpy (:func:`heli_mj_controllers.lmi.verify`).
+
+One module of about 610 lines: the three theorems share their blocks, solve and check,
+and Theorem 4's LMI, its proof inequality (27) and its solve read best side by side.
 """
 
 from __future__ import annotations
@@ -414,10 +417,7 @@ def theorem4_lmi_size(variant: str) -> int:
 
 def _observer_lyapunov(v: Mapping[str, np.ndarray]) -> np.ndarray:
     """Theorem 4's observer Lyapunov matrix P1 = diag(Q, R) of solved values (6x6)."""
-    P1 = np.zeros((6, 6))
-    P1[:4, :4] = v["Q"]
-    P1[4:, 4:] = v["R"]
-    return P1
+    return np.block([[v["Q"], np.zeros((4, 2))], [np.zeros((2, 4)), v["R"]]])
 
 
 def _observer_gains(v: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
