@@ -33,11 +33,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from heli_mj.settings import RunConfig
+
+if TYPE_CHECKING:
+    from heli_mj.loop.simulate import Episode
+    from heli_mj.resolved import ResolvedRun
 
 #: Options of a run (constructor keywords and ``reset(options=...)``).
 RUN_OPTION_KEYS = (
@@ -236,6 +240,31 @@ def run_config(options: dict[str, Any], rng: np.random.Generator | None = None) 
         rng = rng or np.random.default_rng()
         cfg = apply_values(cfg, {v.name: v.sample(rng) for v in variables}, variables)
     return cfg
+
+
+def episode(run: ResolvedRun, plant: Any, reference: Any) -> tuple[Episode, int]:
+    """One episode of the resolved ``run`` on ``plant`` and its number of control periods
+    ``n``: its scenario's faults and sensor faults, its sensor chain, noise seed and
+    command path, and the ``reference`` option (:func:`reference_table`) or else the
+    scenario's. The episode has ``n + 1`` rows: the observation after the last period."""
+    from heli_mj.loop.simulate import Episode, control_periods
+
+    cfg, scenario = run.config, run.scenario
+    n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
+    ref = reference_table(reference, scenario.reference_table(), cfg.dt_control, n + 1)
+    ep = Episode(
+        plant,
+        scenario.faults,
+        cfg.x0(),
+        n + 1,
+        Ts=cfg.dt_control,
+        sensor=cfg.sensor_chain(),
+        seed=cfg.seed,
+        command_path=cfg.command_path(),
+        sensor_fault_table=scenario.sensor_table(),
+        reference_table=ref,
+    )
+    return ep, n
 
 
 def reference_table(

@@ -152,7 +152,6 @@ class HeliTask(base.Task):
     # -- episode ------------------------------------------------------------------
 
     def initialize_episode(self, physics: HeliPhysics) -> None:
-        from heli_mj.loop.simulate import Episode, control_periods
         from heli_mj.resolved import make_plant, resolve_run
 
         rng = np.random.default_rng(self.random.randint(2**31 - 1))
@@ -166,23 +165,8 @@ class HeliTask(base.Task):
             self.plant = make_plant(cfg, run.params, model=physics.model.ptr)
             self.plant.data = physics.data.ptr  # the loop steps this Physics' own MjData
         self.cfg = cfg
-        scenario = run.scenario
-        self.n = n = control_periods(cfg.dt_control, self.plant.dt_control, cfg.duration)
-        ref = core.reference_table(
-            self.options.get("reference"), scenario.reference_table(), cfg.dt_control, n + 1
-        )
-        self.episode = ep = Episode(
-            self.plant,
-            scenario.faults,
-            cfg.x0(),
-            n + 1,
-            Ts=cfg.dt_control,
-            sensor=cfg.sensor_chain(),
-            seed=cfg.seed,
-            command_path=cfg.command_path(),
-            sensor_fault_table=scenario.sensor_table(),
-            reference_table=ref,
-        )
+        ep, n = core.episode(run, self.plant, self.options.get("reference"))
+        self.episode, self.n = ep, n
         self._tuple = episode_tuple(ep, n, self.reward_fn.weights())
         self._list = typed_list([self._tuple])
         self._scale = run.params.u_max if self.spaces.action_space == "normalized" else 1.0

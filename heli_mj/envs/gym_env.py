@@ -108,7 +108,6 @@ class Heli3DOFEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        from heli_mj.loop.simulate import Episode, control_periods
         from heli_mj.resolved import resolve_run
         from heli_mj.settings import ConfigError
 
@@ -129,13 +128,11 @@ class Heli3DOFEnv(gym.Env):
         cfg = core.run_config(merged, self.np_random)
         if cfg.dt_control * self.periods != self.action_period:
             raise ConfigError("environment options: the control period cannot change at reset")
-        if (
-            self.spec_options.action_space == "volts"
-            and cfg.plant_heli_params().u_max != self.u_max
-        ):
+        u_max = cfg.plant_heli_params().u_max
+        if self.spec_options.action_space == "volts" and u_max != self.u_max:
             raise ConfigError(
                 f"environment options: the motor limit of this episode "
-                f"({cfg.plant_heli_params().u_max:g} V) is not the action "
+                f"({u_max:g} V) is not the action "
                 f"space's ({self.u_max:g} V): give rig and params to the "
                 "constructor, or use action_space='normalized'"
             )
@@ -144,30 +141,13 @@ class Heli3DOFEnv(gym.Env):
         self.config = cfg
         run = resolve_run(cfg, with_gains=False)  # the agent is the controller: no gains
         self.run = run
-        self._u_max_run = run.params.u_max
-        scenario = run.scenario
+        self._u_max_run = run.params.u_max  # read by every step's info
         key = json.dumps({k: getattr(cfg, k) for k in _PLANT_KEYS}, sort_keys=True)
         if key != self._plant_key:  # a new rig only when its settings change
             self._plant, self._plant_key = run.make_plant(), key
-        plant = self._plant
-        n = control_periods(cfg.dt_control, plant.dt_control, cfg.duration)
-        ref = core.reference_table(
-            merged.get("reference"), scenario.reference_table(), cfg.dt_control, n + 1
-        )
-        self._n = n  # one more row than periods: the observation after the last one
-        self._episode = ep = Episode(
-            plant,
-            scenario.faults,
-            cfg.x0(),
-            n + 1,
-            Ts=cfg.dt_control,
-            sensor=cfg.sensor_chain(),
-            seed=cfg.seed,
-            command_path=cfg.command_path(),
-            sensor_fault_table=scenario.sensor_table(),
-            reference_table=ref,
-        )
-        self.scenario = scenario
+        ep, n = core.episode(run, self._plant, merged.get("reference"))
+        self._episode, self._n = ep, n  # n + 1 rows: the observation after the last period
+        self.scenario = run.scenario
         self._tuple = episode_tuple(ep, n, reward.weights())
         self._list = typed_list([self._tuple])
         self._kk = self._tuple[0]
