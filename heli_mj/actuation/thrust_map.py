@@ -35,6 +35,7 @@ parameter vector as ``n, v_0 .. v_{N-1}, q_0 .. q_{N-1}`` with ``N = MAX_TABLE_P
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -46,6 +47,12 @@ MAX_TABLE_POINTS = 64
 """The most points a thrust table may have (the size of its block in a plant's parameters)."""
 TABLE_BLOCK = 1 + 2 * MAX_TABLE_POINTS
 """Floats a table takes in a plant's parameter vector (:meth:`ThrustTable.packed`)."""
+TABLE_EXCLUDES_C1 = (
+    "the rig's thrust map is a table (its [thrust_table]); "
+    "thrust_knee_V, thrust_knee_reverse_V and thrust_reverse_ratio "
+    "shape the other map and cannot be set with it"
+)
+"""Why a plant refuses the C1 map's shape beside a rig's table (both plants say it)."""
 
 
 @jit
@@ -130,14 +137,21 @@ class ThrustTable:
         out[1 + MAX_TABLE_POINTS : 1 + MAX_TABLE_POINTS + n] = self.equivalent_V
         return out
 
+    @functools.cached_property
+    def _block(self) -> np.ndarray:
+        return (
+            self.packed()
+        )  # packed once for equivalent_voltage, which a controller may call each period
+
     def equivalent_voltage(self, v: float) -> float:
         """``q(v)``, V (the plants' own compiled interpolation, :func:`table_voltage`)."""
-        return float(table_voltage(float(v), self.packed(), 0))
+        return float(table_voltage(float(v), self._block, 0))
 
 
 __all__ = [
     "MAX_TABLE_POINTS",
     "TABLE_BLOCK",
+    "TABLE_EXCLUDES_C1",
     "ThrustTable",
     "benchmark_map",
     "equivalent_voltage",

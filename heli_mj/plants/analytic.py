@@ -54,6 +54,7 @@ import numpy as np
 
 from heli_mj.actuation.thrust_map import (
     TABLE_BLOCK,
+    TABLE_EXCLUDES_C1,
     ThrustTable,
     equivalent_voltage,
     table_voltage,
@@ -399,11 +400,7 @@ def pack_params(
         )
         if cm.table is not None:
             if (cm.knee, cm.knee_reverse, cm.reverse_ratio) != (0.0, 0.0, 1.0):
-                raise ValueError(
-                    "the rig's thrust map is a table (its [thrust_table]); "
-                    "thrust_knee_V, thrust_knee_reverse_V and thrust_reverse_ratio "
-                    "shape the other map and cannot be set with it"
-                )
+                raise ValueError(TABLE_EXCLUDES_C1)
             pf[P_TABLE:] = cm.table.packed()
     return pf
 

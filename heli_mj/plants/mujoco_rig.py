@@ -34,7 +34,12 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from heli_mj.actuation.thrust_map import TABLE_BLOCK, equivalent_voltage, table_voltage
+from heli_mj.actuation.thrust_map import (
+    TABLE_BLOCK,
+    TABLE_EXCLUDES_C1,
+    equivalent_voltage,
+    table_voltage,
+)
 from heli_mj.plants.base import (
     Plant,
     PlantKernel,
@@ -301,11 +306,7 @@ class MujocoPlant:
         table = get_preset(preset).thrust_table
         if table is not None:
             if not mm.thrust_map_linear:
-                raise ValueError(
-                    "the rig's thrust map is a table (its [thrust_table]); "
-                    "thrust_knee_V, thrust_knee_reverse_V and thrust_reverse_ratio "
-                    "shape the other map and cannot be set with it"
-                )
+                raise ValueError(TABLE_EXCLUDES_C1)
             pf[Q_MAP] = 2.0
             pf[Q_TABLE:] = table.packed()
         elif not mm.thrust_map_linear:
