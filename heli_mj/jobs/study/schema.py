@@ -12,28 +12,24 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
 from pydantic import Field, field_validator, model_validator
 
-from heli_mj.settings import MAX_DURATION_S, PlantName
+from heli_mj.settings import (
+    DurationS,
+    FilterHz,
+    NoiseRad,
+    PlantName,
+    Scale,
+    ShiftS,
+    StepS,
+)
 from heli_mj_controllers.designs import DesignName
 from heli_mj_controllers.validation import Finite, Model, Name, bounded
 
 MAX_GRID = 100_000  # points of one grid variable
 
-if TYPE_CHECKING:  # mypy cannot evaluate bounded(...): it reads each as the float it checks
-    TimeStep: TypeAlias = float
-    NoiseStd: TypeAlias = float
-    FilterHz: TypeAlias = float
-    Scale: TypeAlias = float
-    Shift: TypeAlias = float
+if TYPE_CHECKING:  # mypy cannot evaluate bounded(...): it reads it as the float it checks
     SuccessDeg: TypeAlias = float
-    Duration: TypeAlias = float
 else:
-    TimeStep = bounded(0.0, 1.0, lo_open=True, unit="s")
-    NoiseStd = bounded(0.0, 10.0)
-    FilterHz = bounded(0.0, 1e5)
-    Scale = bounded(0.0, 1e3)
-    Shift = bounded(-3600.0, 3600.0)
     SuccessDeg = bounded(0.0, 90.0, lo_open=True, unit="deg")
-    Duration = bounded(0.0, MAX_DURATION_S, lo_open=True, unit="s")
 
 Names = Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1)]
 
@@ -74,16 +70,16 @@ SPEC_KEYS = frozenset(GridSpec.model_fields) | frozenset(DistSpec.model_fields)
 class BaseSpec(Model):
     """The ``[base]`` table: settings every run shares (RunConfig fields)."""
 
-    dt_control: TimeStep | None = None
-    dt_plant: TimeStep | None = None
-    noise_std: NoiseStd | None = None
+    dt_control: StepS | None = None
+    dt_plant: StepS | None = None
+    noise_std: NoiseRad | None = None
     filter_hz: FilterHz | None = None
     disturbance_scale: Scale | None = None
     x0_deg: Annotated[list[Finite], Field(min_length=4, max_length=4)] | None = None
     params: dict[str, Finite] = {}
     mismatch: dict[str, Finite] = {}
     fault_scale: Scale | None = None
-    fault_shift_s: Shift | None = None
+    fault_shift_s: ShiftS | None = None
     sensor: dict[str, Any] = {}
     command: dict[str, Any] = {}
 
@@ -131,7 +127,7 @@ class StudyFile(Model):
     controllers: list[Annotated[str, Field(min_length=1)]] = []
     gains: Names = ["corrected"]
     cases: Names
-    duration: Duration = 20.0
+    duration: DurationS = 20.0
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     samples: Annotated[int, Field(ge=1)] | None = None
     base: BaseSpec = BaseSpec()
