@@ -207,12 +207,12 @@ class RunLogger:
 
         self._file: IO[bytes] | None = None
         self._writer: MessageSink
-        self._blocks: BlockAppender | None
+        # the block writer of the fast paths; None on the protobuf path (a given writer too)
+        self._blocks: BlockAppender | None = None
         if writer is not None:
             self._writer = writer
             write_path = "protobuf"
             self._writer.start(profile="", library=f"heli-mj/{package_version()}")
-            self._blocks = None
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
@@ -222,15 +222,12 @@ class RunLogger:
                 )
                 self._writer = file_writer
                 self._writer.start(profile="", library=f"heli-mj/{package_version()}")
-                self._blocks = BlockAppender(
-                    file_writer, "public" if write_path == "protobuf" else write_path
-                )
+                if write_path != "protobuf":
+                    self._blocks = BlockAppender(file_writer, write_path)
             except BaseException:
                 self._file.close()
                 raise
-        self.write_path = (
-            "protobuf" if write_path == "protobuf" or self._blocks is None else self._blocks.path
-        )
+        self.write_path = "protobuf" if self._blocks is None else self._blocks.path
         self._channels: dict[str, int] = {}
         self._scalar: list[tuple[str, FlatMessage]] = []
         for topic, spec in SCALAR_SPECS.items():
@@ -384,7 +381,7 @@ class RunLogger:
         n = len(ns)
         seq0 = self._next_seq(topic, n)
         cid = self._channels[topic]
-        if self._blocks is None or self.write_path == "protobuf":
+        if self._blocks is None:  # the protobuf path
             for i, (stamp, data) in enumerate(
                 zip(ns.tolist(), spec.reference(doubles, bools), strict=True)
             ):
@@ -417,7 +414,7 @@ class RunLogger:
         quats = np.stack([q for _, q in tfs], axis=1)
         stamps = ns[pick - start]
         frames = self._kin.frames
-        if self._blocks is None or self.write_path == "protobuf":
+        if self._blocks is None:  # the protobuf path
             for i, stamp in enumerate(stamps.tolist()):
                 self._add(
                     TOPIC_TF,
