@@ -211,7 +211,7 @@ def overlay_figure(
 ) -> Path:
     """Measured against simulated angles: one column per experiment ``(set, source, t,
     measured, simulated)``, one row per DOF, deg."""
-    from heli_mj.records.figures import pyplot
+    from heli_mj.records.figures import pyplot, save_png
 
     plt = pyplot()
     cols = max(1, len(sets))
@@ -235,9 +235,4 @@ def overlay_figure(
             ax.grid(alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)
     fig.subplots_adjust(left=0.08, right=0.98, top=0.94, bottom=0.08, hspace=0.15, wspace=0.3)
-    from heli_mj.records.files import atomic_file
-
-    with atomic_file(path) as f:
-        fig.savefig(f, format="png", dpi=90)
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=90, compress_level=None)

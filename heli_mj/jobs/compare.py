@@ -21,8 +21,8 @@ from heli_mj.jobs.experiment import (
     resolve_run,
     run_experiment,
 )
-from heli_mj.records.figures import pyplot
-from heli_mj.records.files import atomic_file, atomic_write
+from heli_mj.records.figures import pyplot, save_png
+from heli_mj.records.files import atomic_write
 from heli_mj.records.trajectory import Trajectory
 
 SIGNALS = (
@@ -109,13 +109,7 @@ def overlay_plot(mj: Trajectory, an: Trajectory, path: Path, title: str) -> Path
         ax.xaxis.set_tick_params(labelbottom=True)
     fig.suptitle(title + "\n(red, right axis: MuJoCo - analytic, the model mismatch)", fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with atomic_file(path) as f:  # no partial PNG under the final name
-            fig.savefig(f, format="png", dpi=100)
-    finally:
-        plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=100, compress_level=None)
 
 
 def compare_plants(

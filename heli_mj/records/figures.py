@@ -211,15 +211,20 @@ def side_legend(fig: Figure, handles: list[Any], title: str | None = None) -> No
     )
 
 
-def save_png(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` to ``path`` as PNG (atomically) and close it."""
+def save_png(fig: Figure, path: Path, *, dpi: int = DPI, compress_level: int | None = 1) -> Path:
+    """Write ``fig`` to ``path`` as PNG (atomically) and close it.
+
+    ``compress_level``: zlib's level; the run figures' 1 is a third faster than the
+    default 6, files 6-11 % larger; None: Matplotlib's default. Written under a temporary
+    name and renamed, so no partial PNG ever sits under the final name."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    # zlib level 1: a third faster than the default 6, files 6-11 % larger. Written under
-    # a temporary name and renamed, so no partial PNG ever sits under the final name.
+    extra: dict[str, Any] = {}
+    if compress_level is not None:
+        extra["pil_kwargs"] = {"compress_level": compress_level}
     try:
         with atomic_file(path) as f:
-            fig.savefig(f, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
+            fig.savefig(f, format="png", dpi=dpi, **extra)
     finally:
         pyplot().close(fig)
     return path

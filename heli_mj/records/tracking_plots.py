@@ -8,8 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_mj.records.figures import pyplot
-from heli_mj.records.files import atomic_file
+from heli_mj.records.figures import pyplot, save_png
 from heli_mj.records.trajectory import Trajectory
 
 COLOURS = {"integrated": "tab:blue", "separated": "tab:orange", "nominal": "tab:red"}
@@ -88,8 +87,4 @@ def lab_figure(
         if row == 0:
             ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_file(path) as f:
-        fig.savefig(f, dpi=100, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=100, compress_level=None)

@@ -17,8 +17,8 @@ import numpy as np
 from heli_mj.jobs.study.stats import interval
 from heli_mj.jobs.study.study import ReportOptions
 from heli_mj.jobs.study.summary import fmt, groups, is_success
-from heli_mj.records.figures import pyplot
-from heli_mj.records.files import atomic_file, atomic_write
+from heli_mj.records.figures import pyplot, save_png
+from heli_mj.records.files import atomic_write
 
 UNITS = {
     "params.J_eps": "kg m^2",
@@ -357,15 +357,9 @@ def robustness_map(
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 110) -> Path:
-    """Save a matplotlib figure as PNG through a temporary name, then close it."""
-    plt = pyplot()
-
-    try:
-        with atomic_file(path, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-    finally:
-        plt.close(fig)
-    return path
+    """Save a study or search figure as PNG (:func:`heli_mj.records.figures.save_png`, at
+    the searches' 110 dpi and Matplotlib's default compression), then close it."""
+    return save_png(fig, path, dpi=dpi, compress_level=None)
 
 
 # -- distributions ---------------------------------------------------------------
