@@ -176,7 +176,7 @@ def trace_boundary(
             ArmBoundary(a, s, margins(s, space.dims), nearest(s, space.dims))
             for a, s in zip(arms, searches, strict=True)
         ]
-        ran, reused, wall_s, executor = ev.ran, ev.reused, ev.wall_s, ev.executor_name
+        tally = ev.tally()
     if grid_rows is not None:
         results = [
             replace(a, agreement=agreement(a, space, grid_rows, requirement, opts.success_deg))
@@ -187,10 +187,7 @@ def trace_boundary(
         study=study.name,
         space=space.describe(),
         arms=results,
-        ran=ran,
-        reused=reused,
-        wall_s=wall_s,
-        executor=executor,
+        **tally,
         interrupted=interrupted,
         variables=names,
         criterion=criterion,

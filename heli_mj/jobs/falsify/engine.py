@@ -178,6 +178,16 @@ class Evaluator:
     def wall_s(self) -> float:
         return time.perf_counter() - self.t0
 
+    def tally(self) -> dict[str, Any]:
+        """What a search's result (:class:`heli_mj.jobs.falsify.result.SearchResult`)
+        says of its runs, read now: ``ran``, ``reused``, ``wall_s`` and ``executor``."""
+        return {
+            "ran": self.ran,
+            "reused": self.reused,
+            "wall_s": self.wall_s,
+            "executor": self.executor_name,
+        }
+
 
 def rho_of(row: dict[str, Any], requirement: str) -> float:
     """The robustness of ``requirement`` in a stored row (NaN: none)."""

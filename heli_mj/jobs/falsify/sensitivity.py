@@ -218,7 +218,7 @@ def sensitivity(
             rows = ev.evaluate(specs, origins)
         except Interrupted:
             interrupted = True
-        ran, reused, wall, name = ev.ran, ev.reused, ev.wall_s, ev.executor_name
+        tally = ev.tally()
     results = []
     for k, a in enumerate(arms):
         mine = rows[k * len(x) : (k + 1) * len(x)] if rows else []
@@ -228,10 +228,7 @@ def sensitivity(
         study=study.name,
         space=space.describe(),
         arms=results,
-        ran=ran,
-        reused=reused,
-        wall_s=wall,
-        executor=name,
+        **tally,
         interrupted=interrupted,
         requirement=req.to_dict(),
         method=method,
