@@ -45,13 +45,7 @@ from typing import Any
 from pydantic import ValidationError, field_validator
 
 from heli_mj.actuation.thrust_map import ThrustTable
-from heli_mj.plants.presets import (
-    PRESETS,
-    PresetError,
-    RigPreset,
-    get_preset,
-    register_rig_file_loader,
-)
+from heli_mj.plants.presets import PRESETS, PresetError, RigPreset, register_rig_file_loader
 from heli_mj_controllers.validation import Finite, Model, Name, one_line
 
 HEADER = "# heli-mj rig file (docs/rigs.md)\n"
@@ -265,8 +259,7 @@ def flattened_text(path: str | Path) -> str:
     """The rig file ``path`` with its chain of bases folded onto its preset (a thrust
     table written as ``equivalent_V``, so that the replay needs no ``K_f`` to read it)."""
     root, values, model = resolve(path)
-    table = get_preset(str(path)).thrust_table  # the loaded rig, memoised: not read again
-    return _text(model.name, model.description, root, values, table)
+    return _text(model.name, model.description, root, values, load_preset(path).thrust_table)
 
 
 def rig_record(path: str | Path) -> dict[str, Any]:
